@@ -1,0 +1,306 @@
+"""The ``octnet`` command: train, generate, evaluate, plot.
+
+User mistakes (missing files, wrong formats, bad values) print one line ``octnet: error: ...`` and
+exit with status 2; no traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .errors import OctnetError
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # argparse's own errors: one line, status 2
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got '{text}'") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
+    return v
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got '{text}'") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
+    return v
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got '{text}'") from None
+    if not (v > 0 and np.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
+    return v
+
+
+def _ids_for(args) -> list[str]:
+    from .datasets import list_ids, read_ids
+
+    ids = read_ids(args.ids) if args.ids else list_ids(args.dataset)
+    known = set(list_ids(args.dataset))
+    missing = [i for i in ids if i not in known]
+    if missing:
+        raise OctnetError(f"{args.ids}: {len(missing)} id(s) not in {args.dataset}, e.g. '{missing[0]}'")
+    return ids
+
+
+def _load_model(path: str | None):
+    from .model import OCTNet, default_model_path
+
+    return OCTNet.load(path if path else default_model_path())
+
+
+# --- train ------------------------------------------------------------------------------------
+def cmd_train(args) -> int:
+    from .datasets import load_environments, read_ids
+    from .model import OCTNetConfig
+    from .training import fit
+
+    ids = _ids_for(args)
+    val_ids = read_ids(args.val_ids) if args.val_ids else []
+    overlap = set(ids) & set(val_ids)
+    if overlap:
+        raise OctnetError(f"{len(overlap)} map(s) are in both --ids and --val-ids, e.g. '{sorted(overlap)[0]}': "
+                          "validation maps must stay out of training")
+    config = OCTNetConfig(distribution=args.dist, n_components=args.components, width=args.width,
+                          depth=args.depth, dropout=args.dropout, n_basis=args.basis, ridge=args.ridge,
+                          augment=not args.no_augment, epochs=args.epochs, maps_per_batch=args.maps_per_batch,
+                          lr=args.lr, weight_decay=args.weight_decay, bn_eps=args.bn_eps,
+                          bn_momentum=args.bn_momentum, bn_recalibrate=not args.no_bn_recalibrate,
+                          scale_floor=args.scale_floor, temperature=args.temperature, seed=args.seed)
+    train = load_environments(args.dataset, ids)
+    val = load_environments(args.dataset, val_ids) if val_ids else None
+    log = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr))
+    model = fit(train, val, config, progress=not args.quiet and sys.stderr.isatty(), log=log)
+    model.info["command"] = " ".join(["octnet"] + sys.argv[1:]) if sys.argv[0].endswith("octnet") else None
+    st, js = model.save(args.out)
+    print(f"trained on {len(train)} maps in {model.info['train_seconds']:.0f} s "
+          f"({model.info['seconds_per_epoch']:.1f} s/epoch); wrote {js} and {st}")
+    return 0
+
+
+# --- generate ---------------------------------------------------------------------------------
+def _maps_for_generate(args):
+    from .datasets import load_environment
+    from .maps import read_map
+
+    if args.map:
+        m = read_map(args.map)
+        units = "m" if Path(args.map).suffix.lower() in (".yaml", ".yml") else "cells"
+        return [(Path(args.map).name if units == "m" else m.name, m, None)], units
+    if not (args.dataset and args.ids):
+        raise OctnetError("give --map FILE, or --dataset DIR with --ids FILE")
+    return [(i, (e := load_environment(args.dataset, i)).map, e.trajectories) for i in _ids_for(args)], "cells"
+
+
+def cmd_generate(args) -> int:
+    from .plotting import plot_map
+
+    model = _load_model(args.model)
+    maps, units = _maps_for_generate(args)
+    for key, m, _ in maps:
+        if m.shape != model.window_shape:
+            raise OctnetError(f"map '{key}' is {m.shape[0]}x{m.shape[1]} cells; this model takes "
+                              f"{model.window_shape[0]}x{model.window_shape[1]}-cell maps (larger maps are "
+                              "tiled by the ROS predictor)")
+    out = {"units": units, "maps": {}}
+    summary = []
+    for key, m, truth in maps:
+        t = time.perf_counter()
+        r = model.sample(m, args.num, args.points, seed=args.seed, max_attempts=args.max_attempts,
+                         temperature=args.temperature)
+        ms = 1000 * (time.perf_counter() - t)
+        out["maps"][key] = {"trajectories": np.round(r.trajectories, 4).tolist(),
+                            "accept_rate": round(r.accept_rate, 4)}
+        summary.append((key, len(r.trajectories), r.attempts, r.accept_rate, ms))
+        if len(r.trajectories) < args.num:
+            print(f"octnet: warning: {key}: only {len(r.trajectories)} of {args.num} trajectories were valid "
+                  f"within {args.max_attempts} attempts", file=sys.stderr)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(out))
+    if args.plot:
+        key, m, truth = maps[0]
+        trajs = [np.asarray(t) for t in out["maps"][key]["trajectories"]]
+        plot_map(m, trajs, args.plot, title=f"{key}: {len(trajs)} generated trajectories", truth=truth)
+    for key, n, att, rate, ms in summary[:20]:
+        print(f"{key}: {n} valid trajectories of {args.points} points, {att} drawn "
+              f"(acceptance {100 * rate:.1f} %), {ms:.0f} ms")
+    if len(summary) > 20:
+        print(f"... and {len(summary) - 20} more maps")
+    print(f"wrote {args.out}" + (f" and {args.plot}" if args.plot else "") + f" (units: {units})")
+    return 0
+
+
+# --- evaluate ---------------------------------------------------------------------------------
+METHODS = ("octnet", "nearest-map", "floor")
+
+
+def cmd_evaluate(args) -> int:
+    from .datasets import load_environments
+    from .evaluation import NearestMapMethod, OCTNetMethod, evaluate, markdown_table
+
+    methods = [s.strip() for s in args.methods.split(",") if s.strip()]
+    bad = [m for m in methods if m not in METHODS]
+    if bad or not methods:
+        raise OctnetError(f"unknown method '{bad[0] if bad else ''}'; choose from {', '.join(METHODS)}")
+    envs = load_environments(args.dataset, _ids_for(args))
+    if any(not e.trajectories for e in envs):
+        raise OctnetError("every evaluated map needs its trajectories file")
+    model = _load_model(args.model) if ("octnet" in methods or "nearest-map" in methods) else None
+    results = {}
+    for name in methods:
+        t = time.perf_counter()
+        if name == "octnet":
+            method = OCTNetMethod(model, temperature=args.temperature, max_attempts=args.max_attempts)
+        elif name == "nearest-map":
+            ref_ids = model.info.get("train_ids") or []
+            if not ref_ids:
+                raise OctnetError("the model records no training ids, needed for the nearest-map baseline")
+            eval_ids = {e.id for e in envs}
+            if eval_ids & set(ref_ids):
+                print("octnet: warning: some evaluated maps are among the model's training maps",
+                      file=sys.stderr)
+            method = NearestMapMethod(load_environments(args.train_dataset or args.dataset, ref_ids))
+        else:
+            method = "floor"
+        results[name] = evaluate(method, envs, args.num, args.points, args.seed)
+        print(f"{name}: {time.perf_counter() - t:.0f} s", file=sys.stderr)
+    print(f"{len(envs)} maps, {args.num} trajectories per map at {args.points} tau, seed {args.seed}; "
+          "distances in cells; ground truth at its raw waypoints\n")
+    print(markdown_table(results))
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=1))
+    return 0
+
+
+# --- plot -------------------------------------------------------------------------------------
+def cmd_plot(args) -> int:
+    from .maps import read_map
+    from .plotting import plot_map
+
+    try:
+        data = json.loads(Path(args.trajectories).read_text())
+        maps = data["maps"]
+    except OSError as e:
+        raise OctnetError(f"cannot read {args.trajectories}: {e.strerror}") from None
+    except (json.JSONDecodeError, KeyError, TypeError):
+        raise OctnetError(f"{args.trajectories}: not an 'octnet generate' JSON file") from None
+    key = args.key or next(iter(maps), None)
+    if key not in maps:
+        raise OctnetError(f"{args.trajectories}: no map '{key}'; it has {', '.join(list(maps)[:5])}")
+    m = read_map(args.map)
+    trajs = [np.asarray(t, dtype=float) for t in maps[key]["trajectories"]]
+    plot_map(m, trajs, args.out, title=f"{key}: {len(trajs)} trajectories")
+    print(f"wrote {args.out}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="octnet", description="OCTNet trajectory priors from occupancy maps.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    t = sub.add_parser("train", help="train a model on an Occ-Traj120 folder",
+                       description="Train OCTNet on the maps of an Occ-Traj120 folder.")
+    t.add_argument("--dataset", required=True, help="Occ-Traj120 folder")
+    t.add_argument("--ids", help="file of training map ids, one per line (default: all maps)")
+    t.add_argument("--val-ids", help="file of validation map ids (validation NLL per epoch; never trained on)")
+    t.add_argument("--dist", choices=("laplace", "normal"), default="normal", help="component family")
+    t.add_argument("--epochs", type=_positive_int, default=40)
+    t.add_argument("--out", required=True, help="model path: writes OUT.safetensors and OUT.json")
+    t.add_argument("--components", type=_positive_int, default=20, help="mixture components Q")
+    t.add_argument("--width", type=_positive_int, default=500)
+    t.add_argument("--depth", type=_nonneg_int, default=3, help="dropout blocks")
+    t.add_argument("--dropout", type=float, default=0.25)
+    t.add_argument("--basis", type=_positive_int, default=20, help="RBF centres M")
+    t.add_argument("--ridge", type=float, default=1e-3, help="ridge lambda of the embedding")
+    t.add_argument("--no-augment", action="store_true", help="do not train on the 8 map symmetries")
+    t.add_argument("--maps-per-batch", type=_positive_int, default=16)
+    t.add_argument("--lr", type=_positive_float, default=1e-3)
+    t.add_argument("--weight-decay", type=float, default=0.0)
+    t.add_argument("--bn-eps", type=_positive_float, default=1e-3)
+    t.add_argument("--bn-momentum", type=_positive_float, default=0.01)
+    t.add_argument("--no-bn-recalibrate", action="store_true",
+                   help="keep running BatchNorm statistics instead of recomputing them each epoch")
+    t.add_argument("--scale-floor", type=_positive_float, default=1e-3)
+    t.add_argument("--temperature", type=_positive_float, default=1.0, help="default sampling temperature stored")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--quiet", action="store_true")
+    t.set_defaults(func=cmd_train)
+
+    g = sub.add_parser("generate", help="sample valid trajectories for maps",
+                       description="Sample valid trajectories for a map file or for listed dataset maps.")
+    g.add_argument("--model", help="model path (default: the shipped model)")
+    g.add_argument("--map", help="an Occ-Traj120 map file or a map_server YAML")
+    g.add_argument("--dataset", help="Occ-Traj120 folder (with --ids)")
+    g.add_argument("--ids", help="file of map ids")
+    g.add_argument("--num", type=_nonneg_int, default=50, help="trajectories per map")
+    g.add_argument("--points", type=_positive_int, default=50, help="points per trajectory (>= 2)")
+    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--max-attempts", type=_positive_int, default=20000, help="candidates drawn per map at most")
+    g.add_argument("--temperature", type=_positive_float, help="sampling temperature (default: the model's)")
+    g.add_argument("--out", required=True, help="output JSON")
+    g.add_argument("--plot", help="also write a PNG of the (first) map with its trajectories")
+    g.set_defaults(func=cmd_generate)
+
+    e = sub.add_parser("evaluate", help="score methods on held-out maps (markdown table)",
+                       description="Score methods on held-out maps: MTD and coverage (Hausdorff, Frechet, DTW).")
+    e.add_argument("--model", help="model path (default: the shipped model)")
+    e.add_argument("--dataset", required=True)
+    e.add_argument("--ids", required=True, help="file of evaluated map ids")
+    e.add_argument("--methods", default="octnet", help=f"comma-separated: {', '.join(METHODS)}")
+    e.add_argument("--train-dataset", help="folder of the model's training maps, for nearest-map (default: --dataset)")
+    e.add_argument("--num", type=_positive_int, default=50)
+    e.add_argument("--points", type=_positive_int, default=50)
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--max-attempts", type=_positive_int, default=20000)
+    e.add_argument("--temperature", type=_positive_float)
+    e.add_argument("--json", help="also write the figures as JSON")
+    e.set_defaults(func=cmd_evaluate)
+
+    pl = sub.add_parser("plot", help="draw generated trajectories on their map",
+                        description="Draw trajectories from an 'octnet generate' JSON on a map.")
+    pl.add_argument("--map", required=True, help="the map file the trajectories were generated for")
+    pl.add_argument("--trajectories", required=True, help="JSON written by 'octnet generate'")
+    pl.add_argument("--key", help="map key in the JSON (default: the first)")
+    pl.add_argument("--out", required=True, help="PNG to write")
+    pl.set_defaults(func=cmd_plot)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "points", 2) < 2:
+        parser.exit(EXIT_USAGE, f"octnet {args.command}: error: --points must be >= 2\n")
+    try:
+        return args.func(args)
+    except (OctnetError, ValueError) as e:
+        print(f"octnet {args.command}: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("octnet: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

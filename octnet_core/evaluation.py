@@ -1,0 +1,137 @@
+"""Scoring methods under one protocol, and the nearest-map baseline and the floor.
+
+Protocol: for each held-out map, K accepted trajectories at P evenly spaced tau; ground truth at
+its raw waypoints; MTD and coverage per map under each metric, then averaged over maps.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable, Protocol
+
+import numpy as np
+
+from .datasets import Environment
+from .embedding import resample
+from .features import HausdorffEncoder
+from .maps import OccupancyMap
+from .metrics import METRICS, score
+
+
+@dataclass(frozen=True)
+class Generated:
+    """One method's output on one map: trajectories ``(K, P, 2)`` cells and its acceptance rate."""
+
+    trajectories: np.ndarray
+    accept_rate: float
+
+
+class Method(Protocol):
+    name: str
+
+    def generate(self, m: OccupancyMap, n: int, n_points: int, seed: int) -> Generated: ...
+
+
+class OCTNetMethod:
+    """A trained OCTNet under the evaluation protocol."""
+
+    def __init__(self, model, name: str = "octnet", temperature: float | None = None, max_attempts: int = 20000):
+        self.model, self.name, self.temperature, self.max_attempts = model, name, temperature, max_attempts
+
+    def generate(self, m, n, n_points, seed):
+        r = self.model.sample(m, n, n_points, seed=seed, max_attempts=self.max_attempts, temperature=self.temperature)
+        return Generated(r.trajectories, r.accept_rate)
+
+
+def polyline_valid(m: OccupancyMap, traj: np.ndarray, spacing: float = 0.1) -> bool:
+    """A raw polyline ``(T, 2)`` (cells) lies in free cells, checked at sub-cell spacing."""
+    seg = np.diff(traj, axis=0)
+    n_sub = max(1, int(np.ceil(np.linalg.norm(seg, axis=1).max() / spacing))) if len(seg) else 1
+    f = (np.arange(n_sub) / n_sub)[None, :, None]
+    pts = np.concatenate([(traj[:-1, None, :] + f * seg[:, None, :]).reshape(-1, 2), traj[-1:]])
+    return not m.cells_blocked(pts).any()
+
+
+class NearestMapMethod:
+    """Retrieval baseline: the trajectories of the most similar reference map by S_H (then the next
+    most similar, if needed), kept where they are valid in the query map."""
+
+    name = "nearest-map"
+
+    def __init__(self, references: list[Environment], length_scale: float = 50.0):
+        self.references = references
+        self.encoder = HausdorffEncoder(np.stack([e.map.occupied() for e in references]), length_scale)
+
+    def generate(self, m, n, n_points, seed):
+        rng = np.random.default_rng(seed)
+        sim = self.encoder.encode(m.occupied())[0]
+        kept, examined = [], 0
+        for r in np.argsort(-sim, kind="stable"):
+            ref = self.references[r]
+            if ref.id == m.name:  # never retrieve the query itself
+                continue
+            for i in rng.permutation(len(ref.trajectories)):
+                examined += 1
+                if polyline_valid(m, ref.trajectories[i]):
+                    kept.append(ref.trajectories[i])
+                    if len(kept) == n:
+                        break
+            if len(kept) == n:
+                break
+        return Generated(resample(kept, n_points) if kept else np.zeros((0, n_points, 2)),
+                         len(kept) / max(examined, 1))
+
+
+def floor_scores(env: Environment, n: int, seed: int, metrics=METRICS) -> dict[str, float]:
+    """The floor: ``n`` true trajectories of the map scored against its other true trajectories."""
+    rng = np.random.default_rng(seed)
+    perm = rng.permutation(len(env.trajectories))
+    chosen = [env.trajectories[i] for i in perm[:n]]
+    rest = [env.trajectories[i] for i in perm[n:]]
+    return score(chosen, rest, metrics)
+
+
+def evaluate(method: Method | str, envs: list[Environment], n: int = 50, n_points: int = 50, seed: int = 0,
+             metrics=METRICS, progress: Callable[[str], None] | None = None) -> dict[str, float]:
+    """Mean over maps of each score, plus accept_rate, seconds per map and how many maps produced
+    no trajectory at all (those are left out of the distance means and counted in 'failed_maps')."""
+    rows = []
+    failed = 0
+    seconds = []
+    for env in envs:
+        t = time.perf_counter()
+        if method == "floor":
+            s = floor_scores(env, n, seed, metrics)
+            s["accept_rate"] = 1.0
+        else:
+            g = method.generate(env.map, n, n_points, seed)
+            if len(g.trajectories) == 0:
+                failed += 1
+                seconds.append(time.perf_counter() - t)
+                continue
+            s = score(list(g.trajectories), env.trajectories, metrics)
+            s["accept_rate"] = g.accept_rate
+            s["n_generated"] = len(g.trajectories)
+        seconds.append(time.perf_counter() - t)
+        rows.append(s)
+        if progress:
+            progress(env.id)
+    out = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]} if rows else {}
+    out["maps"] = len(envs)
+    out["failed_maps"] = failed
+    out["seconds_per_map"] = float(np.mean(seconds)) if seconds else 0.0
+    return out
+
+
+def markdown_table(results: dict[str, dict[str, float]], metrics=METRICS) -> str:
+    """One row per method: MTD and coverage for each metric, acceptance, seconds per map."""
+    head = ["method"] + [f"MTD {m}" for m in metrics] + [f"coverage {m}" for m in metrics] + \
+        ["accept", "s/map", "maps"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name, r in results.items():
+        cells = [name] + [f"{r.get(f'mtd_{m}', float('nan')):.2f}" for m in metrics] + \
+            [f"{r.get(f'coverage_{m}', float('nan')):.2f}" for m in metrics] + \
+            [f"{100 * r.get('accept_rate', float('nan')):.1f} %", f"{r['seconds_per_map']:.2f}",
+             f"{r['maps'] - r['failed_maps']}/{r['maps']}"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)

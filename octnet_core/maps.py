@@ -1,0 +1,251 @@
+"""Occupancy maps and their readers.
+
+An :class:`OccupancyMap` follows ``nav_msgs/OccupancyGrid``: ``data[row, col]`` with row 0 at
+the bottom (the origin side), values ``-1`` unknown and ``0..100`` occupancy probability.
+The origin is the pose (x, y, yaw) of cell (0, 0)'s outer corner in the map frame, metres.
+A point (x, y) in the grid's own frame lies in cell ``data[floor(y / res), floor(x / res)]``.
+
+Occ-Traj120 maps are read with resolution 1 and origin (0, 0, 0), so their "metres" are the
+dataset's cell units and its trajectory files need no conversion.
+"""
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import MapFormatError
+
+#: nav2's costmap convention: an OccupancyGrid value at or above this is an obstacle.
+DEFAULT_OCCUPIED_THRESHOLD = 65
+
+
+@dataclass(frozen=True)
+class OccupancyMap:
+    """A 2-D occupancy grid with its geometry.
+
+    Attributes:
+        data: ``(H, W)`` int8, -1 unknown, 0..100 occupancy; row 0 at the origin (bottom).
+        resolution: metres per cell, > 0.
+        origin: (x, y, yaw) of the grid's corner in the map frame, metres and radians.
+        name: a label for messages and output (file name or dataset id).
+    """
+
+    data: np.ndarray
+    resolution: float = 1.0
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    name: str = "map"
+
+    def __post_init__(self) -> None:
+        data = np.asarray(self.data)
+        if data.ndim != 2 or min(data.shape) < 1:
+            raise MapFormatError(f"{self.name}: a map must be a non-empty 2-D grid, got shape {data.shape}")
+        if not np.issubdtype(data.dtype, np.integer):
+            raise MapFormatError(f"{self.name}: map values must be integers, got {data.dtype}")
+        if data.min() < -1 or data.max() > 100:
+            raise MapFormatError(f"{self.name}: map values must lie in -1..100, got {data.min()}..{data.max()}")
+        if not (math.isfinite(self.resolution) and self.resolution > 0):
+            raise MapFormatError(f"{self.name}: resolution must be a positive finite number, got {self.resolution}")
+        if len(self.origin) != 3 or not all(math.isfinite(v) for v in self.origin):
+            raise MapFormatError(f"{self.name}: origin must be three finite numbers (x, y, yaw), got {self.origin}")
+        object.__setattr__(self, "data", data.astype(np.int8, copy=False))
+        object.__setattr__(self, "origin", tuple(float(v) for v in self.origin))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(rows, cols) = (H, W)."""
+        return self.data.shape  # type: ignore[return-value]
+
+    def blocked(self, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> np.ndarray:
+        """``(H, W)`` bool: occupied (value >= threshold) or unknown. Unknown is never free."""
+        return (self.data < 0) | (self.data >= occupied_threshold)
+
+    def occupied(self, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> np.ndarray:
+        """``(H, W)`` bool: known occupied cells (the set the Hausdorff features compare)."""
+        return self.data >= occupied_threshold
+
+    def world_to_grid(self, xy: np.ndarray) -> np.ndarray:
+        """Map-frame points ``(..., 2)`` metres -> continuous grid coordinates ``(..., 2)`` in cells
+        (x along columns, y along rows), honouring the origin's position and yaw."""
+        ox, oy, yaw = self.origin
+        c, s = math.cos(yaw), math.sin(yaw)
+        dx = xy[..., 0] - ox
+        dy = xy[..., 1] - oy
+        gx = (c * dx + s * dy) / self.resolution
+        gy = (-s * dx + c * dy) / self.resolution
+        return np.stack([gx, gy], axis=-1)
+
+    def grid_to_world(self, g: np.ndarray) -> np.ndarray:
+        """Continuous grid coordinates ``(..., 2)`` cells -> map-frame points ``(..., 2)`` metres."""
+        ox, oy, yaw = self.origin
+        c, s = math.cos(yaw), math.sin(yaw)
+        gx = g[..., 0] * self.resolution
+        gy = g[..., 1] * self.resolution
+        return np.stack([ox + c * gx - s * gy, oy + s * gx + c * gy], axis=-1)
+
+    def cells_blocked(self, g: np.ndarray, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> np.ndarray:
+        """For grid coordinates ``(..., 2)`` (cells): True where the point is outside the map or in a
+        blocked (occupied or unknown) cell."""
+        col = np.floor(g[..., 0])
+        row = np.floor(g[..., 1])
+        h, w = self.shape
+        inside = (col >= 0) & (col < w) & (row >= 0) & (row < h) & np.isfinite(col) & np.isfinite(row)
+        blocked = self.blocked(occupied_threshold)
+        out = np.ones(g.shape[:-1], dtype=bool)
+        out[inside] = blocked[row[inside].astype(np.intp), col[inside].astype(np.intp)]
+        return out
+
+
+def from_binary(grid: np.ndarray, name: str = "map", resolution: float = 1.0,
+                origin: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> OccupancyMap:
+    """A map from a binary grid ``(H, W)`` (1/True occupied, 0 free), rows as given."""
+    g = np.asarray(grid)
+    if g.ndim != 2:
+        raise MapFormatError(f"{name}: a binary map must be 2-D, got shape {g.shape}")
+    if not np.isin(g, (0, 1)).all():
+        raise MapFormatError(f"{name}: a binary map holds only 0 and 1")
+    return OccupancyMap(np.where(g.astype(bool), 100, 0).astype(np.int8), resolution, origin, name)
+
+
+def from_occupancy_grid(data, width: int, height: int, resolution: float,
+                        origin: tuple[float, float, float] = (0.0, 0.0, 0.0), name: str = "map") -> OccupancyMap:
+    """A map from OccupancyGrid-style row-major int8 data (-1 unknown, 0..100), length width*height."""
+    arr = np.asarray(data)
+    if width <= 0 or height <= 0:
+        raise MapFormatError(f"{name}: width and height must be positive, got {width}x{height}")
+    if arr.size != width * height:
+        raise MapFormatError(f"{name}: data has {arr.size} values, expected width*height = {width * height}")
+    return OccupancyMap(arr.astype(np.int16).reshape(height, width), resolution, origin, name)
+
+
+_ROW = re.compile(r"\[([^\[\]]*)\]")
+
+
+def read_occtraj_map(path: str | Path) -> OccupancyMap:
+    """Read an Occ-Traj120 ``*_map.txt``: a binary grid printed by numpy, row r = grid row r."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise MapFormatError(f"cannot read map file {path}: {e.strerror}") from None
+    rows = _ROW.findall(text)
+    if not rows:
+        raise MapFormatError(f"{path}: not an Occ-Traj120 map file (expected rows like '[1 0 1 ...]')")
+    try:
+        grid = [[int(v) for v in r.split()] for r in rows]
+    except ValueError:
+        raise MapFormatError(f"{path}: map rows must hold integers 0/1") from None
+    if len({len(r) for r in grid}) != 1:
+        raise MapFormatError(f"{path}: map rows have different lengths")
+    name = path.name
+    m = re.match(r"occtraj_([0-9a-f]+)_map\.txt$", name)
+    return from_binary(np.array(grid), name=m.group(1) if m else path.stem)
+
+
+def write_occtraj_map(grid: np.ndarray, path: str | Path) -> None:
+    """Write a binary ``(H, W)`` grid in Occ-Traj120's text format."""
+    g = np.asarray(grid).astype(int)
+    lines = ["[" + " ".join(str(v) for v in row) + "]" for row in g]
+    Path(path).write_text("[" + "\n ".join(lines) + "]\n")
+
+
+def read_map_server_yaml(path: str | Path) -> OccupancyMap:
+    """Read a nav2 map_server map (YAML + image), following nav2_map_server's map_io rules:
+    v = gray/255, inverted (1 - v) unless ``negate``; trinary: occupied (100) where
+    v >= occupied_thresh, free (0) where v <= free_thresh, unknown (-1) between; scale: values between
+    the thresholds map linearly onto 0..100; raw: the gray value itself (> 100 unknown);
+    pixels with alpha < 255 unknown (trinary, scale); the image's first row is the grid's top row."""
+    import yaml  # local: only this reader needs it
+    from PIL import Image
+
+    path = Path(path)
+    try:
+        meta = yaml.safe_load(path.read_text())
+    except OSError as e:
+        raise MapFormatError(f"cannot read map YAML {path}: {e.strerror}") from None
+    except yaml.YAMLError as e:
+        raise MapFormatError(f"{path}: not valid YAML ({e.__class__.__name__})") from None
+    if not isinstance(meta, dict):
+        raise MapFormatError(f"{path}: a map_server YAML must be a mapping with image, resolution, origin")
+    for key in ("image", "resolution", "origin"):
+        if key not in meta:
+            raise MapFormatError(f"{path}: missing '{key}'")
+    mode = str(meta.get("mode", "trinary"))
+    if mode not in ("trinary", "scale", "raw"):
+        raise MapFormatError(f"{path}: mode must be trinary, scale or raw, got '{mode}'")
+    try:
+        resolution = float(meta["resolution"])
+        origin = tuple(float(v) for v in meta["origin"])
+        negate = bool(int(meta.get("negate", 0)))
+        occ_t = float(meta.get("occupied_thresh", 0.65))
+        free_t = float(meta.get("free_thresh", 0.25))
+    except (TypeError, ValueError):
+        raise MapFormatError(f"{path}: resolution, origin, negate and thresholds must be numbers") from None
+    if len(origin) != 3:
+        raise MapFormatError(f"{path}: origin must be [x, y, yaw], got {meta['origin']}")
+    image_path = Path(str(meta["image"]))
+    if not image_path.is_absolute():
+        image_path = path.parent / image_path
+    try:
+        img = Image.open(image_path)
+        img.load()
+    except (OSError, ValueError) as e:
+        raise MapFormatError(f"{path}: cannot read image {image_path}: {e}") from None
+
+    has_alpha = img.mode in ("RGBA", "LA") or (img.mode == "P" and "transparency" in img.info)
+    alpha = np.asarray(img.convert("RGBA"))[..., 3] if has_alpha else None
+    # map_io averages the colour channels (Magick's "gray" of an RGB pixel is their mean).
+    if img.mode in ("L", "LA", "I", "I;16", "1"):
+        gray = np.asarray(img.convert("L"), dtype=np.float64)
+    else:
+        gray = np.asarray(img.convert("RGB"), dtype=np.float64).mean(axis=-1)
+
+    if mode == "raw":
+        raw = np.rint(gray).astype(np.int16)
+        data = np.where(raw > 100, -1, raw)
+    else:
+        v = gray / 255.0
+        if not negate:
+            v = 1.0 - v
+        data = np.full(v.shape, -1, dtype=np.int16)
+        occ = v >= occ_t
+        free = v <= free_t
+        data[occ] = 100
+        data[free] = 0
+        if mode == "scale":
+            mid = ~occ & ~free
+            data[mid] = np.rint(100.0 * (v[mid] - free_t) / (occ_t - free_t)).astype(np.int16)
+        if alpha is not None:
+            data[alpha < 255] = -1
+    return OccupancyMap(np.flipud(data).copy(), resolution, origin, path.name)
+
+
+def write_map_server_yaml(m: OccupancyMap, yaml_path: str | Path) -> None:
+    """Write ``m`` as a trinary map_server YAML + PGM (free 254, occupied 0, unknown 205; free_thresh
+    0.196 keeps 205 unknown, as in nav2's tb3 maps)."""
+    from PIL import Image
+
+    yaml_path = Path(yaml_path)
+    pgm = yaml_path.with_suffix(".pgm")
+    img = np.full(m.shape, 205, dtype=np.uint8)
+    img[m.data == 0] = 254
+    img[m.data >= DEFAULT_OCCUPIED_THRESHOLD] = 0
+    Image.fromarray(np.flipud(img)).save(pgm)
+    ox, oy, yaw = m.origin
+    yaml_path.write_text(
+        f"image: {pgm.name}\nmode: trinary\nresolution: {m.resolution}\n"
+        f"origin: [{ox}, {oy}, {yaw}]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
+    )
+
+
+def read_map(path: str | Path) -> OccupancyMap:
+    """Read a map file by its kind: ``.yaml``/``.yml`` map_server, otherwise Occ-Traj120 text."""
+    path = Path(path)
+    if not path.exists():
+        raise MapFormatError(f"map file not found: {path}")
+    if path.suffix.lower() in (".yaml", ".yml"):
+        return read_map_server_yaml(path)
+    return read_occtraj_map(path)

@@ -1,0 +1,47 @@
+"""Pictures of a map with trajectories (matplotlib, no display needed)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .maps import OccupancyMap
+
+
+def plot_map(m: OccupancyMap, trajectories: np.ndarray | list[np.ndarray], path: str | Path,
+             title: str | None = None, truth: list[np.ndarray] | None = None) -> Path:
+    """Write a PNG of ``m`` (free white, occupied black, unknown grey) with ``trajectories`` in the
+    map frame (metres), each a coloured line with a dot at its start; ``truth`` under-laid in blue."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    img = np.full(m.shape, 1.0)
+    img[m.data < 0] = 0.6
+    img[m.blocked() & (m.data >= 0)] = 0.0
+    h, w = m.shape
+    ox, oy, yaw = m.origin
+    fig, ax = plt.subplots(figsize=(6, 6 * h / w if w else 6), dpi=120)
+    # draw in grid coordinates, then label in metres: handles rotated origins without resampling
+    ax.imshow(img, cmap="gray", vmin=0, vmax=1, origin="lower", extent=(0, w, 0, h), interpolation="nearest")
+    for t in truth or []:
+        g = m.world_to_grid(np.asarray(t))
+        ax.plot(g[:, 0], g[:, 1], color="tab:blue", lw=0.6, alpha=0.25)
+    cmap = plt.get_cmap("plasma")
+    trajs = list(trajectories)
+    for i, t in enumerate(trajs):
+        g = m.world_to_grid(np.asarray(t))
+        c = cmap(i / max(len(trajs) - 1, 1) * 0.85)
+        ax.plot(g[:, 0], g[:, 1], color=c, lw=1.2, alpha=0.8)
+        ax.plot(g[0, 0], g[0, 1], "o", color=c, ms=2.5)
+    ax.set_xlim(0, w)
+    ax.set_ylim(0, h)
+    ax.set_xlabel(f"cells  (resolution {m.resolution:g} m, origin {ox:g}, {oy:g}, yaw {yaw:g})")
+    ax.set_title(title or f"{m.name}: {len(trajs)} trajectories")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path

@@ -1,0 +1,91 @@
+"""Batched rejection sampling of trajectories that stay in free space.
+
+A candidate (RBF weights in grid cells) is evaluated densely along tau and every segment between
+consecutive dense points is subdivided so that checked points are at most ``check_spacing`` cells
+apart; the candidate is rejected if any checked point is outside the map or in an occupied or
+unknown cell.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .embedding import RBFEmbedding
+from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
+
+#: ``draw(k) -> (weights (k, 2M) in grid cells, component (k,) int)``
+Drawer = Callable[[int], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True)
+class SampleResult:
+    """Accepted trajectories ``(K, P, 2)`` in grid cells, their mixture component ``(K,)``,
+    their weights ``(K, 2M)``, how many candidates were drawn and how many of those were valid
+    (valid may exceed K: the last batch can overshoot and the surplus is dropped)."""
+
+    trajectories: np.ndarray
+    components: np.ndarray
+    weights: np.ndarray
+    attempts: int
+    valid: int
+
+    @property
+    def accept_rate(self) -> float:
+        """Valid / drawn candidates."""
+        return self.valid / self.attempts if self.attempts else 0.0
+
+
+def curve_valid(embedding: RBFEmbedding, weights: np.ndarray, blocked_map: OccupancyMap,
+                check_spacing: float = 0.1, dense_points: int = 200,
+                occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> np.ndarray:
+    """``(B, 2M)`` weights -> ``(B,)`` bool: the whole curve lies in free cells of the map
+    (grid-cell coordinates), checked at sub-cell spacing."""
+    if len(weights) == 0:
+        return np.zeros(0, dtype=bool)
+    pts = embedding.evaluate(weights, dense_points)  # (B, T, 2)
+    seg = np.diff(pts, axis=1)  # (B, T-1, 2)
+    longest = float(np.nanmax(np.linalg.norm(seg, axis=-1))) if np.isfinite(seg).all() else np.inf
+    if not np.isfinite(longest):
+        finite = np.isfinite(pts).all(axis=(1, 2))
+        out = np.zeros(len(weights), dtype=bool)
+        if finite.any():
+            out[finite] = curve_valid(embedding, weights[finite], blocked_map, check_spacing, dense_points,
+                                      occupied_threshold)
+        return out
+    n_sub = max(1, int(np.ceil(longest / check_spacing)))
+    f = (np.arange(n_sub) / n_sub)[None, None, :, None]  # (1, 1, S, 1)
+    checked = pts[:, :-1, None, :] + f * seg[:, :, None, :]  # (B, T-1, S, 2)
+    bad = blocked_map.cells_blocked(checked, occupied_threshold).any(axis=(1, 2))
+    bad |= blocked_map.cells_blocked(pts[:, -1, :], occupied_threshold)
+    return ~bad
+
+
+def rejection_sample(draw: Drawer, embedding: RBFEmbedding, grid_map: OccupancyMap, n: int,
+                     n_points: int = 50, max_attempts: int = 20000, batch_size: int = 512,
+                     check_spacing: float = 0.1,
+                     occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> SampleResult:
+    """Draw candidates in batches until ``n`` are valid or ``max_attempts`` were drawn.
+
+    ``grid_map`` is the map in the model's grid frame (cells); trajectories come back at
+    ``n_points`` evenly spaced tau, in cells. Fewer than ``n`` are returned if attempts run out.
+    """
+    if n < 0 or n_points < 2 or max_attempts < 1:
+        raise ValueError("need n >= 0, n_points >= 2, max_attempts >= 1")
+    kept_w, kept_c = [], []
+    attempts = 0
+    have = 0
+    while have < n and attempts < max_attempts:
+        rate = max(have / attempts, 0.02) if attempts else 0.3
+        k = int(min(max_attempts - attempts, max(batch_size, 1.3 * (n - have) / rate)))
+        w, comp = draw(k)
+        attempts += k
+        ok = curve_valid(embedding, w, grid_map, check_spacing, occupied_threshold=occupied_threshold)
+        kept_w.append(w[ok])
+        kept_c.append(comp[ok])
+        have += int(ok.sum())
+    w = np.concatenate(kept_w)[:n] if kept_w else np.zeros((0, 2 * embedding.n_basis))
+    c = np.concatenate(kept_c)[:n] if kept_c else np.zeros(0, dtype=np.int64)
+    return SampleResult(embedding.evaluate(w, n_points) if len(w) else np.zeros((0, n_points, 2)),
+                        c, w, attempts, have)

@@ -1,0 +1,1 @@
+"""ROS 2 nodes of octnet_ros (thin shells over octnet_core)."""

@@ -1,0 +1,24 @@
+"""ament_python package: one layout for `colcon build` on a ROS install and `pip install` without one."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "octnet_ros"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    description="OCTNet trajectory priors from occupancy maps, with ROS 2 nodes",
+    packages=find_packages(include=["octnet_core", "octnet_core.*", "octnet_ros", "octnet_ros.*"]),
+    package_data={"octnet_core": ["data/*.json", "data/*.safetensors", "data/*.yaml", "data/*.pgm"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*")),
+    ],
+    python_requires=">=3.10",
+    install_requires=["numpy", "scipy", "torch", "safetensors", "tqdm", "matplotlib", "pyyaml", "pillow"],
+    extras_require={"test": ["pytest"]},
+    zip_safe=False,
+    entry_points={"console_scripts": ["octnet = octnet_core.cli:main"]},
+)

@@ -1,0 +1,61 @@
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from octnet_core.mdn import MDN, MDNConfig
+
+
+def _net(dist, **kw):
+    torch.manual_seed(0)
+    return MDN(MDNConfig(in_dim=6, out_dim=4, n_components=3, width=16, depth=1, distribution=dist, **kw)).eval()
+
+
+@pytest.mark.parametrize("dist", ["normal", "laplace"])
+def test_nll_equals_a_hand_written_mixture(dist):
+    net = _net(dist)
+    phi, w = torch.randn(5, 6), torch.randn(5, 4)
+    logits, mu, scale = net(phi)
+    if dist == "normal":
+        comp = (-0.5 * ((w[:, None] - mu) / scale) ** 2 - torch.log(scale) - 0.5 * math.log(2 * math.pi)).sum(-1)
+    else:
+        comp = (-(w[:, None] - mu).abs() / scale - torch.log(2 * scale)).sum(-1)
+    want = -torch.logsumexp(torch.log_softmax(logits, -1) + comp, -1).mean()
+    assert torch.allclose(net.nll(phi, w), want, atol=1e-5)
+    # grouped form: rows of w owned by maps of phi
+    owner = torch.tensor([0, 0, 1, 2, 2])
+    assert torch.allclose(net.nll(phi[:3], w, owner), net.nll(phi[owner], w), atol=1e-6)
+
+
+def test_nll_is_finite_far_from_every_component():
+    net = _net("normal")
+    assert torch.isfinite(net.nll(torch.randn(4, 6), torch.full((4, 4), 1e4)))
+
+
+@pytest.mark.parametrize("dist", ["normal", "laplace"])
+def test_sampling_is_seeded_and_matches_the_component_spread(dist):
+    net = _net(dist)
+    phi = torch.randn(1, 6)
+    a, ca = net.sample(phi, 20000, torch.Generator().manual_seed(1))
+    b, cb = net.sample(phi, 20000, torch.Generator().manual_seed(1))
+    assert torch.equal(a, b) and torch.equal(ca, cb)
+    with torch.no_grad():
+        logits, mu, scale = net(phi)
+    k = int(ca[0].bincount().argmax())
+    x = a[0][ca[0] == k]
+    assert torch.allclose(x.mean(0), mu[0, k], atol=float(0.1 * scale[0, k].max()) + 0.02)
+    spread = x.std(0) if dist == "normal" else (x - mu[0, k]).abs().mean(0)  # sigma, or Laplace b
+    assert torch.allclose(spread, scale[0, k], rtol=0.15)
+    freq = ca[0].bincount(minlength=3).float() / 20000
+    assert torch.allclose(freq, torch.softmax(logits[0], -1), atol=0.02)
+    cold, _ = net.sample(phi, 20000, torch.Generator().manual_seed(1), temperature=0.5)
+    assert float((cold[0] - mu[0, ca[0]]).abs().mean()) == pytest.approx(
+        0.5 * float((a[0] - mu[0, ca[0]]).abs().mean()), rel=1e-4)
+
+
+def test_bad_config_is_rejected():
+    with pytest.raises(ValueError, match="distribution"):
+        MDNConfig(in_dim=2, out_dim=2, distribution="cauchy")
+    with pytest.raises(ValueError, match="n_components"):
+        MDNConfig(in_dim=2, out_dim=2, n_components=0)
