@@ -85,6 +85,7 @@ def cmd_train(args) -> int:
     config = OCTNetConfig(distribution=args.dist, n_components=args.components, width=args.width,
                           depth=args.depth, dropout=args.dropout, n_basis=args.basis, ridge=args.ridge,
                           augment=not args.no_augment, epochs=args.epochs, maps_per_batch=args.maps_per_batch,
+                          trajectories_per_map=args.trajectories_per_map,
                           lr=args.lr, weight_decay=args.weight_decay, bn_eps=args.bn_eps,
                           bn_momentum=args.bn_momentum, bn_recalibrate=not args.no_bn_recalibrate,
                           scale_floor=args.scale_floor, temperature=args.temperature, seed=args.seed)
@@ -116,8 +117,8 @@ def _maps_for_generate(args):
 def cmd_generate(args) -> int:
     from .plotting import plot_map
 
-    model = _load_model(args.model)
     maps, units = _maps_for_generate(args)
+    model = _load_model(args.model)
     for key, m, _ in maps:
         if m.shape != model.window_shape:
             raise OctnetError(f"map '{key}' is {m.shape[0]}x{m.shape[1]} cells; this model takes "
@@ -234,7 +235,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--basis", type=_positive_int, default=20, help="RBF centres M")
     t.add_argument("--ridge", type=float, default=1e-3, help="ridge lambda of the embedding")
     t.add_argument("--no-augment", action="store_true", help="do not train on the 8 map symmetries")
-    t.add_argument("--maps-per-batch", type=_positive_int, default=16)
+    t.add_argument("--maps-per-batch", type=_positive_int, default=32, help="maps per optimisation step")
+    t.add_argument("--trajectories-per-map", type=_nonneg_int, default=16,
+                   help="trajectories drawn per map and step (0: all of the map's)")
     t.add_argument("--lr", type=_positive_float, default=1e-3)
     t.add_argument("--weight-decay", type=float, default=0.0)
     t.add_argument("--bn-eps", type=_positive_float, default=1e-3)

@@ -60,7 +60,7 @@ def list_ids(dataset: str | Path) -> list[str]:
     d = Path(dataset)
     if not d.is_dir():
         raise DatasetError(f"dataset folder not found: {d}")
-    ids = sorted(m.group(1) for p in d.iterdir() if (m := re.match(r"occtraj_([0-9a-f]+)_map\.txt$", p.name)))
+    ids = sorted(m.group(1) for p in d.iterdir() if (m := re.match(r"occtraj_(\w+?)_map\.txt$", p.name)))
     if not ids:
         raise DatasetError(f"{d}: no occtraj_<ID>_map.txt files")
     return ids

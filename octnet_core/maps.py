@@ -141,7 +141,7 @@ def read_occtraj_map(path: str | Path) -> OccupancyMap:
     if len({len(r) for r in grid}) != 1:
         raise MapFormatError(f"{path}: map rows have different lengths")
     name = path.name
-    m = re.match(r"occtraj_([0-9a-f]+)_map\.txt$", name)
+    m = re.match(r"occtraj_(\w+?)_map\.txt$", name)
     return from_binary(np.array(grid), name=m.group(1) if m else path.stem)
 
 

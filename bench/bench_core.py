@@ -1,0 +1,111 @@
+"""Core benchmarks, each against a baseline measured in the same process.
+
+(a) encoding one 40x40 map against N reference maps: distance transforms vs a naive loop of
+    scipy.spatial.distance.directed_hausdorff over every pair, for N in {64, 256, 1024};
+(b) generating 50 valid trajectories for one map with the shipped model;
+(c) training time per epoch (a short run of the default recipe on synthetic maps, or on
+    --dataset if given).
+
+    python bench/bench_core.py [--dataset ../shared/datasets/occtraj120]
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.distance import directed_hausdorff
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "test"))
+from octnet_core.features import HausdorffEncoder, similarity  # noqa: E402
+
+
+def _best(fn, repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
+def naive_encode(query: np.ndarray, refs: np.ndarray) -> np.ndarray:
+    """The baseline: per-pair directed_hausdorff on occupied cell coordinates."""
+    q = np.argwhere(query).astype(float)
+    out = np.empty(len(refs))
+    for i, r in enumerate(refs):
+        p = np.argwhere(r).astype(float)
+        out[i] = 0.5 * (directed_hausdorff(q, p)[0] + directed_hausdorff(p, q)[0])
+    return similarity(out)
+
+
+def bench_encoding() -> None:
+    rng = np.random.default_rng(0)
+    print("(a) encode one 40x40 map against N reference maps (best of 3)")
+    print("| N | distance transform (ms) | naive directed_hausdorff loop (ms) | speed-up |")
+    print("|---|---|---|---|")
+    for n in (64, 256, 1024):
+        refs = rng.random((n, 40, 40)) < rng.uniform(0.3, 0.7, (n, 1, 1))
+        query = rng.random((40, 40)) < 0.5
+        enc = HausdorffEncoder(refs)  # reference transforms are computed once, at model load
+        fast = _best(lambda: enc.encode(query), 3)
+        slow = _best(lambda: naive_encode(query, refs), 1 if n > 256 else 3)
+        assert np.allclose(enc.encode(query)[0], naive_encode(query, refs), atol=1e-5)
+        print(f"| {n} | {1000 * fast:.2f} | {1000 * slow:.1f} | {slow / fast:.0f}x |")
+
+
+def bench_generation() -> None:
+    from octnet_core.maps import read_map
+    from octnet_core.model import OCTNet, default_model_path
+
+    model = OCTNet.load(default_model_path())
+    m = read_map(ROOT / "octnet_core" / "data" / "example_office.yaml")
+    model.sample(m, 5, seed=0)  # warm-up
+    times, rates = [], []
+    for seed in range(5):
+        t = time.perf_counter()
+        r = model.sample(m, 50, 50, seed=seed)
+        times.append(time.perf_counter() - t)
+        rates.append(r.accept_rate)
+    enc = _best(lambda: model.encode([m]), 3)
+    print(f"\n(b) 50 valid trajectories on the example map, shipped model ({len(model.reference_ids)} reference maps): "
+          f"median {1000 * np.median(times):.0f} ms over 5 seeds (of which encoding {1000 * enc:.0f} ms), "
+          f"acceptance {100 * np.mean(rates):.0f} %")
+
+
+def bench_training(dataset: str | None) -> None:
+    from octnet_core.model import OCTNetConfig
+    from octnet_core.training import fit
+
+    if dataset:
+        from octnet_core.datasets import load_environments, read_ids
+
+        envs = load_environments(dataset, read_ids(ROOT / "config/splits/occtraj120_train.txt"))
+        label = f"{len(envs)} Occ-Traj120 maps"
+    else:
+        from conftest import corridor_environment
+
+        envs = [corridor_environment(s, n_traj=250) for s in range(64)]
+        label = "64 synthetic maps x 250 trajectories"
+    cfg = OCTNetConfig(epochs=3)
+    model = fit(envs, None, cfg, progress=False, log=lambda s: None)
+    h = model.info
+    print(f"\n(c) training, default recipe on {label} (x8 symmetries): {h['seconds_per_epoch']:.2f} s per epoch "
+          f"(mean of {cfg.epochs}); features and embedding included in the total {h['train_seconds']:.1f} s")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dataset", help="Occ-Traj120 folder for (c) (default: synthetic maps)")
+    args = ap.parse_args()
+    bench_encoding()
+    bench_generation()
+    bench_training(args.dataset)
+
+
+if __name__ == "__main__":
+    main()

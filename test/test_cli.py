@@ -1,0 +1,140 @@
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+from octnet_core.cli import main
+from octnet_core.datasets import write_environment
+from octnet_core.maps import read_map
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory, synthetic_envs):
+    d = tmp_path_factory.mktemp("ds")
+    for e in synthetic_envs:
+        write_environment(e, d)
+    (d / "train.txt").write_text("\n".join(e.id for e in synthetic_envs[:10]) + "\n")
+    (d / "val.txt").write_text("# held out\n" + "\n".join(e.id for e in synthetic_envs[10:]) + "\n")
+    (d / "gen.txt").write_text("synthetic10\nsynthetic02\n")
+    return d
+
+
+@pytest.fixture(scope="module")
+def trained(dataset):
+    out = dataset / "model"
+    rc = main(["train", "--dataset", str(dataset), "--ids", str(dataset / "train.txt"), "--val-ids",
+               str(dataset / "val.txt"), "--dist", "laplace", "--components", "3", "--width", "64",
+               "--depth", "1", "--no-augment", "--maps-per-batch", "4", "--lr", "0.003", "--epochs", "40",
+               "--trajectories-per-map", "0", "--out", str(out), "--quiet"])
+    assert rc == 0
+    return out
+
+
+def test_train_writes_safetensors_and_json(trained):
+    assert trained.with_suffix(".safetensors").exists()
+    meta = json.loads(trained.with_suffix(".json").read_text())
+    assert meta["mdn"]["distribution"] == "laplace" and len(meta["info"]["train_ids"]) == 10
+
+
+def test_generate_for_listed_dataset_maps_in_cells(trained, dataset, tmp_path, capsys):
+    out = tmp_path / "g.json"
+    rc = main(["generate", "--model", str(trained), "--dataset", str(dataset), "--ids", str(dataset / "gen.txt"),
+               "--num", "7", "--points", "12", "--seed", "1", "--out", str(out), "--plot", str(tmp_path / "g.png")])
+    assert rc == 0
+    data = json.loads(out.read_text())
+    assert data["units"] == "cells" and set(data["maps"]) == {"synthetic10", "synthetic02"}
+    for key, entry in data["maps"].items():
+        m = read_map(dataset / f"occtraj_{key}_map.txt")
+        t = np.asarray(entry["trajectories"])
+        assert t.shape == (7, 12, 2) and 0 < entry["accept_rate"] <= 1
+        assert not m.cells_blocked(t).any()
+    assert (tmp_path / "g.png").stat().st_size > 1000
+    assert "acceptance" in capsys.readouterr().out
+
+
+def test_generate_on_a_yaml_map_gives_metres_in_the_map_frame(trained, dataset, tmp_path):
+    from octnet_core.maps import write_map_server_yaml, OccupancyMap
+
+    src = read_map(dataset / "occtraj_synthetic10_map.txt")
+    m = OccupancyMap(src.data, 0.25, (3.0, -2.0, 0.5), "y")
+    write_map_server_yaml(m, tmp_path / "y.yaml")
+    out = tmp_path / "y.json"
+    assert main(["generate", "--model", str(trained), "--map", str(tmp_path / "y.yaml"), "--num", "5",
+                 "--out", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["units"] == "m" and list(data["maps"]) == ["y.yaml"]
+    t = np.asarray(data["maps"]["y.yaml"]["trajectories"])
+    assert not read_map(tmp_path / "y.yaml").cells_blocked(m.world_to_grid(t)).any()
+
+
+def test_evaluate_prints_a_markdown_table(trained, dataset, capsys):
+    rc = main(["evaluate", "--model", str(trained), "--dataset", str(dataset), "--ids", str(dataset / "val.txt"),
+               "--num", "5", "--points", "10", "--methods", "octnet,nearest-map,floor"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "| method | MTD hausdorff | MTD frechet | MTD dtw |" in out
+    for name in ("octnet", "nearest-map", "floor"):
+        assert f"| {name} |" in out
+
+
+def test_plot_draws_a_generate_json(trained, dataset, tmp_path):
+    g = tmp_path / "g.json"
+    main(["generate", "--model", str(trained), "--map", str(dataset / "occtraj_synthetic11_map.txt"),
+          "--num", "3", "--out", str(g)])
+    assert main(["plot", "--map", str(dataset / "occtraj_synthetic11_map.txt"), "--trajectories", str(g),
+                 "--out", str(tmp_path / "p.png")]) == 0
+    assert (tmp_path / "p.png").exists()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["generate", "--map", "missing.txt", "--out", "x.json"], "map file not found"),
+    (["generate", "--num", "-1", "--map", "m.txt", "--out", "x.json"], "expected an integer >= 0"),
+    (["generate", "--points", "1", "--map", "m.txt", "--out", "x.json"], "--points must be >= 2"),
+    (["train", "--dataset", "nowhere", "--out", "m", "--epochs", "1"], "dataset folder not found"),
+    (["train", "--dataset", ".", "--out", "m", "--dist", "cauchy"], "invalid choice"),
+    (["generate", "--model", "nowhere/model", "--map", str(ROOT / "octnet_core/data/example_office.yaml"),
+      "--out", "x.json"], "model not found"),
+])
+def test_user_mistakes_give_one_line_and_exit_2(argv, message, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) if message in ("expected an integer >= 0", "invalid choice", "--points must be >= 2") \
+            else _no_exit() as ctx:
+        rc = main(argv)
+    code = ctx.value.code if isinstance(ctx, pytest.ExceptionInfo) else rc
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) <= 2  # argparse adds its usage line
+
+
+def test_evaluate_rejects_unknown_method_and_wrong_map_shape(trained, dataset, tmp_path, capsys):
+    assert main(["evaluate", "--model", str(trained), "--dataset", str(dataset), "--ids",
+                 str(dataset / "val.txt"), "--methods", "octnet,gan9"]) == 2
+    assert "unknown method 'gan9'" in capsys.readouterr().err
+    (tmp_path / "small.txt").write_text("[[1 1 1]\n [1 0 1]\n [1 1 1]]\n")
+    assert main(["generate", "--model", str(trained), "--map", str(tmp_path / "small.txt"), "--out",
+                 str(tmp_path / "o.json")]) == 2
+    assert "3x3 cells; this model takes 40x40" in capsys.readouterr().err
+
+
+def test_console_entry_point_has_no_traceback_for_mistakes(tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    p = subprocess.run([sys.executable, "-m", "octnet_core", "generate", "--map", "nope.yaml", "--out", "o.json"],
+                       capture_output=True, text=True, cwd=tmp_path, env=env)
+    assert p.returncode == 2 and "Traceback" not in p.stderr and "not found" in p.stderr
+    for cmd in ("train", "generate", "evaluate", "plot"):
+        h = subprocess.run([sys.executable, "-m", "octnet_core", cmd, "--help"], capture_output=True, text=True,
+                           env=env)
+        assert h.returncode == 0 and "--" in h.stdout
+
+
+class _no_exit:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
