@@ -84,7 +84,7 @@ def cmd_train(args) -> int:
                           "validation maps must stay out of training")
     config = OCTNetConfig(distribution=args.dist, n_components=args.components, width=args.width,
                           depth=args.depth, dropout=args.dropout, n_basis=args.basis, ridge=args.ridge,
-                          augment=not args.no_augment, epochs=args.epochs, maps_per_batch=args.maps_per_batch,
+                          augment=args.augment, epochs=args.epochs, maps_per_batch=args.maps_per_batch,
                           trajectories_per_map=args.trajectories_per_map,
                           lr=args.lr, weight_decay=args.weight_decay, bn_eps=args.bn_eps,
                           bn_momentum=args.bn_momentum, bn_recalibrate=not args.no_bn_recalibrate,
@@ -184,7 +184,8 @@ def cmd_evaluate(args) -> int:
             method = NearestMapMethod(load_environments(args.train_dataset or args.dataset, ref_ids))
         else:
             method = "floor"
-        results[name] = evaluate(method, envs, args.num, args.points, args.seed)
+        label = f"{name} ({Path(args.model).name if args.model else 'default model'})" if name == "octnet" else name
+        results[label] = evaluate(method, envs, args.num, args.points, args.seed)
         print(f"{name}: {time.perf_counter() - t:.0f} s", file=sys.stderr)
     print(f"{len(envs)} maps, {args.num} trajectories per map at {args.points} tau, seed {args.seed}; "
           "distances in cells; ground truth at its raw waypoints\n")
@@ -226,15 +227,16 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--ids", help="file of training map ids, one per line (default: all maps)")
     t.add_argument("--val-ids", help="file of validation map ids (validation NLL per epoch; never trained on)")
     t.add_argument("--dist", choices=("laplace", "normal"), default="normal", help="component family")
-    t.add_argument("--epochs", type=_positive_int, default=40)
+    t.add_argument("--epochs", type=_positive_int, default=300, help="passes over the training maps")
     t.add_argument("--out", required=True, help="model path: writes OUT.safetensors and OUT.json")
-    t.add_argument("--components", type=_positive_int, default=20, help="mixture components Q")
+    t.add_argument("--components", type=_positive_int, default=60, help="mixture components Q")
     t.add_argument("--width", type=_positive_int, default=500)
     t.add_argument("--depth", type=_nonneg_int, default=3, help="dropout blocks")
     t.add_argument("--dropout", type=float, default=0.25)
     t.add_argument("--basis", type=_positive_int, default=20, help="RBF centres M")
     t.add_argument("--ridge", type=float, default=1e-3, help="ridge lambda of the embedding")
-    t.add_argument("--no-augment", action="store_true", help="do not train on the 8 map symmetries")
+    t.add_argument("--augment", action="store_true",
+                   help="also train on the 8 symmetries of every map (rotations/flips of map and paths)")
     t.add_argument("--maps-per-batch", type=_positive_int, default=32, help="maps per optimisation step")
     t.add_argument("--trajectories-per-map", type=_nonneg_int, default=16,
                    help="trajectories drawn per map and step (0: all of the map's)")
@@ -245,7 +247,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--no-bn-recalibrate", action="store_true",
                    help="keep running BatchNorm statistics instead of recomputing them each epoch")
     t.add_argument("--scale-floor", type=_positive_float, default=1e-3)
-    t.add_argument("--temperature", type=_positive_float, default=1.0, help="default sampling temperature stored")
+    t.add_argument("--temperature", type=_positive_float, default=1.0,
+                   help="sampling temperature stored in the model as its default (multiplies component scales)")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--quiet", action="store_true")
     t.set_defaults(func=cmd_train)

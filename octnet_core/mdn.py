@@ -89,12 +89,16 @@ class MDN(nn.Module):
 
     @torch.no_grad()
     def sample(self, phi: torch.Tensor, n: int, generator: torch.Generator | None = None,
-               temperature: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
+               temperature: float = 1.0, mixture_temperature: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
         """``n`` draws for each row of phi ``(B, in_dim)`` -> (w ``(B, n, D)``, component ``(B, n)``).
-        Draws with an explicit generator, so a seed reproduces a sample set."""
+
+        ``temperature`` multiplies the component scales; ``mixture_temperature`` divides the mixture
+        logits (> 1 flattens the weights towards uniform, spreading draws over more components).
+        Both 1: exact draws from the model. Draws use the explicit generator: a seed reproduces them."""
         logits, mu, scale = self(phi)
         b, q, d = mu.shape
-        comp = torch.multinomial(torch.softmax(logits, -1), n, replacement=True, generator=generator)  # (B, n)
+        probs = torch.softmax(logits / mixture_temperature, -1)
+        comp = torch.multinomial(probs, n, replacement=True, generator=generator)  # (B, n)
         idx = comp[..., None].expand(b, n, d)
         m = torch.gather(mu, 1, idx)
         s = torch.gather(scale, 1, idx) * temperature

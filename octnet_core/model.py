@@ -30,7 +30,7 @@ class OCTNetConfig:
     """Everything that defines a model and its training recipe."""
 
     distribution: str = "normal"
-    n_components: int = 20
+    n_components: int = 60
     width: int = 500
     depth: int = 3
     dropout: float = 0.25
@@ -38,10 +38,10 @@ class OCTNetConfig:
     basis_length_scale: float | None = None  # None: spacing^2
     ridge: float = 1e-3
     hausdorff_length_scale: float = 50.0
-    augment: bool = True  # train on the 8 symmetries of every training map
-    epochs: int = 40
-    maps_per_batch: int = 16  # a batch is this many maps with their trajectories
-    trajectories_per_map: int = 0  # per map and step, drawn at random; 0: all of them
+    augment: bool = False  # train on the 8 symmetries of every training map (measured worse: RESULTS.md)
+    epochs: int = 300  # passes over the training maps
+    maps_per_batch: int = 32  # a batch is this many maps with their trajectories
+    trajectories_per_map: int = 16  # per map and step, drawn at random with replacement; 0: all of them
     lr: float = 1e-3
     weight_decay: float = 0.0
     bn_eps: float = 1e-3
@@ -49,6 +49,7 @@ class OCTNetConfig:
     bn_recalibrate: bool = True  # recompute BatchNorm statistics over the training maps each epoch
     scale_floor: float = 1e-3
     temperature: float = 1.0  # default sampling temperature (multiplies component scales)
+    mixture_temperature: float = 1.0  # default temperature of the mixture weights (divides logits)
     seed: int = 0
 
     @classmethod
@@ -93,26 +94,29 @@ class OCTNet:
                 raise ValueError(f"map '{m.name}' is {m.shape[0]}x{m.shape[1]} cells; this model takes "
                                  f"{self.window_shape[0]}x{self.window_shape[1]}-cell maps")
 
-    def drawer(self, phi: np.ndarray, seed: int | None, temperature: float | None = None):
+    def drawer(self, phi: np.ndarray, seed: int | None, temperature: float | None = None,
+               mixture_temperature: float | None = None):
         """A function ``k -> (weights (k, 2M) cells, components (k,))`` drawing from p(w | phi) for
         one map's ``phi`` ``(N,)``; the seed makes the sequence of draws reproducible."""
         gen = torch.Generator().manual_seed(int(seed) if seed is not None else int(torch.seed() % 2**63))
         temp = self.config.temperature if temperature is None else float(temperature)
+        mix = self.config.mixture_temperature if mixture_temperature is None else float(mixture_temperature)
         x = torch.from_numpy(np.asarray(phi, dtype=np.float32)[None])
 
         def draw(k: int) -> tuple[np.ndarray, np.ndarray]:
-            z, comp = self.network.sample(x, k, generator=gen, temperature=temp)
+            z, comp = self.network.sample(x, k, generator=gen, temperature=temp, mixture_temperature=mix)
             return z[0].double().numpy() * self.w_std + self.w_mean, comp[0].numpy()
 
         return draw
 
     def sample(self, m: OccupancyMap, n: int, n_points: int = 50, seed: int | None = 0,
                max_attempts: int = 20000, temperature: float | None = None,
+               mixture_temperature: float | None = None,
                occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> SampleResult:
         """Up to ``n`` valid trajectories in ``m`` (``(K, n_points, 2)`` in the map frame, metres;
         for Occ-Traj120 maps metres are cells). ``m`` must have the model's window shape."""
         phi = self.encode([m])[0]
-        res = rejection_sample(self.drawer(phi, seed, temperature), self.embedding, m, n, n_points,
+        res = rejection_sample(self.drawer(phi, seed, temperature, mixture_temperature), self.embedding, m, n, n_points,
                                max_attempts, occupied_threshold=occupied_threshold)
         return SampleResult(m.grid_to_world(res.trajectories), res.components, res.weights,
                             res.attempts, res.valid)

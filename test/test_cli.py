@@ -29,7 +29,7 @@ def trained(dataset):
     out = dataset / "model"
     rc = main(["train", "--dataset", str(dataset), "--ids", str(dataset / "train.txt"), "--val-ids",
                str(dataset / "val.txt"), "--dist", "laplace", "--components", "3", "--width", "64",
-               "--depth", "1", "--no-augment", "--maps-per-batch", "4", "--lr", "0.003", "--epochs", "40",
+               "--depth", "1", "--maps-per-batch", "4", "--lr", "0.003", "--epochs", "40",
                "--trajectories-per-map", "0", "--out", str(out), "--quiet"])
     assert rc == 0
     return out
@@ -78,7 +78,7 @@ def test_evaluate_prints_a_markdown_table(trained, dataset, capsys):
     assert rc == 0
     out = capsys.readouterr().out
     assert "| method | MTD hausdorff | MTD frechet | MTD dtw |" in out
-    for name in ("octnet", "nearest-map", "floor"):
+    for name in ("octnet (model)", "nearest-map", "floor"):
         assert f"| {name} |" in out
 
 

@@ -59,3 +59,16 @@ def test_bad_config_is_rejected():
         MDNConfig(in_dim=2, out_dim=2, distribution="cauchy")
     with pytest.raises(ValueError, match="n_components"):
         MDNConfig(in_dim=2, out_dim=2, n_components=0)
+
+
+def test_mixture_temperature_flattens_component_frequencies():
+    net = _net("normal")
+    phi = torch.randn(1, 6)
+    with torch.no_grad():
+        probs = torch.softmax(net(phi)[0][0], -1)
+    _, c1 = net.sample(phi, 30000, torch.Generator().manual_seed(2))
+    _, cu = net.sample(phi, 30000, torch.Generator().manual_seed(2), mixture_temperature=1e6)
+    f1 = c1[0].bincount(minlength=3).float() / 30000
+    fu = cu[0].bincount(minlength=3).float() / 30000
+    assert torch.allclose(f1, probs, atol=0.02)
+    assert torch.allclose(fu, torch.full((3,), 1 / 3), atol=0.02)

@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Reproduce docs/RESULTS.md: train the paper's recipe (Normal, Laplace) and the shipped recipe,
+# then score them, the nearest-map baseline and the floor on the 64 validation maps.
+# About an hour on 2 CPU cores. Writes runs/ (models, logs, tables).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+D=${DATASET:-../shared/datasets/occtraj120}
+TR=config/splits/occtraj120_train.txt
+VA=config/splits/occtraj120_val.txt
+O=.venv/bin/octnet
+mkdir -p runs
+# The paper's recipe: Q=10 (not given in the paper), no augmentation, torch-default BatchNorm
+# (eps 1e-5, momentum 0.1) with no recalibration, 10 epochs over the trajectories in batches of 32
+# (2780 passes over 256 maps x 32 maps per step x 1 trajectory each = 10 x 71,100 draws).
+for dist in normal laplace; do
+  $O train --dataset $D --ids $TR --val-ids $VA --dist $dist --components 10 --bn-eps 1e-5 --bn-momentum 0.1 \
+    --no-bn-recalibrate --maps-per-batch 32 --trajectories-per-map 1 --epochs 2780 --quiet \
+    --out runs/paper_$dist 2> runs/paper_$dist.log
+  $O evaluate --model runs/paper_$dist --dataset $D --ids $VA --num 50 --points 50 --seed 0 \
+    --temperature 1 > runs/paper_$dist.md
+done
+# The shipped recipe (the default model's command, README "Default model"), and both baselines
+$O evaluate --dataset $D --ids $VA --num 50 --points 50 --seed 0 --methods octnet,nearest-map,floor \
+  > runs/default.md
+cat runs/paper_normal.md runs/paper_laplace.md runs/default.md

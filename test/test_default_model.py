@@ -1,0 +1,38 @@
+"""The model shipped inside the package: it loads, and generates valid trajectories on the
+shipped example map (the README's main job)."""
+import json
+
+import numpy as np
+
+from conftest import ROOT
+from octnet_core.cli import main
+from octnet_core.maps import read_map
+from octnet_core.model import OCTNet, default_model_path
+
+
+def test_shipped_model_loads_and_records_how_it_was_trained():
+    model = OCTNet.load(default_model_path())
+    assert model.window_shape == (40, 40)
+    info = model.info
+    assert len(info["train_ids"]) == 256 and len(info["val_ids"]) == 64
+    assert not set(info["train_ids"]) & set(info["val_ids"])
+    split = [ln for ln in (ROOT / "config/splits/occtraj120_train.txt").read_text().splitlines()
+             if ln and not ln.startswith("#")]
+    assert sorted(info["train_ids"]) == sorted(split)
+
+
+def test_main_job_on_the_example_map(tmp_path, capsys):
+    out, png = tmp_path / "paths.json", tmp_path / "paths.png"
+    example = ROOT / "octnet_core/data/example_office.yaml"
+    assert main(["generate", "--map", str(example), "--num", "50", "--points", "50", "--seed", "0",
+                 "--out", str(out), "--plot", str(png)]) == 0
+    data = json.loads(out.read_text())
+    assert data["units"] == "m"
+    entry = data["maps"]["example_office.yaml"]
+    t = np.asarray(entry["trajectories"])
+    assert t.shape == (50, 50, 2)
+    m = read_map(example)
+    assert not m.cells_blocked(m.world_to_grid(t)).any()
+    assert entry["accept_rate"] > 0.05
+    assert png.stat().st_size > 10_000
+    assert "50 valid trajectories" in capsys.readouterr().out
