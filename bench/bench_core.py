@@ -91,11 +91,14 @@ def bench_training(dataset: str | None) -> None:
 
         envs = [corridor_environment(s, n_traj=250) for s in range(64)]
         label = "64 synthetic maps x 250 trajectories"
-    cfg = OCTNetConfig(epochs=3)
+    cfg = OCTNetConfig(epochs=3, dropout=0.0)
     model = fit(envs, None, cfg, progress=False, log=lambda s: None)
     h = model.info
-    print(f"\n(c) training, default recipe on {label} (x8 symmetries): {h['seconds_per_epoch']:.2f} s per epoch "
-          f"(mean of {cfg.epochs}); features and embedding included in the total {h['train_seconds']:.1f} s")
+    aug = " x 8 symmetries" if cfg.augment else ""
+    print(f"\n(c) training, default recipe (Q={cfg.n_components}, {cfg.maps_per_batch} maps x "
+          f"{cfg.trajectories_per_map} trajectories per step) on {label}{aug}: {h['seconds_per_epoch']:.2f} s per "
+          f"pass over the maps (mean of {cfg.epochs}); the shipped model takes {OCTNetConfig().epochs} passes; "
+          f"total with features and embedding {h['train_seconds']:.1f} s")
 
 
 def main() -> None:

@@ -82,13 +82,14 @@ class NearestMapMethod:
                          len(kept) / max(examined, 1))
 
 
-def floor_scores(env: Environment, n: int, seed: int, metrics=METRICS) -> dict[str, float]:
-    """The floor: ``n`` true trajectories of the map scored against its other true trajectories."""
+def floor_scores(env: Environment, n: int, n_points: int, seed: int, metrics=METRICS) -> dict[str, float]:
+    """The floor: ``n`` true trajectories of the map, resampled at ``n_points`` tau like every
+    method's output, scored against the map's other true trajectories (raw waypoints)."""
     rng = np.random.default_rng(seed)
     perm = rng.permutation(len(env.trajectories))
-    chosen = [env.trajectories[i] for i in perm[:n]]
+    chosen = resample([env.trajectories[i] for i in perm[:n]], n_points)
     rest = [env.trajectories[i] for i in perm[n:]]
-    return score(chosen, rest, metrics)
+    return score(list(chosen), rest, metrics)
 
 
 def evaluate(method: Method | str, envs: list[Environment], n: int = 50, n_points: int = 50, seed: int = 0,
@@ -101,7 +102,7 @@ def evaluate(method: Method | str, envs: list[Environment], n: int = 50, n_point
     for env in envs:
         t = time.perf_counter()
         if method == "floor":
-            s = floor_scores(env, n, seed, metrics)
+            s = floor_scores(env, n, n_points, seed, metrics)
             s["accept_rate"] = 1.0
         else:
             g = method.generate(env.map, n, n_points, seed)

@@ -1,0 +1,100 @@
+"""From a real map to model-sized windows and back.
+
+A map of any size, resolution and origin is resampled conservatively to the model's cell size (a
+model cell is blocked if any part of it covers a blocked, unknown or out-of-map source cell),
+covered by overlapping square windows of the model's size (stride in model cells; a map smaller
+than a window is padded as blocked), and trajectories sampled in a window's cells are mapped back
+to metres in the map frame (origin position and yaw honoured, REP 103).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
+
+
+def resample_blocked(m: OccupancyMap, cell_size: float,
+                     occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> np.ndarray:
+    """``(h, w)`` bool blocked grid at ``cell_size`` metres per cell, same origin and axes as ``m``:
+    True where any part of the cell is blocked or unknown in ``m`` or lies outside it."""
+    if not (math.isfinite(cell_size) and cell_size > 0):
+        raise ValueError(f"cell size must be a positive number of metres, got {cell_size}")
+    f = cell_size / m.resolution  # source cells per model cell
+    blocked = m.blocked(occupied_threshold)
+    hs, ws = blocked.shape
+    h, w = max(1, math.ceil(hs / f - 1e-9)), max(1, math.ceil(ws / f - 1e-9))
+    # summed-area table: blocked count of any source rectangle in O(1), vectorised over all cells
+    sat = np.zeros((hs + 1, ws + 1), dtype=np.int64)
+    sat[1:, 1:] = blocked.cumsum(0).cumsum(1)
+    r0 = np.floor(np.arange(h) * f + 1e-9).astype(np.intp)
+    r1 = np.ceil(np.arange(1, h + 1) * f - 1e-9).astype(np.intp)
+    c0 = np.floor(np.arange(w) * f + 1e-9).astype(np.intp)
+    c1 = np.ceil(np.arange(1, w + 1) * f - 1e-9).astype(np.intp)
+    outside_r = r1 > hs
+    outside_c = c1 > ws
+    r1c, c1c = np.minimum(r1, hs), np.minimum(c1, ws)
+    count = sat[r1c][:, c1c] - sat[r0][:, c1c] - sat[r1c][:, c0] + sat[r0][:, c0]
+    return (count > 0) | outside_r[:, None] | outside_c[None, :]
+
+
+@dataclass(frozen=True)
+class Windows:
+    """Model-sized windows over a resampled map.
+
+    Attributes:
+        blocked: ``(K, S, S)`` bool, the windows' blocked cells (padding blocked).
+        offsets: ``(K, 2)`` int, (col, row) of each window's corner in the resampled grid.
+        cell_size: metres per model cell.
+    """
+
+    blocked: np.ndarray
+    offsets: np.ndarray
+    cell_size: float
+
+
+def tile(blocked: np.ndarray, size: int, stride: int, min_free_fraction: float = 0.05) -> Windows:
+    """Cover a blocked grid ``(h, w)`` with ``size``-cell windows every ``stride`` cells (the last
+    window is aligned with the far edge, so every cell is covered); pad a smaller grid as blocked;
+    keep the windows whose free fraction is at least ``min_free_fraction``."""
+    if size < 1 or stride < 1:
+        raise ValueError("window size and stride must be >= 1")
+    h, w = blocked.shape
+    ph, pw = max(h, size), max(w, size)
+    grid = np.ones((ph, pw), dtype=bool)
+    grid[:h, :w] = blocked
+
+    def starts(n: int) -> np.ndarray:
+        s = list(range(0, n - size + 1, stride))
+        if s[-1] != n - size:
+            s.append(n - size)
+        return np.array(s)
+
+    rows, cols = starts(ph), starts(pw)
+    rr, cc = np.meshgrid(rows, cols, indexing="ij")
+    offsets = np.stack([cc.ravel(), rr.ravel()], axis=1)
+    # (K, size, size) views gathered at once
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    views = sliding_window_view(grid, (size, size))[rr.ravel(), cc.ravel()]
+    free = 1.0 - views.reshape(len(views), -1).mean(axis=1)
+    keep = free >= min_free_fraction
+    return Windows(views[keep].copy(), offsets[keep], 0.0)
+
+
+def windows_for_map(m: OccupancyMap, cell_size: float, size: int, stride: int,
+                    min_free_fraction: float = 0.05,
+                    occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> Windows:
+    """Resample ``m`` to ``cell_size`` and tile it (see :func:`resample_blocked`, :func:`tile`)."""
+    t = tile(resample_blocked(m, cell_size, occupied_threshold), size, stride, min_free_fraction)
+    return Windows(t.blocked, t.offsets, float(cell_size))
+
+
+def window_to_world(m: OccupancyMap, windows: Windows, index: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Points ``(..., 2)`` in the cells of window ``index`` (broadcast with points' leading shape)
+    -> metres in ``m``'s map frame."""
+    off = windows.offsets[index].astype(np.float64)
+    model_cells = points + off[..., None, :] if points.ndim == off.ndim + 1 else points + off
+    return m.grid_to_world(model_cells * (windows.cell_size / m.resolution))

@@ -1,0 +1,62 @@
+import math
+
+import numpy as np
+import pytest
+
+from octnet_core.maps import OccupancyMap
+from octnet_core.windows import resample_blocked, tile, window_to_world, windows_for_map
+
+
+def test_conservative_resampling_blocks_any_touched_cell():
+    data = np.zeros((10, 10), np.int8)
+    data[4, 7] = 100
+    data[0, 0] = -1
+    m = OccupancyMap(data, 0.1)
+    b = resample_blocked(m, 0.3)  # 3 source cells per model cell -> 4x4, last row/col partly outside
+    assert b.shape == (4, 4)
+    assert b[1, 2] and b[0, 0]  # source cell (4, 7) lies in model cell (1, 2); unknown blocks
+    assert b[3, :].all() and b[:, 3].all()  # partly outside the map
+    assert b.sum() == 2 + 7
+    half = resample_blocked(m, 0.25)  # 2.5 source cells per model cell: cell 7 touches cols 2 and 3
+    assert half.shape == (4, 4) and half[1, 2] and half[1, 3] and half.sum() == 3
+    exact = resample_blocked(OccupancyMap(np.zeros((8, 8), np.int8), 0.05), 0.1)
+    assert exact.shape == (4, 4) and not exact.any()
+
+
+def test_resampled_free_cells_are_free_in_the_source():
+    rng = np.random.default_rng(0)
+    data = np.where(rng.random((57, 83)) < 0.1, 100, 0).astype(np.int8)
+    m = OccupancyMap(data, 0.05, (1.0, -2.0, 0.3))
+    b = resample_blocked(m, 0.13)
+    f = 0.13 / 0.05
+    rows, cols = np.nonzero(~b)
+    for r, c in zip(rows, cols):  # every source cell a free model cell touches is free
+        r0, r1 = int(math.floor(r * f)), int(math.ceil((r + 1) * f))
+        c0, c1 = int(math.floor(c * f)), int(math.ceil((c + 1) * f))
+        assert (data[r0:r1, c0:c1] == 0).all()
+
+
+def test_tiling_covers_every_cell_pads_small_maps_and_skips_blocked_windows():
+    b = np.zeros((50, 95), bool)
+    b[:, 60:] = True
+    w = tile(b, 40, 30, min_free_fraction=0.05)
+    covered = np.zeros_like(b)
+    for (c, r) in w.offsets:
+        covered[r:r + 40, c:c + 40] = True
+    assert covered[:, :60].all()
+    assert all(not win.all() for win in w.blocked)
+    small = tile(np.zeros((10, 12), bool), 40, 20)
+    assert small.blocked.shape == (1, 40, 40) and small.blocked[0, 10:, :].all() and small.blocked[0, :, 12:].all()
+    assert len(tile(np.ones((80, 80), bool), 40, 20).offsets) == 0
+
+
+def test_window_points_map_back_to_the_map_frame():
+    m = OccupancyMap(np.zeros((100, 100), np.int8), 0.05, (2.0, 3.0, math.pi / 2))
+    w = windows_for_map(m, 0.1, 40, 20)
+    k = int(np.argmax((w.offsets[:, 0] == 10) & (w.offsets[:, 1] == 0)))
+    assert tuple(w.offsets[k]) == (10, 0)
+    p = window_to_world(m, w, np.array(k), np.array([[0.0, 0.0], [1.0, 0.0]]))
+    # window corner is model cell (10, 0) = 1.0 m along the grid x axis, which points along +y (yaw 90 deg)
+    assert np.allclose(p[0], [2.0, 4.0]) and np.allclose(p[1], [2.0, 4.1])
+    with pytest.raises(ValueError, match="cell size"):
+        resample_blocked(m, 0.0)
