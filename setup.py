@@ -20,5 +20,9 @@ setup(
     install_requires=["numpy", "scipy", "torch", "safetensors", "tqdm", "matplotlib", "pyyaml", "pillow"],
     extras_require={"test": ["pytest"]},
     zip_safe=False,
-    entry_points={"console_scripts": ["octnet = octnet_core.cli:main"]},
+    entry_points={"console_scripts": [
+        "octnet = octnet_core.cli:main",
+        "predictor = octnet_ros.predictor:main",
+        "map_publisher = octnet_ros.map_publisher:main",
+    ]},
 )

@@ -37,6 +37,20 @@ class SampleResult:
         return self.valid / self.attempts if self.attempts else 0.0
 
 
+def checked_points(embedding: RBFEmbedding, weights: np.ndarray, check_spacing: float = 0.1,
+                   dense_points: int = 200) -> np.ndarray:
+    """``(B, 2M)`` weights -> ``(B, C, 2)`` points along each curve at most ``check_spacing`` cells
+    apart (dense evaluation, then every segment subdivided); non-finite curves give NaN points."""
+    pts = embedding.evaluate(weights, dense_points)  # (B, T, 2)
+    seg = np.diff(pts, axis=1)  # (B, T-1, 2)
+    lengths = np.linalg.norm(seg, axis=-1)
+    longest = float(lengths[np.isfinite(lengths)].max()) if np.isfinite(lengths).any() else 0.0
+    n_sub = max(1, int(np.ceil(min(longest, 1e4) / check_spacing)))
+    f = (np.arange(n_sub) / n_sub)[None, None, :, None]  # (1, 1, S, 1)
+    inner = (pts[:, :-1, None, :] + f * seg[:, :, None, :]).reshape(len(pts), -1, 2)
+    return np.concatenate([inner, pts[:, -1:, :]], axis=1)
+
+
 def curve_valid(embedding: RBFEmbedding, weights: np.ndarray, blocked_map: OccupancyMap,
                 check_spacing: float = 0.1, dense_points: int = 200,
                 occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> np.ndarray:
@@ -44,22 +58,23 @@ def curve_valid(embedding: RBFEmbedding, weights: np.ndarray, blocked_map: Occup
     (grid-cell coordinates), checked at sub-cell spacing."""
     if len(weights) == 0:
         return np.zeros(0, dtype=bool)
-    pts = embedding.evaluate(weights, dense_points)  # (B, T, 2)
-    seg = np.diff(pts, axis=1)  # (B, T-1, 2)
-    longest = float(np.nanmax(np.linalg.norm(seg, axis=-1))) if np.isfinite(seg).all() else np.inf
-    if not np.isfinite(longest):
-        finite = np.isfinite(pts).all(axis=(1, 2))
-        out = np.zeros(len(weights), dtype=bool)
-        if finite.any():
-            out[finite] = curve_valid(embedding, weights[finite], blocked_map, check_spacing, dense_points,
-                                      occupied_threshold)
-        return out
-    n_sub = max(1, int(np.ceil(longest / check_spacing)))
-    f = (np.arange(n_sub) / n_sub)[None, None, :, None]  # (1, 1, S, 1)
-    checked = pts[:, :-1, None, :] + f * seg[:, :, None, :]  # (B, T-1, S, 2)
-    bad = blocked_map.cells_blocked(checked, occupied_threshold).any(axis=(1, 2))
-    bad |= blocked_map.cells_blocked(pts[:, -1, :], occupied_threshold)
-    return ~bad
+    pts = checked_points(embedding, weights, check_spacing, dense_points)
+    return ~blocked_map.cells_blocked(pts, occupied_threshold).any(axis=1)
+
+
+def curves_valid_in_grids(embedding: RBFEmbedding, weights: np.ndarray, blocked: np.ndarray,
+                          check_spacing: float = 0.1, dense_points: int = 200) -> np.ndarray:
+    """Weights ``(K, B, 2M)`` of curves in K grids ``(K, H, W)`` bool blocked -> ``(K, B)`` bool:
+    curve b of grid k lies wholly in free cells of grid k (one vectorised check for all grids)."""
+    k, b, d = weights.shape
+    h, w = blocked.shape[1:]
+    pts = checked_points(embedding, weights.reshape(k * b, d), check_spacing, dense_points).reshape(k, b, -1, 2)
+    col, row = np.floor(pts[..., 0]), np.floor(pts[..., 1])
+    inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)  # False for NaN too
+    grid = np.broadcast_to(np.arange(k)[:, None, None], inside.shape)
+    bad = ~inside
+    bad[inside] = blocked[grid[inside], row[inside].astype(np.intp), col[inside].astype(np.intp)]
+    return ~bad.any(axis=2)
 
 
 def rejection_sample(draw: Drawer, embedding: RBFEmbedding, grid_map: OccupancyMap, n: int,

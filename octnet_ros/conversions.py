@@ -1,0 +1,121 @@
+"""OccupancyGrid <-> OccupancyMap, and trajectories -> nav_msgs/Path and MarkerArray (numpy in bulk)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from geometry_msgs.msg import Point, Pose, PoseStamped
+from nav_msgs.msg import OccupancyGrid, Path
+from visualization_msgs.msg import Marker, MarkerArray
+
+from octnet_core.errors import MapFormatError
+from octnet_core.maps import OccupancyMap
+
+
+def yaw_of(q) -> float:
+    """Yaw (rad) of a quaternion message (x, y, z, w)."""
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def grid_to_map(msg: OccupancyGrid, max_cells: int) -> OccupancyMap:
+    """Validate and convert an OccupancyGrid; raises MapFormatError naming what is wrong."""
+    info = msg.info
+    w, h = int(info.width), int(info.height)
+    if w <= 0 or h <= 0:
+        raise MapFormatError(f"map size is {w}x{h} cells")
+    if w * h > max_cells:
+        raise MapFormatError(f"map has {w}x{h} = {w * h} cells, more than max_cells = {max_cells}")
+    data = np.asarray(msg.data, dtype=np.int8)
+    if data.size != w * h:
+        raise MapFormatError(f"data has {data.size} values, expected width*height = {w * h}")
+    res = float(info.resolution)
+    if not (math.isfinite(res) and res > 0):
+        raise MapFormatError(f"resolution must be a positive finite number, got {res}")
+    p, q = info.origin.position, info.origin.orientation
+    vals = (p.x, p.y, q.x, q.y, q.z, q.w)
+    if not all(math.isfinite(v) for v in vals):
+        raise MapFormatError("origin pose has non-finite values")
+    bad = (data < -1) | (data > 100)
+    if bad.any():
+        raise MapFormatError(f"{int(bad.sum())} cell values outside -1..100")
+    return OccupancyMap(data.reshape(h, w), res, (p.x, p.y, yaw_of(q)), "map")
+
+
+def map_to_grid(m: OccupancyMap, frame_id: str, stamp) -> OccupancyGrid:
+    """An OccupancyGrid of ``m`` (data filled from the int8 array in bulk)."""
+    msg = OccupancyGrid()
+    msg.header.frame_id = frame_id
+    msg.header.stamp = stamp
+    msg.info.map_load_time = stamp
+    msg.info.resolution = float(m.resolution)
+    msg.info.height, msg.info.width = m.shape
+    ox, oy, yaw = m.origin
+    msg.info.origin.position.x, msg.info.origin.position.y = ox, oy
+    msg.info.origin.orientation.z, msg.info.origin.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+    msg.data = m.data.ravel().tobytes()  # array('b') accepts bytes in bulk
+    return msg
+
+
+def headings(traj: np.ndarray) -> np.ndarray:
+    """``(P, 2)`` -> ``(P,)`` yaw along the direction of travel (the last point keeps the last segment's)."""
+    d = np.diff(traj, axis=0)
+    yaw = np.arctan2(d[:, 1], d[:, 0])
+    return np.append(yaw, yaw[-1]) if len(yaw) else np.zeros(len(traj))
+
+
+def trajectory_to_path(traj: np.ndarray, frame_id: str, stamp) -> Path:
+    """One ``(P, 2)`` trajectory (metres) -> nav_msgs/Path with orientations along the motion."""
+    path = Path()
+    path.header.frame_id = frame_id
+    path.header.stamp = stamp
+    yaw = headings(traj)
+    qz, qw = np.sin(yaw / 2), np.cos(yaw / 2)
+    poses = []
+    for (x, y), z, w in zip(traj.tolist(), qz.tolist(), qw.tolist()):
+        ps = PoseStamped()
+        ps.header = path.header
+        ps.pose = Pose()
+        ps.pose.position.x, ps.pose.position.y = x, y
+        ps.pose.orientation.z, ps.pose.orientation.w = z, w
+        poses.append(ps)
+    path.poses = poses
+    return path
+
+
+MAX_MARKER_POINTS = 10000  # stay far below RViz's per-marker limits
+
+
+def trajectories_to_markers(trajs: np.ndarray, frame_id: str, stamp, width: float) -> MarkerArray:
+    """DELETEALL first, then a LINE_STRIP per trajectory and SPHERE_LISTs of starts and ends."""
+    out = MarkerArray()
+    clear = Marker()
+    clear.header.frame_id = frame_id
+    clear.header.stamp = stamp
+    clear.action = Marker.DELETEALL
+    out.markers.append(clear)
+    for i, t in enumerate(trajs[:MAX_MARKER_POINTS]):
+        mk = Marker()
+        mk.header = clear.header
+        mk.ns, mk.id, mk.type, mk.action = "predicted_paths", i, Marker.LINE_STRIP, Marker.ADD
+        mk.pose.orientation.w = 1.0
+        mk.scale.x = width
+        mk.color.r, mk.color.g, mk.color.b, mk.color.a = 0.9, 0.3, 0.1, 0.8
+        mk.points = [Point(x=x, y=y, z=0.0) for x, y in t.tolist()]
+        out.markers.append(mk)
+    for j, (name, idx, rgb) in enumerate((("starts", 0, (0.1, 0.8, 0.1)), ("ends", -1, (0.8, 0.1, 0.1)))):
+        if not len(trajs):
+            break
+        mk = Marker()
+        mk.header = clear.header
+        mk.ns, mk.id, mk.type, mk.action = name, 0, Marker.SPHERE_LIST, Marker.ADD
+        mk.pose.orientation.w = 1.0
+        mk.scale.x = mk.scale.y = mk.scale.z = 3 * width
+        mk.color.r, mk.color.g, mk.color.b = rgb
+        mk.color.a = 0.9
+        mk.points = [Point(x=x, y=y, z=0.0) for x, y in trajs[:MAX_MARKER_POINTS, idx].tolist()]
+        out.markers.append(mk)
+    return out
+
+
+def clear_markers(frame_id: str, stamp) -> MarkerArray:
+    return trajectories_to_markers(np.zeros((0, 2, 2)), frame_id, stamp, 0.05)

@@ -1,0 +1,60 @@
+"""The ``map_publisher`` node: publishes a map_server YAML + image as nav_msgs/OccupancyGrid on
+``map`` with map_server's QoS (reliable, transient_local, keep_last 1), once, latched.
+
+    map_publisher --ros-args -p yaml_filename:=octnet_core/data/example_office.yaml [-p frame_id:=map]
+"""
+from __future__ import annotations
+
+import sys
+
+import rclpy
+from nav_msgs.msg import OccupancyGrid
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from octnet_core.errors import OctnetError
+from octnet_core.maps import read_map_server_yaml
+
+from .conversions import map_to_grid
+
+MAP_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class MapPublisher(Node):
+    def __init__(self) -> None:
+        super().__init__("map_publisher")
+        self.declare_parameter("yaml_filename", "", ParameterDescriptor(description="map_server YAML to publish",
+                                                                        read_only=True))
+        self.declare_parameter("frame_id", "map", ParameterDescriptor(description="frame of the map", read_only=True))
+        path = self.get_parameter("yaml_filename").value
+        if not path:
+            raise OctnetError("set the parameter yaml_filename (--ros-args -p yaml_filename:=FILE.yaml)")
+        m = read_map_server_yaml(path)
+        self.pub = self.create_publisher(OccupancyGrid, "map", MAP_QOS)
+        self.pub.publish(map_to_grid(m, self.get_parameter("frame_id").value, self.get_clock().now().to_msg()))
+        self.get_logger().info(f"published {path}: {m.shape[1]}x{m.shape[0]} cells at {m.resolution:g} m")
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args if args is not None else sys.argv)
+    node = None
+    try:
+        node = MapPublisher()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except OctnetError as e:
+        print(f"map_publisher: error: {e}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

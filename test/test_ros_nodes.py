@@ -1,0 +1,188 @@
+"""The nodes in separate processes over real DDS on localhost, in a domain of their own."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+
+rclpy = pytest.importorskip("rclpy")
+from domain_coordinator import domain_id  # noqa: E402
+from nav_msgs.msg import Path  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+from visualization_msgs.msg import MarkerArray  # noqa: E402
+
+from octnet_core.maps import read_map_server_yaml  # noqa: E402
+
+EXAMPLE = ROOT / "octnet_core/data/example_office.yaml"
+
+
+@pytest.fixture(scope="module")
+def ros_env(tmp_path_factory):
+    with domain_id() as did:
+        env = dict(os.environ, ROS_DOMAIN_ID=str(did), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                   ROS_LOG_DIR=str(tmp_path_factory.mktemp("roslog")), PYTHONPATH=str(ROOT),
+                   OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+        old = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")}
+        os.environ.update({k: env[k] for k in old})
+        yield env
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _start(module: str, env, *params: str) -> subprocess.Popen:
+    args = [sys.executable, "-m", module, "--ros-args"]
+    for p in params:
+        args += ["-p", p]
+    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _stop(p: subprocess.Popen) -> str:
+    """SIGINT by PID, then collect the output (closing the pipe)."""
+    if p.poll() is None:
+        p.send_signal(signal.SIGINT)
+    try:
+        out, _ = p.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        out, _ = p.communicate()
+    return out or ""
+
+
+def test_latched_map_is_predicted_on_and_paths_lie_in_free_space(ros_env):
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("test_listener", context=ctx)
+    paths: list[Path] = []
+    markers: list[MarkerArray] = []
+    node.create_subscription(Path, "predicted_paths", paths.append,
+                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
+    regen = node.create_client(Trigger, "/predictor/regenerate")
+    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    pub = _start("octnet_ros.map_publisher", ros_env, f"yaml_filename:={EXAMPLE}")
+    pred = None
+    try:
+        deadline = time.time() + 20
+        while node.count_publishers("/map") < 1 and time.time() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        assert node.count_publishers("/map") == 1, "map_publisher did not come up"
+        # the map is latched before the predictor exists
+        pred = _start("octnet_ros.predictor", ros_env, "model_cell_size:=0.5", "trajectories_per_window:=12")
+        deadline = time.time() + 40
+        asked = False
+        while not (markers and len(markers[-1].markers) > 1) and time.time() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+            if not asked and node.count_publishers("/predicted_paths") and time.time() > deadline - 30:
+                # our subscription may have been discovered after the first prediction went out
+                if regen.wait_for_service(timeout_sec=0.1) and not paths:
+                    regen.call_async(Trigger.Request())
+                    asked = True
+        assert markers and len(markers[-1].markers) > 1, "no prediction arrived"
+        for _ in range(20):
+            executor.spin_once(timeout_sec=0.05)
+        m = read_map_server_yaml(EXAMPLE)
+        stamps = {(p.header.stamp.sec, p.header.stamp.nanosec) for p in paths}
+        last = max(stamps)
+        batch = [p for p in paths if (p.header.stamp.sec, p.header.stamp.nanosec) == last]
+        assert len(batch) == 12
+        for p in batch:
+            assert p.header.frame_id == "map" and len(p.poses) == 50
+            xy = np.array([[q.pose.position.x, q.pose.position.y] for q in p.poses])
+            assert not m.cells_blocked(m.world_to_grid(xy)).any()  # metres, map frame, free cells
+            q = p.poses[0].pose.orientation
+            d = xy[1] - xy[0]
+            assert np.isclose(np.arctan2(2 * q.w * q.z, 1 - 2 * q.z ** 2), np.arctan2(d[1], d[0]), atol=1e-6)
+        ma = markers[-1]
+        assert ma.markers[0].action == ma.markers[0].DELETEALL
+        assert sum(mk.type == mk.LINE_STRIP for mk in ma.markers) == 12
+        assert pred.poll() is None and pub.poll() is None
+    finally:
+        log = _stop(pred) if pred else ""
+        _stop(pub)
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    assert "prediction: map 40x40" in log
+
+
+def test_bad_maps_never_kill_the_node_and_the_next_good_map_is_served(ros_env):
+    from nav_msgs.msg import OccupancyGrid
+
+    from octnet_ros.conversions import map_to_grid
+    from octnet_ros.map_publisher import MAP_QOS
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("test_bad_maps", context=ctx)
+    map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
+    markers: list[MarkerArray] = []
+    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
+    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    pred = _start("octnet_ros.predictor", ros_env, "model_cell_size:=0.5", "max_cells:=1000000")
+    good = read_map_server_yaml(EXAMPLE)
+    try:
+        deadline = time.time() + 30
+        while node.count_subscribers("/map") < 1 or node.count_publishers("/predicted_paths/markers") < 1:
+            executor.spin_once(timeout_sec=0.1)
+            assert time.time() < deadline, "predictor did not come up"
+
+        def spin(seconds):
+            end = time.time() + seconds
+            while time.time() < end:
+                executor.spin_once(timeout_sec=0.05)
+
+        stamp = node.get_clock().now().to_msg()
+        bad = []
+        m = map_to_grid(good, "map", stamp)
+        m.data = m.data[:-3]
+        bad.append(m)  # data length != width*height
+        for res in (0.0, float("nan"), -1.0):
+            m = map_to_grid(good, "map", stamp)
+            m.info.resolution = res
+            bad.append(m)
+        m = map_to_grid(good, "map", stamp)
+        m.info.width = m.info.height = 0
+        m.data = []
+        bad.append(m)  # zero size
+        m = map_to_grid(good, "map", stamp)
+        m.info.origin.position.x = float("inf")
+        bad.append(m)
+        m = OccupancyGrid()
+        m.header.frame_id = "map"
+        m.info.width = m.info.height = 2000
+        m.info.resolution = 0.05
+        m.data = bytes(2000 * 2000)
+        bad.append(m)  # over max_cells
+        for fill in (100, -1):  # all occupied, all unknown: no window with free space
+            m = map_to_grid(good, "map", stamp)
+            m.data = bytes([fill & 0xFF]) * (good.shape[0] * good.shape[1])
+            bad.append(m)
+        for b in bad:
+            map_pub.publish(b)
+            spin(0.4)
+        assert pred.poll() is None, "the predictor died on a bad map"
+        markers.clear()
+        map_pub.publish(map_to_grid(good, "map", node.get_clock().now().to_msg()))
+        deadline = time.time() + 20
+        while not any(len(ma.markers) > 1 for ma in markers) and time.time() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        assert any(len(ma.markers) > 1 for ma in markers), "no prediction for the good map after bad ones"
+    finally:
+        log = _stop(pred)
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    for text in ("data has", "resolution must be", "map size is 0x0", "non-finite", "more than max_cells",
+                 "no 40x40-cell window"):
+        assert text in log, text
