@@ -2,9 +2,6 @@
 from __future__ import annotations
 
 import os
-import signal
-import subprocess
-import sys
 import time
 
 import numpy as np
@@ -20,6 +17,7 @@ from std_srvs.srv import Trigger  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from octnet_core.maps import read_map_server_yaml  # noqa: E402
+from octnet_ros.demo import ros_environment, start_node, stop_node  # noqa: E402
 
 EXAMPLE = ROOT / "octnet_core/data/example_office.yaml"
 
@@ -27,9 +25,7 @@ EXAMPLE = ROOT / "octnet_core/data/example_office.yaml"
 @pytest.fixture(scope="module")
 def ros_env(tmp_path_factory):
     with domain_id() as did:
-        env = dict(os.environ, ROS_DOMAIN_ID=str(did), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-                   ROS_LOG_DIR=str(tmp_path_factory.mktemp("roslog")), PYTHONPATH=str(ROOT),
-                   OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+        env = dict(ros_environment(did, str(tmp_path_factory.mktemp("roslog"))), OMP_NUM_THREADS="1")
         old = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")}
         os.environ.update({k: env[k] for k in old})
         yield env
@@ -40,23 +36,7 @@ def ros_env(tmp_path_factory):
                 os.environ[k] = v
 
 
-def _start(module: str, env, *params: str) -> subprocess.Popen:
-    args = [sys.executable, "-m", module, "--ros-args"]
-    for p in params:
-        args += ["-p", p]
-    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-
-
-def _stop(p: subprocess.Popen) -> str:
-    """SIGINT by PID, then collect the output (closing the pipe)."""
-    if p.poll() is None:
-        p.send_signal(signal.SIGINT)
-    try:
-        out, _ = p.communicate(timeout=10)
-    except subprocess.TimeoutExpired:
-        p.kill()
-        out, _ = p.communicate()
-    return out or ""
+_start, _stop = start_node, stop_node
 
 
 def test_latched_map_is_predicted_on_and_paths_lie_in_free_space(ros_env):
@@ -79,7 +59,8 @@ def test_latched_map_is_predicted_on_and_paths_lie_in_free_space(ros_env):
             executor.spin_once(timeout_sec=0.1)
         assert node.count_publishers("/map") == 1, "map_publisher did not come up"
         # the map is latched before the predictor exists
-        pred = _start("octnet_ros.predictor", ros_env, "model_cell_size:=0.5", "trajectories_per_window:=12")
+        pred = _start("octnet_ros.predictor", ros_env, "model_cell_size:=0.5", "trajectories_per_window:=12",
+                      params_file=str(ROOT / "config/predictor.yaml"))
         deadline = time.time() + 40
         asked = False
         while not (markers and len(markers[-1].markers) > 1) and time.time() < deadline:

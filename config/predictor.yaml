@@ -1,0 +1,16 @@
+# Parameters of the predictor node, with their defaults:
+#   ros2 run octnet_ros predictor --ros-args --params-file config/predictor.yaml
+predictor:
+  ros__parameters:
+    model_path: ""                # model JSON/safetensors stem; "" = the model shipped in the package (read-only)
+    map_durability: transient_local  # transient_local (nav2 map_server, slam_toolbox) or volatile (read-only)
+    model_cell_size: 0.3          # metres per model cell: Occ-Traj120 corridors are ~5 cells wide, indoor corridors ~1.5 m
+    window_stride: 20             # step between overlapping 40x40-cell windows, model cells (1..40)
+    min_free_fraction: 0.05       # windows with less free space are skipped (0..1)
+    occupied_threshold: 65        # OccupancyGrid value at or above which a cell is occupied (nav2's); -1 is never free
+    trajectories_per_window: 10   # trajectories sampled in each window
+    points_per_trajectory: 50     # poses per published nav_msgs/Path
+    seed: 0                       # seed of the first prediction (-1: random); each later prediction adds 1
+    max_attempts: 2000            # candidates drawn per window at most
+    temperature: 0.0              # sampling temperature; 0 = the model's own default
+    max_cells: 25000000           # maps with more cells are rejected with a warning

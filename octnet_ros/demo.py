@@ -1,0 +1,130 @@
+"""The main job, end to end over ROS 2 on this machine only: start ``map_publisher`` with the
+example map and ``predictor`` with the shipped model (separate processes), collect one
+prediction's paths here, write a PNG of the map with them, print how many arrived and the latency.
+
+    python -m octnet_ros.demo [--map FILE.yaml] [--out demo_out/ros_paths.png]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path as FsPath
+
+import numpy as np
+
+EXAMPLE = FsPath(__file__).resolve().parents[1] / "octnet_core" / "data" / "example_office.yaml"
+
+
+def ros_environment(domain: int, log_dir: str) -> dict:
+    """Environment for nodes that never send traffic off the machine, in a domain of their own."""
+    root = str(FsPath(__file__).resolve().parents[1])
+    return dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                ROS_LOG_DIR=log_dir, PYTHONPATH=os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")])),
+                PYTHONUNBUFFERED="1")
+
+
+def start_node(module: str, env: dict, *params: str, params_file: str | None = None) -> subprocess.Popen:
+    """``python -m module --ros-args [--params-file F] -p NAME:=VALUE ...`` in its own process."""
+    args = [sys.executable, "-m", module, "--ros-args"]
+    if params_file:
+        args += ["--params-file", params_file]
+    for p in params:
+        args += ["-p", p]
+    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def stop_node(p: subprocess.Popen) -> str:
+    """SIGINT by PID, then collect its output."""
+    if p.poll() is None:
+        p.send_signal(signal.SIGINT)
+    try:
+        out, _ = p.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        out, _ = p.communicate()
+    return out or ""
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--map", default=str(EXAMPLE), help="map_server YAML to publish")
+    ap.add_argument("--out", default="demo_out/ros_paths.png", help="PNG to write")
+    ap.add_argument("--cell-size", default="0.5", help="predictor model_cell_size (m)")
+    ap.add_argument("--timeout", type=float, default=60.0)
+    args = ap.parse_args(argv)
+
+    from domain_coordinator import domain_id
+
+    with domain_id() as did, tempfile.TemporaryDirectory() as logs:
+        env = ros_environment(did, logs)
+        os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")})
+        import rclpy
+        from nav_msgs.msg import Path
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from std_srvs.srv import Trigger
+        from visualization_msgs.msg import MarkerArray
+
+        from octnet_core.maps import read_map_server_yaml
+        from octnet_core.plotting import plot_map
+
+        rclpy.init()
+        node = rclpy.create_node("demo_collector")
+        paths, markers = [], []
+        node.create_subscription(Path, "predicted_paths", lambda m: paths.append((time.perf_counter(), m)),
+                                 QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
+        regen = node.create_client(Trigger, "/predictor/regenerate")
+        t0 = time.perf_counter()
+        pred = start_node("octnet_ros.predictor", env, f"model_cell_size:={args.cell_size}")
+        pub = None
+        log = ""
+        try:
+            deadline = time.time() + args.timeout
+            # start the map once predictor and collector see each other, so no path is missed
+            while node.count_publishers("/predicted_paths") < 1 and time.time() < deadline and pred.poll() is None:
+                rclpy.spin_once(node, timeout_sec=0.1)
+            t_map = time.perf_counter()
+            pub = start_node("octnet_ros.map_publisher", env, f"yaml_filename:={args.map}")
+            asked = False
+            while not any(len(ma.markers) > 1 for ma in markers) and time.time() < deadline:
+                rclpy.spin_once(node, timeout_sec=0.1)
+                if pred.poll() is not None or pub.poll() is not None:
+                    break
+                # if our subscription was discovered after the first prediction, ask for another
+                if not asked and not paths and time.perf_counter() > t_map + 10 and regen.service_is_ready():
+                    regen.call_async(Trigger.Request())
+                    asked = True
+            for _ in range(10):
+                rclpy.spin_once(node, timeout_sec=0.05)
+        finally:
+            log = stop_node(pred)
+            if pub is not None:
+                stop_node(pub)
+            node.destroy_node()
+            rclpy.try_shutdown()
+    lines = [ln for ln in log.splitlines() if "prediction:" in ln]
+    if not paths:
+        print("demo: no paths arrived; predictor log:\n" + log, file=sys.stderr)
+        return 1
+    last = max((p.header.stamp.sec, p.header.stamp.nanosec) for _, p in paths)
+    batch = [(t, p) for t, p in paths if (p.header.stamp.sec, p.header.stamp.nanosec) == last]
+    trajs = [np.array([[q.pose.position.x, q.pose.position.y] for q in p.poses]) for _, p in batch]
+    m = read_map_server_yaml(args.map)
+    plot_map(m, trajs, args.out, title=f"{FsPath(args.map).name}: {len(trajs)} paths from the predictor node")
+    print(f"{len(trajs)} paths arrived on predicted_paths (frame '{batch[0][1].header.frame_id}', "
+          f"{len(batch[0][1].poses)} poses each), {len(markers[-1].markers) if markers else 0} markers")
+    if lines:
+        print("predictor: " + lines[-1].split("prediction: ", 1)[1])
+    print(f"predictor ready {t_map - t0:.1f} s after its start (loading the model); from starting map_publisher "
+          f"to the last path received: {batch[-1][0] - t_map:.2f} s (includes that process's start-up)")
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
