@@ -14,7 +14,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", glob("config/*")),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config/splits", glob("config/splits/*.txt")),
     ],
     python_requires=">=3.10",
     install_requires=["numpy", "scipy", "torch", "safetensors", "tqdm", "matplotlib", "pyyaml", "pillow"],
