@@ -175,6 +175,11 @@ class Predictor(Node):
             f"{len(p.trajectories)} paths, {p.valid}/{p.attempts} accepted/attempted, {p.ms:.0f} ms")
 
     def shutdown(self) -> None:
+        try:  # peak resident memory, for the benchmark and for operators
+            hwm = next(ln.split()[1] for ln in open("/proc/self/status") if ln.startswith("VmHWM"))
+            self.get_logger().info(f"predictor stopping; peak memory {hwm} kB")
+        except (OSError, StopIteration):
+            pass
         with self._cond:
             self._stop = True
             self._cond.notify()

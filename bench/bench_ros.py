@@ -1,0 +1,105 @@
+"""Predictor latency and memory over real DDS on this machine (localhost, a domain of its own).
+
+Publishes maps repeatedly (one cell changed each time, so every one is predicted on) and measures
+from publishing the map to receiving that prediction's MarkerArray (published after its last
+Path): p50 and p95 over the repeats, beside the predictor's own figure for the same predictions
+(its log line), for a 40x40-cell map and a 2000x2000 map at 0.05 m; then the node's peak
+resident memory (VmHWM).
+
+    python bench/bench_ros.py [--repeats 10]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def corridors(n: int, res: float):
+    from octnet_core.maps import OccupancyMap
+
+    data = np.full((n, n), 100, np.int8)
+    step, width = int(6 / res), int(2 / res)
+    for k in range(step // 2, n, step):
+        data[k:k + width, :] = 0
+        data[:, k:k + width] = 0
+    return OccupancyMap(data, res, (-n * res / 2, -n * res / 2, 0.0), "big")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=10)
+    args = ap.parse_args()
+    from domain_coordinator import domain_id
+
+    from octnet_core.maps import read_map_server_yaml
+    from octnet_ros.demo import ros_environment, start_node, stop_node
+
+    with domain_id() as did, tempfile.TemporaryDirectory() as logs:
+        env = ros_environment(did, logs)
+        os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")})
+        import rclpy
+        from nav_msgs.msg import OccupancyGrid
+        from visualization_msgs.msg import MarkerArray
+
+        from octnet_ros.conversions import map_to_grid
+        from octnet_ros.map_publisher import MAP_QOS
+
+        rclpy.init()
+        node = rclpy.create_node("bench_ros")
+        got: list[tuple[float, MarkerArray]] = []
+        node.create_subscription(MarkerArray, "predicted_paths/markers", lambda m: got.append((time.perf_counter(), m)), 10)
+        pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
+        pred = start_node("octnet_ros.predictor", env, "max_cells:=5000000")
+        deadline = time.time() + 60
+        while node.count_subscribers("/map") < 1 or node.count_publishers("/predicted_paths/markers") < 1:
+            rclpy.spin_once(node, timeout_sec=0.1)
+            if time.time() > deadline:
+                raise SystemExit("predictor did not come up")
+        maps = {"40x40 cells (example map, 0.5 m)": read_map_server_yaml(ROOT / "octnet_core/data/example_office.yaml"),
+                "2000x2000 cells at 0.05 m": corridors(2000, 0.05)}
+        results = {}
+        for label, m in maps.items():
+            lat = []
+            for r in range(args.repeats + 1):
+                msg = map_to_grid(m, "map", node.get_clock().now().to_msg())
+                data = np.frombuffer(bytes(msg.data), np.int8).copy()
+                data[-1] = 100 if r % 2 else 0  # a changed cell: a new map each time
+                msg.data = data.tobytes()
+                got.clear()
+                t = time.perf_counter()
+                pub.publish(msg)
+                end = time.time() + 180
+                while not got and time.time() < end:
+                    rclpy.spin_once(node, timeout_sec=0.01)
+                if not got:
+                    raise SystemExit(f"no prediction for {label}")
+                if r:  # the first is a warm-up
+                    lat.append(got[0][0] - t)
+            results[label] = np.array(lat)
+        log = stop_node(pred)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    own = [float(x) for x in re.findall(r"paths, \d+/\d+ accepted/attempted, (\d+) ms", log)]
+    print("| map | publish -> markers received, p50 | p95 | predictor's own ms (p50) |\n|---|---|---|---|")
+    i = 0
+    for label, lat in results.items():
+        mine = own[i + 1:i + 1 + len(lat)]  # skip the warm-up
+        i += len(lat) + 1
+        print(f"| {label} | {1000 * np.percentile(lat, 50):.0f} ms | {1000 * np.percentile(lat, 95):.0f} ms | "
+              f"{np.median(mine) if mine else float('nan'):.0f} ms |")
+    hwm = re.findall(r"peak memory (\d+) kB", log)
+    print(f"\nnode peak resident memory: {int(hwm[-1]) / 1024:.0f} MiB" if hwm else "\n(peak memory not reported)")
+
+
+if __name__ == "__main__":
+    main()
