@@ -58,8 +58,12 @@ def curve_valid(embedding: RBFEmbedding, weights: np.ndarray, blocked_map: Occup
     (grid-cell coordinates), checked at sub-cell spacing."""
     if len(weights) == 0:
         return np.zeros(0, dtype=bool)
-    pts = checked_points(embedding, weights, check_spacing, dense_points)
-    return ~blocked_map.cells_blocked(pts, occupied_threshold).any(axis=1)
+    # cheap first pass at 32 points; only its survivors get the sub-cell check
+    ok = ~blocked_map.cells_blocked(embedding.evaluate(weights, 32), occupied_threshold).any(axis=1)
+    if ok.any():
+        pts = checked_points(embedding, weights[ok], check_spacing, dense_points)
+        ok[ok] = ~blocked_map.cells_blocked(pts, occupied_threshold).any(axis=1)
+    return ok
 
 
 def curves_valid_in_grids(embedding: RBFEmbedding, weights: np.ndarray, blocked: np.ndarray,
@@ -67,14 +71,25 @@ def curves_valid_in_grids(embedding: RBFEmbedding, weights: np.ndarray, blocked:
     """Weights ``(K, B, 2M)`` of curves in K grids ``(K, H, W)`` bool blocked -> ``(K, B)`` bool:
     curve b of grid k lies wholly in free cells of grid k (one vectorised check for all grids)."""
     k, b, d = weights.shape
+    flat = weights.reshape(k * b, d)
+    owner = np.repeat(np.arange(k), b)
+    # cheap first pass at 32 points: most rejected candidates fail there; survivors get the full check
+    ok = ~_blocked_any(embedding.evaluate(flat, 32), owner, blocked)
+    if ok.any():
+        idx = np.nonzero(ok)[0]
+        ok[idx] = ~_blocked_any(checked_points(embedding, flat[idx], check_spacing, dense_points), owner[idx], blocked)
+    return ok.reshape(k, b)
+
+
+def _blocked_any(pts: np.ndarray, owner: np.ndarray, blocked: np.ndarray) -> np.ndarray:
+    """Points ``(B, C, 2)`` of curves in grids ``blocked[owner]`` -> ``(B,)``: any point blocked or outside."""
     h, w = blocked.shape[1:]
-    pts = checked_points(embedding, weights.reshape(k * b, d), check_spacing, dense_points).reshape(k, b, -1, 2)
     col, row = np.floor(pts[..., 0]), np.floor(pts[..., 1])
     inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)  # False for NaN too
-    grid = np.broadcast_to(np.arange(k)[:, None, None], inside.shape)
+    grid = np.broadcast_to(owner[:, None], inside.shape)
     bad = ~inside
     bad[inside] = blocked[grid[inside], row[inside].astype(np.intp), col[inside].astype(np.intp)]
-    return ~bad.any(axis=2)
+    return bad.any(axis=1)
 
 
 def rejection_sample(draw: Drawer, embedding: RBFEmbedding, grid_map: OccupancyMap, n: int,

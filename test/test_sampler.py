@@ -65,3 +65,18 @@ def test_rejection_sampling_returns_valid_curves_and_honest_rates():
     assert len(r2.trajectories) == 0 and r2.attempts == 700 and r2.accept_rate == 0.0
     with pytest.raises(ValueError):
         rejection_sample(draw, emb, m, 5, n_points=1)
+
+
+def test_grid_batch_check_agrees_with_the_single_map_check():
+    from octnet_core.sampler import curves_valid_in_grids
+
+    emb = RBFEmbedding()
+    rng = np.random.default_rng(4)
+    grids = rng.random((3, 20, 20)) < 0.08
+    base = _line(emb, [2.5, 2.5], [17.5, 15.5])[0]
+    w = base + rng.normal(0, 1.0, (3, 40, base.size))
+    got = curves_valid_in_grids(emb, w, grids)
+    for k in range(3):
+        m = from_binary(grids[k].astype(int))
+        assert np.array_equal(got[k], curve_valid(emb, w[k], m))
+    assert got.any() and not got.all()
