@@ -89,14 +89,12 @@ def main() -> None:
         log = stop_node(pred)
         node.destroy_node()
         rclpy.try_shutdown()
-    own = [float(x) for x in re.findall(r"paths, \d+/\d+ accepted/attempted, (\d+) ms", log)]
-    print("| map | publish -> markers received, p50 | p95 | predictor's own ms (p50) |\n|---|---|---|---|")
-    i = 0
-    for label, lat in results.items():
-        mine = own[i + 1:i + 1 + len(lat)]  # skip the warm-up
-        i += len(lat) + 1
+    print("| map | publish -> markers received, p50 | p95 | predictor's own ms, p50 |\n|---|---|---|---|")
+    for (label, lat), m in zip(results.items(), maps.values()):
+        h, w = m.shape
+        own = [float(x) for x in re.findall(rf"map {w}x{h} .*? accepted/attempted, (\d+) ms", log)][1:]
         print(f"| {label} | {1000 * np.percentile(lat, 50):.0f} ms | {1000 * np.percentile(lat, 95):.0f} ms | "
-              f"{np.median(mine) if mine else float('nan'):.0f} ms |")
+              f"{np.median(own) if own else float('nan'):.0f} ms |")
     hwm = re.findall(r"peak memory (\d+) kB", log)
     print(f"\nnode peak resident memory: {int(hwm[-1]) / 1024:.0f} MiB" if hwm else "\n(peak memory not reported)")
 
