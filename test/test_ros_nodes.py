@@ -167,3 +167,78 @@ def test_bad_maps_never_kill_the_node_and_the_next_good_map_is_served(ros_env):
     for text in ("data has", "resolution must be", "map size is 0x0", "non-finite", "more than max_cells",
                  "no 40x40-cell window"):
         assert text in log, text
+
+
+def test_unchanged_republish_is_ignored_regenerate_resamples_and_growing_maps_are_handled(ros_env):
+    from nav_msgs.msg import OccupancyGrid
+
+    from octnet_core.maps import OccupancyMap
+    from octnet_ros.conversions import map_to_grid
+    from octnet_ros.map_publisher import MAP_QOS
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("test_lifecycle", context=ctx)
+    map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
+    markers: list[MarkerArray] = []
+    paths: list[Path] = []
+    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
+    node.create_subscription(Path, "predicted_paths", paths.append,
+                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    regen = node.create_client(Trigger, "/predictor/regenerate")
+    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    pred = _start("octnet_ros.predictor", ros_env, "model_cell_size:=0.5")
+    good = read_map_server_yaml(EXAMPLE)
+
+    seen: set = set()
+
+    def wait_prediction(timeout=20.0):
+        """True once a MarkerArray of a prediction not seen before (by stamp) arrives."""
+        end = time.time() + timeout
+        while time.time() < end:
+            executor.spin_once(timeout_sec=0.05)
+            new = {(ma.markers[0].header.stamp.sec, ma.markers[0].header.stamp.nanosec)
+                   for ma in markers if len(ma.markers) > 1} - seen
+            if new:
+                seen.update(new)
+                return True
+        return False
+
+    def last_batch():
+        last = max((p.header.stamp.sec, p.header.stamp.nanosec) for p in paths)
+        return [p for p in paths if (p.header.stamp.sec, p.header.stamp.nanosec) == last]
+
+    try:
+        deadline = time.time() + 30
+        while node.count_subscribers("/map") < 1 or node.count_publishers("/predicted_paths") < 1:
+            executor.spin_once(timeout_sec=0.1)
+            assert time.time() < deadline, "predictor did not come up"
+        time.sleep(1.0)  # let the predictor's publishers match our subscriptions
+        map_pub.publish(map_to_grid(good, "map", node.get_clock().now().to_msg()))
+        assert wait_prediction(), "no prediction for the first map"
+        first = [[(q.pose.position.x, q.pose.position.y) for q in p.poses] for p in last_batch()]
+        markers.clear()
+        map_pub.publish(map_to_grid(good, "map", node.get_clock().now().to_msg()))  # same content
+        assert not wait_prediction(3.0), "an unchanged map was predicted on again"
+        assert regen.wait_for_service(timeout_sec=5)
+        fut = regen.call_async(Trigger.Request())
+        assert wait_prediction(), "regenerate did not predict"
+        assert fut.done() and fut.result().success
+        second = [[(q.pose.position.x, q.pose.position.y) for q in p.poses] for p in last_batch()]
+        assert first != second  # a fresh sample set
+        # the map grows and its origin moves, as under slam_toolbox
+        big = np.full((60, 70), 100, np.int8)
+        big[10:50, 20:60] = good.data
+        grown = OccupancyMap(big, 0.5, (-20.0, -15.0, 0.0))
+        markers.clear()
+        map_pub.publish(map_to_grid(grown, "map", node.get_clock().now().to_msg()))
+        assert wait_prediction(), "no prediction for the grown map"
+        for p in last_batch():
+            xy = np.array([[q.pose.position.x, q.pose.position.y] for q in p.poses])
+            assert not grown.cells_blocked(grown.world_to_grid(xy)).any()
+        assert pred.poll() is None
+    finally:
+        _stop(pred)
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
