@@ -177,7 +177,8 @@ class Predictor(Node):
     def shutdown(self) -> None:
         try:  # peak resident memory, for the benchmark and for operators
             hwm = next(ln.split()[1] for ln in open("/proc/self/status") if ln.startswith("VmHWM"))
-            self.get_logger().info(f"predictor stopping; peak memory {hwm} kB")
+            # printed, not logged: after SIGINT the context (and /rosout) is already shut down
+            print(f"predictor stopping; peak memory {hwm} kB", file=sys.stderr, flush=True)
         except (OSError, StopIteration):
             pass
         with self._cond:

@@ -71,4 +71,6 @@ def test_colcon_build_installs_a_working_predictor(tmp_path):
                     os.environ.pop(k, None)
                 else:
                     os.environ[k] = v
-        assert str(ws / "install") in log  # the model was loaded from the installed package
+        installed = ws / "install/octnet_ros/lib/python3.11/site-packages/octnet_core/data/default_model.json"
+        assert installed.exists(), "the shipped model was not installed with the package"
+        assert "Traceback" not in log, log

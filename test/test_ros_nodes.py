@@ -150,9 +150,14 @@ def test_bad_maps_never_kill_the_node_and_the_next_good_map_is_served(ros_env):
             m = map_to_grid(good, "map", stamp)
             m.data = bytes([fill & 0xFF]) * (good.shape[0] * good.shape[1])
             bad.append(m)
-        for b in bad:
+        spin(1.0)  # let the predictor's subscription match our latched publisher
+        for b in bad:  # each bad map is answered by clearing the markers; wait for that before the next
+            markers.clear()
             map_pub.publish(b)
-            spin(0.4)
+            end = time.time() + 10
+            while not any(len(ma.markers) == 1 for ma in markers) and time.time() < end:
+                executor.spin_once(timeout_sec=0.05)
+            assert any(len(ma.markers) == 1 for ma in markers), "no marker clearing for a bad map"
         assert pred.poll() is None, "the predictor died on a bad map"
         markers.clear()
         map_pub.publish(map_to_grid(good, "map", node.get_clock().now().to_msg()))
