@@ -22,18 +22,29 @@ from octnet_ros.demo import ros_environment, start_node, stop_node  # noqa: E402
 EXAMPLE = ROOT / "octnet_core/data/example_office.yaml"
 
 
-@pytest.fixture(scope="module")
-def ros_env(tmp_path_factory):
-    with domain_id() as did:
-        env = dict(ros_environment(did, str(tmp_path_factory.mktemp("roslog"))), OMP_NUM_THREADS="1")
-        old = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")}
-        os.environ.update({k: env[k] for k in old})
-        yield env
-        for k, v in old.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+@pytest.fixture(scope="session")
+def _domains():
+    """Domains reserved for the whole session, so no two tests share one (Fast DDS can deliver a
+    dead process's latched samples for a while in a reused domain)."""
+    from contextlib import ExitStack
+
+    with ExitStack() as stack:
+        yield lambda: stack.enter_context(domain_id())
+
+
+@pytest.fixture
+def ros_env(tmp_path_factory, _domains):
+    """A ROS domain of this test's own."""
+    did = _domains()
+    env = dict(ros_environment(did, str(tmp_path_factory.mktemp("roslog"))), OMP_NUM_THREADS="1")
+    old = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")}
+    os.environ.update({k: env[k] for k in old})
+    yield env
+    for k, v in old.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
 
 
 _start, _stop = start_node, stop_node
@@ -150,7 +161,12 @@ def test_bad_maps_never_kill_the_node_and_the_next_good_map_is_served(ros_env):
             m = map_to_grid(good, "map", stamp)
             m.data = bytes([fill & 0xFF]) * (good.shape[0] * good.shape[1])
             bad.append(m)
-        spin(1.0)  # let the predictor's subscription match our latched publisher
+        # a first good map, answered, proves publisher and subscriptions are matched both ways
+        map_pub.publish(map_to_grid(good, "map", stamp))
+        end = time.time() + 20
+        while not any(len(ma.markers) > 1 for ma in markers) and time.time() < end:
+            executor.spin_once(timeout_sec=0.05)
+        assert any(len(ma.markers) > 1 for ma in markers), "no prediction for the first good map"
         for b in bad:  # each bad map is answered by clearing the markers; wait for that before the next
             markers.clear()
             map_pub.publish(b)
@@ -160,7 +176,12 @@ def test_bad_maps_never_kill_the_node_and_the_next_good_map_is_served(ros_env):
             assert any(len(ma.markers) == 1 for ma in markers), "no marker clearing for a bad map"
         assert pred.poll() is None, "the predictor died on a bad map"
         markers.clear()
-        map_pub.publish(map_to_grid(good, "map", node.get_clock().now().to_msg()))
+        changed = good.data.copy()
+        changed[0, 0] = 100 - changed[0, 0]  # new content: an identical map would not be predicted again
+        from octnet_core.maps import OccupancyMap
+
+        map_pub.publish(map_to_grid(OccupancyMap(changed, good.resolution, good.origin), "map",
+                                    node.get_clock().now().to_msg()))
         deadline = time.time() + 20
         while not any(len(ma.markers) > 1 for ma in markers) and time.time() < deadline:
             executor.spin_once(timeout_sec=0.1)
@@ -171,7 +192,7 @@ def test_bad_maps_never_kill_the_node_and_the_next_good_map_is_served(ros_env):
         rclpy.shutdown(context=ctx)
     for text in ("data has", "resolution must be", "map size is 0x0", "non-finite", "more than max_cells",
                  "no 40x40-cell window"):
-        assert text in log, text
+        assert text in log, f"{text!r} missing from the predictor's log:\n{log}"
 
 
 def test_unchanged_republish_is_ignored_regenerate_resamples_and_growing_maps_are_handled(ros_env):
