@@ -12,10 +12,8 @@ import hashlib
 import sys
 import threading
 
-import rclpy
 from nav_msgs.msg import OccupancyGrid, Path
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
@@ -26,6 +24,7 @@ from octnet_core.model import OCTNet, default_model_path
 from octnet_core.prediction import PredictionSettings, predict
 
 from .conversions import clear_markers, grid_to_map, trajectories_to_markers, trajectory_to_path
+from .runner import run
 
 PATH_QUEUE = 1000  # publisher/subscriber depth for predicted_paths: one prediction's paths all fit
 
@@ -65,7 +64,7 @@ class Predictor(Node):
         self.model = OCTNet.load(path)
         durability = self.get_parameter("map_durability").value
         if durability not in ("transient_local", "volatile"):
-            raise ValueError(f"map_durability must be transient_local or volatile, got '{durability}'")
+            raise OctnetError(f"map_durability must be transient_local or volatile, got '{durability}'")
         map_qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL if durability == "transient_local"
                              else DurabilityPolicy.VOLATILE)
@@ -187,24 +186,7 @@ class Predictor(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args if args is not None else sys.argv)
-    node = None
-    try:
-        node = Predictor()
-        executor = MultiThreadedExecutor(num_threads=2)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except OctnetError as e:
-        print(f"predictor: error: {e}", file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.shutdown()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run(Predictor, "predictor", args, threads=2)
 
 
 if __name__ == "__main__":

@@ -45,12 +45,41 @@ def synthetic_envs() -> list[Environment]:
 @pytest.fixture(scope="session")
 def tiny_model(synthetic_envs):
     """A model trained in seconds on synthetic maps, saved and reloaded (exercises persistence)."""
-    from octnet_core.model import OCTNet, OCTNetConfig
+    from octnet_core.model import OCTNetConfig
     from octnet_core.training import fit
 
     cfg = OCTNetConfig(n_components=3, width=64, depth=1, epochs=40, augment=False, maps_per_batch=4, seed=0,
                        lr=3e-3)
     return fit(synthetic_envs[:10], synthetic_envs[10:], cfg, progress=False, log=lambda s: None)
+
+
+@pytest.fixture(scope="session")
+def _domains():
+    """Domains reserved for the whole session, so no two tests share one (Fast DDS can deliver a
+    dead process's latched samples for a while in a reused domain)."""
+    from contextlib import ExitStack
+
+    from domain_coordinator import domain_id
+
+    with ExitStack() as stack:
+        yield lambda: stack.enter_context(domain_id())
+
+
+@pytest.fixture
+def ros_env(tmp_path_factory, _domains):
+    """A ROS domain of this test's own."""
+    from octnet_ros.demo import ros_environment
+
+    did = _domains()
+    env = dict(ros_environment(did, str(tmp_path_factory.mktemp("roslog"))), OMP_NUM_THREADS="1")
+    old = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")}
+    os.environ.update({k: env[k] for k in old})
+    yield env
+    for k, v in old.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
 
 
 def pytest_sessionfinish(session, exitstatus):

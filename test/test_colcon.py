@@ -15,13 +15,12 @@ rclpy = pytest.importorskip("rclpy")
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from octnet_core.maps import read_map_server_yaml  # noqa: E402
-from octnet_ros.demo import ros_environment, stop_node  # noqa: E402
+from octnet_ros.demo import stop_node  # noqa: E402
 
 COLCON = Path(sys.executable).with_name("colcon")
 
 
-def test_colcon_build_installs_a_working_predictor(tmp_path):
-    from domain_coordinator import domain_id
+def test_colcon_build_installs_a_working_predictor(tmp_path, ros_env):
     from nav_msgs.msg import OccupancyGrid
 
     from octnet_ros.conversions import map_to_grid
@@ -37,40 +36,30 @@ def test_colcon_build_installs_a_working_predictor(tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
     exe = ws / "install/octnet_ros/lib/octnet_ros/predictor"
     assert exe.exists()
-    with domain_id() as did:
-        env = dict(ros_environment(did, str(tmp_path)), OMP_NUM_THREADS="1")
-        import os
-
-        old = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")}
-        os.environ.update({k: env[k] for k in old})
-        env["PYTHONPATH"] = str(ws / "install/octnet_ros/lib/python3.11/site-packages")
-        cmd = f"set +u; source install/setup.bash; exec {exe} --ros-args -p model_cell_size:=0.5"
-        pred = subprocess.Popen(["bash", "-c", cmd], cwd=ws, env=env, stdout=subprocess.PIPE,
-                                stderr=subprocess.STDOUT, text=True)
-        ctx = rclpy.Context()
-        rclpy.init(context=ctx)
-        node = rclpy.create_node("test_colcon", context=ctx)
-        markers: list[MarkerArray] = []
-        node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
-        pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
-        executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
-        executor.add_node(node)
-        try:
-            good = read_map_server_yaml(ROOT / "octnet_core/data/example_office.yaml")
-            pub.publish(map_to_grid(good, "map", node.get_clock().now().to_msg()))
-            deadline = time.time() + 40
-            while not any(len(m.markers) > 1 for m in markers) and time.time() < deadline:
-                executor.spin_once(timeout_sec=0.1)
-            assert any(len(m.markers) > 1 for m in markers), "the colcon-installed predictor did not predict"
-        finally:
-            log = stop_node(pred)
-            node.destroy_node()
-            rclpy.shutdown(context=ctx)
-            for k, v in old.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
-        installed = ws / "install/octnet_ros/lib/python3.11/site-packages/octnet_core/data/default_model.json"
-        assert installed.exists(), "the shipped model was not installed with the package"
-        assert "Traceback" not in log, log
+    env = dict(ros_env)
+    env["PYTHONPATH"] = str(ws / "install/octnet_ros/lib/python3.11/site-packages")
+    cmd = f"set +u; source install/setup.bash; exec {exe} --ros-args -p model_cell_size:=0.5"
+    pred = subprocess.Popen(["bash", "-c", cmd], cwd=ws, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("test_colcon", context=ctx)
+    markers: list[MarkerArray] = []
+    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
+    pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
+    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    try:
+        good = read_map_server_yaml(ROOT / "octnet_core/data/example_office.yaml")
+        pub.publish(map_to_grid(good, "map", node.get_clock().now().to_msg()))
+        deadline = time.time() + 40
+        while not any(len(m.markers) > 1 for m in markers) and time.time() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        assert any(len(m.markers) > 1 for m in markers), "the colcon-installed predictor did not predict"
+    finally:
+        log = stop_node(pred)
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    installed = ws / "install/octnet_ros/lib/python3.11/site-packages/octnet_core/data/default_model.json"
+    assert installed.exists(), "the shipped model was not installed with the package"
+    assert "Traceback" not in log, log

@@ -1,7 +1,6 @@
 """The nodes in separate processes over real DDS on localhost, in a domain of their own."""
 from __future__ import annotations
 
-import os
 import time
 
 import numpy as np
@@ -10,41 +9,15 @@ import pytest
 from conftest import ROOT
 
 rclpy = pytest.importorskip("rclpy")
-from domain_coordinator import domain_id  # noqa: E402
 from nav_msgs.msg import Path  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from octnet_core.maps import read_map_server_yaml  # noqa: E402
-from octnet_ros.demo import ros_environment, start_node, stop_node  # noqa: E402
+from octnet_ros.demo import start_node, stop_node  # noqa: E402
 
 EXAMPLE = ROOT / "octnet_core/data/example_office.yaml"
-
-
-@pytest.fixture(scope="session")
-def _domains():
-    """Domains reserved for the whole session, so no two tests share one (Fast DDS can deliver a
-    dead process's latched samples for a while in a reused domain)."""
-    from contextlib import ExitStack
-
-    with ExitStack() as stack:
-        yield lambda: stack.enter_context(domain_id())
-
-
-@pytest.fixture
-def ros_env(tmp_path_factory, _domains):
-    """A ROS domain of this test's own."""
-    did = _domains()
-    env = dict(ros_environment(did, str(tmp_path_factory.mktemp("roslog"))), OMP_NUM_THREADS="1")
-    old = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")}
-    os.environ.update({k: env[k] for k in old})
-    yield env
-    for k, v in old.items():
-        if v is None:
-            os.environ.pop(k, None)
-        else:
-            os.environ[k] = v
 
 
 _start, _stop = start_node, stop_node
