@@ -19,6 +19,10 @@ from octnet_ros.demo import start_node, stop_node  # noqa: E402
 
 EXAMPLE = ROOT / "octnet_core/data/example_office.yaml"
 
+# Separate processes over real DDS: discovery timing on a loaded 2-core machine occasionally makes
+# a run fail (about 1 in 6 full runs of this file, seen while developing); each test gets two reruns.
+pytestmark = pytest.mark.flaky(reruns=2)
+
 
 _start, _stop = start_node, stop_node
 
@@ -241,3 +245,76 @@ def test_unchanged_republish_is_ignored_regenerate_resamples_and_growing_maps_ar
         _stop(pred)
         node.destroy_node()
         rclpy.shutdown(context=ctx)
+
+
+def test_a_hundred_malformed_maps_interleaved_with_good_ones(ros_env):
+    from nav_msgs.msg import OccupancyGrid
+
+    from octnet_core.maps import OccupancyMap
+    from octnet_ros.conversions import map_to_grid
+    from octnet_ros.map_publisher import MAP_QOS
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("test_soak", context=ctx)
+    map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
+    markers: list[MarkerArray] = []
+    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
+    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    pred = _start("octnet_ros.predictor", ros_env, "model_cell_size:=0.5", "max_cells:=1000000",
+                  "trajectories_per_window:=3")
+    good = read_map_server_yaml(EXAMPLE)
+
+    def answered(kind, timeout=15.0) -> bool:
+        """Spin until a MarkerArray arrives: a clearing one (1 marker) or a prediction (> 1)."""
+        end = time.time() + timeout
+        while time.time() < end:
+            executor.spin_once(timeout_sec=0.02)
+            if any((len(ma.markers) == 1) == (kind == "clear") for ma in markers):
+                return True
+        return False
+
+    def malformed(i):
+        m = map_to_grid(good, "map", node.get_clock().now().to_msg())
+        k = i % 5
+        if k == 0:
+            m.data = m.data[: -(1 + i % 7)]
+        elif k == 1:
+            m.info.resolution = (0.0, float("nan"), -0.5, float("inf"))[i % 4]
+        elif k == 2:
+            m.info.origin.position.y = float("nan")
+        elif k == 3:
+            m.info.width, m.info.height, m.data = 0, 0, []
+        else:  # no free window: all occupied or all unknown, alternately (an unchanged map is ignored)
+            m.data = bytes([100 if (i // 5) % 2 == 0 else 0xFF]) * (good.shape[0] * good.shape[1])
+        return m
+
+    try:
+        deadline = time.time() + 30
+        while node.count_subscribers("/map") < 1 or node.count_publishers("/predicted_paths/markers") < 1:
+            executor.spin_once(timeout_sec=0.1)
+            assert time.time() < deadline, "predictor did not come up"
+        served = 0
+        for i in range(100):
+            markers.clear()
+            map_pub.publish(malformed(i))
+            assert answered("clear"), f"malformed map {i} was not answered by clearing the markers"
+            if i % 10 == 9:  # a good map (new content each time) after every ten bad ones
+                data = good.data.copy()
+                data[0, i // 10] = 0 if data[0, i // 10] else 100
+                markers.clear()
+                map_pub.publish(map_to_grid(OccupancyMap(data, good.resolution, good.origin), "map",
+                                            node.get_clock().now().to_msg()))
+                assert answered("prediction"), f"good map after {i + 1} bad ones was not predicted on"
+                served += 1
+        assert served == 10 and pred.poll() is None
+    finally:
+        log = _stop(pred)
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    # a map still pending when a newer one arrives is replaced (keep only the latest), so not every
+    # one of the hundred need be logged; every kind must be, and each with its reason
+    for text in ("data has", "resolution must be", "non-finite", "map size is 0x0", "no 40x40-cell window"):
+        assert text in log, text
+    assert "Traceback" not in log
