@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict
-
 import numpy as np
 import torch
 from tqdm import tqdm
@@ -142,6 +140,3 @@ def fit(train_envs: list[Environment], val_envs: list[Environment] | None = None
     }
     return OCTNet(config, ref_occ, [e.id for e in envs], w_mean, w_std, net, info)
 
-
-def config_summary(config: OCTNetConfig) -> str:
-    return ", ".join(f"{k}={v}" for k, v in asdict(config).items())

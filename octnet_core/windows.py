@@ -55,7 +55,8 @@ class Windows:
     cell_size: float
 
 
-def tile(blocked: np.ndarray, size: int, stride: int, min_free_fraction: float = 0.05) -> Windows:
+def tile(blocked: np.ndarray, size: int, stride: int, min_free_fraction: float = 0.05,
+         cell_size: float = 1.0) -> Windows:
     """Cover a blocked grid ``(h, w)`` with ``size``-cell windows every ``stride`` cells (the last
     window is aligned with the far edge, so every cell is covered); pad a smaller grid as blocked;
     keep the windows whose free fraction is at least ``min_free_fraction``."""
@@ -81,15 +82,14 @@ def tile(blocked: np.ndarray, size: int, stride: int, min_free_fraction: float =
     views = sliding_window_view(grid, (size, size))[rr.ravel(), cc.ravel()]
     free = 1.0 - views.reshape(len(views), -1).mean(axis=1)
     keep = free >= min_free_fraction
-    return Windows(views[keep].copy(), offsets[keep], 0.0)
+    return Windows(views[keep].copy(), offsets[keep], float(cell_size))
 
 
 def windows_for_map(m: OccupancyMap, cell_size: float, size: int, stride: int,
                     min_free_fraction: float = 0.05,
                     occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> Windows:
     """Resample ``m`` to ``cell_size`` and tile it (see :func:`resample_blocked`, :func:`tile`)."""
-    t = tile(resample_blocked(m, cell_size, occupied_threshold), size, stride, min_free_fraction)
-    return Windows(t.blocked, t.offsets, float(cell_size))
+    return tile(resample_blocked(m, cell_size, occupied_threshold), size, stride, min_free_fraction, cell_size)
 
 
 def window_to_world(m: OccupancyMap, windows: Windows, index: np.ndarray, points: np.ndarray) -> np.ndarray:
