@@ -1,10 +1,10 @@
 """Predictor latency and memory over real DDS on this machine (localhost, a domain of its own).
 
-Publishes maps repeatedly (one cell changed each time, so every one is predicted on) and measures
-from publishing the map to receiving that prediction's MarkerArray (published after its last
-Path): p50 and p95 over the repeats, beside the predictor's own figure for the same predictions
-(its log line), for a 40x40-cell map and a 2000x2000 map at 0.05 m; then the node's peak
-resident memory (VmHWM).
+Publishes maps repeatedly (one cell changed each time, so every one is predicted on). Reports, p50
+and p95 over the repeats, the node's own figure from its log line (map received in the callback ->
+last Path and the MarkerArray published; and the prediction alone within it) and the end-to-end
+figure seen here (map published -> MarkerArray received, DDS both ways included), for a
+40x40-cell map and a 2000x2000 map at 0.05 m; then the node's peak resident memory (VmHWM).
 
     python bench/bench_ros.py [--repeats 10]
 """
@@ -89,12 +89,16 @@ def main() -> None:
         log = stop_node(pred)
         node.destroy_node()
         rclpy.try_shutdown()
-    print("| map | publish -> markers received, p50 | p95 | predictor's own ms, p50 |\n|---|---|---|---|")
+    print("| map | in the node: map received -> last path and markers published, p50 | p95 | of which "
+          "prediction, p50 | end to end: published here -> markers received here, p50 | p95 |\n"
+          "|---|---|---|---|---|---|")
     for (label, lat), m in zip(results.items(), maps.values()):
         h, w = m.shape
-        own = [float(x) for x in re.findall(rf"map {w}x{h} .*? accepted/attempted, (\d+) ms", log)][1:]
-        print(f"| {label} | {1000 * np.percentile(lat, 50):.0f} ms | {1000 * np.percentile(lat, 95):.0f} ms | "
-              f"{np.median(own) if own else float('nan'):.0f} ms |")
+        lines = re.findall(rf"map {w}x{h} .*? accepted/attempted, (\d+) ms \(received -> published (\d+) ms\)", log)
+        own = np.array(lines[1:], float).reshape(-1, 2)  # the first is the warm-up
+        pct = lambda a, q: f"{np.percentile(a, q):.0f} ms" if len(a) else "n/a"  # noqa: E731
+        print(f"| {label} | {pct(own[:, 1], 50)} | {pct(own[:, 1], 95)} | {pct(own[:, 0], 50)} | "
+              f"{pct(1000 * lat, 50)} | {pct(1000 * lat, 95)} |")
     hwm = re.findall(r"peak memory (\d+) kB", log)
     print(f"\nnode peak resident memory: {int(hwm[-1]) / 1024:.0f} MiB" if hwm else "\n(peak memory not reported)")
 

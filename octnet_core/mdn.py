@@ -95,7 +95,15 @@ class MDN(nn.Module):
         ``temperature`` multiplies the component scales; ``mixture_temperature`` divides the mixture
         logits (> 1 flattens the weights towards uniform, spreading draws over more components).
         Both 1: exact draws from the model. Draws use the explicit generator: a seed reproduces them."""
-        logits, mu, scale = self(phi)
+        return self.draw(self(phi), n, generator, temperature, mixture_temperature)
+
+    @torch.no_grad()
+    def draw(self, params: tuple[torch.Tensor, torch.Tensor, torch.Tensor], n: int,
+             generator: torch.Generator | None = None, temperature: float = 1.0,
+             mixture_temperature: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
+        """As :meth:`sample`, from mixture parameters ``self(phi)`` computed once: repeated
+        rejection rounds on the same maps then cost no network pass."""
+        logits, mu, scale = params
         b, q, d = mu.shape
         probs = torch.softmax(logits / mixture_temperature, -1)
         comp = torch.multinomial(probs, n, replacement=True, generator=generator)  # (B, n)

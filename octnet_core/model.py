@@ -101,10 +101,11 @@ class OCTNet:
         gen = torch.Generator().manual_seed(int(seed) if seed is not None else int(torch.seed() % 2**63))
         temp = self.config.temperature if temperature is None else float(temperature)
         mix = self.config.mixture_temperature if mixture_temperature is None else float(mixture_temperature)
-        x = torch.from_numpy(np.asarray(phi, dtype=np.float32)[None])
+        with torch.no_grad():
+            params = self.network(torch.from_numpy(np.asarray(phi, dtype=np.float32)[None]))
 
         def draw(k: int) -> tuple[np.ndarray, np.ndarray]:
-            z, comp = self.network.sample(x, k, generator=gen, temperature=temp, mixture_temperature=mix)
+            z, comp = self.network.draw(params, k, generator=gen, temperature=temp, mixture_temperature=mix)
             return z[0].double().numpy() * self.w_std + self.w_mean, comp[0].numpy()
 
         return draw

@@ -15,6 +15,9 @@ from .sampler import curves_valid_in_grids
 from .windows import window_to_world, windows_for_map
 
 
+ROUND_CANDIDATES = 32768  # candidates drawn in one round over all windows at most
+
+
 class NoFreeSpaceError(OctnetError):
     """No window of the map has enough free space to predict in."""
 
@@ -59,30 +62,43 @@ def predict(model: OCTNet, m: OccupancyMap, s: PredictionSettings = PredictionSe
         raise NoFreeSpaceError(f"no {size}x{size}-cell window of {s.cell_size:g} m cells has at least "
                                f"{100 * s.min_free_fraction:.0f} % free space")
     phi = torch.from_numpy(model.encoder.encode(win.blocked))  # unknown and padding count as occupied
+    with torch.no_grad():
+        params = model.network(phi)  # once: every rejection round draws from the same mixtures
     gen = torch.Generator().manual_seed(int(seed) if seed is not None else int(torch.seed() % 2**63))
     temp = model.config.temperature if s.temperature is None else s.temperature
-    have = np.zeros(k, dtype=np.intp)
+    have = np.zeros(k, dtype=np.intp)  # accepted so far, per window
+    drawn = np.zeros(k, dtype=np.intp)  # candidates drawn so far, per window
     kept_w: list[np.ndarray] = []
     kept_k: list[np.ndarray] = []
-    attempts = valid = 0
-    per_round = max(32, 2 * s.per_window)
-    drawn = 0
-    while (have < s.per_window).any() and drawn < s.max_attempts:
-        b = min(per_round, s.max_attempts - drawn)
-        z, _ = model.network.sample(phi, b, generator=gen, temperature=temp)  # (K, b, D)
+    valid = 0
+    while True:
+        # a window draws until it has per_window curves or its attempts run out; one that has
+        # yielded nothing after a quarter of them stops early (it is almost surely hopeless)
+        active = np.nonzero((have < s.per_window) & (drawn < s.max_attempts)
+                            & ~((have == 0) & (4 * drawn >= s.max_attempts)))[0]
+        if len(active) == 0:
+            break
+        # round size from the pooled acceptance so far: few large rounds, not many small ones
+        rate = max(valid / drawn.sum(), 1.0 / s.max_attempts) if drawn.sum() else 0.05
+        need = int((s.per_window - have[active]).max())
+        b = int(min(int(s.max_attempts - drawn[active].min()), max(32, min(512, np.ceil(1.3 * need / rate)))))
+        b = max(1, min(b, ROUND_CANDIDATES // len(active)))  # bounds the memory of one round
+        sub = tuple(t[active] for t in params)
+        z, _ = model.network.draw(sub, b, generator=gen, temperature=temp)  # (A, b, D)
         w = z.double().numpy() * model.w_std + model.w_mean
-        ok = curves_valid_in_grids(model.embedding, w, win.blocked)
-        need = have < s.per_window
-        attempts += int(b * need.sum())
-        valid += int(ok[need].sum())
+        # a window near its budget uses only the draws it still has
+        left = np.minimum(s.max_attempts - drawn[active], b)
+        ok = curves_valid_in_grids(model.embedding, w, win.blocked[active]) & (np.arange(b)[None] < left[:, None])
+        drawn[active] += left
+        valid += int(ok.sum())
         # keep, per window, as many as it still needs (in draw order)
         rank = np.cumsum(ok, axis=1) - 1
-        take = ok & (rank < (s.per_window - have)[:, None])
-        kk, bb = np.nonzero(take)
-        kept_w.append(w[kk, bb])
-        kept_k.append(kk)
-        have += take.sum(axis=1)
-        drawn += b
+        take = ok & (rank < (s.per_window - have[active])[:, None])
+        aa, bb = np.nonzero(take)
+        kept_w.append(w[aa, bb])
+        kept_k.append(active[aa])
+        have[active] += take.sum(axis=1)
+    attempts = int(drawn.sum())
     weights = np.concatenate(kept_w) if kept_w else np.zeros((0, 2 * model.config.n_basis))
     which = np.concatenate(kept_k) if kept_k else np.zeros(0, dtype=np.intp)
     pts = model.embedding.evaluate(weights, s.n_points) if len(weights) else np.zeros((0, s.n_points, 2))

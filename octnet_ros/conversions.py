@@ -57,10 +57,11 @@ def map_to_grid(m: OccupancyMap, frame_id: str, stamp) -> OccupancyGrid:
 
 
 def headings(traj: np.ndarray) -> np.ndarray:
-    """``(P, 2)`` -> ``(P,)`` yaw along the direction of travel (the last point keeps the last segment's)."""
-    d = np.diff(traj, axis=0)
-    yaw = np.arctan2(d[:, 1], d[:, 0])
-    return np.append(yaw, yaw[-1]) if len(yaw) else np.zeros(len(traj))
+    """``(..., P, 2)`` -> ``(..., P)`` yaw along the direction of travel (the last point keeps
+    the last segment's)."""
+    d = np.diff(traj, axis=-2)
+    yaw = np.arctan2(d[..., 1], d[..., 0])
+    return np.concatenate([yaw, yaw[..., -1:]], axis=-1) if yaw.shape[-1] else np.zeros(traj.shape[:-1])
 
 
 def trajectory_to_path(traj: np.ndarray, frame_id: str, stamp) -> Path:

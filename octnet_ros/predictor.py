@@ -11,7 +11,9 @@ from __future__ import annotations
 import hashlib
 import sys
 import threading
+import time
 
+import numpy as np
 from nav_msgs.msg import OccupancyGrid, Path
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
@@ -23,7 +25,8 @@ from octnet_core.errors import OctnetError
 from octnet_core.model import OCTNet, default_model_path
 from octnet_core.prediction import PredictionSettings, predict
 
-from .conversions import clear_markers, grid_to_map, trajectories_to_markers, trajectory_to_path
+from .cdr import encoding_matches, path_cdr
+from .conversions import clear_markers, grid_to_map, headings, trajectories_to_markers, trajectory_to_path
 from .runner import run
 
 PATH_QUEUE = 1000  # publisher/subscriber depth for predicted_paths: one prediction's paths all fit
@@ -76,15 +79,19 @@ class Predictor(Node):
 
         self._cond = threading.Condition()
         self._pending: OccupancyGrid | None = None
+        self._received = 0.0  # perf_counter() when the pending map arrived
         self._current: OccupancyGrid | None = None
         self._last_digest: bytes | None = None
         self._force = False
         self._count = 0
         self._stop = False
+        # paths go out as CDR bytes built with numpy when that encoding is right for this RMW
+        self._raw_paths = encoding_matches()
         self._worker = threading.Thread(target=self._work, daemon=True)
         self._worker.start()
         self.get_logger().info(f"predictor ready: model {path} ({len(self.model.reference_ids)} reference maps), "
-                               f"map QoS durability {durability}")
+                               f"map QoS durability {durability}, paths encoded "
+                               f"{'from numpy' if self._raw_paths else 'by rclpy (numpy encoding does not match this RMW)'}")
 
     # --- parameters -----------------------------------------------------------------------
     def _check_parameters(self, params) -> SetParametersResult:
@@ -110,6 +117,7 @@ class Predictor(Node):
     def _on_map(self, msg: OccupancyGrid) -> None:
         with self._cond:
             self._pending = msg  # a newer map replaces one not yet started
+            self._received = time.perf_counter()
             self._cond.notify()
 
     def _on_regenerate(self, request, response):
@@ -120,6 +128,7 @@ class Predictor(Node):
             if self._pending is None:
                 self._pending = self._current
             self._force = True
+            self._received = time.perf_counter()
             self._cond.notify()
         response.success, response.message = True, "a fresh sample set was requested"
         return response
@@ -132,14 +141,14 @@ class Predictor(Node):
                     self._cond.wait()
                 if self._stop:
                     return
-                msg, force = self._pending, self._force
+                msg, force, received = self._pending, self._force, self._received
                 self._pending, self._force = None, False
             try:
-                self._predict(msg, force)
+                self._predict(msg, force, received)
             except Exception as e:  # never let a bad map or a bug kill the node
                 self.get_logger().error(f"prediction failed: {type(e).__name__}: {e}")
 
-    def _predict(self, msg: OccupancyGrid, force: bool) -> None:
+    def _predict(self, msg: OccupancyGrid, force: bool, received: float) -> None:
         frame = msg.header.frame_id or "map"
         stamp = self.get_clock().now().to_msg()
         try:
@@ -165,13 +174,24 @@ class Predictor(Node):
             self.get_logger().warning(f"no prediction for the {i.width}x{i.height} map: {e}")
             self.markers_pub.publish(clear_markers(frame, stamp))
             return
-        for t in p.trajectories:
-            self.paths_pub.publish(trajectory_to_path(t, frame, stamp))
+        self._publish_paths(p.trajectories, frame, stamp)
         width = max(2 * float(i.resolution), 0.02)
         self.markers_pub.publish(trajectories_to_markers(p.trajectories, frame, stamp, width))
         self.get_logger().info(
             f"prediction: map {i.width}x{i.height} at {i.resolution:g} m, {p.n_windows} windows, "
-            f"{len(p.trajectories)} paths, {p.valid}/{p.attempts} accepted/attempted, {p.ms:.0f} ms")
+            f"{len(p.trajectories)} paths, {p.valid}/{p.attempts} accepted/attempted, {p.ms:.0f} ms "
+            f"(received -> published {1000 * (time.perf_counter() - received):.0f} ms)")
+
+    def _publish_paths(self, trajs: np.ndarray, frame: str, stamp) -> None:
+        """One nav_msgs/Path per ``(K, P, 2)`` trajectory, all with ``stamp``."""
+        if not self._raw_paths:
+            for t in trajs:
+                self.paths_pub.publish(trajectory_to_path(t, frame, stamp))
+            return
+        half = headings(trajs) / 2
+        qz, qw = np.sin(half), np.cos(half)
+        for t, z, w in zip(trajs, qz, qw):
+            self.paths_pub.publish(path_cdr(t, z, w, frame, stamp.sec, stamp.nanosec))
 
     def shutdown(self) -> None:
         try:  # peak resident memory, for the benchmark and for operators

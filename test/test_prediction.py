@@ -40,3 +40,28 @@ def test_maps_without_free_windows_raise_a_named_error(tiny_model):
     unknown = OccupancyMap(np.full((50, 50), -1, np.int8), 0.05)
     with pytest.raises(NoFreeSpaceError):
         predict(tiny_model, unknown)
+
+
+def test_attempt_budget_per_window_and_hopeless_windows_stop_early(tiny_model, synthetic_envs):
+    # window 0 is a map like the model's training maps; the other two are free only in a 3x3
+    # pocket where no curve fits, so each gives up after a quarter of its attempts
+    data = np.full((40, 120), 100, np.int8)
+    data[:, :40] = synthetic_envs[0].map.data
+    for c in (40, 80):
+        data[10:13, c + 10:c + 13] = 0
+    m = OccupancyMap(data, 0.5)
+    s = PredictionSettings(cell_size=0.5, stride=40, min_free_fraction=0.005, per_window=5, max_attempts=2000)
+    p = predict(tiny_model, m, s, seed=0)
+    assert p.n_windows == 3
+    assert set(p.window.tolist()) == {0}  # paths only where they fit
+    assert p.attempts <= 3 * s.max_attempts
+    # each pocket stops after a quarter of its budget, overshooting by less than a round (512);
+    # without the early stop they would draw all 2 x 2000
+    assert p.attempts < s.max_attempts + 2 * (s.max_attempts // 4 + 512)
+
+
+def test_valid_never_exceeds_attempts_and_paths_per_window_are_capped(tiny_model):
+    m = _corridors(400, 400, 0.1, (0.0, 0.0, 0.0))
+    p = predict(tiny_model, m, PredictionSettings(cell_size=0.5, per_window=4, max_attempts=500), seed=3)
+    assert p.valid <= p.attempts <= p.n_windows * 500
+    assert np.bincount(p.window, minlength=p.n_windows).max() <= 4

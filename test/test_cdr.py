@@ -1,0 +1,32 @@
+"""The numpy CDR encoding of nav_msgs/Path against rclpy's own (de)serialization."""
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+from builtin_interfaces.msg import Time  # noqa: E402
+from nav_msgs.msg import Path  # noqa: E402
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+
+from octnet_ros.cdr import encoding_matches, path_cdr  # noqa: E402
+from octnet_ros.conversions import headings, trajectory_to_path  # noqa: E402
+
+
+def test_encoding_matches_this_rmw():
+    assert encoding_matches()
+
+
+@pytest.mark.parametrize("n_poses", [1, 2, 50, 333])
+@pytest.mark.parametrize("frame", ["map", "a_longer_frame_id", "x"])
+def test_path_bytes_deserialize_to_the_message_the_classes_build(n_poses, frame):
+    rng = np.random.default_rng(n_poses)
+    xy = rng.normal(0, 50, (n_poses, 2))
+    half = headings(xy) / 2
+    ours = path_cdr(xy, np.sin(half), np.cos(half), frame, 1765432100, 999_999_999)
+    ref = trajectory_to_path(xy, frame, Time(sec=1765432100, nanosec=999_999_999))
+    assert len(ours) == len(serialize_message(ref))
+    assert deserialize_message(ours, Path) == ref
+
+
+def test_headings_are_batched():
+    trajs = np.random.default_rng(0).normal(size=(4, 7, 2))
+    assert np.array_equal(headings(trajs), np.stack([headings(t) for t in trajs]))
