@@ -6,6 +6,8 @@ safetensors for arrays and a JSON file for metadata (never a pickle).
 """
 from __future__ import annotations
 
+import functools
+
 import json
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -77,6 +79,13 @@ class OCTNet:
         self.embedding = RBFEmbedding(self.config.n_basis, self.config.basis_length_scale, self.config.ridge)
         self.encoder = HausdorffEncoder(self.reference_occupied, self.config.hausdorff_length_scale)
         self.network.eval()
+
+    @functools.cached_property
+    def reference_clearance(self) -> float:
+        """Median distance (cells) from a free cell of the reference maps to the nearest occupied one."""
+        from .windows import median_clearance
+
+        return median_clearance(self.reference_occupied)
 
     @property
     def window_shape(self) -> tuple[int, int]:

@@ -12,7 +12,7 @@ from .errors import OctnetError
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
 from .model import OCTNet
 from .sampler import curves_valid_in_grids
-from .windows import window_to_world, windows_for_map
+from .windows import matched_cell_size, window_to_world, windows_for_map
 
 
 ROUND_CANDIDATES = 32768  # candidates drawn in one round over all windows at most
@@ -24,7 +24,8 @@ class NoFreeSpaceError(OctnetError):
 
 @dataclass(frozen=True)
 class PredictionSettings:
-    """How a map is predicted on. ``cell_size``: metres per model cell; ``stride``: window step in
+    """How a map is predicted on. ``cell_size``: metres per model cell (0: matched to the map, see
+    :func:`~octnet_core.windows.matched_cell_size`); ``stride``: window step in
     model cells; ``per_window``: trajectories wanted in each window; ``max_attempts``: candidates
     drawn per window at most."""
 
@@ -41,7 +42,7 @@ class PredictionSettings:
 @dataclass(frozen=True)
 class Prediction:
     """Trajectories ``(K, P, 2)`` metres in the map frame, the window of each ``(K,)``, candidates
-    drawn and valid, number of windows, milliseconds."""
+    drawn and valid, number of windows, milliseconds, metres per model cell used."""
 
     trajectories: np.ndarray
     window: np.ndarray
@@ -49,6 +50,7 @@ class Prediction:
     valid: int
     n_windows: int
     ms: float
+    cell_size: float
 
 
 def predict(model: OCTNet, m: OccupancyMap, s: PredictionSettings = PredictionSettings(),
@@ -56,10 +58,16 @@ def predict(model: OCTNet, m: OccupancyMap, s: PredictionSettings = PredictionSe
     """Sample trajectories over the whole of ``m`` (any size, resolution and origin)."""
     t0 = time.perf_counter()
     size = model.window_shape[0]
-    win = windows_for_map(m, s.cell_size, size, s.stride, s.min_free_fraction, s.occupied_threshold)
+    cell = s.cell_size
+    if cell == 0:
+        try:
+            cell = matched_cell_size(m, model.reference_clearance, s.occupied_threshold)
+        except ValueError:
+            raise NoFreeSpaceError("the map has no free cell") from None
+    win = windows_for_map(m, cell, size, s.stride, s.min_free_fraction, s.occupied_threshold)
     k = len(win.offsets)
     if k == 0:
-        raise NoFreeSpaceError(f"no {size}x{size}-cell window of {s.cell_size:g} m cells has at least "
+        raise NoFreeSpaceError(f"no {size}x{size}-cell window of {cell:g} m cells has at least "
                                f"{100 * s.min_free_fraction:.0f} % free space")
     phi = torch.from_numpy(model.encoder.encode(win.blocked))  # unknown and padding count as occupied
     with torch.no_grad():
@@ -103,4 +111,4 @@ def predict(model: OCTNet, m: OccupancyMap, s: PredictionSettings = PredictionSe
     which = np.concatenate(kept_k) if kept_k else np.zeros(0, dtype=np.intp)
     pts = model.embedding.evaluate(weights, s.n_points) if len(weights) else np.zeros((0, s.n_points, 2))
     world = window_to_world(m, win, which, pts) if len(pts) else pts
-    return Prediction(world, which, attempts, valid, k, 1000 * (time.perf_counter() - t0))
+    return Prediction(world, which, attempts, valid, k, 1000 * (time.perf_counter() - t0), cell)

@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
 
@@ -38,6 +39,28 @@ def resample_blocked(m: OccupancyMap, cell_size: float,
     r1c, c1c = np.minimum(r1, hs), np.minimum(c1, ws)
     count = sat[r1c][:, c1c] - sat[r0][:, c1c] - sat[r1c][:, c0] + sat[r0][:, c0]
     return (count > 0) | outside_r[:, None] | outside_c[None, :]
+
+
+def median_clearance(blocked: np.ndarray) -> float:
+    """Median over the free cells of a blocked grid ``(..., H, W)`` bool of the Euclidean distance
+    to the nearest blocked cell, in cells (each grid separately, then the median of all); NaN if
+    nothing is free."""
+    grids = blocked.reshape(-1, *blocked.shape[-2:])
+    d = [ndimage.distance_transform_edt(~g)[~g] for g in grids]
+    d = np.concatenate(d) if d else np.zeros(0)
+    return float(np.median(d)) if len(d) else float("nan")
+
+
+def matched_cell_size(m: OccupancyMap, reference_clearance: float,
+                      occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> float:
+    """Metres per model cell that give ``m``'s free space the median clearance (cells) of the
+    model's reference maps: a map's corridors then look as wide to the model as the ones it
+    learned from, whatever the map's resolution. Never finer than the map's own cells; quantised
+    to 1 cm so that a growing SLAM map keeps its scale."""
+    c = median_clearance(m.blocked(occupied_threshold)) * m.resolution  # metres
+    if not math.isfinite(c) or not reference_clearance > 0:
+        raise ValueError("no free cell to measure clearance on")
+    return max(m.resolution, round(c / reference_clearance, 2))
 
 
 @dataclass(frozen=True)

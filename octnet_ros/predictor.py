@@ -41,7 +41,8 @@ _INT = {  # name: (default, min, max, description)
     "max_cells": (25_000_000, 1, 2**31 - 1, "maps with more cells than this are rejected"),
 }
 _FLOAT = {
-    "model_cell_size": (0.3, 0.01, 10.0, "metres per model cell (Occ-Traj120 corridors are ~5 cells wide)"),
+    "model_cell_size": (0.3, 0.0, 10.0, "metres per model cell (Occ-Traj120 corridors are ~5 cells wide); "
+                        "0: matched to each map, its median clearance made the reference maps'"),
     "min_free_fraction": (0.05, 0.0, 1.0, "windows with a smaller free fraction are skipped"),
     "temperature": (0.0, 0.0, 10.0, "sampling temperature; 0 uses the model's default"),
 }
@@ -178,7 +179,8 @@ class Predictor(Node):
         width = max(2 * float(i.resolution), 0.02)
         self.markers_pub.publish(trajectories_to_markers(p.trajectories, frame, stamp, width))
         self.get_logger().info(
-            f"prediction: map {i.width}x{i.height} at {i.resolution:g} m, {p.n_windows} windows, "
+            f"prediction: map {i.width}x{i.height} at {i.resolution:g} m, {p.n_windows} windows of "
+            f"{p.cell_size:g} m cells, "
             f"{len(p.trajectories)} paths, {p.valid}/{p.attempts} accepted/attempted, {p.ms:.0f} ms "
             f"(received -> published {1000 * (time.perf_counter() - received):.0f} ms)")
 

@@ -60,3 +60,24 @@ def test_window_points_map_back_to_the_map_frame():
     assert np.allclose(p[0], [2.0, 4.0]) and np.allclose(p[1], [2.0, 4.1])
     with pytest.raises(ValueError, match="cell size"):
         resample_blocked(m, 0.0)
+
+
+def test_matched_cell_size_follows_the_corridors_not_the_resolution():
+    from octnet_core.windows import matched_cell_size, median_clearance
+
+    def corridor_map(res):  # 1.2 m corridors every 6 m, at any resolution
+        n = int(30 / res)
+        data = np.full((n, n), 100, np.int8)
+        step, width = int(round(6 / res)), int(round(1.2 / res))
+        for k in range(0, n, step):
+            data[k:k + width, :] = 0
+        return OccupancyMap(data, res)
+
+    coarse, fine = matched_cell_size(corridor_map(0.1), 2.0), matched_cell_size(corridor_map(0.025), 2.0)
+    assert abs(coarse - fine) <= 0.03  # same metres, whatever the cells
+    assert 0.1 <= fine <= 0.2  # the corridor's half width 0.6 m is ~2 cells of the model
+    # a corridor 1 cell wide: median clearance 1 cell; never finer than the map's cells
+    one = np.ones((9, 9), bool)
+    one[4] = False
+    assert median_clearance(one) == 1.0
+    assert matched_cell_size(OccupancyMap(np.where(one, 100, 0).astype(np.int8), 0.05), 4.0) == 0.05
