@@ -10,7 +10,8 @@ setup(
     version="0.1.0",
     description="OCTNet trajectory priors from occupancy maps, with ROS 2 nodes",
     packages=find_packages(include=["octnet_core", "octnet_core.*", "octnet_ros", "octnet_ros.*"]),
-    package_data={"octnet_core": ["data/*.json", "data/*.safetensors", "data/*.yaml", "data/*.pgm"]},
+    package_data={"octnet_core": ["data/*.json", "data/*.safetensors", "data/*.yaml", "data/*.pgm",
+                                  "data/models/*.json", "data/models/*.safetensors"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

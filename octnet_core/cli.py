@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import OctnetError
+from .methods import METHODS as TRAINABLE
 
 EXIT_USAGE = 2
 
@@ -64,17 +65,9 @@ def _ids_for(args) -> list[str]:
     return ids
 
 
-def _load_model(path: str | None):
-    from .model import OCTNet, default_model_path
-
-    return OCTNet.load(path if path else default_model_path())
-
-
 # --- train ------------------------------------------------------------------------------------
 def cmd_train(args) -> int:
     from .datasets import load_environments, read_ids
-    from .model import OCTNetConfig
-    from .training import fit
 
     ids = _ids_for(args)
     val_ids = read_ids(args.val_ids) if args.val_ids else []
@@ -82,21 +75,43 @@ def cmd_train(args) -> int:
     if overlap:
         raise OctnetError(f"{len(overlap)} map(s) are in both --ids and --val-ids, e.g. '{sorted(overlap)[0]}': "
                           "validation maps must stay out of training")
-    config = OCTNetConfig(distribution=args.dist, n_components=args.components, width=args.width,
-                          depth=args.depth, dropout=args.dropout, n_basis=args.basis, ridge=args.ridge,
-                          augment=args.augment, epochs=args.epochs, maps_per_batch=args.maps_per_batch,
-                          trajectories_per_map=args.trajectories_per_map,
-                          lr=args.lr, weight_decay=args.weight_decay, bn_eps=args.bn_eps,
-                          bn_momentum=args.bn_momentum, bn_recalibrate=not args.no_bn_recalibrate,
-                          scale_floor=args.scale_floor, temperature=args.temperature, seed=args.seed)
+    method = args.method or f"octnet-{args.dist or 'normal'}"
+    if args.dist and method.startswith("octnet-") and method != f"octnet-{args.dist}":
+        raise OctnetError(f"--dist {args.dist} contradicts --method {method}")
     train = load_environments(args.dataset, ids)
-    val = load_environments(args.dataset, val_ids) if val_ids else None
     log = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr))
-    model = fit(train, val, config, progress=not args.quiet and sys.stderr.isatty(), log=log)
+    progress = not args.quiet and sys.stderr.isatty()
+    if method in ("gan", "cvae"):
+        from .cvae import CVAEConfig, fit_cvae
+        from .gan import GANConfig, fit_gan
+
+        cls, fit_fn = (GANConfig, fit_gan) if method == "gan" else (CVAEConfig, fit_cvae)
+        extra = {k: v for k, v in (("steps", args.steps), ("lr", args.lr)) if v is not None}
+        model = fit_fn(train, cls(n_basis=args.basis, ridge=args.ridge, seed=args.seed, **extra), progress, log)
+    elif method == "nearest-map":
+        from .nearest import fit_nearest
+
+        model = fit_nearest(train, per_map=args.nearest_per_map, n_basis=args.basis, ridge=args.ridge, seed=args.seed)
+    else:
+        from .model import OCTNetConfig
+        from .training import fit
+
+        config = OCTNetConfig(distribution="laplace" if method == "octnet-laplace" else "normal",
+                              n_components=args.components, width=args.width,
+                              depth=args.depth, dropout=args.dropout, n_basis=args.basis, ridge=args.ridge,
+                              augment=args.augment, epochs=args.epochs, maps_per_batch=args.maps_per_batch,
+                              trajectories_per_map=args.trajectories_per_map,
+                              lr=args.lr if args.lr is not None else 1e-3, weight_decay=args.weight_decay,
+                              bn_eps=args.bn_eps, bn_momentum=args.bn_momentum,
+                              bn_recalibrate=not args.no_bn_recalibrate, scale_floor=args.scale_floor,
+                              temperature=args.temperature, seed=args.seed,
+                              conditional=method != "unconditional")
+        val = load_environments(args.dataset, val_ids) if val_ids else None
+        model = fit(train, val, config, progress=progress, log=log)
+    model.info["method"] = method
     model.info["command"] = " ".join(["octnet"] + sys.argv[1:]) if sys.argv[0].endswith("octnet") else None
     st, js = model.save(args.out)
-    print(f"trained on {len(train)} maps in {model.info['train_seconds']:.0f} s "
-          f"({model.info['seconds_per_epoch']:.1f} s/epoch); wrote {js} and {st}")
+    print(f"{method}: trained on {len(train)} maps in {model.info['train_seconds']:.0f} s; wrote {js} and {st}")
     return 0
 
 
@@ -114,27 +129,44 @@ def _maps_for_generate(args):
     return [(i, (e := load_environment(args.dataset, i)).map, e.trajectories) for i in _ids_for(args)], "cells"
 
 
+def _model_for(method: str | None, path: str | None):
+    """(model, method name): ``path`` if given (any model file), else the shipped model of
+    ``method`` (no method: the shipped default)."""
+    from .methods import load_model, method_of, shipped_model_path
+
+    model = load_model(path if path else shipped_model_path(method or "octnet"))
+    found = method_of(model)
+    if method and path and found.split("-")[0] != method.split("-")[0]:
+        raise OctnetError(f"--model {path} is a '{found}' model, not '{method}'")
+    return model, method or found
+
+
 def cmd_generate(args) -> int:
+    from .methods import generate
     from .plotting import plot_map
 
     maps, units = _maps_for_generate(args)
-    model = _load_model(args.model)
+    model, method = _model_for(args.method, args.model)
     for key, m, _ in maps:
         if m.shape != model.window_shape:
             raise OctnetError(f"map '{key}' is {m.shape[0]}x{m.shape[1]} cells; this model takes "
                               f"{model.window_shape[0]}x{model.window_shape[1]}-cell maps (larger maps are "
                               "tiled by the ROS predictor)")
-    out = {"units": units, "maps": {}}
+    out = {"units": units, "method": method, "maps": {}}
     summary = []
     for key, m, truth in maps:
         t = time.perf_counter()
-        r = model.sample(m, args.num, args.points, seed=args.seed, max_attempts=args.max_attempts,
-                         temperature=args.temperature)
+        r = generate(model, method, m, args.num, args.points, seed=args.seed, max_attempts=args.max_attempts,
+                     temperature=args.temperature)
         ms = 1000 * (time.perf_counter() - t)
         out["maps"][key] = {"trajectories": np.round(r.trajectories, 4).tolist(),
-                            "accept_rate": round(r.accept_rate, 4)}
-        summary.append((key, len(r.trajectories), r.attempts, r.accept_rate, ms))
-        if len(r.trajectories) < args.num:
+                            "accept_rate": round(r.accept_rate, 4), "fallback": r.fallback}
+        summary.append((key, len(r.trajectories), r.fallback, r.attempts, r.accept_rate, ms))
+        if r.fallback:
+            print(f"octnet: warning: {key}: {r.fallback} of {len(r.trajectories)} trajectories are the "
+                  f"least-overlap fallback (not valid): fewer were valid within {args.max_attempts} attempts",
+                  file=sys.stderr)
+        elif len(r.trajectories) < args.num:
             print(f"octnet: warning: {key}: only {len(r.trajectories)} of {args.num} trajectories were valid "
                   f"within {args.max_attempts} attempts", file=sys.stderr)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
@@ -143,8 +175,9 @@ def cmd_generate(args) -> int:
         key, m, truth = maps[0]
         trajs = [np.asarray(t) for t in out["maps"][key]["trajectories"]]
         plot_map(m, trajs, args.plot, title=f"{key}: {len(trajs)} generated trajectories", truth=truth)
-    for key, n, att, rate, ms in summary[:20]:
-        print(f"{key}: {n} valid trajectories of {args.points} points, {att} drawn "
+    for key, n, fb, att, rate, ms in summary[:20]:
+        kind = f"{n - fb} valid + {fb} fallback trajectories" if fb else f"{n} valid trajectories"
+        print(f"{key}: {method}: {kind} of {args.points} points, {att} drawn "
               f"(acceptance {100 * rate:.1f} %), {ms:.0f} ms")
     if len(summary) > 20:
         print(f"... and {len(summary) - 20} more maps")
@@ -153,38 +186,54 @@ def cmd_generate(args) -> int:
 
 
 # --- evaluate ---------------------------------------------------------------------------------
-METHODS = ("octnet", "nearest-map", "floor")
+EVAL_METHODS = ("octnet",) + TRAINABLE + ("floor",)
+
+
+def _overrides(items: list[str] | None) -> dict[str, str]:
+    out = {}
+    for item in items or []:
+        name, sep, path = item.partition("=")
+        if not sep or name not in TRAINABLE or not path:
+            raise OctnetError(f"--model-for takes NAME=PATH with NAME one of {', '.join(TRAINABLE)}, got '{item}'")
+        out[name] = path
+    return out
 
 
 def cmd_evaluate(args) -> int:
     from .datasets import load_environments
-    from .evaluation import NearestMapMethod, OCTNetMethod, evaluate, markdown_table
+    from .evaluation import ModelMethod, evaluate, markdown_table
 
     methods = [s.strip() for s in args.methods.split(",") if s.strip()]
-    bad = [m for m in methods if m not in METHODS]
+    bad = [m for m in methods if m not in EVAL_METHODS]
     if bad or not methods:
-        raise OctnetError(f"unknown method '{bad[0] if bad else ''}'; choose from {', '.join(METHODS)}")
+        raise OctnetError(f"unknown method '{bad[0] if bad else ''}'; choose from {', '.join(EVAL_METHODS)}")
+    if args.train_dataset:
+        print("octnet: warning: --train-dataset is no longer used (nearest-map is a shipped model)", file=sys.stderr)
+    paths = _overrides(args.model_for)
+    if args.model:
+        paths.setdefault("octnet", args.model)
     envs = load_environments(args.dataset, _ids_for(args))
     if any(not e.trajectories for e in envs):
         raise OctnetError("every evaluated map needs its trajectories file")
-    model = _load_model(args.model) if ("octnet" in methods or "nearest-map" in methods) else None
+    models = {name: _model_for(None if name == "octnet" else name, paths.get(name))[0]
+              for name in methods if name != "floor"}  # all loaded first: a bad path fails before any run
+    eval_ids = {e.id for e in envs}
+    for name, model in models.items():
+        if eval_ids & set(model.info.get("train_ids") or []):
+            print(f"octnet: warning: some evaluated maps are among the {name} model's training maps",
+                  file=sys.stderr)
     results = {}
     for name in methods:
         t = time.perf_counter()
-        if name == "octnet":
-            method = OCTNetMethod(model, temperature=args.temperature, max_attempts=args.max_attempts)
-        elif name == "nearest-map":
-            ref_ids = model.info.get("train_ids") or []
-            if not ref_ids:
-                raise OctnetError("the model records no training ids, needed for the nearest-map baseline")
-            eval_ids = {e.id for e in envs}
-            if eval_ids & set(ref_ids):
-                print("octnet: warning: some evaluated maps are among the model's training maps",
-                      file=sys.stderr)
-            method = NearestMapMethod(load_environments(args.train_dataset or args.dataset, ref_ids))
+        if name == "floor":
+            method, label = "floor", name
         else:
-            method = "floor"
-        label = f"{name} ({Path(args.model).name if args.model else 'default model'})" if name == "octnet" else name
+            model = models[name]
+            label = f"{name} ({Path(paths[name]).name if name in paths else ('default model' if name == 'octnet' else 'shipped')})"
+            from .methods import method_of
+
+            method = ModelMethod(model, method_of(model) if name == "octnet" else name, label,
+                                 temperature=args.temperature, max_attempts=args.max_attempts)
         results[label] = evaluate(method, envs, args.num, args.points, args.seed)
         print(f"{name}: {time.perf_counter() - t:.0f} s", file=sys.stderr)
     print(f"{len(envs)} maps, {args.num} trajectories per map at {args.points} tau, seed {args.seed}; "
@@ -226,8 +275,13 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--dataset", required=True, help="Occ-Traj120 folder")
     t.add_argument("--ids", help="file of training map ids, one per line (default: all maps)")
     t.add_argument("--val-ids", help="file of validation map ids (validation NLL per epoch; never trained on)")
-    t.add_argument("--dist", choices=("laplace", "normal"), default="normal", help="component family")
-    t.add_argument("--epochs", type=_positive_int, default=300, help="passes over the training maps")
+    t.add_argument("--method", choices=TRAINABLE,
+                   help="what to train (default: octnet-normal, or octnet-DIST with --dist)")
+    t.add_argument("--dist", choices=("laplace", "normal"), help="OCTNet's component family (default normal)")
+    t.add_argument("--steps", type=_positive_int, help="gan/cvae: optimisation steps (default 2000 / 6000)")
+    t.add_argument("--nearest-per-map", type=_positive_int, default=100,
+                   help="nearest-map: trajectories stored per reference map")
+    t.add_argument("--epochs", type=_positive_int, default=300, help="octnet: passes over the training maps")
     t.add_argument("--out", required=True, help="model path: writes OUT.safetensors and OUT.json")
     t.add_argument("--components", type=_positive_int, default=60, help="mixture components Q")
     t.add_argument("--width", type=_positive_int, default=500)
@@ -240,7 +294,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--maps-per-batch", type=_positive_int, default=32, help="maps per optimisation step")
     t.add_argument("--trajectories-per-map", type=_nonneg_int, default=16,
                    help="trajectories drawn per map and step (0: all of the map's)")
-    t.add_argument("--lr", type=_positive_float, default=1e-3)
+    t.add_argument("--lr", type=_positive_float, help="learning rate (default: octnet 1e-3, gan 1e-4, cvae 1e-3)")
     t.add_argument("--weight-decay", type=float, default=0.0)
     t.add_argument("--bn-eps", type=_positive_float, default=1e-3)
     t.add_argument("--bn-momentum", type=_positive_float, default=0.01)
@@ -255,7 +309,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     g = sub.add_parser("generate", help="sample valid trajectories for maps",
                        description="Sample valid trajectories for a map file or for listed dataset maps.")
-    g.add_argument("--model", help="model path (default: the shipped model)")
+    g.add_argument("--method", choices=TRAINABLE, help="which method's model (default: the shipped default model)")
+    g.add_argument("--model", help="model path (default: the shipped model of --method)")
     g.add_argument("--map", help="an Occ-Traj120 map file or a map_server YAML")
     g.add_argument("--dataset", help="Occ-Traj120 folder (with --ids)")
     g.add_argument("--ids", help="file of map ids")
@@ -270,11 +325,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("evaluate", help="score methods on held-out maps (markdown table)",
                        description="Score methods on held-out maps: MTD and coverage (Hausdorff, Frechet, DTW).")
-    e.add_argument("--model", help="model path (default: the shipped model)")
+    e.add_argument("--model", help="model path for the 'octnet' row (default: the shipped default model)")
+    e.add_argument("--model-for", action="append", metavar="NAME=PATH",
+                   help="a model for method NAME instead of its shipped one (repeatable)")
     e.add_argument("--dataset", required=True)
     e.add_argument("--ids", required=True, help="file of evaluated map ids")
-    e.add_argument("--methods", default="octnet", help=f"comma-separated: {', '.join(METHODS)}")
-    e.add_argument("--train-dataset", help="folder of the model's training maps, for nearest-map (default: --dataset)")
+    e.add_argument("--methods", default="octnet", help=f"comma-separated: {', '.join(EVAL_METHODS)}")
+    e.add_argument("--train-dataset", help="unused since nearest-map ships its reference trajectories; accepted "
+                   "so that older command lines still run")
     e.add_argument("--num", type=_positive_int, default=50)
     e.add_argument("--points", type=_positive_int, default=50)
     e.add_argument("--seed", type=int, default=0)

@@ -1,4 +1,4 @@
-"""Scoring methods under one protocol, and the nearest-map baseline and the floor.
+"""Scoring methods under one protocol, and the floor.
 
 Protocol: for each held-out map, K accepted trajectories at P evenly spaced tau; ground truth at
 its raw waypoints; MTD and coverage per map under each metric, then averaged over maps.
@@ -13,17 +13,18 @@ import numpy as np
 
 from .datasets import Environment
 from .embedding import resample
-from .features import HausdorffEncoder
 from .maps import OccupancyMap
 from .metrics import METRICS, score
 
 
 @dataclass(frozen=True)
 class Generated:
-    """One method's output on one map: trajectories ``(K, P, 2)`` cells and its acceptance rate."""
+    """One method's output on one map: trajectories ``(K, P, 2)`` cells, its acceptance rate and
+    how many of the K came from a fallback (not valid)."""
 
     trajectories: np.ndarray
     accept_rate: float
+    fallback: int = 0
 
 
 class Method(Protocol):
@@ -32,15 +33,19 @@ class Method(Protocol):
     def generate(self, m: OccupancyMap, n: int, n_points: int, seed: int) -> Generated: ...
 
 
-class OCTNetMethod:
-    """A trained OCTNet under the evaluation protocol."""
+class ModelMethod:
+    """A trained model of any method (:mod:`octnet_core.methods`) under the evaluation protocol."""
 
-    def __init__(self, model, name: str = "octnet", temperature: float | None = None, max_attempts: int = 20000):
-        self.model, self.name, self.temperature, self.max_attempts = model, name, temperature, max_attempts
+    def __init__(self, model, method: str, name: str | None = None, temperature: float | None = None,
+                 max_attempts: int = 20000):
+        self.model, self.method, self.name = model, method, name or method
+        self.temperature, self.max_attempts = temperature, max_attempts
 
     def generate(self, m, n, n_points, seed):
-        r = self.model.sample(m, n, n_points, seed=seed, max_attempts=self.max_attempts, temperature=self.temperature)
-        return Generated(r.trajectories, r.accept_rate)
+        from .methods import generate
+
+        g = generate(self.model, self.method, m, n, n_points, seed, self.max_attempts, self.temperature)
+        return Generated(g.trajectories, g.accept_rate, g.fallback)
 
 
 def polyline_valid(m: OccupancyMap, traj: np.ndarray, spacing: float = 0.1) -> bool:
@@ -50,36 +55,6 @@ def polyline_valid(m: OccupancyMap, traj: np.ndarray, spacing: float = 0.1) -> b
     f = (np.arange(n_sub) / n_sub)[None, :, None]
     pts = np.concatenate([(traj[:-1, None, :] + f * seg[:, None, :]).reshape(-1, 2), traj[-1:]])
     return not m.cells_blocked(pts).any()
-
-
-class NearestMapMethod:
-    """Retrieval baseline: the trajectories of the most similar reference map by S_H (then the next
-    most similar, if needed), kept where they are valid in the query map."""
-
-    name = "nearest-map"
-
-    def __init__(self, references: list[Environment], length_scale: float = 50.0):
-        self.references = references
-        self.encoder = HausdorffEncoder(np.stack([e.map.occupied() for e in references]), length_scale)
-
-    def generate(self, m, n, n_points, seed):
-        rng = np.random.default_rng(seed)
-        sim = self.encoder.encode(m.occupied())[0]
-        kept, examined = [], 0
-        for r in np.argsort(-sim, kind="stable"):
-            ref = self.references[r]
-            if ref.id == m.name:  # never retrieve the query itself
-                continue
-            for i in rng.permutation(len(ref.trajectories)):
-                examined += 1
-                if polyline_valid(m, ref.trajectories[i]):
-                    kept.append(ref.trajectories[i])
-                    if len(kept) == n:
-                        break
-            if len(kept) == n:
-                break
-        return Generated(resample(kept, n_points) if kept else np.zeros((0, n_points, 2)),
-                         len(kept) / max(examined, 1))
 
 
 def floor_scores(env: Environment, n: int, n_points: int, seed: int, metrics=METRICS) -> dict[str, float]:
@@ -98,14 +73,20 @@ def evaluate(method: Method | str, envs: list[Environment], n: int = 50, n_point
     no trajectory at all (those are left out of the distance means and counted in 'failed_maps')."""
     rows = []
     failed = 0
-    seconds = []
+    seconds, gen_seconds = [], []
+    generated = fallback = fallback_maps = 0
     for env in envs:
         t = time.perf_counter()
         if method == "floor":
             s = floor_scores(env, n, n_points, seed, metrics)
             s["accept_rate"] = 1.0
+            gen_seconds.append(0.0)
         else:
             g = method.generate(env.map, n, n_points, seed)
+            gen_seconds.append(time.perf_counter() - t)
+            generated += len(g.trajectories)
+            fallback += g.fallback
+            fallback_maps += g.fallback > 0
             if len(g.trajectories) == 0:
                 failed += 1
                 seconds.append(time.perf_counter() - t)
@@ -121,18 +102,25 @@ def evaluate(method: Method | str, envs: list[Environment], n: int = 50, n_point
     out["maps"] = len(envs)
     out["failed_maps"] = failed
     out["seconds_per_map"] = float(np.mean(seconds)) if seconds else 0.0
+    out["generation_seconds_per_map"] = float(np.mean(gen_seconds)) if gen_seconds else 0.0
+    out["fallback_rate"] = fallback / generated if generated else 0.0  # of the returned trajectories
+    out["fallback_maps"] = int(fallback_maps)
     return out
 
 
 def markdown_table(results: dict[str, dict[str, float]], metrics=METRICS) -> str:
-    """One row per method: MTD and coverage for each metric, acceptance, seconds per map."""
+    """One row per method: MTD and coverage for each metric, acceptance, fallback share of the
+    returned trajectories (and on how many maps it fired), generation seconds per map (scoring
+    excluded), maps with any trajectory."""
     head = ["method"] + [f"MTD {m}" for m in metrics] + [f"coverage {m}" for m in metrics] + \
-        ["accept", "s/map", "maps"]
+        ["accept", "fallback", "generation s/map", "maps"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name, r in results.items():
         cells = [name] + [f"{r.get(f'mtd_{m}', float('nan')):.2f}" for m in metrics] + \
             [f"{r.get(f'coverage_{m}', float('nan')):.2f}" for m in metrics] + \
-            [f"{100 * r.get('accept_rate', float('nan')):.1f} %", f"{r['seconds_per_map']:.2f}",
+            [f"{100 * r.get('accept_rate', float('nan')):.1f} %",
+             f"{100 * r.get('fallback_rate', 0.0):.1f} % ({r.get('fallback_maps', 0)} maps)",
+             f"{r.get('generation_seconds_per_map', float('nan')):.3f}",
              f"{r['maps'] - r['failed_maps']}/{r['maps']}"]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

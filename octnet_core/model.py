@@ -53,6 +53,7 @@ class OCTNetConfig:
     temperature: float = 1.0  # default sampling temperature (multiplies component scales)
     mixture_temperature: float = 1.0  # default temperature of the mixture weights (divides logits)
     seed: int = 0
+    conditional: bool = True  # False: phi is a constant (the unconditional baseline)
 
     @classmethod
     def from_dict(cls, d: dict) -> "OCTNetConfig":
@@ -95,7 +96,14 @@ class OCTNet:
     def encode(self, maps: list[OccupancyMap]) -> np.ndarray:
         """Maps of the model's window shape -> phi ``(K, N)``."""
         self._check_shapes(maps)
-        return self.encoder.encode(np.stack([m.occupied() for m in maps]))
+        return self.features(np.stack([m.occupied() for m in maps]))
+
+    def features(self, occupied: np.ndarray) -> np.ndarray:
+        """Occupied grids ``(K, H, W)`` bool -> phi ``(K, N)`` float32: S_H against each reference
+        map, or zeros for an unconditional model."""
+        if not self.config.conditional:
+            return np.zeros((len(occupied), len(self.reference_ids)), np.float32)
+        return self.encoder.encode(occupied)
 
     def _check_shapes(self, maps: list[OccupancyMap]) -> None:
         for m in maps:
@@ -130,6 +138,10 @@ class OCTNet:
                                max_attempts, occupied_threshold=occupied_threshold)
         return SampleResult(m.grid_to_world(res.trajectories), res.components, res.weights,
                             res.attempts, res.valid)
+
+    def map_drawer(self, m: OccupancyMap, seed: int | None, temperature: float | None = None):
+        """:meth:`drawer` for map ``m`` (the model's window shape)."""
+        return self.drawer(self.encode([m])[0], seed, temperature)
 
     # --- persistence --------------------------------------------------------------------------
     def save(self, path: str | Path) -> tuple[Path, Path]:

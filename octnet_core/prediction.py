@@ -69,7 +69,7 @@ def predict(model: OCTNet, m: OccupancyMap, s: PredictionSettings = PredictionSe
     if k == 0:
         raise NoFreeSpaceError(f"no {size}x{size}-cell window of {cell:g} m cells has at least "
                                f"{100 * s.min_free_fraction:.0f} % free space")
-    phi = torch.from_numpy(model.encoder.encode(win.blocked))  # unknown and padding count as occupied
+    phi = torch.from_numpy(model.features(win.blocked))  # unknown and padding count as occupied
     with torch.no_grad():
         params = model.network(phi)  # once: every rejection round draws from the same mixtures
     gen = torch.Generator().manual_seed(int(seed) if seed is not None else int(torch.seed() % 2**63))

@@ -110,7 +110,9 @@ def rejection_sample(draw: Drawer, embedding: RBFEmbedding, grid_map: OccupancyM
         rate = max(have / attempts, 0.02) if attempts else 0.3
         k = int(min(max_attempts - attempts, max(batch_size, 1.3 * (n - have) / rate)))
         w, comp = draw(k)
-        attempts += k
+        if len(w) == 0:  # a finite source (the nearest-map baseline) ran out
+            break
+        attempts += len(w)
         ok = curve_valid(embedding, w, grid_map, check_spacing, occupied_threshold=occupied_threshold)
         kept_w.append(w[ok])
         kept_c.append(comp[ok])
@@ -119,3 +121,33 @@ def rejection_sample(draw: Drawer, embedding: RBFEmbedding, grid_map: OccupancyM
     c = np.concatenate(kept_c)[:n] if kept_c else np.zeros(0, dtype=np.int64)
     return SampleResult(embedding.evaluate(w, n_points) if len(w) else np.zeros((0, n_points, 2)),
                         c, w, attempts, have)
+
+
+def overlap_fraction(embedding: RBFEmbedding, weights: np.ndarray, grid_map: OccupancyMap,
+                     check_spacing: float = 0.1, dense_points: int = 200,
+                     occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> np.ndarray:
+    """``(B, 2M)`` weights -> ``(B,)`` fraction of each curve's length (checked points at most
+    ``check_spacing`` cells apart) in blocked, unknown or out-of-map cells; 1 for non-finite curves."""
+    if len(weights) == 0:
+        return np.zeros(0)
+    pts = checked_points(embedding, weights, check_spacing, dense_points)
+    return grid_map.cells_blocked(pts, occupied_threshold).mean(axis=1)
+
+
+def sample_with_fallback(draw: Drawer, embedding: RBFEmbedding, grid_map: OccupancyMap, n: int,
+                         n_points: int = 50, max_attempts: int = 20000, fallback_draws: int = 3000,
+                         occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> tuple[SampleResult, int]:
+    """:func:`rejection_sample`, then the paper's fallback for the GAN and CVAE baselines: if fewer
+    than ``n`` were valid, draw ``fallback_draws`` more and fill the gap with the ones of least
+    overlap with blocked cells (:func:`overlap_fraction`). Returns the result (valid ones first)
+    and how many of its trajectories came from the fallback."""
+    res = rejection_sample(draw, embedding, grid_map, n, n_points, max_attempts, occupied_threshold=occupied_threshold)
+    gap = n - len(res.trajectories)
+    if gap <= 0 or fallback_draws <= 0:
+        return res, 0
+    w, comp = draw(fallback_draws)
+    frac = overlap_fraction(embedding, w, grid_map, occupied_threshold=occupied_threshold)
+    pick = np.argsort(frac, kind="stable")[:gap]
+    weights = np.concatenate([res.weights, w[pick]])
+    return SampleResult(embedding.evaluate(weights, n_points) if len(weights) else np.zeros((0, n_points, 2)),
+                        np.concatenate([res.components, comp[pick]]), weights, res.attempts, res.valid), len(pick)

@@ -55,12 +55,15 @@ def fit(train_envs: list[Environment], val_envs: list[Environment] | None = None
     emb = RBFEmbedding(config.n_basis, config.basis_length_scale, config.ridge)
     ref_occ = np.stack([e.map.occupied() for e in envs])
     encoder = HausdorffEncoder(ref_occ, config.hausdorff_length_scale)
-    phi = torch.from_numpy(encoder.encode(ref_occ))
+    constant = not config.conditional  # the unconditional baseline: phi carries no map information
+    phi = torch.from_numpy(np.zeros((len(ref_occ), len(ref_occ)), np.float32) if constant else encoder.encode(ref_occ))
     w, owner = _weights(envs, emb)
     w_mean, w_std = w.mean(axis=0), w.std(axis=0) + 1e-6
     z = torch.from_numpy(((w - w_mean) / w_std).astype(np.float32))
     if val_envs:
-        val_phi = torch.from_numpy(encoder.encode(np.stack([e.map.occupied() for e in val_envs])))
+        val_occ = np.stack([e.map.occupied() for e in val_envs])
+        val_phi = torch.from_numpy(np.zeros((len(val_occ), len(ref_occ)), np.float32) if constant
+                                   else encoder.encode(val_occ))
         vw, vowner = _weights(val_envs, emb)
         val_z = torch.from_numpy(((vw - w_mean) / w_std).astype(np.float32))
         val_owner = torch.from_numpy(vowner)

@@ -77,7 +77,7 @@ def test_evaluate_prints_a_markdown_table(trained, dataset, capsys):
     assert rc == 0
     out = capsys.readouterr().out
     assert "| method | MTD hausdorff | MTD frechet | MTD dtw |" in out
-    for name in ("octnet (model)", "nearest-map", "floor"):
+    for name in ("octnet (model)", "nearest-map (shipped)", "floor"):
         assert f"| {name} |" in out
 
 
@@ -137,3 +137,47 @@ class _no_exit:
 
     def __exit__(self, *exc):
         return False
+
+
+def test_every_method_trains_generates_and_evaluates_through_the_cli(dataset, tmp_path, capsys):
+    ids = ["--dataset", str(dataset), "--ids", str(dataset / "train.txt")]
+    small = {"cvae": ["--steps", "30"], "gan": ["--steps", "3"], "nearest-map": [],
+             "unconditional": ["--epochs", "2", "--components", "2", "--width", "32", "--depth", "1",
+                               "--maps-per-batch", "4"]}
+    for method, extra in small.items():
+        assert main(["train", "--method", method, *ids, *extra, "--out", str(tmp_path / method), "--quiet"]) == 0
+    capsys.readouterr()
+    out = tmp_path / "g.json"
+    assert main(["generate", "--method", "gan", "--model", str(tmp_path / "gan"), "--map",
+                 str(dataset / "occtraj_synthetic11_map.txt"), "--num", "4", "--max-attempts", "20",
+                 "--out", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["method"] == "gan"
+    entry = data["maps"]["synthetic11"]
+    assert len(entry["trajectories"]) == 4 and 0 <= entry["fallback"] <= 4  # the GAN's fallback fills up
+    argv = ["evaluate", "--dataset", str(dataset), "--ids", str(dataset / "val.txt"), "--num", "4", "--points",
+            "10", "--max-attempts", "50", "--methods", "cvae,gan,nearest-map,unconditional,floor"]
+    for method in small:
+        argv += ["--model-for", f"{method}={tmp_path / method}"]
+    assert main(argv) == 0
+    table = capsys.readouterr().out
+    assert "| accept | fallback | generation s/map | maps |" in table
+    for method in small:
+        assert f"| {method} ({method}) |" in table
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["evaluate", "--dataset", ".", "--ids", "x", "--methods", "gan", "--model-for", "gan"], "NAME=PATH"),
+    (["train", "--dataset", ".", "--out", "m", "--method", "octnet-laplace", "--dist", "normal"], "contradicts"),
+])
+def test_method_flag_mistakes(argv, message, tmp_path, capsys, monkeypatch, dataset):
+    monkeypatch.chdir(dataset)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+def test_generate_refuses_a_model_of_another_method(trained, tmp_path, capsys):
+    assert main(["generate", "--method", "gan", "--model", str(trained), "--map",
+                 str(ROOT / "octnet_core/data/example_office.yaml"), "--out", str(tmp_path / "o.json")]) == 2
+    assert "is a 'octnet-laplace' model, not 'gan'" in capsys.readouterr().err

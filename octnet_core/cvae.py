@@ -1,0 +1,106 @@
+"""The CVAE baseline of the paper: RBF weights through a 100-d latent, conditioned on the map image.
+
+Encoder q(z | w, map) and decoder p(w | z, map) share one convolutional map encoding; the decoder
+has five dense layers and a learned per-dimension output scale (Gaussian likelihood); training
+maximises the ELBO with the reparametrisation trick (Kingma & Welling 2014; Sohn et al. 2015),
+Adam lr 1e-3. Generation draws z from the N(0, I) prior and takes the decoder's mean.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+from tqdm import tqdm
+
+from .datasets import Environment
+from .embedding import RBFEmbedding
+from .errors import TrainingDivergedError
+from .generators import MapEncoder, WeightGenerator, mlp, training_set
+
+
+@dataclass(frozen=True)
+class CVAEConfig:
+    latent: int = 100
+    hidden: int = 256
+    map_dim: int = 128
+    steps: int = 6000
+    lr: float = 1e-3
+    maps_per_batch: int = 32
+    trajectories_per_map: int = 8
+    n_basis: int = 20
+    ridge: float = 1e-3
+    seed: int = 0
+
+
+class CVAENetwork(nn.Module):
+    def __init__(self, c: CVAEConfig, out_dim: int):
+        super().__init__()
+        self.latent = c.latent
+        self.map = MapEncoder(c.map_dim)
+        self.q = mlp([out_dim + c.map_dim, c.hidden, c.hidden, 2 * c.latent])
+        self.p = mlp([c.latent + c.map_dim] + [c.hidden] * 4 + [out_dim])  # five dense layers
+        self.log_sigma = nn.Parameter(torch.zeros(out_dim))
+
+    def loss(self, images: torch.Tensor, local: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+        """Negative ELBO per trajectory (nats) of standardised weights ``w`` ``(B, 2M)``; row b
+        belongs to map ``local[b]`` of ``images`` ``(m, 1, H, W)``."""
+        c = self.map(images)[local]
+        mu, log_var = self.q(torch.cat([w, c], dim=1)).chunk(2, dim=1)
+        log_var = log_var.clamp(-12, 8)
+        z = mu + torch.exp(0.5 * log_var) * torch.randn_like(mu)  # reparametrisation
+        mean = self.p(torch.cat([z, c], dim=1))
+        nll = (0.5 * ((w - mean) / torch.exp(self.log_sigma)) ** 2 + self.log_sigma
+               + 0.5 * math.log(2 * math.pi)).sum(dim=1)
+        kl = 0.5 * (mu ** 2 + log_var.exp() - 1 - log_var).sum(dim=1)
+        return (nll + kl).mean()
+
+    def generate(self, image: torch.Tensor, k: int, generator: torch.Generator) -> torch.Tensor:
+        z = torch.randn(k, self.latent, generator=generator)
+        return self.p(torch.cat([z, self.map(image).expand(k, -1)], dim=1))
+
+
+class CVAEModel(WeightGenerator):
+    method = "cvae"
+    config_type = CVAEConfig
+
+    @classmethod
+    def build(cls, config: CVAEConfig, out_dim: int) -> nn.Module:
+        return CVAENetwork(config, out_dim)
+
+
+def fit_cvae(train_envs: list[Environment], config: CVAEConfig = CVAEConfig(), progress: bool = True,
+             log=print) -> CVAEModel:
+    """Train the CVAE on the training maps' trajectories."""
+    t0 = time.perf_counter()
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    emb = RBFEmbedding(config.n_basis, None, config.ridge)
+    data = training_set(train_envs, emb)
+    net = CVAENetwork(config, data.z.shape[1])
+    opt = torch.optim.Adam(net.parameters(), lr=config.lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=config.steps)
+    log(f"CVAE: {len(train_envs)} maps, {len(data.z)} trajectories, w {data.z.shape[1]}-d, {config.steps} steps")
+    history = []
+    bar = tqdm(range(config.steps), desc="CVAE", disable=not progress, unit="step")
+    net.train()
+    for step in bar:
+        loss = net.loss(*data.batch(rng, config.maps_per_batch, config.trajectories_per_map))
+        if not torch.isfinite(loss):
+            raise TrainingDivergedError(f"CVAE training diverged at step {step + 1}; no model was written")
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)
+        opt.step()
+        sched.step()
+        if step % 200 == 0 or step == config.steps - 1:
+            history.append({"step": step + 1, "neg_elbo": float(loss.detach())})
+            bar.set_postfix(neg_elbo=f"{history[-1]['neg_elbo']:.2f}")
+            if not progress:
+                log(f"step {step + 1}/{config.steps}: negative ELBO {history[-1]['neg_elbo']:.2f}")
+    info = {"train_ids": [e.id for e in train_envs], "history": history,
+            "train_seconds": time.perf_counter() - t0, "torch": torch.__version__}
+    return CVAEModel(config, net, data.w_mean, data.w_std, train_envs[0].map.shape, info)

@@ -1,0 +1,119 @@
+"""The GAN baseline of the paper: RBF weights generated from a 100-d latent and the map image.
+
+Generator: the map's convolutional encoding concatenated with z ~ N(0, I) (100-d), five dense
+layers to the 2M weights. Critic: its own convolutional encoding of the map with the weights,
+dense layers to a score. Recipe: WGAN-GP (Gulrajani et al. 2017), the usual stable choice for
+small tabular GANs: 5 critic steps per generator step, gradient penalty 10 on the weights
+(the condition is held fixed), Adam lr 1e-4, betas (0.5, 0.9).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+from tqdm import tqdm
+
+from .datasets import Environment
+from .embedding import RBFEmbedding
+from .errors import TrainingDivergedError
+from .generators import MapEncoder, WeightGenerator, mlp, training_set
+
+
+@dataclass(frozen=True)
+class GANConfig:
+    latent: int = 100
+    hidden: int = 256
+    map_dim: int = 128
+    steps: int = 2000  # generator steps
+    critic_steps: int = 5
+    gradient_penalty: float = 10.0
+    lr: float = 1e-4
+    maps_per_batch: int = 32
+    trajectories_per_map: int = 8
+    n_basis: int = 20
+    ridge: float = 1e-3
+    seed: int = 0
+
+
+class GANNetwork(nn.Module):
+    def __init__(self, c: GANConfig, out_dim: int):
+        super().__init__()
+        self.latent = c.latent
+        self.g_map = MapEncoder(c.map_dim)
+        self.g = mlp([c.latent + c.map_dim] + [c.hidden] * 4 + [out_dim])  # five dense layers
+        self.d_map = MapEncoder(c.map_dim)
+        self.d = mlp([out_dim + c.map_dim, c.hidden, c.hidden, 1])
+
+    def sample(self, enc: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        """Generator's map encodings ``(B, map_dim)`` and latents ``(B, latent)`` -> standardised weights."""
+        return self.g(torch.cat([z, enc], dim=1))
+
+    def score(self, enc: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+        """Critic's map encodings ``(B, map_dim)`` and weights ``(B, 2M)`` -> scores ``(B,)``."""
+        return self.d(torch.cat([w, enc], dim=1))[:, 0]
+
+    def generate(self, image: torch.Tensor, k: int, generator: torch.Generator) -> torch.Tensor:
+        z = torch.randn(k, self.latent, generator=generator)
+        return self.g(torch.cat([z, self.g_map(image).expand(k, -1)], dim=1))
+
+
+class GANModel(WeightGenerator):
+    method = "gan"
+    config_type = GANConfig
+
+    @classmethod
+    def build(cls, config: GANConfig, out_dim: int) -> nn.Module:
+        return GANNetwork(config, out_dim)
+
+
+def fit_gan(train_envs: list[Environment], config: GANConfig = GANConfig(), progress: bool = True,
+            log=print) -> GANModel:
+    """Train the conditional WGAN-GP on the training maps' trajectories."""
+    t0 = time.perf_counter()
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    emb = RBFEmbedding(config.n_basis, None, config.ridge)
+    data = training_set(train_envs, emb)
+    net = GANNetwork(config, data.z.shape[1])
+    g_params = list(net.g_map.parameters()) + list(net.g.parameters())
+    d_params = list(net.d_map.parameters()) + list(net.d.parameters())
+    g_opt = torch.optim.Adam(g_params, lr=config.lr, betas=(0.5, 0.9))
+    d_opt = torch.optim.Adam(d_params, lr=config.lr, betas=(0.5, 0.9))
+    log(f"GAN: {len(train_envs)} maps, {len(data.z)} trajectories, w {data.z.shape[1]}-d, "
+        f"{config.steps} generator steps")
+    history = []
+    bar = tqdm(range(config.steps), desc="GAN", disable=not progress, unit="step")
+    for step in bar:
+        for _ in range(config.critic_steps):
+            img, local, real = data.batch(rng, config.maps_per_batch, config.trajectories_per_map)
+            with torch.no_grad():
+                fake = net.sample(net.g_map(img)[local], torch.randn(len(local), config.latent))
+            enc = net.d_map(img)[local]
+            a = torch.rand(len(local), 1)
+            mix = (a * real + (1 - a) * fake).requires_grad_(True)
+            grad, = torch.autograd.grad(net.score(enc, mix).sum(), mix, create_graph=True)
+            gp = ((grad.norm(dim=1) - 1) ** 2).mean()
+            d_loss = net.score(enc, fake).mean() - net.score(enc, real).mean() + config.gradient_penalty * gp
+            d_opt.zero_grad()
+            d_loss.backward()
+            d_opt.step()
+        img, local, _ = data.batch(rng, config.maps_per_batch, config.trajectories_per_map)
+        fake = net.sample(net.g_map(img)[local], torch.randn(len(local), config.latent))
+        g_loss = -net.score(net.d_map(img)[local], fake).mean()
+        g_opt.zero_grad()
+        g_loss.backward()
+        g_opt.step()
+        if not (torch.isfinite(d_loss) and torch.isfinite(g_loss)):
+            raise TrainingDivergedError(f"GAN training diverged at step {step + 1}; no model was written")
+        if step % 100 == 0 or step == config.steps - 1:
+            d, g = float(d_loss.detach()), float(g_loss.detach())
+            history.append({"step": step + 1, "critic_loss": d, "generator_loss": g})
+            bar.set_postfix(critic=f"{d:.3f}")
+            if not progress:
+                log(f"step {step + 1}/{config.steps}: critic loss {d:.3f}, generator loss {g:.3f}")
+    info = {"train_ids": [e.id for e in train_envs], "history": history,
+            "train_seconds": time.perf_counter() - t0, "torch": torch.__version__}
+    return GANModel(config, net, data.w_mean, data.w_std, train_envs[0].map.shape, info)

@@ -1,0 +1,167 @@
+"""What the GAN and CVAE baselines share: the training set in weight space, a convolutional map
+encoder, and a model class that draws RBF weights for a map and saves as safetensors + JSON.
+
+Both baselines condition on the binary map image (as in the paper), not on OCTNet's S_H features.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+import torch
+from safetensors.numpy import load_file, save_file
+from torch import nn
+
+from .datasets import Environment
+from .embedding import RBFEmbedding
+from .errors import DatasetError, ModelFileError
+from .maps import OccupancyMap
+
+FORMAT = "octnet-generator"
+FORMAT_VERSION = 1
+
+
+@dataclass
+class TrainingSet:
+    """Training maps as images ``(N, 1, H, W)`` float (1 = occupied), their trajectories' RBF
+    weights standardised ``(P, 2M)`` and the map of each ``(P,)``; the standardisation in cells."""
+
+    images: torch.Tensor
+    z: torch.Tensor
+    owner: np.ndarray
+    w_mean: np.ndarray
+    w_std: np.ndarray
+
+    def __post_init__(self) -> None:
+        self._order = np.argsort(self.owner, kind="stable")
+        self._starts = np.searchsorted(self.owner[self._order], np.arange(len(self.images) + 1))
+
+    def batch(self, rng: np.random.Generator, n_maps: int, per_map: int
+              ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``n_maps`` random maps with ``per_map`` of their trajectories each (with replacement) ->
+        (their images ``(m, 1, H, W)``, the row of each trajectory's map among them ``(B,)``,
+        standardised weights ``(B, 2M)``): the map encoder runs once per map, not per trajectory."""
+        maps = rng.choice(len(self.images), size=min(n_maps, len(self.images)), replace=False)
+        counts = self._starts[maps + 1] - self._starts[maps]
+        pick = (rng.random((len(maps), per_map)) * counts[:, None]).astype(np.intp)
+        rows = self._order[(self._starts[maps][:, None] + pick).ravel()]
+        local = torch.from_numpy(np.repeat(np.arange(len(maps)), per_map))
+        return self.images[torch.from_numpy(maps)], local, self.z[torch.from_numpy(rows)]
+
+
+def training_set(envs: list[Environment], embedding: RBFEmbedding) -> TrainingSet:
+    """Fit the embedding's weights to every trajectory of ``envs`` (one map shape)."""
+    if not envs or any(not e.trajectories for e in envs):
+        raise DatasetError("every training map needs trajectories")
+    if len({e.map.shape for e in envs}) != 1:
+        raise DatasetError("all maps must have one shape")
+    trajs = [t for e in envs for t in e.trajectories]
+    owner = np.concatenate([np.full(len(e.trajectories), i) for i, e in enumerate(envs)])
+    w = embedding.fit(trajs)
+    w_mean, w_std = w.mean(axis=0), w.std(axis=0) + 1e-6
+    images = torch.from_numpy(np.stack([e.map.occupied() for e in envs]).astype(np.float32)[:, None])
+    return TrainingSet(images, torch.from_numpy(((w - w_mean) / w_std).astype(np.float32)), owner, w_mean, w_std)
+
+
+class MapEncoder(nn.Module):
+    """Binary map image ``(B, 1, H, W)`` -> ``(B, out_dim)``: three stride-2 convolutions
+    (16, 32, 64 channels, LeakyReLU), pooled to 5x5, one linear layer."""
+
+    def __init__(self, out_dim: int = 128):
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Conv2d(1, 16, 4, 2, 1), nn.LeakyReLU(0.2),
+            nn.Conv2d(16, 32, 4, 2, 1), nn.LeakyReLU(0.2),
+            nn.Conv2d(32, 64, 4, 2, 1), nn.LeakyReLU(0.2),
+            nn.AdaptiveAvgPool2d(5), nn.Flatten(), nn.Linear(64 * 25, out_dim))
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        return self.net(images)
+
+
+def mlp(sizes: list[int], final_activation: bool = False) -> nn.Sequential:
+    """Dense layers ``sizes[0] -> ... -> sizes[-1]`` with LeakyReLU between them."""
+    layers: list[nn.Module] = []
+    for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
+        layers.append(nn.Linear(a, b))
+        if i < len(sizes) - 2 or final_activation:
+            layers.append(nn.LeakyReLU(0.2))
+    return nn.Sequential(*layers)
+
+
+@dataclass
+class WeightGenerator:
+    """A trained generator of RBF weights conditioned on a map image (subclassed per method).
+
+    Subclasses set ``method``, ``config_type`` and ``build(config, out_dim) -> nn.Module`` whose
+    ``generate(images (1, 1, H, W), k, generator) -> (k, 2M)`` standardised weights."""
+
+    method: ClassVar[str] = ""
+    config_type: ClassVar[type] = object
+
+    config: object
+    network: nn.Module
+    w_mean: np.ndarray  # (2M,) cells
+    w_std: np.ndarray  # (2M,) cells
+    window_shape: tuple[int, int]
+    info: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.embedding = RBFEmbedding(self.config.n_basis, None, self.config.ridge)
+        self.network.eval()
+
+    @classmethod
+    def build(cls, config, out_dim: int) -> nn.Module:
+        raise NotImplementedError
+
+    def map_drawer(self, m: OccupancyMap, seed: int | None, temperature: float | None = None):
+        """``k -> (weights (k, 2M) cells, zeros (k,))`` for map ``m`` (the model's window shape);
+        ``temperature`` is accepted for a common interface and ignored."""
+        if m.shape != self.window_shape:
+            raise ValueError(f"map is {m.shape[0]}x{m.shape[1]} cells; this model takes "
+                             f"{self.window_shape[0]}x{self.window_shape[1]}-cell maps")
+        gen = torch.Generator().manual_seed(int(seed) if seed is not None else int(torch.seed() % 2**63))
+        image = torch.from_numpy(m.occupied().astype(np.float32)[None, None])
+
+        @torch.no_grad()
+        def draw(k: int) -> tuple[np.ndarray, np.ndarray]:
+            z = self.network.generate(image, k, gen)
+            return z.double().numpy() * self.w_std + self.w_mean, np.zeros(k, dtype=np.int64)
+
+        return draw
+
+    def save(self, path: str | Path) -> tuple[Path, Path]:
+        """Write ``path.safetensors`` (network, standardisation) and ``path.json`` (metadata)."""
+        from .model import model_paths
+
+        st, js = model_paths(path)
+        st.parent.mkdir(parents=True, exist_ok=True)
+        tensors = {f"net.{k}": np.ascontiguousarray(v.detach().cpu().numpy()) for k, v in self.network.state_dict().items()}
+        tensors["w_mean"], tensors["w_std"] = self.w_mean.astype(np.float64), self.w_std.astype(np.float64)
+        save_file(tensors, str(st))
+        meta = {"format": FORMAT, "format_version": FORMAT_VERSION, "method": self.method,
+                "config": asdict(self.config), "window_shape": list(self.window_shape),
+                "out_dim": int(len(self.w_mean)), "info": self.info}
+        js.write_text(json.dumps(meta, indent=1))
+        return st, js
+
+    @classmethod
+    def from_files(cls, meta: dict, st: Path) -> "WeightGenerator":
+        """The model of ``meta`` (its JSON, already read) with the arrays of ``st``."""
+        known = {f.name for f in fields(cls.config_type)}
+        config = cls.config_type(**{k: v for k, v in meta["config"].items() if k in known})
+        try:
+            arrays = load_file(str(st))
+        except (OSError, Exception) as e:  # safetensors raises its own error types
+            raise ModelFileError(f"{st}: cannot read weights ({type(e).__name__}: {e})") from None
+        net = cls.build(config, int(meta["out_dim"]))
+        state = {k[4:]: torch.from_numpy(v) for k, v in arrays.items() if k.startswith("net.")}
+        try:
+            net.load_state_dict(state)
+        except RuntimeError as e:
+            first = str(e).splitlines()[0] if str(e) else "mismatch"
+            raise ModelFileError(f"{st}: network weights do not match the metadata ({first})") from None
+        return cls(config, net, arrays["w_mean"], arrays["w_std"], tuple(meta["window_shape"]), meta.get("info", {}))
