@@ -245,9 +245,40 @@ def cmd_evaluate(args) -> int:
 
 
 # --- plot -------------------------------------------------------------------------------------
+def _plot_comparison(args) -> int:
+    from .datasets import load_environments
+    from .plotting import plot_comparison
+
+    if not (args.dataset and args.ids):
+        raise OctnetError("--compare needs --dataset DIR and --ids FILE (the maps, one panel row each)")
+    names = [s.strip() for s in args.compare.split(",") if s.strip()]
+    bad = [n for n in names if n not in ("octnet",) + TRAINABLE]
+    if bad or not names:
+        raise OctnetError(f"unknown method '{bad[0] if bad else ''}'; choose from {', '.join(('octnet',) + TRAINABLE)}")
+    envs = load_environments(args.dataset, _ids_for(args))
+    paths = _overrides(args.model_for)
+    samples = {}
+    for name in names:
+        model, method = _model_for(None if name == "octnet" else name, paths.get(name))
+        rows = []
+        for e in envs:  # raw draws: no rejection, no fallback
+            w, _ = model.map_drawer(e.map, args.seed)(args.num)
+            rows.append(e.map.grid_to_world(model.embedding.evaluate(w, 50)))
+        samples[name] = rows
+    plot_comparison([e.map for e in envs], samples, args.out,
+                    title=f"{args.num} samples per method without rejection (seed {args.seed})")
+    print(f"wrote {args.out}: {len(envs)} maps x {len(names)} methods")
+    return 0
+
+
 def cmd_plot(args) -> int:
     from .maps import read_map
     from .plotting import plot_map
+
+    if args.compare:
+        return _plot_comparison(args)
+    if not (args.map and args.trajectories):
+        raise OctnetError("give --map FILE and --trajectories JSON, or --compare METHODS with --dataset and --ids")
 
     try:
         data = json.loads(Path(args.trajectories).read_text())
@@ -343,9 +374,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     pl = sub.add_parser("plot", help="draw generated trajectories on their map",
                         description="Draw trajectories from an 'octnet generate' JSON on a map.")
-    pl.add_argument("--map", required=True, help="the map file the trajectories were generated for")
-    pl.add_argument("--trajectories", required=True, help="JSON written by 'octnet generate'")
+    pl.add_argument("--map", help="the map file the trajectories were generated for")
+    pl.add_argument("--trajectories", help="JSON written by 'octnet generate'")
     pl.add_argument("--key", help="map key in the JSON (default: the first)")
+    pl.add_argument("--compare", metavar="METHODS",
+                    help="instead: raw samples (no rejection) of these comma-separated methods' shipped models "
+                         "on the --dataset/--ids maps, a panel per map and method (the paper's Fig. 5)")
+    pl.add_argument("--dataset", help="with --compare: Occ-Traj120 folder")
+    pl.add_argument("--ids", help="with --compare: file of map ids")
+    pl.add_argument("--num", type=_positive_int, default=50, help="with --compare: samples per map and method")
+    pl.add_argument("--model-for", action="append", metavar="NAME=PATH",
+                    help="with --compare: a model for method NAME instead of its shipped one (repeatable)")
+    pl.add_argument("--seed", type=int, default=0)
     pl.add_argument("--out", required=True, help="PNG to write")
     pl.set_defaults(func=cmd_plot)
     return p

@@ -39,6 +39,47 @@ def plot_map(m: OccupancyMap, trajectories: np.ndarray | list[np.ndarray], path:
     ax.set_ylim(0, h)
     ax.set_xlabel(f"cells  (resolution {m.resolution:g} m, origin {ox:g}, {oy:g}, yaw {yaw:g})")
     ax.set_title(title or f"{m.name}: {len(trajs)} trajectories")
+    return _save(fig, path)
+
+
+def plot_comparison(maps: list[OccupancyMap], samples: dict[str, list[np.ndarray]], path: str | Path,
+                    title: str | None = None) -> Path:
+    """A grid of panels (a row per map, a column per method) like the paper's Fig. 5:
+    ``samples[method][i]`` ``(K, P, 2)`` are that method's curves on ``maps[i]`` in its frame
+    (for Occ-Traj120 maps, cells), drawn over the map (free white, occupied black)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(samples)
+    fig, axes = plt.subplots(len(maps), len(names), figsize=(3 * len(names), 3 * len(maps)), dpi=110, squeeze=False)
+    for i, m in enumerate(maps):
+        img = np.where(m.blocked() & (m.data >= 0), 0.0, np.where(m.data < 0, 0.6, 1.0))
+        h, w = m.shape
+        for j, name in enumerate(names):
+            ax = axes[i, j]
+            ax.imshow(img, cmap="gray", vmin=0, vmax=1, origin="lower", extent=(0, w, 0, h), interpolation="nearest")
+            for t in samples[name][i]:
+                g = m.world_to_grid(np.asarray(t))
+                ax.plot(g[:, 0], g[:, 1], lw=0.7, alpha=0.6)
+            ax.set_xlim(0, w)
+            ax.set_ylim(0, h)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if i == 0:
+                ax.set_title(name)
+            if j == 0:
+                ax.set_ylabel(m.name)
+    if title:
+        fig.suptitle(title)
+    return _save(fig, path)
+
+
+def _save(fig, path: str | Path) -> Path:
+    """Write ``fig`` as a PNG at ``path`` (folders created) and free it."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

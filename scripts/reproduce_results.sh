@@ -23,3 +23,23 @@ done
 $O evaluate --dataset $D --ids $VA --num 50 --points 50 --seed 0 --methods octnet,nearest-map,floor \
   > runs/default.md
 cat runs/paper_normal.md runs/paper_laplace.md runs/default.md
+# Issue 4: the comparison. Train every method's model (as shipped in octnet_core/data/models;
+# SHIPPED=1 writes them there, otherwise to runs/models), then score all of them in one run and
+# draw raw samples on three validation maps (docs/RESULTS.md, "Comparison").
+M=runs/models
+[ "${SHIPPED:-0}" = 1 ] && M=octnet_core/data/models
+mkdir -p $M
+if [ "${RETRAIN:-0}" = 1 ]; then
+  $O train --method unconditional --dataset $D --ids $TR --val-ids $VA --dropout 0 --temperature 0.5 --quiet --out $M/unconditional
+  $O train --method octnet-laplace --dataset $D --ids $TR --val-ids $VA --dropout 0 --temperature 0.5 --quiet --out $M/octnet-laplace
+  $O train --method gan --dataset $D --ids $TR --quiet --out $M/gan
+  $O train --method cvae --dataset $D --ids $TR --quiet --out $M/cvae
+  $O train --method nearest-map --dataset $D --ids $TR --quiet --out $M/nearest-map
+  for n in unconditional octnet-laplace gan cvae nearest-map; do FOR="${FOR:-} --model-for $n=$M/$n"; done
+fi
+$O evaluate --dataset $D --ids $VA --num 50 --points 50 --seed 0 ${FOR:-} \
+  --methods octnet-laplace,octnet-normal,gan,cvae,nearest-map,unconditional,floor --json runs/comparison.json \
+  > runs/comparison.md
+$O plot --compare octnet-normal,gan,cvae --dataset $D --ids config/splits/fig5_maps.txt --num 50 --seed 0 ${FOR:-} \
+  --out docs/fig5_samples.png
+cat runs/comparison.md

@@ -181,3 +181,13 @@ def test_generate_refuses_a_model_of_another_method(trained, tmp_path, capsys):
     assert main(["generate", "--method", "gan", "--model", str(trained), "--map",
                  str(ROOT / "octnet_core/data/example_office.yaml"), "--out", str(tmp_path / "o.json")]) == 2
     assert "is a 'octnet-laplace' model, not 'gan'" in capsys.readouterr().err
+
+
+def test_plot_compare_draws_raw_samples_per_map_and_method(dataset, tmp_path, capsys):
+    (tmp_path / "three.txt").write_text("synthetic10\nsynthetic11\nsynthetic02\n")
+    png = tmp_path / "fig5.png"
+    assert main(["plot", "--compare", "octnet,nearest-map", "--dataset", str(dataset), "--ids",
+                 str(tmp_path / "three.txt"), "--num", "10", "--out", str(png)]) == 0
+    assert png.stat().st_size > 20_000 and "3 maps x 2 methods" in capsys.readouterr().out
+    assert main(["plot", "--out", str(png)]) == 2
+    assert "--compare" in capsys.readouterr().err

@@ -36,3 +36,31 @@ def test_main_job_on_the_example_map(tmp_path, capsys):
     assert entry["accept_rate"] > 0.05
     assert png.stat().st_size > 10_000
     assert "50 valid trajectories" in capsys.readouterr().out
+
+
+def test_a_shipped_model_of_every_method_loads_and_was_trained_on_the_training_split():
+    from octnet_core.methods import METHODS, load_model, method_of, shipped_model_path
+
+    split = sorted(ln for ln in (ROOT / "config/splits/occtraj120_train.txt").read_text().splitlines()
+                   if ln and not ln.startswith("#"))
+    for name in METHODS:
+        model = load_model(shipped_model_path(name))
+        assert method_of(model) == name and model.window_shape == (40, 40)
+        assert sorted(model.info["train_ids"]) == split, name
+
+
+def test_every_shipped_method_generates_on_the_example_map(tmp_path):
+    from octnet_core.methods import METHODS
+
+    example = ROOT / "octnet_core/data/example_office.yaml"
+    m = read_map(example)
+    for name in METHODS:
+        out = tmp_path / f"{name}.json"
+        assert main(["generate", "--method", name, "--map", str(example), "--num", "5", "--max-attempts", "3000",
+                     "--out", str(out)]) == 0
+        entry = json.loads(out.read_text())["maps"]["example_office.yaml"]
+        t = np.asarray(entry["trajectories"])
+        valid = len(t) - entry["fallback"]
+        assert valid >= 0 and (len(t) == 5 or entry["fallback"] == 0)
+        if valid:  # the valid ones come first
+            assert not m.cells_blocked(m.world_to_grid(t[:valid])).any()
