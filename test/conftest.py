@@ -82,6 +82,50 @@ def ros_env(tmp_path_factory, _domains):
             os.environ[k] = v
 
 
+class Listener:
+    """The test's side of a DDS test: an rclpy node in a context of its own, with its executor."""
+
+    def __init__(self, name: str):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self._rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def spin_until(self, done, timeout: float, step: float = 0.05) -> bool:
+        """Spin until ``done()`` is true (True) or ``timeout`` seconds pass (False)."""
+        import time
+
+        end = time.time() + timeout
+        while not done():
+            if time.time() > end:
+                return False
+            self.executor.spin_once(timeout_sec=step)
+        return True
+
+    def wait_for_predictor(self, topic: str = "/predicted_paths/markers", timeout: float = 30.0) -> None:
+        """Spin until the predictor subscribes ``/map`` and publishes ``topic`` (seen from here)."""
+        assert self.spin_until(lambda: self.node.count_subscribers("/map") >= 1
+                               and self.node.count_publishers(topic) >= 1, timeout, 0.1), "predictor did not come up"
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self._rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture
+def listener(ros_env, request):
+    """A :class:`Listener` in the test's own ROS domain, closed after the test."""
+    name = "test_" + "".join(c if c.isalnum() else "_" for c in request.node.name)[:40]
+    lst = Listener(name)
+    yield lst
+    lst.close()
+
+
 def pytest_sessionfinish(session, exitstatus):
     if os.environ.get("CI", "").lower() == "true":
         reporter = session.config.pluginmanager.get_plugin("terminalreporter")

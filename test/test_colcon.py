@@ -20,7 +20,7 @@ from octnet_ros.demo import stop_node  # noqa: E402
 COLCON = Path(sys.executable).with_name("colcon")
 
 
-def test_colcon_build_installs_a_working_predictor(tmp_path, ros_env):
+def test_colcon_build_installs_a_working_predictor(tmp_path, ros_env, listener):
     from nav_msgs.msg import OccupancyGrid
 
     from octnet_ros.conversions import map_to_grid
@@ -41,14 +41,10 @@ def test_colcon_build_installs_a_working_predictor(tmp_path, ros_env):
     cmd = f"set +u; source install/setup.bash; exec {exe} --ros-args -p model_cell_size:=0.5"
     pred = subprocess.Popen(["bash", "-c", cmd], cwd=ws, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node("test_colcon", context=ctx)
+    node, executor = listener.node, listener.executor
     markers: list[MarkerArray] = []
     node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
     pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
-    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
     try:
         good = read_map_server_yaml(ROOT / "octnet_core/data/example_office.yaml")
         pub.publish(map_to_grid(good, "map", node.get_clock().now().to_msg()))
@@ -58,8 +54,6 @@ def test_colcon_build_installs_a_working_predictor(tmp_path, ros_env):
         assert any(len(m.markers) > 1 for m in markers), "the colcon-installed predictor did not predict"
     finally:
         log = stop_node(pred)
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
     installed = ws / "install/octnet_ros/lib/python3.11/site-packages/octnet_core/data/default_model.json"
     assert installed.exists(), "the shipped model was not installed with the package"
     assert "Traceback" not in log, log

@@ -27,18 +27,14 @@ pytestmark = pytest.mark.flaky(reruns=2)
 _start, _stop = start_node, stop_node
 
 
-def test_latched_map_is_predicted_on_and_paths_lie_in_free_space(ros_env):
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node("test_listener", context=ctx)
+def test_latched_map_is_predicted_on_and_paths_lie_in_free_space(ros_env, listener):
+    node, executor = listener.node, listener.executor
     paths: list[Path] = []
     markers: list[MarkerArray] = []
     node.create_subscription(Path, "predicted_paths", paths.append,
                              QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
     node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
     regen = node.create_client(Trigger, "/predictor/regenerate")
-    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
     pub = _start("octnet_ros.map_publisher", ros_env, f"yaml_filename:={EXAMPLE}")
     pred = None
     try:
@@ -80,32 +76,23 @@ def test_latched_map_is_predicted_on_and_paths_lie_in_free_space(ros_env):
     finally:
         log = _stop(pred) if pred else ""
         _stop(pub)
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
     assert "prediction: map 40x40" in log
 
 
-def test_bad_maps_never_kill_the_node_and_the_next_good_map_is_served(ros_env):
+def test_bad_maps_never_kill_the_node_and_the_next_good_map_is_served(ros_env, listener):
     from nav_msgs.msg import OccupancyGrid
 
     from octnet_ros.conversions import map_to_grid
     from octnet_ros.map_publisher import MAP_QOS
 
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node("test_bad_maps", context=ctx)
+    node, executor = listener.node, listener.executor
     map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
     markers: list[MarkerArray] = []
     node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
-    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
     pred = _start("octnet_ros.predictor", ros_env, "model_cell_size:=0.5", "max_cells:=1000000")
     good = read_map_server_yaml(EXAMPLE)
     try:
-        deadline = time.time() + 30
-        while node.count_subscribers("/map") < 1 or node.count_publishers("/predicted_paths/markers") < 1:
-            executor.spin_once(timeout_sec=0.1)
-            assert time.time() < deadline, "predictor did not come up"
+        listener.wait_for_predictor()
 
         def spin(seconds):
             end = time.time() + seconds
@@ -165,23 +152,19 @@ def test_bad_maps_never_kill_the_node_and_the_next_good_map_is_served(ros_env):
         assert any(len(ma.markers) > 1 for ma in markers), "no prediction for the good map after bad ones"
     finally:
         log = _stop(pred)
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
     for text in ("data has", "resolution must be", "map size is 0x0", "non-finite", "more than max_cells",
                  "no 40x40-cell window"):
         assert text in log, f"{text!r} missing from the predictor's log:\n{log}"
 
 
-def test_unchanged_republish_is_ignored_regenerate_resamples_and_growing_maps_are_handled(ros_env):
+def test_unchanged_republish_is_ignored_regenerate_resamples_and_growing_maps_are_handled(ros_env, listener):
     from nav_msgs.msg import OccupancyGrid
 
     from octnet_core.maps import OccupancyMap
     from octnet_ros.conversions import map_to_grid
     from octnet_ros.map_publisher import MAP_QOS
 
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node("test_lifecycle", context=ctx)
+    node, executor = listener.node, listener.executor
     map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
     markers: list[MarkerArray] = []
     paths: list[Path] = []
@@ -189,8 +172,6 @@ def test_unchanged_republish_is_ignored_regenerate_resamples_and_growing_maps_ar
     node.create_subscription(Path, "predicted_paths", paths.append,
                              QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
     regen = node.create_client(Trigger, "/predictor/regenerate")
-    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
     pred = _start("octnet_ros.predictor", ros_env, "model_cell_size:=0.5")
     good = read_map_server_yaml(EXAMPLE)
 
@@ -213,10 +194,7 @@ def test_unchanged_republish_is_ignored_regenerate_resamples_and_growing_maps_ar
         return [p for p in paths if (p.header.stamp.sec, p.header.stamp.nanosec) == last]
 
     try:
-        deadline = time.time() + 30
-        while node.count_subscribers("/map") < 1 or node.count_publishers("/predicted_paths") < 1:
-            executor.spin_once(timeout_sec=0.1)
-            assert time.time() < deadline, "predictor did not come up"
+        listener.wait_for_predictor("/predicted_paths")
         time.sleep(1.0)  # let the predictor's publishers match our subscriptions
         map_pub.publish(map_to_grid(good, "map", node.get_clock().now().to_msg()))
         assert wait_prediction(), "no prediction for the first map"
@@ -243,25 +221,19 @@ def test_unchanged_republish_is_ignored_regenerate_resamples_and_growing_maps_ar
         assert pred.poll() is None
     finally:
         _stop(pred)
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
 
 
-def test_a_hundred_malformed_maps_interleaved_with_good_ones(ros_env):
+def test_a_hundred_malformed_maps_interleaved_with_good_ones(ros_env, listener):
     from nav_msgs.msg import OccupancyGrid
 
     from octnet_core.maps import OccupancyMap
     from octnet_ros.conversions import map_to_grid
     from octnet_ros.map_publisher import MAP_QOS
 
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node("test_soak", context=ctx)
+    node, executor = listener.node, listener.executor
     map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
     markers: list[MarkerArray] = []
     node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
-    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
     pred = _start("octnet_ros.predictor", ros_env, "model_cell_size:=0.5", "max_cells:=1000000",
                   "trajectories_per_window:=3")
     good = read_map_server_yaml(EXAMPLE)
@@ -291,10 +263,7 @@ def test_a_hundred_malformed_maps_interleaved_with_good_ones(ros_env):
         return m
 
     try:
-        deadline = time.time() + 30
-        while node.count_subscribers("/map") < 1 or node.count_publishers("/predicted_paths/markers") < 1:
-            executor.spin_once(timeout_sec=0.1)
-            assert time.time() < deadline, "predictor did not come up"
+        listener.wait_for_predictor()
         served = 0
         for i in range(100):
             markers.clear()
@@ -311,8 +280,6 @@ def test_a_hundred_malformed_maps_interleaved_with_good_ones(ros_env):
         assert served == 10 and pred.poll() is None
     finally:
         log = _stop(pred)
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
     # a map still pending when a newer one arrives is replaced (keep only the latest), so not every
     # one of the hundred need be logged; every kind must be, and each with its reason
     for text in ("data has", "resolution must be", "non-finite", "map size is 0x0", "no 40x40-cell window"):
