@@ -60,9 +60,10 @@ def bench_encoding() -> None:
 
 def bench_generation() -> None:
     from octnet_core.maps import read_map
-    from octnet_core.model import OCTNet, default_model_path
+    from octnet_core.methods import shipped_model_path
+    from octnet_core.model import OCTNet
 
-    model = OCTNet.load(default_model_path())
+    model = OCTNet.load(shipped_model_path("octnet-normal"))  # OCTNet's own generation
     m = read_map(ROOT / "octnet_core" / "data" / "example_office.yaml")
     model.sample(m, 5, seed=0)  # warm-up
     times, rates = [], []

@@ -20,6 +20,7 @@ from .datasets import Environment
 from .embedding import RBFEmbedding
 from .errors import TrainingDivergedError
 from .generators import MapEncoder, WeightGenerator, mlp, training_set
+from .windows import median_clearance
 
 
 @dataclass(frozen=True)
@@ -58,9 +59,13 @@ class CVAENetwork(nn.Module):
         kl = 0.5 * (mu ** 2 + log_var.exp() - 1 - log_var).sum(dim=1)
         return (nll + kl).mean()
 
-    def generate(self, image: torch.Tensor, k: int, generator: torch.Generator) -> torch.Tensor:
-        z = torch.randn(k, self.latent, generator=generator)
-        return self.p(torch.cat([z, self.map(image).expand(k, -1)], dim=1))
+    def condition(self, images: torch.Tensor) -> torch.Tensor:
+        """Map images ``(K, 1, H, W)`` -> encodings ``(K, map_dim)``."""
+        return self.map(images)
+
+    def decode(self, cond: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        """The decoder's mean weights for encodings ``(B, map_dim)`` and latents ``(B, latent)``."""
+        return self.p(torch.cat([z, cond], dim=1))
 
 
 class CVAEModel(WeightGenerator):
@@ -102,5 +107,6 @@ def fit_cvae(train_envs: list[Environment], config: CVAEConfig = CVAEConfig(), p
             if not progress:
                 log(f"step {step + 1}/{config.steps}: negative ELBO {history[-1]['neg_elbo']:.2f}")
     info = {"train_ids": [e.id for e in train_envs], "history": history,
+            "reference_clearance": median_clearance(np.stack([e.map.occupied() for e in train_envs])),
             "train_seconds": time.perf_counter() - t0, "torch": torch.__version__}
     return CVAEModel(config, net, data.w_mean, data.w_std, train_envs[0].map.shape, info)

@@ -20,6 +20,7 @@ from .datasets import Environment
 from .embedding import RBFEmbedding
 from .errors import TrainingDivergedError
 from .generators import MapEncoder, WeightGenerator, mlp, training_set
+from .windows import median_clearance
 
 
 @dataclass(frozen=True)
@@ -55,9 +56,12 @@ class GANNetwork(nn.Module):
         """Critic's map encodings ``(B, map_dim)`` and weights ``(B, 2M)`` -> scores ``(B,)``."""
         return self.d(torch.cat([w, enc], dim=1))[:, 0]
 
-    def generate(self, image: torch.Tensor, k: int, generator: torch.Generator) -> torch.Tensor:
-        z = torch.randn(k, self.latent, generator=generator)
-        return self.g(torch.cat([z, self.g_map(image).expand(k, -1)], dim=1))
+    def condition(self, images: torch.Tensor) -> torch.Tensor:
+        """Map images ``(K, 1, H, W)`` -> the generator's encodings ``(K, map_dim)``."""
+        return self.g_map(images)
+
+    def decode(self, cond: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        return self.sample(cond, z)
 
 
 class GANModel(WeightGenerator):
@@ -115,5 +119,6 @@ def fit_gan(train_envs: list[Environment], config: GANConfig = GANConfig(), prog
             if not progress:
                 log(f"step {step + 1}/{config.steps}: critic loss {d:.3f}, generator loss {g:.3f}")
     info = {"train_ids": [e.id for e in train_envs], "history": history,
+            "reference_clearance": median_clearance(np.stack([e.map.occupied() for e in train_envs])),
             "train_seconds": time.perf_counter() - t0, "torch": torch.__version__}
     return GANModel(config, net, data.w_mean, data.w_std, train_envs[0].map.shape, info)

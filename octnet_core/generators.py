@@ -96,8 +96,9 @@ def mlp(sizes: list[int], final_activation: bool = False) -> nn.Sequential:
 class WeightGenerator:
     """A trained generator of RBF weights conditioned on a map image (subclassed per method).
 
-    Subclasses set ``method``, ``config_type`` and ``build(config, out_dim) -> nn.Module`` whose
-    ``generate(images (1, 1, H, W), k, generator) -> (k, 2M)`` standardised weights."""
+    Subclasses set ``method``, ``config_type`` and ``build(config, out_dim) -> nn.Module`` with
+    ``latent``, ``condition(images (K, 1, H, W)) -> (K, C)`` and ``decode(condition (B, C),
+    z (B, latent)) -> (B, 2M)`` standardised weights."""
 
     method: ClassVar[str] = ""
     config_type: ClassVar[type] = object
@@ -117,19 +118,37 @@ class WeightGenerator:
     def build(cls, config, out_dim: int) -> nn.Module:
         raise NotImplementedError
 
+    @property
+    def reference_clearance(self) -> float:
+        """Median clearance (cells) of the training maps' free space, if training recorded it."""
+        return float(self.info.get("reference_clearance", float("nan")))
+
+    def windows_drawer(self, occupied: np.ndarray, seed: int | None, temperature: float | None = None):
+        """For K maps ``(K, H, W)`` bool, a function ``(active (A,) map indices, b) -> (A, b, 2M)``
+        weights in cells; the map encoder runs once here. ``temperature`` is accepted for a
+        common interface and ignored."""
+        gen = torch.Generator().manual_seed(int(seed) if seed is not None else int(torch.seed() % 2**63))
+        with torch.no_grad():
+            cond = self.network.condition(torch.from_numpy(np.asarray(occupied, np.float32)[:, None]))
+
+        @torch.no_grad()
+        def draw(active: np.ndarray, b: int) -> np.ndarray:
+            c = cond[torch.from_numpy(np.asarray(active, np.int64))].repeat_interleave(b, dim=0)
+            z = torch.randn(len(c), self.network.latent, generator=gen)
+            w = self.network.decode(c, z).view(len(active), b, -1)
+            return w.double().numpy() * self.w_std + self.w_mean
+
+        return draw
+
     def map_drawer(self, m: OccupancyMap, seed: int | None, temperature: float | None = None):
-        """``k -> (weights (k, 2M) cells, zeros (k,))`` for map ``m`` (the model's window shape);
-        ``temperature`` is accepted for a common interface and ignored."""
+        """``k -> (weights (k, 2M) cells, zeros (k,))`` for map ``m`` (the model's window shape)."""
         if m.shape != self.window_shape:
             raise ValueError(f"map is {m.shape[0]}x{m.shape[1]} cells; this model takes "
                              f"{self.window_shape[0]}x{self.window_shape[1]}-cell maps")
-        gen = torch.Generator().manual_seed(int(seed) if seed is not None else int(torch.seed() % 2**63))
-        image = torch.from_numpy(m.occupied().astype(np.float32)[None, None])
+        draw_windows = self.windows_drawer(m.occupied()[None], seed)
 
-        @torch.no_grad()
         def draw(k: int) -> tuple[np.ndarray, np.ndarray]:
-            z = self.network.generate(image, k, gen)
-            return z.double().numpy() * self.w_std + self.w_mean, np.zeros(k, dtype=np.int64)
+            return draw_windows(np.zeros(1, np.int64), k)[0], np.zeros(k, dtype=np.int64)
 
         return draw
 

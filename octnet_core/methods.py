@@ -18,17 +18,24 @@ METHODS = ("octnet-normal", "octnet-laplace", "unconditional", "gan", "cvae", "n
 FALLBACK_METHODS = ("gan", "cvae")
 
 
+#: the method of the shipped default model: the best row of the comparison (docs/RESULTS.md)
+DEFAULT_METHOD = "cvae"
+
+
 def shipped_model_path(method: str) -> Path:
     """The model of ``method`` shipped inside the package (``octnet``: the default model)."""
     from importlib.resources import files
 
-    from .model import default_model_path
-
-    if method in ("octnet", "octnet-normal"):
-        return default_model_path()
+    if method == "octnet":
+        method = DEFAULT_METHOD
     if method not in METHODS:
         raise ValueError(f"unknown method '{method}'; choose from {', '.join(METHODS)}")
     return Path(str(files("octnet_core") / "data" / "models" / f"{method}.json"))
+
+
+def default_model_path() -> Path:
+    """The shipped default model (used when no model or method is named)."""
+    return shipped_model_path(DEFAULT_METHOD)
 
 
 def load_model(path: str | Path):

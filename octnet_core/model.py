@@ -139,6 +139,21 @@ class OCTNet:
         return SampleResult(m.grid_to_world(res.trajectories), res.components, res.weights,
                             res.attempts, res.valid)
 
+    def windows_drawer(self, occupied: np.ndarray, seed: int | None, temperature: float | None = None):
+        """For K windows ``(K, H, W)`` bool (occupied or unknown), a function ``(active (A,) window
+        indices, b) -> (A, b, 2M)`` weights in cells: b draws from each active window's p(w | phi).
+        The network runs once here; every later round only draws from the mixtures."""
+        with torch.no_grad():
+            params = self.network(torch.from_numpy(self.features(occupied)))
+        gen = torch.Generator().manual_seed(int(seed) if seed is not None else int(torch.seed() % 2**63))
+        temp = self.config.temperature if temperature is None else float(temperature)
+
+        def draw(active: np.ndarray, b: int) -> np.ndarray:
+            z, _ = self.network.draw(tuple(t[active] for t in params), b, generator=gen, temperature=temp)
+            return z.double().numpy() * self.w_std + self.w_mean
+
+        return draw
+
     def map_drawer(self, m: OccupancyMap, seed: int | None, temperature: float | None = None):
         """:meth:`drawer` for map ``m`` (the model's window shape)."""
         return self.drawer(self.encode([m])[0], seed, temperature)
@@ -221,10 +236,3 @@ def model_paths(path: str | Path) -> tuple[Path, Path]:
     if p.suffix in (".json", ".safetensors"):
         p = p.with_suffix("")
     return p.with_name(p.name + ".safetensors"), p.with_name(p.name + ".json")
-
-
-def default_model_path() -> Path:
-    """The model shipped inside the package."""
-    from importlib.resources import files
-
-    return Path(str(files("octnet_core") / "data" / "default_model.json"))

@@ -6,7 +6,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
 from .errors import OctnetError
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
@@ -60,8 +59,11 @@ def predict(model: OCTNet, m: OccupancyMap, s: PredictionSettings = PredictionSe
     size = model.window_shape[0]
     cell = s.cell_size
     if cell == 0:
+        ref = getattr(model, "reference_clearance", float("nan"))
+        if not ref > 0:
+            raise OctnetError("this model records no reference clearance: set a cell size instead of 0 (matched)")
         try:
-            cell = matched_cell_size(m, model.reference_clearance, s.occupied_threshold)
+            cell = matched_cell_size(m, ref, s.occupied_threshold)
         except ValueError:
             raise NoFreeSpaceError("the map has no free cell") from None
     win = windows_for_map(m, cell, size, s.stride, s.min_free_fraction, s.occupied_threshold)
@@ -69,11 +71,10 @@ def predict(model: OCTNet, m: OccupancyMap, s: PredictionSettings = PredictionSe
     if k == 0:
         raise NoFreeSpaceError(f"no {size}x{size}-cell window of {cell:g} m cells has at least "
                                f"{100 * s.min_free_fraction:.0f} % free space")
-    phi = torch.from_numpy(model.features(win.blocked))  # unknown and padding count as occupied
-    with torch.no_grad():
-        params = model.network(phi)  # once: every rejection round draws from the same mixtures
-    gen = torch.Generator().manual_seed(int(seed) if seed is not None else int(torch.seed() % 2**63))
-    temp = model.config.temperature if s.temperature is None else s.temperature
+    if not hasattr(model, "windows_drawer"):
+        raise OctnetError(f"a {type(model).__name__} cannot predict on maps (it has no per-window sampler)")
+    # unknown and padding count as occupied
+    draw = model.windows_drawer(win.blocked, seed, s.temperature)
     have = np.zeros(k, dtype=np.intp)  # accepted so far, per window
     drawn = np.zeros(k, dtype=np.intp)  # candidates drawn so far, per window
     kept_w: list[np.ndarray] = []
@@ -91,9 +92,7 @@ def predict(model: OCTNet, m: OccupancyMap, s: PredictionSettings = PredictionSe
         need = int((s.per_window - have[active]).max())
         b = int(min(int(s.max_attempts - drawn[active].min()), max(32, min(512, np.ceil(1.3 * need / rate)))))
         b = max(1, min(b, ROUND_CANDIDATES // len(active)))  # bounds the memory of one round
-        sub = tuple(t[active] for t in params)
-        z, _ = model.network.draw(sub, b, generator=gen, temperature=temp)  # (A, b, D)
-        w = z.double().numpy() * model.w_std + model.w_mean
+        w = draw(active, b)  # (A, b, D) cells
         # a window near its budget uses only the draws it still has
         left = np.minimum(s.max_attempts - drawn[active], b)
         ok = curves_valid_in_grids(model.embedding, w, win.blocked[active]) & (np.arange(b)[None] < left[:, None])
@@ -107,7 +106,7 @@ def predict(model: OCTNet, m: OccupancyMap, s: PredictionSettings = PredictionSe
         kept_k.append(active[aa])
         have[active] += take.sum(axis=1)
     attempts = int(drawn.sum())
-    weights = np.concatenate(kept_w) if kept_w else np.zeros((0, 2 * model.config.n_basis))
+    weights = np.concatenate(kept_w) if kept_w else np.zeros((0, 2 * model.embedding.n_basis))
     which = np.concatenate(kept_k) if kept_k else np.zeros(0, dtype=np.intp)
     pts = model.embedding.evaluate(weights, s.n_points) if len(weights) else np.zeros((0, s.n_points, 2))
     world = window_to_world(m, win, which, pts) if len(pts) else pts

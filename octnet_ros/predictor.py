@@ -22,7 +22,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from octnet_core.errors import OctnetError
-from octnet_core.model import OCTNet, default_model_path
+from octnet_core.methods import default_model_path, load_model, method_of
 from octnet_core.prediction import PredictionSettings, predict
 
 from .cdr import encoding_matches, path_cdr
@@ -65,7 +65,10 @@ class Predictor(Node):
         self.add_on_set_parameters_callback(self._check_parameters)
 
         path = self.get_parameter("model_path").value or str(default_model_path())
-        self.model = OCTNet.load(path)
+        self.model = load_model(path)
+        if not hasattr(self.model, "windows_drawer"):
+            raise OctnetError(f"model_path {path}: a {method_of(self.model)} model cannot predict on maps; "
+                              "use an OCTNet, GAN or CVAE model")
         durability = self.get_parameter("map_durability").value
         if durability not in ("transient_local", "volatile"):
             raise OctnetError(f"map_durability must be transient_local or volatile, got '{durability}'")
@@ -90,7 +93,7 @@ class Predictor(Node):
         self._raw_paths = encoding_matches()
         self._worker = threading.Thread(target=self._work, daemon=True)
         self._worker.start()
-        self.get_logger().info(f"predictor ready: model {path} ({len(self.model.reference_ids)} reference maps), "
+        self.get_logger().info(f"predictor ready: model {path} ({method_of(self.model)}), "
                                f"map QoS durability {durability}, paths encoded "
                                f"{'from numpy' if self._raw_paths else 'by rclpy (numpy encoding does not match this RMW)'}")
 

@@ -54,6 +54,6 @@ def test_colcon_build_installs_a_working_predictor(tmp_path, ros_env, listener):
         assert any(len(m.markers) > 1 for m in markers), "the colcon-installed predictor did not predict"
     finally:
         log = stop_node(pred)
-    installed = ws / "install/octnet_ros/lib/python3.11/site-packages/octnet_core/data/default_model.json"
+    installed = ws / "install/octnet_ros/lib/python3.11/site-packages/octnet_core/data/models/cvae.json"
     assert installed.exists(), "the shipped model was not installed with the package"
     assert "Traceback" not in log, log

@@ -100,3 +100,27 @@ def test_unconditional_model_ignores_the_map(synthetic_envs, tmp_path):
 def test_generate_rejects_a_map_of_the_wrong_shape(gan):
     with pytest.raises(ValueError, match="40x40"):
         generate(gan, "gan", OccupancyMap(np.zeros((30, 30), np.int8), 1.0), 3)
+
+
+@pytest.mark.parametrize("which", ["gan", "cvae"])
+def test_generators_predict_on_large_maps_like_octnet(which, gan, cvae):
+    from octnet_core.prediction import PredictionSettings, predict
+
+    data = np.full((200, 300), 100, np.int8)
+    data[40:160, 20:280] = 0  # one big room
+    m = OccupancyMap(data, 0.1, (2.0, -3.0, 0.4))
+    model = {"gan": gan, "cvae": cvae}[which]
+    p = predict(model, m, PredictionSettings(cell_size=0.25, per_window=3, max_attempts=300), seed=0)
+    assert p.n_windows > 1 and p.attempts > 0
+    if len(p.trajectories):
+        assert not m.cells_blocked(m.world_to_grid(p.trajectories)).any()
+    again = predict(model, m, PredictionSettings(cell_size=0.25, per_window=3, max_attempts=300), seed=0)
+    assert np.array_equal(p.trajectories, again.trajectories)
+
+
+def test_nearest_map_cannot_predict_on_maps(synthetic_envs):
+    from octnet_core.errors import OctnetError
+    from octnet_core.prediction import predict
+
+    with pytest.raises(OctnetError, match="cannot predict"):
+        predict(fit_nearest(synthetic_envs[:3], per_map=5), OccupancyMap(np.zeros((80, 80), np.int8), 0.5))
