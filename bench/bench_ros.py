@@ -38,6 +38,7 @@ def corridors(n: int, res: float):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=10)
+    ap.add_argument("--log", action="store_true", help="also print the predictor's prediction log lines")
     args = ap.parse_args()
     from domain_coordinator import domain_id
 
@@ -99,6 +100,8 @@ def main() -> None:
         pct = lambda a, q: f"{np.percentile(a, q):.0f} ms" if len(a) else "n/a"  # noqa: E731
         print(f"| {label} | {pct(own[:, 1], 50)} | {pct(own[:, 1], 95)} | {pct(own[:, 0], 50)} | "
               f"{pct(1000 * lat, 50)} | {pct(1000 * lat, 95)} |")
+    if args.log:
+        print("\n".join(ln for ln in log.splitlines() if "prediction:" in ln))
     hwm = re.findall(r"peak memory (\d+) kB", log)
     print(f"\nnode peak resident memory: {int(hwm[-1]) / 1024:.0f} MiB" if hwm else "\n(peak memory not reported)")
 

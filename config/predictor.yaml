@@ -4,8 +4,8 @@ predictor:
   ros__parameters:
     model_path: ""                # model JSON/safetensors stem; "" = the model shipped in the package (read-only)
     map_durability: transient_local  # transient_local (nav2 map_server, slam_toolbox) or volatile (read-only)
-    model_cell_size: 0.3          # metres per model cell: Occ-Traj120 corridors are ~5 cells wide, indoor corridors ~1.5 m
-                                  # 0.0 = matched per map: median clearance of free space equal to the model's reference maps'
+    model_cell_size: 0.0          # metres per model cell; 0.0 = matched per map: the cell size that gives the map's free
+                                  # space the median clearance of the model's training maps (2 cells); e.g. 0.3 fixes it
     window_stride: 20             # step between overlapping 40x40-cell windows, model cells (1..40)
     min_free_fraction: 0.05       # windows with less free space are skipped (0..1)
     occupied_threshold: 65        # OccupancyGrid value at or above which a cell is occupied (nav2's); -1 is never free

@@ -63,9 +63,10 @@ class CVAENetwork(nn.Module):
         """Map images ``(K, 1, H, W)`` -> encodings ``(K, map_dim)``."""
         return self.map(images)
 
-    def decode(self, cond: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
-        """The decoder's mean weights for encodings ``(B, map_dim)`` and latents ``(B, latent)``."""
-        return self.p(torch.cat([z, cond], dim=1))
+    @property
+    def decoder(self) -> nn.Sequential:
+        """From ``cat([z, condition])`` to standardised weights."""
+        return self.p
 
 
 class CVAEModel(WeightGenerator):

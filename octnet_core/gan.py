@@ -60,8 +60,10 @@ class GANNetwork(nn.Module):
         """Map images ``(K, 1, H, W)`` -> the generator's encodings ``(K, map_dim)``."""
         return self.g_map(images)
 
-    def decode(self, cond: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
-        return self.sample(cond, z)
+    @property
+    def decoder(self) -> nn.Sequential:
+        """From ``cat([z, condition])`` to standardised weights."""
+        return self.g
 
 
 class GANModel(WeightGenerator):

@@ -97,8 +97,9 @@ class WeightGenerator:
     """A trained generator of RBF weights conditioned on a map image (subclassed per method).
 
     Subclasses set ``method``, ``config_type`` and ``build(config, out_dim) -> nn.Module`` with
-    ``latent``, ``condition(images (K, 1, H, W)) -> (K, C)`` and ``decode(condition (B, C),
-    z (B, latent)) -> (B, 2M)`` standardised weights."""
+    ``latent``, ``condition(images (K, 1, H, W)) -> (K, C)`` and ``decoder``, a Sequential
+    whose first layer is Linear on ``cat([z, condition])`` and whose output is standardised
+    weights ``(B, 2M)``."""
 
     method: ClassVar[str] = ""
     config_type: ClassVar[type] = object
@@ -128,14 +129,20 @@ class WeightGenerator:
         weights in cells; the map encoder runs once here. ``temperature`` is accepted for a
         common interface and ignored."""
         gen = torch.Generator().manual_seed(int(seed) if seed is not None else int(torch.seed() % 2**63))
+        net = self.network
+        first, rest = net.decoder[0], net.decoder[1:]  # the first layer acts on cat([z, condition])
         with torch.no_grad():
-            cond = self.network.condition(torch.from_numpy(np.asarray(occupied, np.float32)[:, None]))
+            cond = net.condition(torch.from_numpy(np.asarray(occupied, np.float32)[:, None]))
+            # the condition's share of the first layer, once per map instead of once per draw
+            from_cond = cond @ first.weight[:, net.latent:].T + first.bias  # (K, hidden)
+            w_z = first.weight[:, :net.latent].T.contiguous()  # (latent, hidden)
 
         @torch.no_grad()
         def draw(active: np.ndarray, b: int) -> np.ndarray:
-            c = cond[torch.from_numpy(np.asarray(active, np.int64))].repeat_interleave(b, dim=0)
-            z = torch.randn(len(c), self.network.latent, generator=gen)
-            w = self.network.decode(c, z).view(len(active), b, -1)
+            a = torch.from_numpy(np.asarray(active, np.int64))
+            z = torch.randn(len(a) * b, net.latent, generator=gen)
+            h = (z @ w_z).view(len(a), b, -1) + from_cond[a][:, None, :]
+            w = rest(h.view(len(a) * b, -1)).view(len(a), b, -1)
             return w.double().numpy() * self.w_std + self.w_mean
 
         return draw

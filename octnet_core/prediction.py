@@ -15,6 +15,7 @@ from .windows import matched_cell_size, window_to_world, windows_for_map
 
 
 ROUND_CANDIDATES = 32768  # candidates drawn in one round over all windows at most
+PROBE_RATE = 0.05  # acceptance assumed for sizing the first round
 
 
 class NoFreeSpaceError(OctnetError):
@@ -88,14 +89,16 @@ def predict(model: OCTNet, m: OccupancyMap, s: PredictionSettings = PredictionSe
         if len(active) == 0:
             break
         # round size from the pooled acceptance so far: few large rounds, not many small ones
-        rate = max(valid / drawn.sum(), 1.0 / s.max_attempts) if drawn.sum() else 0.05
+        # (the first round is a probe: PROBE_RATE assumed, so a window of a familiar map finishes in it)
+        rate = max(valid / drawn.sum(), 1.0 / s.max_attempts) if drawn.sum() else PROBE_RATE
         need = int((s.per_window - have[active]).max())
         b = int(min(int(s.max_attempts - drawn[active].min()), max(32, min(512, np.ceil(1.3 * need / rate)))))
         b = max(1, min(b, ROUND_CANDIDATES // len(active)))  # bounds the memory of one round
         w = draw(active, b)  # (A, b, D) cells
         # a window near its budget uses only the draws it still has
         left = np.minimum(s.max_attempts - drawn[active], b)
-        ok = curves_valid_in_grids(model.embedding, w, win.blocked[active]) & (np.arange(b)[None] < left[:, None])
+        ok = curves_valid_in_grids(model.embedding, w, win.blocked[active], output_points=s.n_points)
+        ok &= np.arange(b)[None] < left[:, None]
         drawn[active] += left
         valid += int(ok.sum())
         # keep, per window, as many as it still needs (in draw order)

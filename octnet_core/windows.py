@@ -26,14 +26,21 @@ def resample_blocked(m: OccupancyMap, cell_size: float,
     f = cell_size / m.resolution  # source cells per model cell
     blocked = m.blocked(occupied_threshold)
     hs, ws = blocked.shape
-    h, w = max(1, math.ceil(hs / f - 1e-9)), max(1, math.ceil(ws / f - 1e-9))
+    h, w = max(1, math.ceil(hs / f - 1e-6)), max(1, math.ceil(ws / f - 1e-6))
     # summed-area table: blocked count of any source rectangle in O(1), vectorised over all cells
-    sat = np.zeros((hs + 1, ws + 1), dtype=np.int64)
-    sat[1:, 1:] = blocked.cumsum(0).cumsum(1)
-    r0 = np.floor(np.arange(h) * f + 1e-9).astype(np.intp)
-    r1 = np.ceil(np.arange(1, h + 1) * f - 1e-9).astype(np.intp)
-    c0 = np.floor(np.arange(w) * f + 1e-9).astype(np.intp)
-    c1 = np.ceil(np.arange(1, w + 1) * f - 1e-9).astype(np.intp)
+    sat = np.zeros((hs + 1, ws + 1), dtype=np.int32)  # counts < 2**31 up to max_cells
+    np.cumsum(blocked, axis=0, dtype=np.int32, out=sat[1:, 1:])
+    np.cumsum(sat[1:, 1:], axis=1, out=sat[1:, 1:])
+    # cell edges in source cells; a relative tolerance keeps an edge that falls on a source edge
+    # (0.3 m over 0.05 m cells, with either value rounded through float32) from spilling over it
+    def lo(x: np.ndarray) -> np.ndarray:
+        return np.floor(x + 1e-6 * np.maximum(1.0, x)).astype(np.intp)
+
+    def hi(x: np.ndarray) -> np.ndarray:
+        return np.ceil(x - 1e-6 * np.maximum(1.0, x)).astype(np.intp)
+
+    r0, r1 = lo(np.arange(h) * f), hi(np.arange(1, h + 1) * f)
+    c0, c1 = lo(np.arange(w) * f), hi(np.arange(1, w + 1) * f)
     outside_r = r1 > hs
     outside_c = c1 > ws
     r1c, c1c = np.minimum(r1, hs), np.minimum(c1, ws)
@@ -56,8 +63,11 @@ def matched_cell_size(m: OccupancyMap, reference_clearance: float,
     """Metres per model cell that give ``m``'s free space the median clearance (cells) of the
     model's reference maps: a map's corridors then look as wide to the model as the ones it
     learned from, whatever the map's resolution. Never finer than the map's own cells; quantised
-    to 1 cm so that a growing SLAM map keeps its scale."""
-    c = median_clearance(m.blocked(occupied_threshold)) * m.resolution  # metres
+    to 1 cm so that a growing SLAM map keeps its scale. Maps over a million cells are measured on
+    every f-th row and column (f = ceil(sqrt(cells / 1e6)))."""
+    blocked = m.blocked(occupied_threshold)
+    f = max(1, math.ceil(math.sqrt(blocked.size / 1e6)))  # a statistic: a subsample of large maps does
+    c = median_clearance(blocked[::f, ::f]) * m.resolution * f  # metres
     if not math.isfinite(c) or not reference_clearance > 0:
         raise ValueError("no free cell to measure clearance on")
     return max(m.resolution, round(c / reference_clearance, 2))

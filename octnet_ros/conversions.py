@@ -31,6 +31,8 @@ def grid_to_map(msg: OccupancyGrid, max_cells: int) -> OccupancyMap:
     res = float(info.resolution)
     if not (math.isfinite(res) and res > 0):
         raise MapFormatError(f"resolution must be a positive finite number, got {res}")
+    # the message carries float32: 0.05 arrives as 0.0500000007; take the decimal it was written as
+    res = float(np.format_float_positional(np.float32(res), unique=True))
     p, q = info.origin.position, info.origin.orientation
     vals = (p.x, p.y, q.x, q.y, q.z, q.w)
     if not all(math.isfinite(v) for v in vals):

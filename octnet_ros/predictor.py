@@ -41,8 +41,8 @@ _INT = {  # name: (default, min, max, description)
     "max_cells": (25_000_000, 1, 2**31 - 1, "maps with more cells than this are rejected"),
 }
 _FLOAT = {
-    "model_cell_size": (0.3, 0.0, 10.0, "metres per model cell (Occ-Traj120 corridors are ~5 cells wide); "
-                        "0: matched to each map, its median clearance made the reference maps'"),
+    "model_cell_size": (0.0, 0.0, 10.0, "metres per model cell; 0 (default): matched to each map, so that its "
+                        "free space has the median clearance of the model's training maps"),
     "min_free_fraction": (0.05, 0.0, 1.0, "windows with a smaller free fraction are skipped"),
     "temperature": (0.0, 0.0, 10.0, "sampling temperature; 0 uses the model's default"),
 }

@@ -285,3 +285,40 @@ def test_a_hundred_malformed_maps_interleaved_with_good_ones(ros_env, listener):
     for text in ("data has", "resolution must be", "non-finite", "map size is 0x0", "no 40x40-cell window"):
         assert text in log, text
     assert "Traceback" not in log
+
+
+def test_a_large_rotated_map_is_tiled_and_every_pose_is_free(ros_env, listener):
+    from nav_msgs.msg import OccupancyGrid
+
+    from octnet_core.maps import OccupancyMap
+    from octnet_ros.conversions import map_to_grid
+    from octnet_ros.map_publisher import MAP_QOS
+
+    node = listener.node
+    map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
+    paths: list[Path] = []
+    markers: list[MarkerArray] = []
+    node.create_subscription(Path, "predicted_paths", paths.append,
+                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
+    # 2000 x 2000 cells at 0.05 m: 2 m corridors every 6 m, an unknown strip, a rotated origin
+    data = np.full((2000, 2000), 100, np.int8)
+    for k in range(60, 2000, 120):
+        data[k:k + 40, :] = 0
+        data[:, k:k + 40] = 0
+    data[:100] = -1
+    big = OccupancyMap(data, 0.05, (12.0, -30.0, 0.3))
+    pred = _start("octnet_ros.predictor", ros_env, "max_cells:=5000000", "trajectories_per_window:=2")
+    try:
+        listener.wait_for_predictor("/predicted_paths")
+        time.sleep(1.0)  # let the predictor's publishers match our subscriptions
+        map_pub.publish(map_to_grid(big, "map", node.get_clock().now().to_msg()))
+        assert listener.spin_until(lambda: any(len(ma.markers) > 1 for ma in markers), 90), "no prediction"
+        listener.spin_until(lambda: False, 1.0)  # the last paths
+        assert len(paths) > 50  # many windows, two paths each
+        xy = np.array([[q.pose.position.x, q.pose.position.y] for p in paths for q in p.poses])
+        assert not big.cells_blocked(big.world_to_grid(xy)).any()  # metres, rotated frame, free cells
+        assert all(p.header.frame_id == "map" for p in paths)
+    finally:
+        log = _stop(pred)
+    assert "map 2000x2000 at 0.05 m, 256 windows of 0.3 m cells" in log, log

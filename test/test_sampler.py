@@ -80,3 +80,23 @@ def test_grid_batch_check_agrees_with_the_single_map_check():
         m = from_binary(grids[k].astype(int))
         assert np.array_equal(got[k], curve_valid(emb, w[k], m))
     assert got.any() and not got.all()
+
+
+def test_checked_points_cover_every_curve_at_the_spacing_and_reject_wild_ones():
+    from octnet_core.sampler import MAX_SUBDIVISION, checked_points
+
+    emb = RBFEmbedding()
+    rng = np.random.default_rng(0)
+    slow = emb.fit([np.cumsum(rng.normal(0, 0.3, (30, 2)), axis=0) + 20 for _ in range(20)])
+    fast = slow[:3] * 10  # the same shapes stretched: longer steps
+    wild = np.full((1, 40), 1e6)
+    groups = checked_points(emb, np.concatenate([slow, fast, wild]), check_spacing=0.1)
+    seen = np.concatenate([idx for idx, _ in groups])
+    assert sorted(seen.tolist()) == list(range(24))  # every curve exactly once
+    for idx, pts in groups:
+        if np.isnan(pts).all():
+            assert idx.tolist() == [23]  # only the wild curve, counted as outside
+            continue
+        step = np.linalg.norm(np.diff(pts, axis=1), axis=-1).max()
+        assert step <= 0.1 * 1.05 and step > 0.1 / 2.2 / MAX_SUBDIVISION  # at the spacing, not far finer
+    assert len(groups) >= 3  # slow and fast curves are checked at different densities

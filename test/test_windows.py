@@ -81,3 +81,13 @@ def test_matched_cell_size_follows_the_corridors_not_the_resolution():
     one[4] = False
     assert median_clearance(one) == 1.0
     assert matched_cell_size(OccupancyMap(np.where(one, 100, 0).astype(np.int8), 0.05), 4.0) == 0.05
+
+
+def test_resampling_is_not_thrown_off_by_float32_resolutions():
+    # an OccupancyGrid carries its resolution as float32: 0.05 arrives as 0.0500000007
+    data = np.zeros((60, 60), np.int8)
+    data[:, :30] = 100  # a wall up to source column 30: model cells (6 source cells) 5-9 are free
+    exact = resample_blocked(OccupancyMap(data, 0.05), 0.3)
+    rounded = resample_blocked(OccupancyMap(data, float(np.float32(0.05))), 0.3)
+    assert np.array_equal(exact, rounded)
+    assert exact[:, :5].all() and not exact[:, 5:].any()
