@@ -147,6 +147,8 @@ def cmd_generate(args) -> int:
 
     maps, units = _maps_for_generate(args)
     model, method = _model_for(args.method, args.model)
+    if args.temperature is not None and not hasattr(getattr(model, "network", None), "draw"):  # not an MDN
+        print(f"octnet: warning: --temperature applies to OCTNet models; ignored for {method}", file=sys.stderr)
     for key, m, _ in maps:
         if m.shape != model.window_shape:
             raise OctnetError(f"map '{key}' is {m.shape[0]}x{m.shape[1]} cells; this model takes "

@@ -1,9 +1,12 @@
-"""nav_msgs/Path encoded straight from numpy into the CDR bytes that ``Publisher.publish`` accepts.
+"""nav_msgs/Path and visualization_msgs/MarkerArray encoded from numpy into the CDR bytes that
+``Publisher.publish`` accepts.
 
 Why not the message classes: building one ``PoseStamped`` (four Python message objects with
 checked setters) and converting it for the RMW costs ~30 us, so a prediction of 30 paths of 50
 poses spends ~50 ms in message plumbing on this machine, more than the prediction itself. Here the
-poses of a path are laid out as one numpy array (~0.1 ms). The encoding is plain little-endian
+poses of a path are laid out as one numpy array (~0.1 ms); a MarkerArray's markers are encoded
+field by field from their message objects, their points from numpy (for 2,250 paths: ~0.7 s with
+``Point`` objects). The encoding is plain little-endian
 CDR (XCDR1, what rmw_fastrtps and rmw_cyclonedds use for ROS 2 messages); :func:`encoding_matches`
 checks it against ``rclpy.serialization`` on the running RMW, and the node falls back to the
 message classes if it differs.
@@ -15,6 +18,112 @@ import struct
 import numpy as np
 
 _CDR_LE = b"\x00\x01\x00\x00"  # encapsulation: CDR, little endian, no options
+_PRIMITIVES = {"boolean": "?", "octet": "B", "uint8": "B", "int8": "b", "char": "B", "int16": "h", "uint16": "H",
+               "int32": "i", "uint32": "I", "int64": "q", "uint64": "Q", "float": "f", "double": "d"}
+
+
+class _Writer:
+    """Little-endian CDR with alignment counted from the end of the encapsulation header."""
+
+    def __init__(self) -> None:
+        self.parts: list[bytes] = [_CDR_LE]
+        self.pos = 0
+
+    def raw(self, b: bytes, align: int = 1) -> None:
+        pad = -self.pos % align
+        if pad:
+            self.parts.append(b"\x00" * pad)
+        self.parts.append(b)
+        self.pos += pad + len(b)
+
+    def value(self, code: str, v) -> None:
+        self.raw(struct.pack("<" + code, v), struct.calcsize(code))
+
+    def string(self, text: str) -> None:
+        b = text.encode() + b"\x00"
+        self.value("I", len(b))
+        self.raw(b)
+
+    def field(self, typ: str, v) -> None:
+        if typ in _PRIMITIVES:
+            self.value(_PRIMITIVES[typ], v)
+        elif typ == "string":
+            self.string(v)
+        elif typ.startswith("sequence<"):
+            inner = typ[len("sequence<"):-1].split(",")[0]
+            self.value("I", len(v))
+            if inner in _PRIMITIVES and len(v):
+                code = _PRIMITIVES[inner]
+                self.raw(np.asarray(v, dtype="<" + code).tobytes(), struct.calcsize(code))
+            else:
+                for e in v:
+                    self.field(inner, e)
+        else:  # a nested message
+            self.message(v)
+
+    def message(self, msg, points: np.ndarray | None = None) -> None:
+        for name, typ in msg.get_fields_and_field_types().items():
+            if name == "points" and points is not None:  # sequence<geometry_msgs/Point> from numpy
+                self.value("I", len(points))
+                if len(points):
+                    self.raw(np.ascontiguousarray(points, "<f8").tobytes(), 8)
+            else:
+                self.field(typ, getattr(msg, name))
+
+    def bytes(self) -> bytes:
+        return b"".join(self.parts)
+
+
+def markers_cdr(parts) -> bytes:
+    """A visualization_msgs/MarkerArray of ``(Marker without points, points (N, 3) or None)``.
+    Markers that differ from the one before only in ``id`` and points (the LINE_STRIPs) reuse its
+    encoding, with the id patched in: encoding every field of 2,000 markers in Python is slow."""
+    w = _Writer()
+    w.value("I", len(parts))
+    cache: dict = {}  # (template key, phase) -> (prefix bytes, id offset, suffix bytes)
+    prev = None
+    for mk, pts in parts:
+        n = 0 if pts is None else len(pts)
+        if prev is not None and n and _same_but_id(prev, mk):
+            key = (id(prev), w.pos % 8)
+            if key not in cache:
+                cache[key] = _template(prev, w.pos % 8)
+            prefix, id_at, suffix = cache[key]
+            head = bytearray(prefix)
+            struct.pack_into("<i", head, id_at, mk.id)
+            w.raw(bytes(head))
+            w.value("I", n)
+            w.raw(np.ascontiguousarray(pts, "<f8").tobytes(), 8)
+            w.raw(suffix)
+            continue
+        w.message(mk, pts)
+        prev = mk
+    return w.bytes()
+
+
+def _same_but_id(a, b) -> bool:
+    return (a.type == b.type and a.ns == b.ns and a.action == b.action and a.header is b.header
+            and a.pose == b.pose and a.scale == b.scale and a.color == b.color)
+
+
+def _template(mk, phase: int) -> tuple[bytes, int, bytes]:
+    """``mk`` encoded from ``phase`` (position mod 8): the bytes up to its points' count, the
+    offset of its id in them, and the bytes after its points (which end 8-aligned)."""
+    fields = list(mk.get_fields_and_field_types().items())
+    names = [f for f, _ in fields]
+    w = _Writer()
+    w.parts, w.pos = [], phase
+    id_at = 0
+    for name, typ in fields[:names.index("points")]:
+        if name == "id":
+            w.raw(b"", 4)
+            id_at = w.pos - phase
+        w.field(typ, getattr(mk, name))
+    prefix = b"".join(w.parts)
+    w.parts, w.pos = [], 0
+    for name, typ in fields[names.index("points") + 1:]:
+        w.field(typ, getattr(mk, name))
+    return prefix, id_at, b"".join(w.parts)
 
 
 def _align(pos: int, n: int) -> int:
@@ -48,21 +157,29 @@ def path_cdr(xy: np.ndarray, qz: np.ndarray, qw: np.ndarray, frame_id: str, sec:
 
 
 def encoding_matches() -> bool:
-    """True if, on this RMW, :func:`path_cdr` gives as many bytes as ``rclpy.serialization``
+    """True if, on this RMW, :func:`path_cdr` and :func:`markers_cdr` give as many bytes as ``rclpy.serialization``
     and they deserialize to the very message the classes build (checked for frame ids of every
     length modulo 8). Bytes are not compared: the RMW leaves alignment padding uninitialised."""
     from builtin_interfaces.msg import Time
     from nav_msgs.msg import Path
     from rclpy.serialization import deserialize_message, serialize_message
 
-    from .conversions import headings, trajectory_to_path
+    from visualization_msgs.msg import MarkerArray
+
+    from .conversions import headings, marker_parts, trajectories_to_markers, trajectory_to_path
 
     xy = np.array([[0.5, -1.25], [1.5, 2.0], [3.0, 2.5]])
     yaw = headings(xy)
     for frame in ("", "m", "ma", "map", "odom", "world", "map_abc", "map_abcd"):
         stamp = Time(sec=1234, nanosec=5678)
-        msg = trajectory_to_path(xy, frame, stamp)
+        # the reference is rclpy's own round trip (it rounds float32 fields such as colours)
+        ref = serialize_message(trajectory_to_path(xy, frame, stamp))
         ours = path_cdr(xy, np.sin(yaw / 2), np.cos(yaw / 2), frame, 1234, 5678)
-        if len(ours) != len(serialize_message(msg)) or deserialize_message(ours, Path) != msg:
+        if len(ours) != len(ref) or deserialize_message(ours, Path) != deserialize_message(ref, Path):
+            return False
+        trajs = np.stack([xy, xy[::-1] + 0.5, xy * 2])
+        ref = serialize_message(trajectories_to_markers(trajs, frame, stamp, 0.1))
+        ours = markers_cdr(marker_parts(trajs, frame, stamp, 0.1))
+        if len(ours) != len(ref) or deserialize_message(ours, MarkerArray) != deserialize_message(ref, MarkerArray):
             return False
     return True

@@ -88,24 +88,26 @@ def trajectory_to_path(traj: np.ndarray, frame_id: str, stamp) -> Path:
 MAX_MARKER_POINTS = 10000  # stay far below RViz's per-marker limits
 
 
-def trajectories_to_markers(trajs: np.ndarray, frame_id: str, stamp, width: float) -> MarkerArray:
-    """DELETEALL first, then a LINE_STRIP per trajectory and SPHERE_LISTs of starts and ends."""
-    out = MarkerArray()
+def marker_parts(trajs: np.ndarray, frame_id: str, stamp, width: float) -> list[tuple[Marker, np.ndarray | None]]:
+    """The markers of :func:`trajectories_to_markers` without their points, each with its points
+    ``(N, 3)`` metres (or None): DELETEALL, a LINE_STRIP per trajectory, SPHERE_LISTs of starts and
+    ends."""
     clear = Marker()
     clear.header.frame_id = frame_id
     clear.header.stamp = stamp
     clear.action = Marker.DELETEALL
-    out.markers.append(clear)
-    for i, t in enumerate(trajs[:MAX_MARKER_POINTS]):
+    parts: list[tuple[Marker, np.ndarray | None]] = [(clear, None)]
+    trajs = np.asarray(trajs, dtype=np.float64)[:MAX_MARKER_POINTS]
+    xyz = np.concatenate([trajs, np.zeros(trajs.shape[:-1] + (1,))], axis=-1) if len(trajs) else trajs
+    for i, t in enumerate(xyz):
         mk = Marker()
         mk.header = clear.header
         mk.ns, mk.id, mk.type, mk.action = "predicted_paths", i, Marker.LINE_STRIP, Marker.ADD
         mk.pose.orientation.w = 1.0
         mk.scale.x = width
         mk.color.r, mk.color.g, mk.color.b, mk.color.a = 0.9, 0.3, 0.1, 0.8
-        mk.points = [Point(x=x, y=y, z=0.0) for x, y in t.tolist()]
-        out.markers.append(mk)
-    for j, (name, idx, rgb) in enumerate((("starts", 0, (0.1, 0.8, 0.1)), ("ends", -1, (0.8, 0.1, 0.1)))):
+        parts.append((mk, t))
+    for name, idx, rgb in (("starts", 0, (0.1, 0.8, 0.1)), ("ends", -1, (0.8, 0.1, 0.1))):
         if not len(trajs):
             break
         mk = Marker()
@@ -115,7 +117,16 @@ def trajectories_to_markers(trajs: np.ndarray, frame_id: str, stamp, width: floa
         mk.scale.x = mk.scale.y = mk.scale.z = 3 * width
         mk.color.r, mk.color.g, mk.color.b = rgb
         mk.color.a = 0.9
-        mk.points = [Point(x=x, y=y, z=0.0) for x, y in trajs[:MAX_MARKER_POINTS, idx].tolist()]
+        parts.append((mk, xyz[:, idx]))
+    return parts
+
+
+def trajectories_to_markers(trajs: np.ndarray, frame_id: str, stamp, width: float) -> MarkerArray:
+    """DELETEALL first, then a LINE_STRIP per trajectory and SPHERE_LISTs of starts and ends."""
+    out = MarkerArray()
+    for mk, pts in marker_parts(trajs, frame_id, stamp, width):
+        if pts is not None:
+            mk.points = [Point(x=x, y=y, z=z) for x, y, z in pts.tolist()]
         out.markers.append(mk)
     return out
 

@@ -25,8 +25,9 @@ from octnet_core.errors import OctnetError
 from octnet_core.methods import default_model_path, load_model, method_of
 from octnet_core.prediction import PredictionSettings, predict
 
-from .cdr import encoding_matches, path_cdr
-from .conversions import clear_markers, grid_to_map, headings, trajectories_to_markers, trajectory_to_path
+from .cdr import encoding_matches, markers_cdr, path_cdr
+from .conversions import (clear_markers, grid_to_map, headings, marker_parts, trajectories_to_markers,
+                          trajectory_to_path)
 from .runner import run
 
 PATH_QUEUE = 1000  # publisher/subscriber depth for predicted_paths: one prediction's paths all fit
@@ -89,12 +90,12 @@ class Predictor(Node):
         self._force = False
         self._count = 0
         self._stop = False
-        # paths go out as CDR bytes built with numpy when that encoding is right for this RMW
+        # paths and markers go out as CDR bytes built with numpy when that encoding is right for this RMW
         self._raw_paths = encoding_matches()
         self._worker = threading.Thread(target=self._work, daemon=True)
         self._worker.start()
         self.get_logger().info(f"predictor ready: model {path} ({method_of(self.model)}), "
-                               f"map QoS durability {durability}, paths encoded "
+                               f"map QoS durability {durability}, paths and markers encoded "
                                f"{'from numpy' if self._raw_paths else 'by rclpy (numpy encoding does not match this RMW)'}")
 
     # --- parameters -----------------------------------------------------------------------
@@ -180,7 +181,10 @@ class Predictor(Node):
             return
         self._publish_paths(p.trajectories, frame, stamp)
         width = max(2 * float(i.resolution), 0.02)
-        self.markers_pub.publish(trajectories_to_markers(p.trajectories, frame, stamp, width))
+        if self._raw_paths:
+            self.markers_pub.publish(markers_cdr(marker_parts(p.trajectories, frame, stamp, width)))
+        else:
+            self.markers_pub.publish(trajectories_to_markers(p.trajectories, frame, stamp, width))
         self.get_logger().info(
             f"prediction: map {i.width}x{i.height} at {i.resolution:g} m, {p.n_windows} windows of "
             f"{p.cell_size:g} m cells, "

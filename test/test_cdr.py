@@ -30,3 +30,20 @@ def test_path_bytes_deserialize_to_the_message_the_classes_build(n_poses, frame)
 def test_headings_are_batched():
     trajs = np.random.default_rng(0).normal(size=(4, 7, 2))
     assert np.array_equal(headings(trajs), np.stack([headings(t) for t in trajs]))
+
+
+@pytest.mark.parametrize("n_paths", [0, 1, 3, 40])
+@pytest.mark.parametrize("frame", ["map", "x", "a_longer_frame_id"])
+def test_marker_bytes_deserialize_to_what_rclpy_round_trips(n_paths, frame):
+    from visualization_msgs.msg import MarkerArray
+
+    from octnet_ros.cdr import markers_cdr
+    from octnet_ros.conversions import marker_parts, trajectories_to_markers
+
+    trajs = np.random.default_rng(n_paths).normal(0, 20, (n_paths, 17, 2))
+    stamp = Time(sec=7, nanosec=11)
+    ours = markers_cdr(marker_parts(trajs, frame, stamp, 0.1))
+    ref = serialize_message(trajectories_to_markers(trajs, frame, stamp, 0.1))
+    assert len(ours) == len(ref)
+    got, want = deserialize_message(ours, MarkerArray), deserialize_message(ref, MarkerArray)
+    assert got == want and len(got.markers) == (n_paths + 3 if n_paths else 1)
