@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Reproduce docs/RESULTS.md: train the paper's recipe (Normal, Laplace) and the shipped recipe,
-# then score them, the nearest-map baseline and the floor on the 64 validation maps.
-# About an hour on 2 CPU cores. Writes runs/ (models, logs, tables).
+# Reproduce docs/RESULTS.md: train the paper's recipe (Normal, Laplace) and score it, then the
+# comparison of every method's model in one run (shipped models; RETRAIN=1 trains them first
+# into runs/models, SHIPPED=1 into the package) and the Fig. 5-like picture.
+# About an hour on 2 CPU cores (two more with RETRAIN=1). Writes runs/ (models, logs, tables).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 D=${DATASET:-../shared/datasets/occtraj120}
@@ -19,10 +20,7 @@ for dist in normal laplace; do
   $O evaluate --model runs/paper_$dist --dataset $D --ids $VA --num 50 --points 50 --seed 0 \
     --temperature 1 > runs/paper_$dist.md
 done
-# The shipped recipe (the default model's command, README "Default model"), and both baselines
-$O evaluate --dataset $D --ids $VA --num 50 --points 50 --seed 0 --methods octnet,nearest-map,floor \
-  > runs/default.md
-cat runs/paper_normal.md runs/paper_laplace.md runs/default.md
+cat runs/paper_normal.md runs/paper_laplace.md
 # Issue 4: the comparison. Train every method's model (as shipped in octnet_core/data/models;
 # SHIPPED=1 writes them there, otherwise to runs/models), then score all of them in one run and
 # draw raw samples on three validation maps (docs/RESULTS.md, "Comparison").
@@ -30,16 +28,17 @@ M=runs/models
 [ "${SHIPPED:-0}" = 1 ] && M=octnet_core/data/models
 mkdir -p $M
 if [ "${RETRAIN:-0}" = 1 ]; then
+  $O train --method octnet-normal --dataset $D --ids $TR --val-ids $VA --dropout 0 --temperature 0.5 --quiet --out $M/octnet-normal
   $O train --method unconditional --dataset $D --ids $TR --val-ids $VA --dropout 0 --temperature 0.5 --quiet --out $M/unconditional
   $O train --method octnet-laplace --dataset $D --ids $TR --val-ids $VA --dropout 0 --temperature 0.5 --quiet --out $M/octnet-laplace
   $O train --method gan --dataset $D --ids $TR --quiet --out $M/gan
   $O train --method cvae --dataset $D --ids $TR --quiet --out $M/cvae
   $O train --method nearest-map --dataset $D --ids $TR --quiet --out $M/nearest-map
-  for n in unconditional octnet-laplace gan cvae nearest-map; do FOR="${FOR:-} --model-for $n=$M/$n"; done
+  for n in octnet-normal unconditional octnet-laplace gan cvae nearest-map; do FOR="${FOR:-} --model-for $n=$M/$n"; done
 fi
 $O evaluate --dataset $D --ids $VA --num 50 --points 50 --seed 0 ${FOR:-} \
   --methods octnet-laplace,octnet-normal,gan,cvae,nearest-map,unconditional,floor --json runs/comparison.json \
   > runs/comparison.md
-$O plot --compare octnet-normal,gan,cvae --dataset $D --ids config/splits/fig5_maps.txt --num 50 --seed 0 ${FOR:-} \
+$O plot --compare octnet-normal,octnet-laplace,gan,cvae --dataset $D --ids config/splits/fig5_maps.txt --num 50 --seed 0 ${FOR:-} \
   --out docs/fig5_samples.png
 cat runs/comparison.md
