@@ -29,7 +29,7 @@ class PredictionSettings:
     model cells; ``per_window``: trajectories wanted in each window; ``max_attempts``: candidates
     drawn per window at most."""
 
-    cell_size: float = 0.5
+    cell_size: float = 0.0  # matched, as the node
     stride: int = 20
     min_free_fraction: float = 0.1
     per_window: int = 10
@@ -57,6 +57,8 @@ def predict(model: OCTNet, m: OccupancyMap, s: PredictionSettings = PredictionSe
             seed: int | None = 0) -> Prediction:
     """Sample trajectories over the whole of ``m`` (any size, resolution and origin)."""
     t0 = time.perf_counter()
+    if not hasattr(model, "windows_drawer"):
+        raise OctnetError(f"a {type(model).__name__} cannot predict on maps (it has no per-window sampler)")
     size = model.window_shape[0]
     cell = s.cell_size
     if cell == 0:
@@ -66,14 +68,12 @@ def predict(model: OCTNet, m: OccupancyMap, s: PredictionSettings = PredictionSe
         try:
             cell = matched_cell_size(m, ref, s.occupied_threshold)
         except ValueError:
-            raise NoFreeSpaceError("the map has no free cell") from None
+            raise NoFreeSpaceError("the map has no free space (not one free cell)") from None
     win = windows_for_map(m, cell, size, s.stride, s.min_free_fraction, s.occupied_threshold)
     k = len(win.offsets)
     if k == 0:
         raise NoFreeSpaceError(f"no {size}x{size}-cell window of {cell:g} m cells has at least "
                                f"{100 * s.min_free_fraction:.0f} % free space")
-    if not hasattr(model, "windows_drawer"):
-        raise OctnetError(f"a {type(model).__name__} cannot predict on maps (it has no per-window sampler)")
     # unknown and padding count as occupied
     draw = model.windows_drawer(win.blocked, seed, s.temperature)
     have = np.zeros(k, dtype=np.intp)  # accepted so far, per window
