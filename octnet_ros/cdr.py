@@ -5,11 +5,11 @@ Why not the message classes: building one ``PoseStamped`` (four Python message o
 checked setters) and converting it for the RMW costs ~30 us, so a prediction of 30 paths of 50
 poses spends ~50 ms in message plumbing on this machine, more than the prediction itself. Here the
 poses of a path are laid out as one numpy array (~0.1 ms); a MarkerArray's markers are encoded
-field by field from their message objects, their points from numpy (for 2,250 paths: ~0.7 s with
-``Point`` objects). The encoding is plain little-endian
-CDR (XCDR1, what rmw_fastrtps and rmw_cyclonedds use for ROS 2 messages); :func:`encoding_matches`
-checks it against ``rclpy.serialization`` on the running RMW, and the node falls back to the
-message classes if it differs.
+field by field from their message objects (primitive, string, sequence and nested-message fields:
+what Marker has), their points from numpy (2,250 LINE_STRIPs of ``Point`` objects: ~0.7 s). The
+encoding is plain little-endian CDR (XCDR1, what rmw_fastrtps and rmw_cyclonedds use for ROS 2
+messages); :func:`encoding_matches` checks it against ``rclpy.serialization`` on the running RMW,
+and the node falls back to the message classes if it differs.
 """
 from __future__ import annotations
 
@@ -102,8 +102,8 @@ def markers_cdr(parts) -> bytes:
 
 
 def _same_but_id(a, b) -> bool:
-    return (a.type == b.type and a.ns == b.ns and a.action == b.action and a.header is b.header
-            and a.pose == b.pose and a.scale == b.scale and a.color == b.color)
+    """Every field of markers ``a`` and ``b`` but ``id`` and ``points`` is equal."""
+    return all(getattr(a, f) == getattr(b, f) for f in a.get_fields_and_field_types() if f not in ("id", "points"))
 
 
 def _template(mk, phase: int) -> tuple[bytes, int, bytes]:
