@@ -75,55 +75,50 @@ class _Writer:
 
 
 def markers_cdr(parts) -> bytes:
-    """A visualization_msgs/MarkerArray of ``(Marker without points, points (N, 3) or None)``.
-    Markers that differ from the one before only in ``id`` and points (the LINE_STRIPs) reuse its
-    encoding, with the id patched in: encoding every field of 2,000 markers in Python is slow."""
+    """A visualization_msgs/MarkerArray of ``(marker without points, id or None, points (N, 3)
+    or None)`` (:func:`~octnet_ros.conversions.marker_parts`). A marker object that appears again
+    (the LINE_STRIPs' shared template) reuses its encoding with the id patched in: encoding every
+    field of 2,000 markers in Python is slow."""
     w = _Writer()
     w.value("I", len(parts))
-    cache: dict = {}  # (template key, phase) -> (prefix bytes, id offset, suffix bytes)
-    prev = None
-    for mk, pts in parts:
-        n = 0 if pts is None else len(pts)
-        if prev is not None and n and _same_but_id(prev, mk):
-            key = (id(prev), w.pos % 8)
-            if key not in cache:
-                cache[key] = _template(prev, w.pos % 8)
-            prefix, id_at, suffix = cache[key]
-            head = bytearray(prefix)
-            struct.pack_into("<i", head, id_at, mk.id)
-            w.raw(bytes(head))
-            w.value("I", n)
-            w.raw(np.ascontiguousarray(pts, "<f8").tobytes(), 8)
-            w.raw(suffix)
+    cache: dict = {}  # (marker object, before/after points, phase) -> (bytes, id offset)
+    for mk, mid, pts in parts:
+        if mid is None:
+            w.message(mk, pts)
             continue
-        w.message(mk, pts)
-        prev = mk
+        names = list(mk.get_fields_and_field_types())
+        cut = names.index("points")
+        key = (id(mk), 0, w.pos % 8)
+        if key not in cache:
+            cache[key] = _encoded(mk, names[:cut], w.pos % 8)
+        prefix, id_at = cache[key]
+        head = bytearray(prefix)
+        struct.pack_into("<i", head, id_at, mid)
+        w.raw(bytes(head))
+        n = 0 if pts is None else len(pts)
+        w.value("I", n)
+        if n:
+            w.raw(np.ascontiguousarray(pts, "<f8").tobytes(), 8)
+        key = (id(mk), 1, w.pos % 8)
+        if key not in cache:
+            cache[key] = _encoded(mk, names[cut + 1:], w.pos % 8)
+        w.raw(cache[key][0])
     return w.bytes()
 
 
-def _same_but_id(a, b) -> bool:
-    """Every field of markers ``a`` and ``b`` but ``id`` and ``points`` is equal."""
-    return all(getattr(a, f) == getattr(b, f) for f in a.get_fields_and_field_types() if f not in ("id", "points"))
-
-
-def _template(mk, phase: int) -> tuple[bytes, int, bytes]:
-    """``mk`` encoded from ``phase`` (position mod 8): the bytes up to its points' count, the
-    offset of its id in them, and the bytes after its points (which end 8-aligned)."""
-    fields = list(mk.get_fields_and_field_types().items())
-    names = [f for f, _ in fields]
+def _encoded(mk, names: list[str], phase: int) -> tuple[bytes, int]:
+    """The fields ``names`` of ``mk`` encoded from ``phase`` (position mod 8), and the offset in
+    them at which ``id`` is (or -1)."""
+    types = mk.get_fields_and_field_types()
     w = _Writer()
     w.parts, w.pos = [], phase
-    id_at = 0
-    for name, typ in fields[:names.index("points")]:
+    id_at = -1
+    for name in names:
         if name == "id":
             w.raw(b"", 4)
             id_at = w.pos - phase
-        w.field(typ, getattr(mk, name))
-    prefix = b"".join(w.parts)
-    w.parts, w.pos = [], 0
-    for name, typ in fields[names.index("points") + 1:]:
-        w.field(typ, getattr(mk, name))
-    return prefix, id_at, b"".join(w.parts)
+        w.field(types[name], getattr(mk, name))
+    return b"".join(w.parts), id_at
 
 
 def _align(pos: int, n: int) -> int:

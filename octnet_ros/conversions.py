@@ -88,28 +88,29 @@ def trajectory_to_path(traj: np.ndarray, frame_id: str, stamp) -> Path:
 MAX_MARKER_POINTS = 10000  # stay far below RViz's per-marker limits
 
 
-def marker_parts(trajs: np.ndarray, frame_id: str, stamp, width: float) -> list[tuple[Marker, np.ndarray | None]]:
-    """The markers of :func:`trajectories_to_markers` without their points, each with its points
-    ``(N, 3)`` metres (or None): DELETEALL, a LINE_STRIP per trajectory, SPHERE_LISTs of starts and
-    ends."""
+def marker_parts(trajs: np.ndarray, frame_id: str, stamp, width: float
+                 ) -> list[tuple[Marker, int | None, np.ndarray | None]]:
+    """The markers of :func:`trajectories_to_markers` as ``(marker without points, id or None,
+    points (N, 3) metres or None)``: DELETEALL, a LINE_STRIP per trajectory, SPHERE_LISTs of starts
+    and ends. The LINE_STRIPs share one marker object and carry their own id: building 2,000
+    Marker objects costs ~0.1 s."""
     clear = Marker()
     clear.header.frame_id = frame_id
     clear.header.stamp = stamp
     clear.action = Marker.DELETEALL
-    parts: list[tuple[Marker, np.ndarray | None]] = [(clear, None)]
+    parts: list[tuple[Marker, int | None, np.ndarray | None]] = [(clear, None, None)]
     trajs = np.asarray(trajs, dtype=np.float64)[:MAX_MARKER_POINTS]
-    xyz = np.concatenate([trajs, np.zeros(trajs.shape[:-1] + (1,))], axis=-1) if len(trajs) else trajs
-    for i, t in enumerate(xyz):
-        mk = Marker()
-        mk.header = clear.header
-        mk.ns, mk.id, mk.type, mk.action = "predicted_paths", i, Marker.LINE_STRIP, Marker.ADD
-        mk.pose.orientation.w = 1.0
-        mk.scale.x = width
-        mk.color.r, mk.color.g, mk.color.b, mk.color.a = 0.9, 0.3, 0.1, 0.8
-        parts.append((mk, t))
+    if not len(trajs):
+        return parts
+    xyz = np.concatenate([trajs, np.zeros(trajs.shape[:-1] + (1,))], axis=-1)
+    line = Marker()
+    line.header = clear.header
+    line.ns, line.type, line.action = "predicted_paths", Marker.LINE_STRIP, Marker.ADD
+    line.pose.orientation.w = 1.0
+    line.scale.x = width
+    line.color.r, line.color.g, line.color.b, line.color.a = 0.9, 0.3, 0.1, 0.8
+    parts += [(line, i, t) for i, t in enumerate(xyz)]
     for name, idx, rgb in (("starts", 0, (0.1, 0.8, 0.1)), ("ends", -1, (0.8, 0.1, 0.1))):
-        if not len(trajs):
-            break
         mk = Marker()
         mk.header = clear.header
         mk.ns, mk.id, mk.type, mk.action = name, 0, Marker.SPHERE_LIST, Marker.ADD
@@ -117,14 +118,19 @@ def marker_parts(trajs: np.ndarray, frame_id: str, stamp, width: float) -> list[
         mk.scale.x = mk.scale.y = mk.scale.z = 3 * width
         mk.color.r, mk.color.g, mk.color.b = rgb
         mk.color.a = 0.9
-        parts.append((mk, xyz[:, idx]))
+        parts.append((mk, None, xyz[:, idx]))
     return parts
 
 
 def trajectories_to_markers(trajs: np.ndarray, frame_id: str, stamp, width: float) -> MarkerArray:
     """DELETEALL first, then a LINE_STRIP per trajectory and SPHERE_LISTs of starts and ends."""
     out = MarkerArray()
-    for mk, pts in marker_parts(trajs, frame_id, stamp, width):
+    for mk, mid, pts in marker_parts(trajs, frame_id, stamp, width):
+        if mid is not None:  # a marker of its own, not the shared template
+            own = Marker()
+            for f in mk.get_fields_and_field_types():
+                setattr(own, f, getattr(mk, f))
+            own.id, mk = mid, own
         if pts is not None:
             mk.points = [Point(x=x, y=y, z=z) for x, y, z in pts.tolist()]
         out.markers.append(mk)
