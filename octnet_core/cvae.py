@@ -11,16 +11,13 @@ import math
 import time
 from dataclasses import dataclass
 
-import numpy as np
 import torch
 from torch import nn
 from tqdm import tqdm
 
 from .datasets import Environment
-from .embedding import RBFEmbedding
 from .errors import TrainingDivergedError
-from .generators import MapEncoder, WeightGenerator, mlp, training_set
-from .windows import median_clearance
+from .generators import MapEncoder, WeightGenerator, mlp, start_training, training_info
 
 
 @dataclass(frozen=True)
@@ -82,10 +79,7 @@ def fit_cvae(train_envs: list[Environment], config: CVAEConfig = CVAEConfig(), p
              log=print) -> CVAEModel:
     """Train the CVAE on the training maps' trajectories."""
     t0 = time.perf_counter()
-    torch.manual_seed(config.seed)
-    rng = np.random.default_rng(config.seed)
-    emb = RBFEmbedding(config.n_basis, None, config.ridge)
-    data = training_set(train_envs, emb)
+    rng, data = start_training(train_envs, config)
     net = CVAENetwork(config, data.z.shape[1])
     opt = torch.optim.Adam(net.parameters(), lr=config.lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=config.steps)
@@ -107,7 +101,5 @@ def fit_cvae(train_envs: list[Environment], config: CVAEConfig = CVAEConfig(), p
             bar.set_postfix(neg_elbo=f"{history[-1]['neg_elbo']:.2f}")
             if not progress:
                 log(f"step {step + 1}/{config.steps}: negative ELBO {history[-1]['neg_elbo']:.2f}")
-    info = {"train_ids": [e.id for e in train_envs], "history": history,
-            "reference_clearance": median_clearance(np.stack([e.map.occupied() for e in train_envs])),
-            "train_seconds": time.perf_counter() - t0, "torch": torch.__version__}
+    info = training_info(train_envs, history, time.perf_counter() - t0)
     return CVAEModel(config, net, data.w_mean, data.w_std, train_envs[0].map.shape, info)

@@ -11,16 +11,13 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-import numpy as np
 import torch
 from torch import nn
 from tqdm import tqdm
 
 from .datasets import Environment
-from .embedding import RBFEmbedding
 from .errors import TrainingDivergedError
-from .generators import MapEncoder, WeightGenerator, mlp, training_set
-from .windows import median_clearance
+from .generators import MapEncoder, WeightGenerator, mlp, start_training, training_info
 
 
 @dataclass(frozen=True)
@@ -79,10 +76,7 @@ def fit_gan(train_envs: list[Environment], config: GANConfig = GANConfig(), prog
             log=print) -> GANModel:
     """Train the conditional WGAN-GP on the training maps' trajectories."""
     t0 = time.perf_counter()
-    torch.manual_seed(config.seed)
-    rng = np.random.default_rng(config.seed)
-    emb = RBFEmbedding(config.n_basis, None, config.ridge)
-    data = training_set(train_envs, emb)
+    rng, data = start_training(train_envs, config)
     net = GANNetwork(config, data.z.shape[1])
     g_params = list(net.g_map.parameters()) + list(net.g.parameters())
     d_params = list(net.d_map.parameters()) + list(net.d.parameters())
@@ -120,7 +114,5 @@ def fit_gan(train_envs: list[Environment], config: GANConfig = GANConfig(), prog
             bar.set_postfix(critic=f"{d:.3f}")
             if not progress:
                 log(f"step {step + 1}/{config.steps}: critic loss {d:.3f}, generator loss {g:.3f}")
-    info = {"train_ids": [e.id for e in train_envs], "history": history,
-            "reference_clearance": median_clearance(np.stack([e.map.occupied() for e in train_envs])),
-            "train_seconds": time.perf_counter() - t0, "torch": torch.__version__}
+    info = training_info(train_envs, history, time.perf_counter() - t0)
     return GANModel(config, net, data.w_mean, data.w_std, train_envs[0].map.shape, info)

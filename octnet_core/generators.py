@@ -66,6 +66,23 @@ def training_set(envs: list[Environment], embedding: RBFEmbedding) -> TrainingSe
     return TrainingSet(images, torch.from_numpy(((w - w_mean) / w_std).astype(np.float32)), owner, w_mean, w_std)
 
 
+def start_training(train_envs: list[Environment], config) -> tuple[np.random.Generator, TrainingSet]:
+    """Seed torch and numpy from ``config.seed`` and fit the embedding (``config.n_basis``,
+    ``config.ridge``) to the training trajectories: the common start of the GAN's and CVAE's fits."""
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    return rng, training_set(train_envs, RBFEmbedding(config.n_basis, None, config.ridge))
+
+
+def training_info(train_envs: list[Environment], history: list[dict], seconds: float) -> dict:
+    """The training record stored in a generator's metadata."""
+    from .windows import median_clearance
+
+    return {"train_ids": [e.id for e in train_envs], "history": history,
+            "reference_clearance": median_clearance(np.stack([e.map.occupied() for e in train_envs])),
+            "train_seconds": seconds, "torch": torch.__version__}
+
+
 class MapEncoder(nn.Module):
     """Binary map image ``(B, 1, H, W)`` -> ``(B, out_dim)``: three stride-2 convolutions
     (16, 32, 64 channels, LeakyReLU), pooled to 5x5, one linear layer."""
