@@ -4,7 +4,6 @@ from __future__ import annotations
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -41,17 +40,15 @@ def test_colcon_build_installs_a_working_predictor(tmp_path, ros_env, listener):
     cmd = f"set +u; source install/setup.bash; exec {exe} --ros-args -p model_cell_size:=0.5"
     pred = subprocess.Popen(["bash", "-c", cmd], cwd=ws, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
-    node, executor = listener.node, listener.executor
+    node = listener.node
     markers: list[MarkerArray] = []
     node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
     pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
     try:
         good = read_map_server_yaml(ROOT / "octnet_core/data/example_office.yaml")
         pub.publish(map_to_grid(good, "map", node.get_clock().now().to_msg()))
-        deadline = time.time() + 40
-        while not any(len(m.markers) > 1 for m in markers) and time.time() < deadline:
-            executor.spin_once(timeout_sec=0.1)
-        assert any(len(m.markers) > 1 for m in markers), "the colcon-installed predictor did not predict"
+        assert listener.spin_until(lambda: any(len(m.markers) > 1 for m in markers), 40, 0.1), \
+            "the colcon-installed predictor did not predict"
     finally:
         log = stop_node(pred)
     installed = ws / "install/octnet_ros/lib/python3.11/site-packages/octnet_core/data/models/cvae.json"

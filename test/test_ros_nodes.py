@@ -38,9 +38,7 @@ def test_latched_map_is_predicted_on_and_paths_lie_in_free_space(ros_env, listen
     pub = _start("octnet_ros.map_publisher", ros_env, f"yaml_filename:={EXAMPLE}")
     pred = None
     try:
-        deadline = time.time() + 20
-        while node.count_publishers("/map") < 1 and time.time() < deadline:
-            executor.spin_once(timeout_sec=0.1)
+        listener.spin_until(lambda: node.count_publishers("/map") >= 1, 20, 0.1)
         assert node.count_publishers("/map") == 1, "map_publisher did not come up"
         # the map is latched before the predictor exists
         pred = _start("octnet_ros.predictor", ros_env, "model_cell_size:=0.5", "trajectories_per_window:=12",
@@ -85,7 +83,7 @@ def test_bad_maps_never_kill_the_node_and_the_next_good_map_is_served(ros_env, l
     from octnet_ros.conversions import map_to_grid
     from octnet_ros.map_publisher import MAP_QOS
 
-    node, executor = listener.node, listener.executor
+    node = listener.node
     map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
     markers: list[MarkerArray] = []
     node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
@@ -93,12 +91,6 @@ def test_bad_maps_never_kill_the_node_and_the_next_good_map_is_served(ros_env, l
     good = read_map_server_yaml(EXAMPLE)
     try:
         listener.wait_for_predictor()
-
-        def spin(seconds):
-            end = time.time() + seconds
-            while time.time() < end:
-                executor.spin_once(timeout_sec=0.05)
-
         stamp = node.get_clock().now().to_msg()
         bad = []
         m = map_to_grid(good, "map", stamp)
@@ -127,17 +119,13 @@ def test_bad_maps_never_kill_the_node_and_the_next_good_map_is_served(ros_env, l
             bad.append(m)
         # a first good map, answered, proves publisher and subscriptions are matched both ways
         map_pub.publish(map_to_grid(good, "map", stamp))
-        end = time.time() + 20
-        while not any(len(ma.markers) > 1 for ma in markers) and time.time() < end:
-            executor.spin_once(timeout_sec=0.05)
-        assert any(len(ma.markers) > 1 for ma in markers), "no prediction for the first good map"
+        assert listener.spin_until(lambda: any(len(ma.markers) > 1 for ma in markers), 20), \
+            "no prediction for the first good map"
         for b in bad:  # each bad map is answered by clearing the markers; wait for that before the next
             markers.clear()
             map_pub.publish(b)
-            end = time.time() + 10
-            while not any(len(ma.markers) == 1 for ma in markers) and time.time() < end:
-                executor.spin_once(timeout_sec=0.05)
-            assert any(len(ma.markers) == 1 for ma in markers), "no marker clearing for a bad map"
+            assert listener.spin_until(lambda: any(len(ma.markers) == 1 for ma in markers), 10), \
+                "no marker clearing for a bad map"
         assert pred.poll() is None, "the predictor died on a bad map"
         markers.clear()
         changed = good.data.copy()
@@ -146,10 +134,8 @@ def test_bad_maps_never_kill_the_node_and_the_next_good_map_is_served(ros_env, l
 
         map_pub.publish(map_to_grid(OccupancyMap(changed, good.resolution, good.origin), "map",
                                     node.get_clock().now().to_msg()))
-        deadline = time.time() + 20
-        while not any(len(ma.markers) > 1 for ma in markers) and time.time() < deadline:
-            executor.spin_once(timeout_sec=0.1)
-        assert any(len(ma.markers) > 1 for ma in markers), "no prediction for the good map after bad ones"
+        assert listener.spin_until(lambda: any(len(ma.markers) > 1 for ma in markers), 20, 0.1), \
+            "no prediction for the good map after bad ones"
     finally:
         log = _stop(pred)
     for text in ("data has", "resolution must be", "map size is 0x0", "non-finite", "more than max_cells",
@@ -164,7 +150,7 @@ def test_unchanged_republish_is_ignored_regenerate_resamples_and_growing_maps_ar
     from octnet_ros.conversions import map_to_grid
     from octnet_ros.map_publisher import MAP_QOS
 
-    node, executor = listener.node, listener.executor
+    node = listener.node
     map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
     markers: list[MarkerArray] = []
     paths: list[Path] = []
@@ -179,15 +165,13 @@ def test_unchanged_republish_is_ignored_regenerate_resamples_and_growing_maps_ar
 
     def wait_prediction(timeout=20.0):
         """True once a MarkerArray of a prediction not seen before (by stamp) arrives."""
-        end = time.time() + timeout
-        while time.time() < end:
-            executor.spin_once(timeout_sec=0.05)
-            new = {(ma.markers[0].header.stamp.sec, ma.markers[0].header.stamp.nanosec)
-                   for ma in markers if len(ma.markers) > 1} - seen
-            if new:
-                seen.update(new)
-                return True
-        return False
+        def new() -> bool:
+            fresh = {(ma.markers[0].header.stamp.sec, ma.markers[0].header.stamp.nanosec)
+                     for ma in markers if len(ma.markers) > 1} - seen
+            seen.update(fresh)
+            return bool(fresh)
+
+        return listener.spin_until(new, timeout)
 
     def last_batch():
         last = max((p.header.stamp.sec, p.header.stamp.nanosec) for p in paths)
@@ -230,7 +214,7 @@ def test_a_hundred_malformed_maps_interleaved_with_good_ones(ros_env, listener):
     from octnet_ros.conversions import map_to_grid
     from octnet_ros.map_publisher import MAP_QOS
 
-    node, executor = listener.node, listener.executor
+    node = listener.node
     map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
     markers: list[MarkerArray] = []
     node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
@@ -240,12 +224,8 @@ def test_a_hundred_malformed_maps_interleaved_with_good_ones(ros_env, listener):
 
     def answered(kind, timeout=15.0) -> bool:
         """Spin until a MarkerArray arrives: a clearing one (1 marker) or a prediction (> 1)."""
-        end = time.time() + timeout
-        while time.time() < end:
-            executor.spin_once(timeout_sec=0.02)
-            if any((len(ma.markers) == 1) == (kind == "clear") for ma in markers):
-                return True
-        return False
+        return listener.spin_until(lambda: any((len(ma.markers) == 1) == (kind == "clear") for ma in markers),
+                                   timeout, 0.02)
 
     def malformed(i):
         m = map_to_grid(good, "map", node.get_clock().now().to_msg())
