@@ -6,7 +6,6 @@ its raw waypoints; MTD and coverage per map under each metric, then averaged ove
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 from typing import Callable, Protocol
 
 import numpy as np
@@ -14,23 +13,14 @@ import numpy as np
 from .datasets import Environment
 from .embedding import resample
 from .maps import OccupancyMap
+from .methods import Generation, generate
 from .metrics import METRICS, score
-
-
-@dataclass(frozen=True)
-class Generated:
-    """One method's output on one map: trajectories ``(K, P, 2)`` cells, its acceptance rate and
-    how many of the K came from a fallback (not valid)."""
-
-    trajectories: np.ndarray
-    accept_rate: float
-    fallback: int = 0
 
 
 class Method(Protocol):
     name: str
 
-    def generate(self, m: OccupancyMap, n: int, n_points: int, seed: int) -> Generated: ...
+    def generate(self, m: OccupancyMap, n: int, n_points: int, seed: int) -> Generation: ...
 
 
 class ModelMethod:
@@ -41,20 +31,8 @@ class ModelMethod:
         self.model, self.method, self.name = model, method, name or method
         self.temperature, self.max_attempts = temperature, max_attempts
 
-    def generate(self, m, n, n_points, seed):
-        from .methods import generate
-
-        g = generate(self.model, self.method, m, n, n_points, seed, self.max_attempts, self.temperature)
-        return Generated(g.trajectories, g.accept_rate, g.fallback)
-
-
-def polyline_valid(m: OccupancyMap, traj: np.ndarray, spacing: float = 0.1) -> bool:
-    """A raw polyline ``(T, 2)`` (cells) lies in free cells, checked at sub-cell spacing."""
-    seg = np.diff(traj, axis=0)
-    n_sub = max(1, int(np.ceil(np.linalg.norm(seg, axis=1).max() / spacing))) if len(seg) else 1
-    f = (np.arange(n_sub) / n_sub)[None, :, None]
-    pts = np.concatenate([(traj[:-1, None, :] + f * seg[:, None, :]).reshape(-1, 2), traj[-1:]])
-    return not m.cells_blocked(pts).any()
+    def generate(self, m, n, n_points, seed) -> Generation:
+        return generate(self.model, self.method, m, n, n_points, seed, self.max_attempts, self.temperature)
 
 
 def floor_scores(env: Environment, n: int, n_points: int, seed: int, metrics=METRICS) -> dict[str, float]:

@@ -9,7 +9,6 @@ import numpy as np
 
 from .errors import OctnetError
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
-from .model import OCTNet
 from .sampler import curves_valid_in_grids
 from .windows import matched_cell_size, window_to_world, windows_for_map
 
@@ -53,9 +52,10 @@ class Prediction:
     cell_size: float
 
 
-def predict(model: OCTNet, m: OccupancyMap, s: PredictionSettings = PredictionSettings(),
+def predict(model, m: OccupancyMap, s: PredictionSettings = PredictionSettings(),
             seed: int | None = 0) -> Prediction:
-    """Sample trajectories over the whole of ``m`` (any size, resolution and origin)."""
+    """Sample trajectories over the whole of ``m`` (any size, resolution and origin) with any model
+    that has a ``windows_drawer`` (OCTNet, GAN, CVAE)."""
     t0 = time.perf_counter()
     if not hasattr(model, "windows_drawer"):
         raise OctnetError(f"a {type(model).__name__} cannot predict on maps (it has no per-window sampler)")
