@@ -30,7 +30,7 @@ class PredictionSettings:
 
     cell_size: float = 0.0  # matched, as the node
     stride: int = 20
-    min_free_fraction: float = 0.1
+    min_free_fraction: float = 0.05  # as the node
     per_window: int = 10
     n_points: int = 50
     max_attempts: int = 2000
