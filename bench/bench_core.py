@@ -20,7 +20,6 @@ from scipy.spatial.distance import directed_hausdorff
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "test"))
 from octnet_core.features import HausdorffEncoder, similarity  # noqa: E402
 
 
@@ -60,27 +59,26 @@ def bench_encoding() -> None:
 
 def bench_generation() -> None:
     from octnet_core.maps import read_map
-    from octnet_core.methods import shipped_model_path
-    from octnet_core.model import OCTNet
+    from octnet_core.methods import load_model, sample_map, shipped_model_path
 
-    model = OCTNet.load(shipped_model_path("octnet-normal"))  # OCTNet's own generation
+    model = load_model(shipped_model_path("octnet-normal"))  # OCTNet's own generation
     m = read_map(ROOT / "octnet_core" / "data" / "example_office.yaml")
-    model.sample(m, 5, seed=0)  # warm-up
+    sample_map(model, m, 5, seed=0)  # warm-up
     times, rates = [], []
     for seed in range(5):
         t = time.perf_counter()
-        r = model.sample(m, 50, 50, seed=seed)
+        r = sample_map(model, m, 50, 50, seed=seed)
         times.append(time.perf_counter() - t)
         rates.append(r.accept_rate)
-    enc = _best(lambda: model.encode([m]), 3)
+    enc = _best(lambda: model.features(m.blocked()[None]), 3)
     print(f"\n(b) 50 valid trajectories on the example map, shipped model ({len(model.reference_ids)} reference maps): "
           f"median {1000 * np.median(times):.0f} ms over 5 seeds (of which encoding {1000 * enc:.0f} ms), "
           f"acceptance {100 * np.mean(rates):.0f} %")
 
 
 def bench_training(dataset: str | None) -> None:
-    from octnet_core.model import OCTNetConfig
-    from octnet_core.training import fit
+    from octnet_core.methods import method_named
+    from octnet_core.octnet import OCTNetConfig, fit_octnet
 
     if dataset:
         from octnet_core.datasets import load_environments, read_ids
@@ -88,15 +86,15 @@ def bench_training(dataset: str | None) -> None:
         envs = load_environments(dataset, read_ids(ROOT / "config/splits/occtraj120_train.txt"))
         label = f"{len(envs)} Occ-Traj120 maps"
     else:
-        from conftest import corridor_environment
+        from octnet_core.synthetic import corridor_environment
 
         envs = [corridor_environment(s, n_traj=250) for s in range(64)]
         label = "64 synthetic maps x 250 trajectories"
-    cfg = OCTNetConfig(epochs=3, dropout=0.0)
-    model = fit(envs, None, cfg, progress=False, log=lambda s: None)
+    cfg = method_named("octnet-normal").make_config(epochs=3, dropout=0.0)
+    model = fit_octnet(envs, None, cfg, progress=False, log=lambda s: None)
     h = model.info
     aug = " x 8 symmetries" if cfg.augment else ""
-    print(f"\n(c) training, default recipe (Q={cfg.n_components}, {cfg.maps_per_batch} maps x "
+    print(f"\n(c) training, default recipe (Q={cfg.mdn.n_components}, {cfg.maps_per_batch} maps x "
           f"{cfg.trajectories_per_map} trajectories per step) on {label}{aug}: {h['seconds_per_epoch']:.2f} s per "
           f"pass over the maps (mean of {cfg.epochs}); the shipped model takes {OCTNetConfig().epochs} passes; "
           f"total with features and embedding {h['train_seconds']:.1f} s")

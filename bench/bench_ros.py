@@ -4,7 +4,7 @@ Publishes maps repeatedly (one cell changed each time, so every one is predicted
 and p95 over the repeats, the node's own figure from its log line (map received in the callback ->
 last Path and the MarkerArray published; and the prediction alone within it) and the end-to-end
 figure seen here (map published -> MarkerArray received, DDS both ways included), for a
-40x40-cell map and a 2000x2000 map at 0.05 m; then the node's peak resident memory (VmHWM).
+40x40-cell map and a 2000x2000 map at 0.05 m; then the node's peak resident memory (VmHWM, read from /proc before it stops).
 
     python bench/bench_ros.py [--repeats 10]
 """
@@ -43,7 +43,7 @@ def main() -> None:
     from domain_coordinator import domain_id
 
     from octnet_core.maps import read_map_server_yaml
-    from octnet_ros.demo import ros_environment, start_node, stop_node
+    from octnet_ros.testing import peak_memory_mib, ros_environment, start_node, stop_node
 
     with domain_id() as did, tempfile.TemporaryDirectory() as logs:
         env = ros_environment(did, logs)
@@ -53,7 +53,7 @@ def main() -> None:
         from visualization_msgs.msg import MarkerArray
 
         from octnet_ros.conversions import map_to_grid
-        from octnet_ros.map_publisher import MAP_QOS
+        from octnet_ros.qos import MAP_QOS
 
         rclpy.init()
         node = rclpy.create_node("bench_ros")
@@ -87,6 +87,7 @@ def main() -> None:
                 if r:  # the first is a warm-up
                     lat.append(got[0][0] - t)
             results[label] = np.array(lat)
+        peak = peak_memory_mib(pred.pid)  # read before the process ends
         log = stop_node(pred)
         node.destroy_node()
         rclpy.try_shutdown()
@@ -95,15 +96,14 @@ def main() -> None:
           "|---|---|---|---|---|---|")
     for (label, lat), m in zip(results.items(), maps.values()):
         h, w = m.shape
-        lines = re.findall(rf"map {w}x{h} .*? accepted/attempted, (\d+) ms \(received -> published (\d+) ms\)", log)
+        lines = re.findall(rf"map {w}x{h} .*? accepted/attempted, seed \S+, (\d+) ms \(received -> published (\d+) ms\)", log)
         own = np.array(lines[1:], float).reshape(-1, 2)  # the first is the warm-up
         pct = lambda a, q: f"{np.percentile(a, q):.0f} ms" if len(a) else "n/a"  # noqa: E731
         print(f"| {label} | {pct(own[:, 1], 50)} | {pct(own[:, 1], 95)} | {pct(own[:, 0], 50)} | "
               f"{pct(1000 * lat, 50)} | {pct(1000 * lat, 95)} |")
     if args.log:
         print("\n".join(ln for ln in log.splitlines() if "prediction:" in ln))
-    hwm = re.findall(r"peak memory (\d+) kB", log)
-    print(f"\nnode peak resident memory: {int(hwm[-1]) / 1024:.0f} MiB" if hwm else "\n(peak memory not reported)")
+    print(f"\nnode peak resident memory (VmHWM): {peak:.0f} MiB" if peak else "\n(peak memory not readable)")
 
 
 if __name__ == "__main__":

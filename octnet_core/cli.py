@@ -66,8 +66,19 @@ def _ids_for(args) -> list[str]:
 
 
 # --- train ------------------------------------------------------------------------------------
+#: train flags that set a config field of the same name (dest), for every method that has it
+SETTING_FLAGS = {"steps": "--steps", "per_map": "--nearest-per-map", "epochs": "--epochs",
+                 "n_components": "--components", "width": "--width", "depth": "--depth", "dropout": "--dropout",
+                 "n_basis": "--basis", "ridge": "--ridge", "augment": "--augment",
+                 "maps_per_batch": "--maps-per-batch", "trajectories_per_map": "--trajectories-per-map",
+                 "lr": "--lr", "weight_decay": "--weight-decay", "bn_eps": "--bn-eps", "bn_momentum": "--bn-momentum",
+                 "bn_recalibrate": "--no-bn-recalibrate", "scale_floor": "--scale-floor",
+                 "temperature": "--temperature", "seed": "--seed"}
+
+
 def cmd_train(args) -> int:
     from .datasets import load_environments, read_ids
+    from .methods import UnknownSettings, method_named
 
     ids = _ids_for(args)
     val_ids = read_ids(args.val_ids) if args.val_ids else []
@@ -76,38 +87,23 @@ def cmd_train(args) -> int:
         raise OctnetError(f"{len(overlap)} map(s) are in both --ids and --val-ids, e.g. '{sorted(overlap)[0]}': "
                           "validation maps must stay out of training")
     method = args.method or f"octnet-{args.dist or 'normal'}"
-    if args.dist and method.startswith("octnet-") and method != f"octnet-{args.dist}":
+    if args.dist and method != f"octnet-{args.dist}":
         raise OctnetError(f"--dist {args.dist} contradicts --method {method}")
+    entry = method_named(method)
+    settings = {k: getattr(args, k) for k in SETTING_FLAGS if getattr(args, k) is not None}
+    try:
+        config = entry.make_config(**settings)
+    except UnknownSettings as e:
+        flags = [SETTING_FLAGS.get(n, n) for n in e.names]
+        raise OctnetError(f"{', '.join(flags)} do{'es' if len(flags) == 1 else ''} not apply to {method}") from None
+    except ValueError as e:
+        raise OctnetError(f"invalid settings for {method}: {e}") from None
     train = load_environments(args.dataset, ids)
+    val = load_environments(args.dataset, val_ids) if val_ids else None
     log = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr))
     progress = not args.quiet and sys.stderr.isatty()
-    if method in ("gan", "cvae"):
-        from .cvae import CVAEConfig, fit_cvae
-        from .gan import GANConfig, fit_gan
-
-        cls, fit_fn = (GANConfig, fit_gan) if method == "gan" else (CVAEConfig, fit_cvae)
-        extra = {k: v for k, v in (("steps", args.steps), ("lr", args.lr)) if v is not None}
-        model = fit_fn(train, cls(n_basis=args.basis, ridge=args.ridge, seed=args.seed, **extra), progress, log)
-    elif method == "nearest-map":
-        from .nearest import fit_nearest
-
-        model = fit_nearest(train, per_map=args.nearest_per_map, n_basis=args.basis, ridge=args.ridge, seed=args.seed)
-    else:
-        from .model import OCTNetConfig
-        from .training import fit
-
-        config = OCTNetConfig(distribution="laplace" if method == "octnet-laplace" else "normal",
-                              n_components=args.components, width=args.width,
-                              depth=args.depth, dropout=args.dropout, n_basis=args.basis, ridge=args.ridge,
-                              augment=args.augment, epochs=args.epochs, maps_per_batch=args.maps_per_batch,
-                              trajectories_per_map=args.trajectories_per_map,
-                              lr=args.lr if args.lr is not None else 1e-3, weight_decay=args.weight_decay,
-                              bn_eps=args.bn_eps, bn_momentum=args.bn_momentum,
-                              bn_recalibrate=not args.no_bn_recalibrate, scale_floor=args.scale_floor,
-                              temperature=args.temperature, seed=args.seed,
-                              conditional=method != "unconditional")
-        val = load_environments(args.dataset, val_ids) if val_ids else None
-        model = fit(train, val, config, progress=progress, log=log)
+    model = entry.fit_function(train, val, config, progress=progress, log=log,
+                               checkpoint=args.out if args.checkpoint else None)
     model.info["method"] = method
     model.info["command"] = " ".join(["octnet"] + sys.argv[1:]) if sys.argv[0].endswith("octnet") else None
     st, js = model.save(args.out)
@@ -132,34 +128,37 @@ def _maps_for_generate(args):
 def _model_for(method: str | None, path: str | None):
     """(model, method name): ``path`` if given (any model file), else the shipped model of
     ``method`` (no method: the shipped default)."""
-    from .methods import load_model, method_of, shipped_model_path
+    from .methods import load_model, shipped_model_path
 
     model = load_model(path if path else shipped_model_path(method or "octnet"))
-    found = method_of(model)
+    found = model.method
     if method and path and found.split("-")[0] != method.split("-")[0]:
         raise OctnetError(f"--model {path} is a '{found}' model, not '{method}'")
     return model, method or found
 
 
 def cmd_generate(args) -> int:
-    from .methods import generate
+    from .evaluation import FALLBACK_DRAWS
+    from .interface import check_windows
+    from .methods import method_named, sample_map
     from .plotting import plot_map
 
     maps, units = _maps_for_generate(args)
     model, method = _model_for(args.method, args.model)
-    if args.temperature is not None and not hasattr(getattr(model, "network", None), "draw"):  # not an MDN
+    entry = method_named(model.method)
+    if args.temperature is not None and not entry.temperature:
         print(f"octnet: warning: --temperature applies to OCTNet models; ignored for {method}", file=sys.stderr)
     for key, m, _ in maps:
-        if m.shape != model.window_shape:
-            raise OctnetError(f"map '{key}' is {m.shape[0]}x{m.shape[1]} cells; this model takes "
-                              f"{model.window_shape[0]}x{model.window_shape[1]}-cell maps (larger maps are "
-                              "tiled by the ROS predictor)")
+        try:
+            check_windows(m.blocked(), model.window_shape)
+        except ValueError as e:
+            raise OctnetError(f"map '{key}': {e}") from None
     out = {"units": units, "method": method, "maps": {}}
     summary = []
     for key, m, truth in maps:
         t = time.perf_counter()
-        r = generate(model, method, m, args.num, args.points, seed=args.seed, max_attempts=args.max_attempts,
-                     temperature=args.temperature)
+        r = sample_map(model, m, args.num, args.points, seed=args.seed, max_attempts=args.max_attempts,
+                       temperature=args.temperature, fallback_draws=FALLBACK_DRAWS if entry.fallback else 0)
         ms = 1000 * (time.perf_counter() - t)
         out["maps"][key] = {"trajectories": np.round(r.trajectories, 4).tolist(),
                             "accept_rate": round(r.accept_rate, 4), "fallback": r.fallback}
@@ -232,10 +231,7 @@ def cmd_evaluate(args) -> int:
         else:
             model = models[name]
             label = f"{name} ({Path(paths[name]).name if name in paths else ('default model' if name == 'octnet' else 'shipped')})"
-            from .methods import method_of
-
-            method = ModelMethod(model, method_of(model) if name == "octnet" else name, label,
-                                 temperature=args.temperature, max_attempts=args.max_attempts)
+            method = ModelMethod(model, label, temperature=args.temperature, max_attempts=args.max_attempts)
         results[label] = evaluate(method, envs, args.num, args.points, args.seed)
         print(f"{name}: {time.perf_counter() - t:.0f} s", file=sys.stderr)
     print(f"{len(envs)} maps, {args.num} trajectories per map at {args.points} tau, seed {args.seed}; "
@@ -264,8 +260,8 @@ def _plot_comparison(args) -> int:
         model, method = _model_for(None if name == "octnet" else name, paths.get(name))
         rows = []
         for e in envs:  # raw draws: no rejection, no fallback
-            w, _ = model.map_drawer(e.map, args.seed)(args.num)
-            rows.append(e.map.grid_to_world(model.embedding.evaluate(w, 50)))
+            w = model.draws(e.map.blocked()[None], args.seed)(np.zeros(1, np.intp), args.num)[0]
+            rows.append(e.map.grid_to_world(model.embedding.evaluate(w[np.isfinite(w).all(axis=1)], 50)))
         samples[name] = rows
     plot_comparison([e.map for e in envs], samples, args.out,
                     title=f"{args.num} samples per method without rejection (seed {args.seed})")
@@ -311,33 +307,38 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--method", choices=TRAINABLE,
                    help="what to train (default: octnet-normal, or octnet-DIST with --dist)")
     t.add_argument("--dist", choices=("laplace", "normal"), help="OCTNet's component family (default normal)")
-    t.add_argument("--steps", type=_positive_int, help="gan/cvae: optimisation steps (default 2000 / 6000)")
-    t.add_argument("--nearest-per-map", type=_positive_int, default=100,
-                   help="nearest-map: trajectories stored per reference map")
-    t.add_argument("--epochs", type=_positive_int, default=300, help="octnet: passes over the training maps")
+    d = "(default: the method's)"
+    t.add_argument("--steps", type=_positive_int, help=f"gan/cvae: optimisation steps {d}")
+    t.add_argument("--nearest-per-map", dest="per_map", type=_positive_int,
+                   help=f"nearest-map: trajectories stored per reference map {d}")
+    t.add_argument("--epochs", type=_positive_int, help=f"octnet: passes over the training maps {d}")
     t.add_argument("--out", required=True, help="model path: writes OUT.safetensors and OUT.json")
-    t.add_argument("--components", type=_positive_int, default=60, help="mixture components Q")
-    t.add_argument("--width", type=_positive_int, default=500)
-    t.add_argument("--depth", type=_nonneg_int, default=3, help="dropout blocks")
-    t.add_argument("--dropout", type=float, default=0.25)
-    t.add_argument("--basis", type=_positive_int, default=20, help="RBF centres M")
-    t.add_argument("--ridge", type=float, default=1e-3, help="ridge lambda of the embedding")
-    t.add_argument("--augment", action="store_true",
-                   help="also train on the 8 symmetries of every map (rotations/flips of map and paths)")
-    t.add_argument("--maps-per-batch", type=_positive_int, default=32, help="maps per optimisation step")
-    t.add_argument("--trajectories-per-map", type=_nonneg_int, default=16,
-                   help="trajectories drawn per map and step (0: all of the map's)")
+    t.add_argument("--checkpoint", action="store_true",
+                   help="also write the model so far to OUT at every record (OCTNet: every epoch), so an "
+                        "interrupted training leaves its latest model")
+    t.add_argument("--components", dest="n_components", type=_positive_int, help=f"octnet: mixture components Q {d}")
+    t.add_argument("--width", type=_positive_int, help=f"octnet: units per hidden layer {d}")
+    t.add_argument("--depth", type=_nonneg_int, help=f"octnet: dropout blocks {d}")
+    t.add_argument("--dropout", type=float, help=f"octnet: dropout probability of those blocks {d}")
+    t.add_argument("--basis", dest="n_basis", type=_positive_int, help=f"RBF centres M {d}")
+    t.add_argument("--ridge", type=float, help=f"ridge lambda of the embedding {d}")
+    t.add_argument("--augment", action="store_const", const=True,
+                   help="octnet: also train on the 8 symmetries of every map (rotations/flips of map and paths)")
+    t.add_argument("--maps-per-batch", type=_positive_int, help=f"maps per optimisation step {d}")
+    t.add_argument("--trajectories-per-map", type=_nonneg_int,
+                   help=f"trajectories drawn per map and step (octnet: 0 = all of the map's) {d}")
     t.add_argument("--lr", type=_positive_float, help="learning rate (default: octnet 1e-3, gan 1e-4, cvae 1e-3)")
-    t.add_argument("--weight-decay", type=float, default=0.0)
-    t.add_argument("--bn-eps", type=_positive_float, default=1e-3)
-    t.add_argument("--bn-momentum", type=_positive_float, default=0.01)
-    t.add_argument("--no-bn-recalibrate", action="store_true",
-                   help="keep running BatchNorm statistics instead of recomputing them each epoch")
-    t.add_argument("--scale-floor", type=_positive_float, default=1e-3)
-    t.add_argument("--temperature", type=_positive_float, default=1.0,
-                   help="sampling temperature stored in the model as its default (multiplies component scales)")
-    t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--quiet", action="store_true")
+    t.add_argument("--weight-decay", type=float, help=f"octnet: Adam weight decay {d}")
+    t.add_argument("--bn-eps", type=_positive_float, help=f"octnet: BatchNorm epsilon {d}")
+    t.add_argument("--bn-momentum", type=_positive_float, help=f"octnet: BatchNorm momentum {d}")
+    t.add_argument("--no-bn-recalibrate", dest="bn_recalibrate", action="store_const", const=False,
+                   help="octnet: keep running BatchNorm statistics instead of recomputing them each epoch")
+    t.add_argument("--scale-floor", type=_positive_float, help=f"octnet: floor of the component scales {d}")
+    t.add_argument("--temperature", type=_positive_float,
+                   help="octnet: sampling temperature stored in the model as its default (multiplies component "
+                        "scales; default 1)")
+    t.add_argument("--seed", type=int, help="random seed of the training (default 0)")
+    t.add_argument("--quiet", action="store_true", help="no progress or log lines")
     t.set_defaults(func=cmd_train)
 
     g = sub.add_parser("generate", help="sample valid trajectories for maps",

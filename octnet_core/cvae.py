@@ -13,11 +13,10 @@ from dataclasses import dataclass
 
 import torch
 from torch import nn
-from tqdm import tqdm
 
+from .conditional import MapEncoder, WeightGenerator, check_positive, mlp, start_training, training_info
 from .datasets import Environment
-from .errors import TrainingDivergedError
-from .generators import MapEncoder, WeightGenerator, mlp, start_training, training_info
+from .training import Log, train_loop
 
 
 @dataclass(frozen=True)
@@ -32,6 +31,12 @@ class CVAEConfig:
     n_basis: int = 20
     ridge: float = 1e-3
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        check_positive(self, ("latent", "hidden", "map_dim", "steps", "lr", "maps_per_batch", "trajectories_per_map",
+                              "n_basis"))
+        if self.ridge < 0:
+            raise ValueError("ridge must be >= 0")
 
 
 class CVAENetwork(nn.Module):
@@ -75,31 +80,32 @@ class CVAEModel(WeightGenerator):
         return CVAENetwork(config, out_dim)
 
 
-def fit_cvae(train_envs: list[Environment], config: CVAEConfig = CVAEConfig(), progress: bool = True,
-             log=print) -> CVAEModel:
-    """Train the CVAE on the training maps' trajectories."""
+def fit_cvae(train_envs: list[Environment], val_envs: list[Environment] | None = None,
+             config: CVAEConfig = CVAEConfig(), progress: bool = True, log: Log = print,
+             checkpoint=None) -> CVAEModel:
+    """Train the CVAE on the training maps' trajectories (``val_envs`` unused)."""
     t0 = time.perf_counter()
     rng, data = start_training(train_envs, config)
     net = CVAENetwork(config, data.z.shape[1])
     opt = torch.optim.Adam(net.parameters(), lr=config.lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=config.steps)
     log(f"CVAE: {len(train_envs)} maps, {len(data.z)} trajectories, w {data.z.shape[1]}-d, {config.steps} steps")
-    history = []
-    bar = tqdm(range(config.steps), desc="CVAE", disable=not progress, unit="step")
-    net.train()
-    for step in bar:
+
+    def step(i: int) -> dict[str, float]:
         loss = net.loss(*data.batch(rng, config.maps_per_batch, config.trajectories_per_map))
-        if not torch.isfinite(loss):
-            raise TrainingDivergedError(f"CVAE training diverged at step {step + 1}; no model was written")
-        opt.zero_grad()
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)
-        opt.step()
-        sched.step()
-        if step % 200 == 0 or step == config.steps - 1:
-            history.append({"step": step + 1, "neg_elbo": float(loss.detach())})
-            bar.set_postfix(neg_elbo=f"{history[-1]['neg_elbo']:.2f}")
-            if not progress:
-                log(f"step {step + 1}/{config.steps}: negative ELBO {history[-1]['neg_elbo']:.2f}")
-    info = training_info(train_envs, history, time.perf_counter() - t0)
-    return CVAEModel(config, net, data.w_mean, data.w_std, train_envs[0].map.shape, info)
+        if torch.isfinite(loss):
+            opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)
+            opt.step()
+            sched.step()
+        return {"neg_elbo": loss.item()}
+
+    def model(history: list[dict]) -> CVAEModel:
+        info = training_info(train_envs, history, time.perf_counter() - t0)
+        return CVAEModel(config, net, data.w_mean, data.w_std, train_envs[0].map.shape, info)
+
+    save = (lambda history: model(history).save(checkpoint)) if checkpoint else None
+    net.train()
+    history, _ = train_loop(step, config.steps, 200, name="CVAE", checkpoint=save, progress=progress, log=log)
+    return model(history)

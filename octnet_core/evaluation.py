@@ -13,26 +13,31 @@ import numpy as np
 from .datasets import Environment
 from .embedding import resample
 from .maps import OccupancyMap
-from .methods import Generation, generate
+from .interface import TrajectoryModel
+from .methods import Generation, method_named, sample_map
 from .metrics import METRICS, score
+
+FALLBACK_DRAWS = 3000  # the paper's fallback: least-overlap candidates among this many more draws
 
 
 class Method(Protocol):
     name: str
 
-    def generate(self, m: OccupancyMap, n: int, n_points: int, seed: int) -> Generation: ...
+    def sample(self, m: OccupancyMap, n: int, n_points: int, seed: int) -> Generation: ...
 
 
 class ModelMethod:
-    """A trained model of any method (:mod:`octnet_core.methods`) under the evaluation protocol."""
+    """A trained model of any method under the evaluation protocol (with the paper's fallback
+    where its registry entry says so: the GAN and CVAE)."""
 
-    def __init__(self, model, method: str, name: str | None = None, temperature: float | None = None,
+    def __init__(self, model: TrajectoryModel, name: str | None = None, temperature: float | None = None,
                  max_attempts: int = 20000):
-        self.model, self.method, self.name = model, method, name or method
+        self.model, self.name = model, name or model.method
         self.temperature, self.max_attempts = temperature, max_attempts
+        self.fallback_draws = FALLBACK_DRAWS if method_named(model.method).fallback else 0
 
-    def generate(self, m, n, n_points, seed) -> Generation:
-        return generate(self.model, self.method, m, n, n_points, seed, self.max_attempts, self.temperature)
+    def sample(self, m, n, n_points, seed) -> Generation:
+        return sample_map(self.model, m, n, n_points, seed, self.max_attempts, self.temperature, self.fallback_draws)
 
 
 def floor_scores(env: Environment, n: int, n_points: int, seed: int, metrics=METRICS) -> dict[str, float]:
@@ -60,7 +65,7 @@ def evaluate(method: Method | str, envs: list[Environment], n: int = 50, n_point
             s["accept_rate"] = 1.0
             gen_seconds.append(0.0)
         else:
-            g = method.generate(env.map, n, n_points, seed)
+            g = method.sample(env.map, n, n_points, seed)
             gen_seconds.append(time.perf_counter() - t)
             generated += len(g.trajectories)
             fallback += g.fallback

@@ -13,11 +13,10 @@ from dataclasses import dataclass
 
 import torch
 from torch import nn
-from tqdm import tqdm
 
+from .conditional import MapEncoder, WeightGenerator, check_positive, mlp, start_training, training_info
 from .datasets import Environment
-from .errors import TrainingDivergedError
-from .generators import MapEncoder, WeightGenerator, mlp, start_training, training_info
+from .training import Log, train_loop
 
 
 @dataclass(frozen=True)
@@ -35,6 +34,12 @@ class GANConfig:
     ridge: float = 1e-3
     seed: int = 0
 
+    def __post_init__(self) -> None:
+        check_positive(self, ("latent", "hidden", "map_dim", "steps", "critic_steps", "lr", "maps_per_batch",
+                              "trajectories_per_map", "n_basis"))
+        if self.gradient_penalty < 0 or self.ridge < 0:
+            raise ValueError("gradient_penalty and ridge must be >= 0")
+
 
 class GANNetwork(nn.Module):
     def __init__(self, c: GANConfig, out_dim: int):
@@ -45,7 +50,7 @@ class GANNetwork(nn.Module):
         self.d_map = MapEncoder(c.map_dim)
         self.d = mlp([out_dim + c.map_dim, c.hidden, c.hidden, 1])
 
-    def sample(self, enc: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+    def decode(self, enc: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
         """Generator's map encodings ``(B, map_dim)`` and latents ``(B, latent)`` -> standardised weights."""
         return self.g(torch.cat([z, enc], dim=1))
 
@@ -72,9 +77,11 @@ class GANModel(WeightGenerator):
         return GANNetwork(config, out_dim)
 
 
-def fit_gan(train_envs: list[Environment], config: GANConfig = GANConfig(), progress: bool = True,
-            log=print) -> GANModel:
-    """Train the conditional WGAN-GP on the training maps' trajectories."""
+def fit_gan(train_envs: list[Environment], val_envs: list[Environment] | None = None,
+            config: GANConfig = GANConfig(), progress: bool = True, log: Log = print,
+            checkpoint=None) -> GANModel:
+    """Train the conditional WGAN-GP on the training maps' trajectories (``val_envs`` unused:
+    a GAN has no likelihood to validate)."""
     t0 = time.perf_counter()
     rng, data = start_training(train_envs, config)
     net = GANNetwork(config, data.z.shape[1])
@@ -84,13 +91,12 @@ def fit_gan(train_envs: list[Environment], config: GANConfig = GANConfig(), prog
     d_opt = torch.optim.Adam(d_params, lr=config.lr, betas=(0.5, 0.9))
     log(f"GAN: {len(train_envs)} maps, {len(data.z)} trajectories, w {data.z.shape[1]}-d, "
         f"{config.steps} generator steps")
-    history = []
-    bar = tqdm(range(config.steps), desc="GAN", disable=not progress, unit="step")
-    for step in bar:
-        for _ in range(config.critic_steps):
+
+    def step(i: int) -> dict[str, float]:
+        for _ in range(config.critic_steps):  # the critic's inner loop
             img, local, real = data.batch(rng, config.maps_per_batch, config.trajectories_per_map)
             with torch.no_grad():
-                fake = net.sample(net.g_map(img)[local], torch.randn(len(local), config.latent))
+                fake = net.decode(net.g_map(img)[local], torch.randn(len(local), config.latent))
             enc = net.d_map(img)[local]
             a = torch.rand(len(local), 1)
             mix = (a * real + (1 - a) * fake).requires_grad_(True)
@@ -101,18 +107,18 @@ def fit_gan(train_envs: list[Environment], config: GANConfig = GANConfig(), prog
             d_loss.backward()
             d_opt.step()
         img, local, _ = data.batch(rng, config.maps_per_batch, config.trajectories_per_map)
-        fake = net.sample(net.g_map(img)[local], torch.randn(len(local), config.latent))
+        fake = net.decode(net.g_map(img)[local], torch.randn(len(local), config.latent))
         g_loss = -net.score(net.d_map(img)[local], fake).mean()
         g_opt.zero_grad()
         g_loss.backward()
         g_opt.step()
-        if not (torch.isfinite(d_loss) and torch.isfinite(g_loss)):
-            raise TrainingDivergedError(f"GAN training diverged at step {step + 1}; no model was written")
-        if step % 100 == 0 or step == config.steps - 1:
-            d, g = float(d_loss.detach()), float(g_loss.detach())
-            history.append({"step": step + 1, "critic_loss": d, "generator_loss": g})
-            bar.set_postfix(critic=f"{d:.3f}")
-            if not progress:
-                log(f"step {step + 1}/{config.steps}: critic loss {d:.3f}, generator loss {g:.3f}")
-    info = training_info(train_envs, history, time.perf_counter() - t0)
-    return GANModel(config, net, data.w_mean, data.w_std, train_envs[0].map.shape, info)
+        return {"critic_loss": float(d_loss.detach()), "generator_loss": float(g_loss.detach())}
+
+    def model(history: list[dict]) -> GANModel:
+        info = training_info(train_envs, history, time.perf_counter() - t0)
+        return GANModel(config, net, data.w_mean, data.w_std, train_envs[0].map.shape, info)
+
+    save = (lambda history: model(history).save(checkpoint)) if checkpoint else None
+    net.train()
+    history, _ = train_loop(step, config.steps, 100, name="GAN", checkpoint=save, progress=progress, log=log)
+    return model(history)

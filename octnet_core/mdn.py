@@ -7,7 +7,7 @@ Components are products of independent Normal or Laplace distributions; the mixt
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import torch
 from torch import nn
@@ -18,15 +18,14 @@ DISTRIBUTIONS = {"normal": Normal, "laplace": Laplace}
 
 @dataclass(frozen=True)
 class MDNConfig:
-    """Hyper-parameters of the network. ``in_dim`` = N reference maps, ``out_dim`` = 2M."""
+    """Hyper-parameters of the network (its input and output sizes come from the data: N
+    reference maps in, 2M weights out). The defaults are OCTNet's shipped recipe's."""
 
-    in_dim: int
-    out_dim: int
-    n_components: int = 10
+    n_components: int = 60
     width: int = 500
     depth: int = 3  # dropout blocks between the BatchNorm and the last hidden layer
     dropout: float = 0.25
-    distribution: str = "laplace"
+    distribution: str = "normal"
     scale_floor: float = 1e-3  # in standardised weight units
     bn_eps: float = 1e-3
     bn_momentum: float = 0.01
@@ -34,34 +33,38 @@ class MDNConfig:
     def __post_init__(self) -> None:
         if self.distribution not in DISTRIBUTIONS:
             raise ValueError(f"distribution must be one of {', '.join(DISTRIBUTIONS)}, got '{self.distribution}'")
-        for name in ("in_dim", "out_dim", "n_components", "width"):
+        for name in ("n_components", "width"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.depth < 0 or not 0 <= self.dropout < 1:
             raise ValueError("depth must be >= 0 and dropout in [0, 1)")
+        if not (self.scale_floor > 0 and self.bn_eps > 0 and 0 < self.bn_momentum <= 1):
+            raise ValueError("scale_floor and bn_eps must be > 0, bn_momentum in (0, 1]")
 
 
 class MDN(nn.Module):
     """phi ``(B, in_dim)`` -> mixture over w ``(B, out_dim)``."""
 
-    def __init__(self, config: MDNConfig):
+    def __init__(self, config: MDNConfig, in_dim: int, out_dim: int):
         super().__init__()
+        if in_dim < 1 or out_dim < 1:
+            raise ValueError(f"the network needs in_dim and out_dim >= 1, got {in_dim}, {out_dim}")
         c = config
-        self.config = c
-        layers: list[nn.Module] = [nn.Linear(c.in_dim, c.width), nn.ReLU(),
+        self.config, self.in_dim, self.out_dim = c, in_dim, out_dim
+        layers: list[nn.Module] = [nn.Linear(in_dim, c.width), nn.ReLU(),
                                    nn.BatchNorm1d(c.width, eps=c.bn_eps, momentum=c.bn_momentum)]
         for _ in range(c.depth):
             layers += [nn.Linear(c.width, c.width), nn.ReLU(), nn.Dropout(c.dropout)]
         layers += [nn.Linear(c.width, c.width), nn.ReLU()]
         self.body = nn.Sequential(*layers)
-        self.mu = nn.Linear(c.width, c.n_components * c.out_dim)
-        self.log_scale = nn.Linear(c.width, c.n_components * c.out_dim)
+        self.mu = nn.Linear(c.width, c.n_components * out_dim)
+        self.log_scale = nn.Linear(c.width, c.n_components * out_dim)
         self.logits = nn.Linear(c.width, c.n_components)
 
     def forward(self, phi: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """-> (logits ``(B, Q)``, means ``(B, Q, D)``, scales ``(B, Q, D)``)."""
         h = self.body(phi)
-        q, d = self.config.n_components, self.config.out_dim
+        q, d = self.config.n_components, self.out_dim
         mu = self.mu(h).view(-1, q, d)
         # clamp before exp: keeps a diverging step finite and is inactive in normal training
         scale = torch.exp(self.log_scale(h).clamp(-12.0, 8.0)).view(-1, q, d) + self.config.scale_floor
@@ -72,10 +75,6 @@ class MDN(nn.Module):
         """The mixture with these parameters; ``temperature`` multiplies every component's scale."""
         comp = Independent(DISTRIBUTIONS[self.config.distribution](mu, scale * temperature), 1)
         return MixtureSameFamily(Categorical(logits=logits), comp)
-
-    def distribution(self, phi: torch.Tensor, temperature: float = 1.0) -> MixtureSameFamily:
-        """p(w | phi) for each row of phi ``(B, in_dim)``."""
-        return self.mixture(*self(phi), temperature=temperature)
 
     def nll(self, phi: torch.Tensor, w: torch.Tensor, owner: torch.Tensor | None = None) -> torch.Tensor:
         """Mean negative log-likelihood of standardised weights ``w`` ``(P, D)``.
@@ -88,21 +87,15 @@ class MDN(nn.Module):
         return -self.mixture(logits, mu, scale).log_prob(w).mean()
 
     @torch.no_grad()
-    def sample(self, phi: torch.Tensor, n: int, generator: torch.Generator | None = None,
-               temperature: float = 1.0, mixture_temperature: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
-        """``n`` draws for each row of phi ``(B, in_dim)`` -> (w ``(B, n, D)``, component ``(B, n)``).
+    def draw(self, params: tuple[torch.Tensor, torch.Tensor, torch.Tensor], n: int,
+             generator: torch.Generator | None = None, temperature: float = 1.0,
+             mixture_temperature: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
+        """``n`` draws for each row of the mixture parameters ``self(phi)`` (computed once, so
+        repeated rejection rounds cost no network pass) -> (w ``(B, n, D)``, component ``(B, n)``).
 
         ``temperature`` multiplies the component scales; ``mixture_temperature`` divides the mixture
         logits (> 1 flattens the weights towards uniform, spreading draws over more components).
         Both 1: exact draws from the model. Draws use the explicit generator: a seed reproduces them."""
-        return self.draw(self(phi), n, generator, temperature, mixture_temperature)
-
-    @torch.no_grad()
-    def draw(self, params: tuple[torch.Tensor, torch.Tensor, torch.Tensor], n: int,
-             generator: torch.Generator | None = None, temperature: float = 1.0,
-             mixture_temperature: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
-        """As :meth:`sample`, from mixture parameters ``self(phi)`` computed once: repeated
-        rejection rounds on the same maps then cost no network pass."""
         logits, mu, scale = params
         b, q, d = mu.shape
         probs = torch.softmax(logits / mixture_temperature, -1)
@@ -117,6 +110,3 @@ class MDN(nn.Module):
             u = u.clamp(-0.5 + 1e-7, 0.5 - 1e-7)
             eps = -torch.sign(u) * torch.log1p(-2.0 * u.abs())
         return m + s * eps, comp
-
-    def config_dict(self) -> dict:
-        return asdict(self.config)

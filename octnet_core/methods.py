@@ -1,36 +1,112 @@
-"""The methods compared with OCTNet, by name: where their shipped models are, how any model file is
-loaded, and how each generates valid trajectories for a map (rejection; the GAN and CVAE also get
-the paper's least-overlap fallback)."""
+"""The registry of methods: one entry per method, and what is done with any of them by name.
+
+An entry (:class:`Method`) gives the method's config type and defaults, its fit function, its
+model class and its capabilities. Everything else (the CLI's ``train``/``generate``/
+``evaluate``, :func:`load_model`, the node) goes through :data:`REGISTRY`; adding a method is
+one module with its config, fit and model class (see :mod:`octnet_core.interface`) plus one
+entry here (README, "Adding a method").
+"""
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass
+import dataclasses
+import importlib
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
 from .errors import ModelFileError
-from .maps import OccupancyMap
-from .sampler import sample_with_fallback
-
-#: every trainable method; ``octnet`` alone means the shipped default model (octnet-normal)
-METHODS = ("octnet-normal", "octnet-laplace", "unconditional", "gan", "cvae", "nearest-map")
-FALLBACK_METHODS = ("gan", "cvae")
+from .interface import TrajectoryModel, check_windows
+from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
+from .persistence import read_model
+from .sampler import overlap_fraction, sample_windows
 
 
-#: the method of the shipped default model: the best row of the comparison (docs/RESULTS.md)
+class UnknownSettings(ValueError):
+    """Settings that a method's config does not have (``names``)."""
+
+    def __init__(self, names: list[str], method: str):
+        super().__init__(f"{', '.join(names)} do(es) not apply to {method}")
+        self.names = names
+
+
+@dataclass(frozen=True)
+class Method:
+    """One method. ``module`` holds ``config``, ``fit`` and ``model`` (names in it, imported when
+    used); ``defaults`` are settings this entry fixes in its config (``octnet-laplace``: the
+    distribution); ``fallback``: the paper's least-overlap fallback applies to it in the
+    evaluation protocol (the GAN and CVAE); ``temperature``: its draws take a temperature."""
+
+    name: str
+    module: str
+    config: str
+    fit: str
+    model: str
+    description: str
+    defaults: dict = field(default_factory=dict)
+    fallback: bool = False
+    temperature: bool = False  # its draws take a sampling temperature
+
+    def _get(self, attr: str):
+        return getattr(importlib.import_module(f"octnet_core.{self.module}"), attr)
+
+    @property
+    def config_type(self) -> type:
+        return self._get(self.config)
+
+    @property
+    def model_type(self) -> type:
+        return self._get(self.model)
+
+    @property
+    def fit_function(self) -> Callable:
+        """``fit(train_envs, val_envs, config, progress, log, checkpoint) -> model``."""
+        return self._get(self.fit)
+
+    def make_config(self, **settings):
+        """The method's config with ``settings`` (flat names; a nested config's settings reach
+        it by their own names) over its defaults; an unknown setting raises :class:`UnknownSettings`,
+        an invalid value ValueError."""
+        return _with_settings(self.config_type, {**self.defaults, **settings}, self.name)
+
+
+REGISTRY: dict[str, Method] = {m.name: m for m in [
+    Method("octnet-normal", "octnet", "OCTNetConfig", "fit_octnet", "OCTNet",
+           "OCTNet with Normal components (the paper's method)", {"distribution": "normal"},
+           temperature=True),
+    Method("octnet-laplace", "octnet", "OCTNetConfig", "fit_octnet", "OCTNet",
+           "OCTNet with Laplace components", {"distribution": "laplace"}, temperature=True),
+    Method("unconditional", "octnet", "OCTNetConfig", "fit_octnet", "OCTNet",
+           "OCTNet's network with phi held constant (no map information)", {"conditional": False},
+           temperature=True),
+    Method("gan", "gan", "GANConfig", "fit_gan", "GANModel", "conditional WGAN-GP on the map image (paper's baseline)",
+           fallback=True),
+    Method("cvae", "cvae", "CVAEConfig", "fit_cvae", "CVAEModel", "conditional VAE on the map image (paper's baseline)",
+           fallback=True),
+    Method("nearest-map", "nearest", "NearestConfig", "fit_nearest", "NearestMapModel",
+           "the trajectories of the most similar reference map (retrieval)"),
+]}
+METHODS = tuple(REGISTRY)
+
+#: the method of the shipped default model: the best row of the comparison (docs/RESULTS.md);
+#: ``octnet`` as a method name means this one
 DEFAULT_METHOD = "cvae"
+
+
+def method_named(name: str) -> Method:
+    """The registry entry of ``name`` (``octnet``: the default model's method)."""
+    name = DEFAULT_METHOD if name == "octnet" else name
+    if name not in REGISTRY:
+        raise ValueError(f"unknown method '{name}'; choose from {', '.join(METHODS)}")
+    return REGISTRY[name]
 
 
 def shipped_model_path(method: str) -> Path:
     """The model of ``method`` shipped inside the package (``octnet``: the default model)."""
     from importlib.resources import files
 
-    if method == "octnet":
-        method = DEFAULT_METHOD
-    if method not in METHODS:
-        raise ValueError(f"unknown method '{method}'; choose from {', '.join(METHODS)}")
-    return Path(str(files("octnet_core") / "data" / "models" / f"{method}.json"))
+    return Path(str(files("octnet_core") / "data" / "models" / f"{method_named(method).name}.json"))
 
 
 def default_model_path() -> Path:
@@ -38,43 +114,17 @@ def default_model_path() -> Path:
     return shipped_model_path(DEFAULT_METHOD)
 
 
-def load_model(path: str | Path):
-    """Any model file of the project: an OCTNet (the core format), or a GAN, CVAE or nearest-map
-    model (``octnet-generator`` format, its ``method`` named in the JSON)."""
-    from .model import OCTNet, model_paths
-
-    st, js = model_paths(path)
-    try:
-        meta = json.loads(js.read_text())
-    except (OSError, json.JSONDecodeError):
-        return OCTNet.load(path)  # it names what is missing or unreadable
-    if not isinstance(meta, dict) or meta.get("format") != "octnet-generator":
-        return OCTNet.load(path)
-    from .cvae import CVAEModel
-    from .gan import GANModel
-    from .generators import FORMAT_VERSION
-    from .nearest import NearestMapModel
-
-    if meta.get("format_version") != FORMAT_VERSION:
-        raise ModelFileError(f"{js}: format version {meta.get('format_version')}, this octnet reads {FORMAT_VERSION}")
-    kinds = {"gan": GANModel, "cvae": CVAEModel, "nearest-map": NearestMapModel}
-    kind = kinds.get(meta.get("method"))
-    if kind is None:
-        raise ModelFileError(f"{js}: unknown method '{meta.get('method')}'")
-    if not st.exists():
-        raise ModelFileError(f"model weights {st} are missing")
-    try:
-        return kind.from_files(meta, st)
-    except (KeyError, TypeError) as e:
-        raise ModelFileError(f"{js}: metadata lacks or mistypes {e}") from None
+def load_model(path: str | Path) -> TrajectoryModel:
+    """Any model file of the project, by the method it names."""
+    f = read_model(path)
+    if f.method not in REGISTRY:
+        raise ModelFileError(f"{f.json_path}: unknown method '{f.method}'; this octnet knows {', '.join(METHODS)}")
+    return REGISTRY[f.method].model_type.from_file(f)
 
 
-def method_of(model) -> str:
-    """The method name of a loaded model (an OCTNet: ``unconditional`` or ``octnet-<family>``)."""
-    name = getattr(model, "method", None)
-    if isinstance(name, str) and name:
-        return name
-    return f"octnet-{model.config.distribution}" if model.config.conditional else "unconditional"
+def method_of(model: TrajectoryModel) -> str:
+    """The registry name of a model's method."""
+    return model.method
 
 
 @dataclass(frozen=True)
@@ -92,17 +142,38 @@ class Generation:
         return self.valid / self.attempts if self.attempts else 0.0
 
 
-def generate(model, method: str, m: OccupancyMap, n: int, n_points: int = 50, seed: int | None = 0,
-             max_attempts: int = 20000, temperature: float | None = None, fallback_draws: int = 3000) -> Generation:
-    """Up to ``n`` trajectories of ``model`` for ``m`` (the model's window shape): valid ones by
-    rejection; for the GAN and CVAE, a shortfall is filled by the least-overlap candidates of
-    ``fallback_draws`` more draws (the paper's fallback)."""
-    if m.shape != model.window_shape:
-        raise ValueError(f"map '{m.name}' is {m.shape[0]}x{m.shape[1]} cells; this model takes "
-                         f"{model.window_shape[0]}x{model.window_shape[1]}-cell maps (larger maps are "
-                         "tiled by the ROS predictor)")
-    draw = model.map_drawer(m, seed, temperature)
-    res, fb = sample_with_fallback(draw, model.embedding, m, n, n_points, max_attempts,
-                                   fallback_draws if method in FALLBACK_METHODS else 0)
-    return Generation(m.grid_to_world(res.trajectories), res.attempts, res.valid, fb)
+def sample_map(model: TrajectoryModel, m: OccupancyMap, n: int, n_points: int = 50, seed: int | None = 0,
+               max_attempts: int = 20000, temperature: float | None = None, fallback_draws: int = 0,
+               occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> Generation:
+    """Up to ``n`` valid trajectories of ``model`` for ``m``, a map of the model's window shape:
+    the sampler's loop with one window. With ``fallback_draws`` > 0 (the paper's protocol for
+    the GAN and CVAE), a shortfall is filled by the least-overlap candidates of that many more
+    draws; those are not valid."""
+    blocked = check_windows(m.blocked(occupied_threshold), model.window_shape)
+    draws = model.draws(blocked, seed, temperature)
+    s = sample_windows(draws, model.embedding, blocked, n, n_points, max_attempts)
+    weights, fb = s.weights, 0
+    if len(weights) < n and fallback_draws > 0:
+        w = draws(np.zeros(1, np.intp), fallback_draws)[0]
+        pick = np.argsort(overlap_fraction(model.embedding, w, blocked[0]), kind="stable")[:n - len(weights)]
+        weights, fb = np.concatenate([weights, w[pick]]), len(pick)
+    pts = model.embedding.evaluate(weights, n_points) if len(weights) else np.zeros((0, n_points, 2))
+    return Generation(m.grid_to_world(pts), s.attempts, s.n_valid, fb)
 
+
+def _with_settings(config_type: type, settings: dict, method: str):
+    """``config_type`` with flat ``settings``; fields that are configs themselves take the
+    settings named like their own fields."""
+    fields = {f.name: f for f in dataclasses.fields(config_type)}
+    nested = {n: f for n, f in fields.items() if isinstance(f.default_factory, type)
+              and dataclasses.is_dataclass(f.default_factory)}
+    own, rest = {}, dict(settings)
+    for name in list(rest):
+        if name in fields and name not in nested:
+            own[name] = rest.pop(name)
+    for name, f in nested.items():
+        sub = {k: rest.pop(k) for k in list(rest) if k in {g.name for g in dataclasses.fields(f.default_factory)}}
+        own[name] = f.default_factory(**sub)
+    if rest:
+        raise UnknownSettings(sorted(rest), method)
+    return config_type(**own)

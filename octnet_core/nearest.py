@@ -1,24 +1,39 @@
-"""The nearest-map baseline as a model: the reference maps and (the RBF weights of) their
-trajectories; for a query map, the trajectories of the most similar reference map by S_H, then
-of the next most similar, in random order within a map, kept where they are valid in the query
-map (rejection as for OCTNet). A reference map with the query's name is never retrieved.
+"""The nearest-map baseline: retrieval instead of generation.
+
+The model stores the reference maps and (the RBF weights of) up to ``per_map`` trajectories of
+each. For a window it offers the trajectories of the most similar reference map by S_H, then of
+the next most similar, in random order within a map; the sampler keeps those valid in the window
+(rejection as for OCTNet). A reference identical to the window (its own map, when a training
+map is evaluated) is never retrieved. The store is finite: :class:`~octnet_core.interface.Draws`
+carries each window's capacity.
 """
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from safetensors.numpy import load_file, save_file
 
 from .datasets import Environment
 from .embedding import RBFEmbedding
-from .errors import ModelFileError
 from .features import HausdorffEncoder
-from .generators import FORMAT, FORMAT_VERSION
-from .maps import OccupancyMap
+from .interface import Draws, check_windows
+from .persistence import ModelFile, write_model
+from .training import Log
+
+
+@dataclass(frozen=True)
+class NearestConfig:
+    per_map: int = 100  # trajectories stored per reference map
+    n_basis: int = 20
+    ridge: float = 1e-3
+    length_scale: float = 50.0  # l_H of the similarity
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.per_map < 1 or self.n_basis < 3 or self.ridge < 0 or not self.length_scale > 0:
+            raise ValueError("need per_map >= 1, n_basis >= 3, ridge >= 0 and length_scale > 0")
 
 
 @dataclass
@@ -28,89 +43,88 @@ class NearestMapModel:
 
     method = "nearest-map"
 
+    config: NearestConfig
     reference_occupied: np.ndarray
     reference_ids: list[str]
     weights: np.ndarray
     owner: np.ndarray
-    n_basis: int = 20
-    ridge: float = 1e-3
-    length_scale: float = 50.0
     info: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        self.embedding = RBFEmbedding(self.n_basis, None, self.ridge)
-        self.encoder = HausdorffEncoder(self.reference_occupied, self.length_scale)
+        self.embedding = RBFEmbedding(self.config.n_basis, None, self.config.ridge)
+        self.encoder = HausdorffEncoder(self.reference_occupied, self.config.length_scale)
 
     @property
     def window_shape(self) -> tuple[int, int]:
         return self.encoder.shape
 
-    def map_drawer(self, m: OccupancyMap, seed: int | None, temperature: float | None = None):
-        """``k -> (next k stored weights (k', 2M) cells, their reference map (k',))`` in order of
-        the reference maps' similarity to ``m``; fewer (finally none) when the store runs out."""
-        if m.shape != self.window_shape:
-            raise ValueError(f"map is {m.shape[0]}x{m.shape[1]} cells; this model takes "
-                             f"{self.window_shape[0]}x{self.window_shape[1]}-cell maps")
+    @property
+    def reference_clearance(self) -> float:
+        from .windows import median_clearance
+
+        return median_clearance(self.reference_occupied)
+
+    def draws(self, blocked: np.ndarray, seed: int | None, temperature: float | None = None) -> Draws:
+        """Stored weights for windows ``(K, H, W)``, most similar reference map first; each
+        window can give as many as are stored for the maps other than itself (``capacity``)."""
+        blocked = check_windows(blocked, self.window_shape)
         rng = np.random.default_rng(seed)
-        sim = self.encoder.encode(m.occupied())[0]
-        sim[[i for i, r in enumerate(self.reference_ids) if r == m.name]] = -np.inf  # never the query itself
-        rank = np.empty(len(sim), np.intp)
-        rank[np.argsort(-sim, kind="stable")] = np.arange(len(sim))
-        # stored trajectories sorted by their map's rank, shuffled within each map
-        order = np.lexsort((rng.random(len(self.owner)), rank[self.owner]))
-        order = order[np.isfinite(sim[self.owner[order]])]
-        pos = 0
+        delta = self.encoder.distances(blocked)  # (K, N) cells; 0: the same occupied set
+        usable = delta[:, self.owner] > 0  # (K, R)
+        # per window: the stored trajectories by their map's distance (then map), shuffled within
+        # each map, the window's own map's last
+        key = np.where(usable, delta[:, self.owner], np.inf)
+        owner = np.broadcast_to(self.owner, key.shape)
+        order = np.lexsort((rng.random(key.shape), owner, key), axis=-1).astype(np.int32)  # (K, R)
+        capacity = usable.sum(axis=1)
+        pos = np.zeros(len(blocked), np.intp)
 
-        def draw(k: int) -> tuple[np.ndarray, np.ndarray]:
-            nonlocal pos
-            take = order[pos:pos + k]
-            pos += len(take)
-            return self.weights[take], self.owner[take]
+        def draw(active: np.ndarray, b: int) -> np.ndarray:
+            idx = pos[active, None] + np.arange(b)  # (A, b)
+            pos[active] += b
+            inside = idx < capacity[active, None]
+            take = order[active[:, None], np.minimum(idx, order.shape[1] - 1)]
+            return np.where(inside[..., None], self.weights[take], np.nan)  # (A, b, 2M); NaN past the store
 
-        return draw
+        return Draws(draw, capacity)
 
     def save(self, path: str | Path) -> tuple[Path, Path]:
-        from .model import model_paths
-
-        st, js = model_paths(path)
-        st.parent.mkdir(parents=True, exist_ok=True)
-        save_file({"reference_occupied": np.packbits(self.reference_occupied, axis=-1),
-                   "weights": np.ascontiguousarray(self.weights, np.float32),
-                   "owner": np.ascontiguousarray(self.owner, np.int32)}, str(st))
-        js.write_text(json.dumps({
-            "format": FORMAT, "format_version": FORMAT_VERSION, "method": self.method,
-            "config": {"n_basis": self.n_basis, "ridge": self.ridge, "length_scale": self.length_scale},
-            "window_shape": list(self.window_shape), "reference_ids": self.reference_ids, "info": self.info}, indent=1))
-        return st, js
+        arrays = {"reference_occupied": np.packbits(self.reference_occupied, axis=-1),
+                  "weights": self.weights.astype(np.float32), "owner": self.owner.astype(np.int32)}
+        return write_model(path, self.method, self.config, self.window_shape, arrays, self.info,
+                           reference_ids=self.reference_ids)
 
     @classmethod
-    def from_files(cls, meta: dict, st: Path) -> "NearestMapModel":
-        try:
-            a = load_file(str(st))
-            h, w = meta["window_shape"]
-            ref = np.unpackbits(a["reference_occupied"], axis=-1)[..., :w].astype(bool)
-            weights, owner = a["weights"].astype(np.float64), a["owner"].astype(np.intp)
-        except (OSError, KeyError, ValueError, Exception) as e:
-            raise ModelFileError(f"{st}: not a nearest-map model ({type(e).__name__}: {e})") from None
-        ids = meta["reference_ids"]
-        if ref.shape != (len(ids), h, w) or len(weights) != len(owner) or (len(owner) and owner.max() >= len(ids)):
-            raise ModelFileError(f"{st}: arrays do not match the metadata")
-        c = meta["config"]
-        return cls(ref, ids, weights, owner, c["n_basis"], c["ridge"], c["length_scale"], meta.get("info", {}))
+    def from_file(cls, f: ModelFile) -> "NearestMapModel":
+        from .errors import ModelFileError
+
+        config = f.config(NearestConfig)
+        ids = [str(i) for i in f.field("reference_ids", list)]
+        h, w = f.window_shape
+        ref = np.unpackbits(f.array("reference_occupied", (len(ids), h, (w + 7) // 8)), axis=-1)[..., :w]
+        weights = f.array("weights").astype(np.float64)
+        owner = f.array("owner", (len(weights),)).astype(np.intp)
+        if weights.ndim != 2 or weights.shape[1] != 2 * config.n_basis or (len(owner) and not
+                                                                            0 <= owner.min() <= owner.max() < len(ids)):
+            raise ModelFileError(f"{f.weights_path}: stored weights or owners do not match the metadata")
+        return cls(config, ref.astype(bool), ids, weights, owner, f.meta.get("info", {}))
 
 
-def fit_nearest(train_envs: list[Environment], per_map: int = 100, n_basis: int = 20, ridge: float = 1e-3,
-                seed: int = 0) -> NearestMapModel:
-    """Store up to ``per_map`` random trajectories of each training map as RBF weights."""
+def fit_nearest(train_envs: list[Environment], val_envs: list[Environment] | None = None,
+                config: NearestConfig = NearestConfig(), progress: bool = True, log: Log = print,
+                checkpoint=None) -> NearestMapModel:
+    """Store up to ``config.per_map`` random trajectories of each training map as RBF weights."""
     t0 = time.perf_counter()
-    rng = np.random.default_rng(seed)
-    emb = RBFEmbedding(n_basis, None, ridge)
+    rng = np.random.default_rng(config.seed)
+    emb = RBFEmbedding(config.n_basis, None, config.ridge)
     trajs, owner = [], []
     for i, e in enumerate(train_envs):
-        keep = rng.permutation(len(e.trajectories))[:per_map]
+        keep = rng.permutation(len(e.trajectories))[:config.per_map]
         trajs += [e.trajectories[j] for j in keep]
         owner += [i] * len(keep)
-    weights = emb.fit(trajs) if trajs else np.zeros((0, 2 * n_basis))
-    info = {"train_ids": [e.id for e in train_envs], "per_map": per_map, "train_seconds": time.perf_counter() - t0}
-    return NearestMapModel(np.stack([e.map.occupied() for e in train_envs]), [e.id for e in train_envs],
-                           weights, np.asarray(owner, np.intp), n_basis, ridge, 50.0, info)
+    weights = emb.fit(trajs) if trajs else np.zeros((0, 2 * config.n_basis))
+    info = {"train_ids": [e.id for e in train_envs], "per_map": config.per_map,
+            "train_seconds": time.perf_counter() - t0}
+    log(f"nearest map: {len(trajs)} trajectories of {len(train_envs)} maps stored")
+    return NearestMapModel(config, np.stack([e.map.occupied() for e in train_envs]), [e.id for e in train_envs],
+                           weights, np.asarray(owner, np.intp), info)

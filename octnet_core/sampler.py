@@ -1,8 +1,11 @@
-"""Batched rejection sampling of trajectories that stay in free space.
+"""THE rejection loop and THE validity check, for one window or many.
 
-A candidate (RBF weights in grid cells) is evaluated on the curve itself at tau fine enough that
-consecutive checked points are at most ``check_spacing`` cells apart; the candidate is rejected if
-any checked point is outside the map or in an occupied or unknown cell.
+A candidate (RBF weights in window cells) is valid if its whole curve lies in free cells of its
+window: the curve is checked exactly at the points that will be output and at tau fine enough
+that consecutive checked points are at most ``check_spacing`` cells apart; a point outside the
+window or in an occupied, unknown or padding cell rejects it. :func:`sample_windows` draws
+candidates for K windows in rounds (one batch over all windows) until each has what it needs or
+its budget is spent; the CLI on one map and the node on a tiled map run this same loop.
 """
 from __future__ import annotations
 
@@ -12,29 +15,32 @@ from typing import Callable
 import numpy as np
 
 from .embedding import RBFEmbedding
-from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
+from .interface import Draws
 
-#: ``draw(k) -> (weights (k, 2M) in grid cells, component (k,) int)``
 MAX_SUBDIVISION = 64  # checked points per dense step at most (a curve moving faster is rejected)
-Drawer = Callable[[int], tuple[np.ndarray, np.ndarray]]
+ROUND_CANDIDATES = 32768  # candidates drawn in one round over all windows at most (bounds memory)
+PROBE_RATE = 0.05  # acceptance assumed for sizing the first round
+ROUND_MIN, ROUND_MAX = 32, 512  # candidates per window and round
 
 
 @dataclass(frozen=True)
-class SampleResult:
-    """Accepted trajectories ``(K, P, 2)`` in grid cells, their mixture component ``(K,)``,
-    their weights ``(K, 2M)``, how many candidates were drawn and how many of those were valid
-    (valid may exceed K: the last batch can overshoot and the surplus is dropped)."""
+class Samples:
+    """Accepted candidates of K windows: weights ``(S, 2M)`` cells, the window of each ``(S,)``
+    (round by round, in draw order within a window); per window ``(K,)``: candidates drawn and how many of them
+    were valid (valid may exceed what was kept: the last round can overshoot)."""
 
-    trajectories: np.ndarray
-    components: np.ndarray
     weights: np.ndarray
-    attempts: int
-    valid: int
+    window: np.ndarray
+    drawn: np.ndarray
+    valid: np.ndarray
 
     @property
-    def accept_rate(self) -> float:
-        """Valid / drawn candidates."""
-        return self.valid / self.attempts if self.attempts else 0.0
+    def attempts(self) -> int:
+        return int(self.drawn.sum())
+
+    @property
+    def n_valid(self) -> int:
+        return int(self.valid.sum())
 
 
 def checked_points(embedding: RBFEmbedding, weights: np.ndarray, check_spacing: float = 0.1,
@@ -60,34 +66,17 @@ def checked_points(embedding: RBFEmbedding, weights: np.ndarray, check_spacing: 
     return groups
 
 
-def curve_valid(embedding: RBFEmbedding, weights: np.ndarray, blocked_map: OccupancyMap,
-                check_spacing: float = 0.1, dense_points: int = 200,
-                occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD, output_points: int = 32) -> np.ndarray:
-    """``(B, 2M)`` weights -> ``(B,)`` bool: the whole curve lies in free cells of the map
-    (grid-cell coordinates), checked at sub-cell spacing and exactly at ``output_points``
-    evenly spaced tau (the points a caller will output)."""
-    if len(weights) == 0:
-        return np.zeros(0, dtype=bool)
-    # cheap first pass at the points that will be output (so those are checked exactly); only its
-    # survivors get the sub-cell check
-    ok = ~blocked_map.cells_blocked(embedding.evaluate(weights, output_points), occupied_threshold).any(axis=1)
-    if ok.any():
-        idx = np.nonzero(ok)[0]
-        for sub, pts in checked_points(embedding, weights[idx], check_spacing, dense_points):
-            ok[idx[sub]] = ~blocked_map.cells_blocked(pts, occupied_threshold).any(axis=1)
-    return ok
-
-
-def curves_valid_in_grids(embedding: RBFEmbedding, weights: np.ndarray, blocked: np.ndarray,
-                          check_spacing: float = 0.1, dense_points: int = 200, output_points: int = 32) -> np.ndarray:
+def curves_valid(embedding: RBFEmbedding, weights: np.ndarray, blocked: np.ndarray,
+                 check_spacing: float = 0.1, dense_points: int = 200, output_points: int = 32) -> np.ndarray:
     """Weights ``(K, B, 2M)`` of curves in K grids ``(K, H, W)`` bool blocked -> ``(K, B)`` bool:
-    curve b of grid k lies wholly in free cells of grid k (one vectorised check for all grids)."""
+    curve b of grid k lies wholly in free cells of grid k, checked exactly at ``output_points``
+    evenly spaced tau (the points a caller outputs) and at sub-cell spacing in between."""
     k, b, d = weights.shape
     flat = weights.reshape(k * b, d)
     owner = np.repeat(np.arange(k), b)
     padded = np.pad(blocked, ((0, 0), (1, 1), (1, 1)), constant_values=True)  # outside = blocked
-    # cheap first pass at the points that will be output (checked exactly so): most rejected
-    # candidates fail there; survivors get the full check
+    # cheap first pass at the output points: most rejected candidates fail there; survivors get
+    # the full check
     ok = ~_blocked_any(embedding.evaluate(flat, output_points), owner, padded)
     if ok.any():
         idx = np.nonzero(ok)[0]
@@ -96,76 +85,80 @@ def curves_valid_in_grids(embedding: RBFEmbedding, weights: np.ndarray, blocked:
     return ok.reshape(k, b)
 
 
-def _blocked_any(pts: np.ndarray, owner: np.ndarray, padded: np.ndarray) -> np.ndarray:
+def _blocked_points(pts: np.ndarray, owner: np.ndarray, padded: np.ndarray) -> np.ndarray:
     """Points ``(B, C, 2)`` (cells; overwritten) of curves in grids ``padded[owner]`` (each grid
-    with a one-cell blocked border) -> ``(B,)``: any point blocked or outside its grid."""
+    with a one-cell blocked border) -> ``(B, C)``: the point is blocked or outside its grid."""
     hp, wp = padded.shape[1:]
     np.nan_to_num(pts, copy=False, nan=-1.0, posinf=-1.0, neginf=-1.0)  # non-finite: outside
     np.floor(pts, out=pts)
     col = np.clip(pts[..., 0], -1, wp - 2).astype(np.intp) + 1  # anything outside lands on the border
     row = np.clip(pts[..., 1], -1, hp - 2).astype(np.intp) + 1
-    return padded.reshape(-1)[(owner[:, None] * hp + row) * wp + col].any(axis=1)
+    return padded.reshape(-1)[(owner[:, None] * hp + row) * wp + col]
 
 
-def rejection_sample(draw: Drawer, embedding: RBFEmbedding, grid_map: OccupancyMap, n: int,
-                     n_points: int = 50, max_attempts: int = 20000, batch_size: int = 512,
-                     check_spacing: float = 0.1,
-                     occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> SampleResult:
-    """Draw candidates in batches until ``n`` are valid or ``max_attempts`` were drawn.
+def _blocked_any(pts: np.ndarray, owner: np.ndarray, padded: np.ndarray) -> np.ndarray:
+    """As :func:`_blocked_points`, reduced to ``(B,)``: any point of the curve blocked."""
+    return _blocked_points(pts, owner, padded).any(axis=1)
 
-    ``grid_map`` is the map in the model's grid frame (cells); trajectories come back at
-    ``n_points`` evenly spaced tau, in cells. Fewer than ``n`` are returned if attempts run out.
-    """
-    if n < 0 or n_points < 2 or max_attempts < 1:
-        raise ValueError("need n >= 0, n_points >= 2, max_attempts >= 1")
-    kept_w, kept_c = [], []
-    attempts = 0
-    have = 0
-    while have < n and attempts < max_attempts:
-        rate = max(have / attempts, 0.02) if attempts else 0.3
-        k = int(min(max_attempts - attempts, max(batch_size, 1.3 * (n - have) / rate)))
-        w, comp = draw(k)
-        if len(w) == 0:  # a finite source (the nearest-map baseline) ran out
+
+def sample_windows(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, per_window: int,
+                   n_points: int = 50, max_attempts: int = 2000, check_spacing: float = 0.1,
+                   cancelled: Callable[[], bool] | None = None) -> Samples:
+    """Up to ``per_window`` valid candidates for each of K windows ``(K, H, W)`` bool blocked.
+
+    A window draws until it has ``per_window``, until it has drawn ``max_attempts`` (or all its
+    ``draws.capacity``), or until a quarter of ``max_attempts`` gave it nothing (its free space is
+    nothing like what the model knows). Rounds are sized from the pooled acceptance so far (the
+    first assumes ``PROBE_RATE``): few large rounds, not many small ones. ``cancelled()`` is
+    asked before each round; when true, the loop stops with what it has."""
+    if per_window < 0 or n_points < 2 or max_attempts < 1:
+        raise ValueError("need per_window >= 0, n_points >= 2, max_attempts >= 1")
+    k = len(blocked)
+    budget = np.full(k, max_attempts, dtype=np.intp)
+    if draws.capacity is not None:
+        budget = np.minimum(budget, draws.capacity)
+    have = np.zeros(k, dtype=np.intp)  # kept so far, per window
+    drawn = np.zeros(k, dtype=np.intp)  # candidates drawn so far, per window
+    valid = np.zeros(k, dtype=np.intp)
+    kept_w: list[np.ndarray] = []
+    kept_k: list[np.ndarray] = []
+    while cancelled is None or not cancelled():
+        active = np.nonzero((have < per_window) & (drawn < budget) & ~((have == 0) & (4 * drawn >= max_attempts)))[0]
+        if len(active) == 0:
             break
-        attempts += len(w)
-        ok = curve_valid(embedding, w, grid_map, check_spacing, occupied_threshold=occupied_threshold,
-                         output_points=n_points)
-        kept_w.append(w[ok])
-        kept_c.append(comp[ok])
-        have += int(ok.sum())
-    w = np.concatenate(kept_w)[:n] if kept_w else np.zeros((0, 2 * embedding.n_basis))
-    c = np.concatenate(kept_c)[:n] if kept_c else np.zeros(0, dtype=np.int64)
-    return SampleResult(embedding.evaluate(w, n_points) if len(w) else np.zeros((0, n_points, 2)),
-                        c, w, attempts, have)
+        total = drawn.sum()
+        rate = max(valid.sum() / total, 1.0 / max_attempts) if total else PROBE_RATE
+        need = int((per_window - have[active]).max())
+        b = int(min(int((budget - drawn)[active].max()),
+                    max(ROUND_MIN, min(ROUND_MAX, np.ceil(1.3 * need / rate)))))
+        b = max(1, min(b, ROUND_CANDIDATES // len(active)))
+        w = draws(active, b)  # (A, b, 2M) cells
+        left = np.minimum(budget[active] - drawn[active], b)  # a window near its budget uses only what it has left
+        ok = curves_valid(embedding, w, blocked[active], check_spacing, output_points=n_points)
+        ok &= np.arange(b)[None] < left[:, None]
+        drawn[active] += left
+        valid[active] += ok.sum(axis=1)
+        # keep, per window, as many as it still needs (in draw order)
+        rank = np.cumsum(ok, axis=1) - 1
+        take = ok & (rank < (per_window - have[active])[:, None])
+        aa, bb = np.nonzero(take)
+        kept_w.append(w[aa, bb])
+        kept_k.append(active[aa])
+        have[active] += take.sum(axis=1)
+    weights = np.concatenate(kept_w) if kept_w else np.zeros((0, 2 * embedding.n_basis))
+    which = np.concatenate(kept_k) if kept_k else np.zeros(0, dtype=np.intp)
+    return Samples(weights, which, drawn, valid)
 
 
-def overlap_fraction(embedding: RBFEmbedding, weights: np.ndarray, grid_map: OccupancyMap,
-                     check_spacing: float = 0.1, dense_points: int = 200,
-                     occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> np.ndarray:
+def overlap_fraction(embedding: RBFEmbedding, weights: np.ndarray, blocked: np.ndarray,
+                     check_spacing: float = 0.1, dense_points: int = 200) -> np.ndarray:
     """``(B, 2M)`` weights -> ``(B,)`` fraction of each curve's length (checked points at most
-    ``check_spacing`` cells apart) in blocked, unknown or out-of-map cells; 1 for non-finite curves."""
+    ``check_spacing`` cells apart) in blocked or outside cells of one grid ``(H, W)``; 1 for
+    non-finite curves."""
     if len(weights) == 0:
         return np.zeros(0)
+    padded = np.pad(blocked, ((1, 1), (1, 1)), constant_values=True)[None]
     frac = np.ones(len(weights))
     for sub, pts in checked_points(embedding, weights, check_spacing, dense_points):
-        frac[sub] = grid_map.cells_blocked(pts, occupied_threshold).mean(axis=1)
+        frac[sub] = _blocked_points(pts, np.zeros(len(sub), np.intp), padded).mean(axis=1)
     return frac
-
-
-def sample_with_fallback(draw: Drawer, embedding: RBFEmbedding, grid_map: OccupancyMap, n: int,
-                         n_points: int = 50, max_attempts: int = 20000, fallback_draws: int = 3000,
-                         occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> tuple[SampleResult, int]:
-    """:func:`rejection_sample`, then the paper's fallback for the GAN and CVAE baselines: if fewer
-    than ``n`` were valid, draw ``fallback_draws`` more and fill the gap with the ones of least
-    overlap with blocked cells (:func:`overlap_fraction`). Returns the result (valid ones first)
-    and how many of its trajectories came from the fallback."""
-    res = rejection_sample(draw, embedding, grid_map, n, n_points, max_attempts, occupied_threshold=occupied_threshold)
-    gap = n - len(res.trajectories)
-    if gap <= 0 or fallback_draws <= 0:
-        return res, 0
-    w, comp = draw(fallback_draws)
-    frac = overlap_fraction(embedding, w, grid_map, occupied_threshold=occupied_threshold)
-    pick = np.argsort(frac, kind="stable")[:gap]
-    weights = np.concatenate([res.weights, w[pick]])
-    return SampleResult(embedding.evaluate(weights, n_points) if len(weights) else np.zeros((0, n_points, 2)),
-                        np.concatenate([res.components, comp[pick]]), weights, res.attempts, res.valid), len(pick)

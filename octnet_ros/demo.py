@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
-import subprocess
 import sys
 import tempfile
 import time
@@ -17,37 +15,9 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
-EXAMPLE = FsPath(__file__).resolve().parents[1] / "octnet_core" / "data" / "example_office.yaml"
+from .testing import ROOT, ros_environment, start_node, stop_node
 
-
-def ros_environment(domain: int, log_dir: str) -> dict:
-    """Environment for nodes that never send traffic off the machine, in a domain of their own."""
-    root = str(FsPath(__file__).resolve().parents[1])
-    return dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-                ROS_LOG_DIR=log_dir, PYTHONPATH=os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")])),
-                PYTHONUNBUFFERED="1")
-
-
-def start_node(module: str, env: dict, *params: str, params_file: str | None = None) -> subprocess.Popen:
-    """``python -m module --ros-args [--params-file F] -p NAME:=VALUE ...`` in its own process."""
-    args = [sys.executable, "-m", module, "--ros-args"]
-    if params_file:
-        args += ["--params-file", params_file]
-    for p in params:
-        args += ["-p", p]
-    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-
-
-def stop_node(p: subprocess.Popen) -> str:
-    """SIGINT by PID, then collect its output."""
-    if p.poll() is None:
-        p.send_signal(signal.SIGINT)
-    try:
-        out, _ = p.communicate(timeout=10)
-    except subprocess.TimeoutExpired:
-        p.kill()
-        out, _ = p.communicate()
-    return out or ""
+EXAMPLE = ROOT / "octnet_core" / "data" / "example_office.yaml"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -65,19 +35,20 @@ def main(argv: list[str] | None = None) -> int:
         os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")})
         import rclpy
         from nav_msgs.msg import Path
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
         from std_srvs.srv import Trigger
         from visualization_msgs.msg import MarkerArray
 
         from octnet_core.maps import read_map_server_yaml
         from octnet_core.plotting import plot_map
 
+        from .qos import MARKERS_QOS, PATHS_QOS
+
         rclpy.init()
         node = rclpy.create_node("demo_collector")
         paths, markers = [], []
         node.create_subscription(Path, "predicted_paths", lambda m: paths.append((time.perf_counter(), m)),
-                                 QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-        node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
+                                 PATHS_QOS)
+        node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, MARKERS_QOS)
         regen = node.create_client(Trigger, "/predictor/regenerate")
         t0 = time.perf_counter()
         pred = start_node("octnet_ros.predictor", env, f"model_cell_size:={args.cell_size}")

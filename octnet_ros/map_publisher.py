@@ -10,16 +10,13 @@ import sys
 from nav_msgs.msg import OccupancyGrid
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from octnet_core.errors import OctnetError
 from octnet_core.maps import read_map_server_yaml
 
 from .conversions import map_to_grid
+from .qos import MAP_QOS
 from .runner import run
-
-MAP_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class MapPublisher(Node):

@@ -8,78 +8,82 @@ asks for a fresh sample set on the current map.
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import sys
 import threading
 import time
+import traceback
+import typing
+from dataclasses import dataclass
 
 import numpy as np
 from nav_msgs.msg import OccupancyGrid, Path
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from octnet_core.errors import OctnetError
-from octnet_core.methods import default_model_path, load_model, method_of
-from octnet_core.prediction import PredictionSettings, predict
+from octnet_core.methods import default_model_path, load_model
+from octnet_core.prediction import PredictionSettings, predict, setting
 
 from .cdr import encoding_matches, markers_cdr, path_cdr
 from .conversions import (clear_markers, grid_to_map, headings, marker_parts, trajectories_to_markers,
                           trajectory_to_path)
+from .qos import MARKERS_QOS, PATHS_QOS, map_qos
 from .runner import run
 
-PATH_QUEUE = 1000  # publisher/subscriber depth for predicted_paths: one prediction's paths all fit
 
-_INT = {  # name: (default, min, max, description)
-    "trajectories_per_window": (10, 1, 1000, "trajectories sampled in each model window"),
-    "points_per_trajectory": (50, 2, 2000, "poses per published path"),
-    "seed": (0, -1, 2**31 - 1, "random seed of the first prediction (-1: random); regenerate adds 1"),
-    "max_attempts": (2000, 1, 1_000_000, "candidates drawn per window at most"),
-    "occupied_threshold": (65, 1, 100, "a cell at or above this value is occupied (nav2: 65); -1 is never free"),
-    "window_stride": (20, 1, 40, "step between overlapping model windows, in model cells"),
-    "max_cells": (25_000_000, 1, 2**31 - 1, "maps with more cells than this are rejected"),
-}
-_FLOAT = {
-    "model_cell_size": (0.0, 0.0, 10.0, "metres per model cell; 0 (default): matched to each map, so that its "
-                        "free space has the median clearance of the model's training maps"),
-    "min_free_fraction": (0.05, 0.0, 1.0, "windows with a smaller free fraction are skipped"),
-    "temperature": (0.0, 0.0, 10.0, "sampling temperature; 0 uses the model's default"),
-}
+@dataclass(frozen=True)
+class NodeSettings:
+    """The node's own parameters; with :class:`PredictionSettings`' they are all of them."""
+
+    model_path: str = setting("", description="model JSON/safetensors stem; empty: the shipped default model",
+                              read_only=True)
+    map_durability: str = setting("transient_local", description="QoS durability of the map subscription: "
+                                  "transient_local (map_server, slam_toolbox) or volatile", read_only=True)
+    seed: int = setting(0, -1, 2**31 - 1, "random seed of the first prediction (-1: random); each later "
+                        "prediction adds 1")
+    max_cells: int = setting(25_000_000, 1, 2**31 - 1, "maps with more cells than this are rejected")
+
+
+#: every parameter of the node, in declaration order
+PARAMETER_SETTINGS = (NodeSettings, PredictionSettings)
+
+
+def descriptor(f: dataclasses.Field, kind: type) -> ParameterDescriptor:
+    """The ROS parameter descriptor of a settings field: its description, read-only flag and
+    range (rclpy then rejects out-of-range and wrongly typed values itself)."""
+    d = ParameterDescriptor(description=f.metadata.get("description", ""), read_only=f.metadata.get("read_only", False))
+    lo, hi = f.metadata.get("range", (None, None))
+    if lo is not None and kind is int:
+        d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+    elif lo is not None and kind is float:
+        d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+    return d
 
 
 class Predictor(Node):
     def __init__(self) -> None:
         super().__init__("predictor")
-        for name, (default, lo, hi, desc) in _INT.items():
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=desc, integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)]))
-        for name, (default, lo, hi, desc) in _FLOAT.items():
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=desc, floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]))
-        self.declare_parameter("model_path", "", ParameterDescriptor(
-            description="model JSON/safetensors stem; empty: the shipped model", read_only=True))
-        self.declare_parameter("map_durability", "transient_local", ParameterDescriptor(
-            description="QoS durability of the map subscription: transient_local (map_server, "
-                        "slam_toolbox) or volatile", read_only=True))
-        self.add_on_set_parameters_callback(self._check_parameters)
+        for cls in PARAMETER_SETTINGS:
+            hints = typing.get_type_hints(cls)
+            for f in dataclasses.fields(cls):
+                self.declare_parameter(f.name, f.default, descriptor(f, hints[f.name]))
 
         path = self.get_parameter("model_path").value or str(default_model_path())
         self.model = load_model(path)
-        if not hasattr(self.model, "windows_drawer"):
-            raise OctnetError(f"model_path {path}: a {method_of(self.model)} model cannot predict on maps; "
-                              "use an OCTNet, GAN or CVAE model")
         durability = self.get_parameter("map_durability").value
-        if durability not in ("transient_local", "volatile"):
-            raise OctnetError(f"map_durability must be transient_local or volatile, got '{durability}'")
-        map_qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL if durability == "transient_local"
-                             else DurabilityPolicy.VOLATILE)
-        out_qos = QoSProfile(depth=PATH_QUEUE, reliability=ReliabilityPolicy.RELIABLE)
-        self.paths_pub = self.create_publisher(Path, "predicted_paths", out_qos)
-        self.markers_pub = self.create_publisher(MarkerArray, "predicted_paths/markers", QoSProfile(depth=10))
-        self.create_subscription(OccupancyGrid, "map", self._on_map, map_qos)
+        try:
+            qos = map_qos(durability)
+        except ValueError as e:
+            raise OctnetError(str(e)) from None
+        # One executor thread runs every callback (the default mutually exclusive group): they
+        # only store a map or a request and notify the worker thread, which does the predicting.
+        self.paths_pub = self.create_publisher(Path, "predicted_paths", PATHS_QOS)
+        self.markers_pub = self.create_publisher(MarkerArray, "predicted_paths/markers", MARKERS_QOS)
+        self.create_subscription(OccupancyGrid, "map", self._on_map, qos)
         self.create_service(Trigger, "~/regenerate", self._on_regenerate)
 
         self._cond = threading.Condition()
@@ -92,31 +96,15 @@ class Predictor(Node):
         self._stop = False
         # paths and markers go out as CDR bytes built with numpy when that encoding is right for this RMW
         self._raw_paths = encoding_matches()
-        self._worker = threading.Thread(target=self._work, daemon=True)
+        self._worker = threading.Thread(target=self._work, name="predictor-worker")
         self._worker.start()
-        self.get_logger().info(f"predictor ready: model {path} ({method_of(self.model)}), "
+        self.get_logger().info(f"predictor ready: model {path} ({self.model.method}), "
                                f"map QoS durability {durability}, paths and markers encoded "
                                f"{'from numpy' if self._raw_paths else 'by rclpy (numpy encoding does not match this RMW)'}")
 
-    # --- parameters -----------------------------------------------------------------------
-    def _check_parameters(self, params) -> SetParametersResult:
-        for p in params:
-            spec = _INT.get(p.name) or _FLOAT.get(p.name)
-            if spec is None:
-                continue
-            _, lo, hi, _ = spec
-            v = p.value
-            if not isinstance(v, (int, float)) or isinstance(v, bool) or not lo <= v <= hi:
-                return SetParametersResult(successful=False, reason=f"{p.name} must be in [{lo}, {hi}], got {v!r}")
-        return SetParametersResult(successful=True)
-
     def _settings(self) -> PredictionSettings:
-        g = lambda n: self.get_parameter(n).value  # noqa: E731
-        return PredictionSettings(cell_size=g("model_cell_size"), stride=g("window_stride"),
-                                  min_free_fraction=g("min_free_fraction"), per_window=g("trajectories_per_window"),
-                                  n_points=g("points_per_trajectory"), max_attempts=g("max_attempts"),
-                                  occupied_threshold=g("occupied_threshold"),
-                                  temperature=g("temperature") or None)
+        return PredictionSettings(**{f.name: self.get_parameter(f.name).value
+                                     for f in dataclasses.fields(PredictionSettings)})
 
     # --- callbacks: store and notify only ---------------------------------------------------
     def _on_map(self, msg: OccupancyGrid) -> None:
@@ -150,8 +138,8 @@ class Predictor(Node):
                 self._pending, self._force = None, False
             try:
                 self._predict(msg, force, received)
-            except Exception as e:  # never let a bad map or a bug kill the node
-                self.get_logger().error(f"prediction failed: {type(e).__name__}: {e}")
+            except Exception:  # a bug, not a bad map (those are warnings): log it whole, keep serving
+                self.get_logger().error(f"prediction failed with an unexpected error:\n{traceback.format_exc()}")
 
     def _predict(self, msg: OccupancyGrid, force: bool, received: float) -> None:
         frame = msg.header.frame_id or "map"
@@ -174,10 +162,12 @@ class Predictor(Node):
         seed = None if seed < 0 else seed + self._count
         self._count += 1
         try:
-            p = predict(self.model, m, self._settings(), seed)
+            p = predict(self.model, m, self._settings(), seed, cancelled=lambda: self._stop)
         except OctnetError as e:
             self.get_logger().warning(f"no prediction for the {i.width}x{i.height} map: {e}")
             self.markers_pub.publish(clear_markers(frame, stamp))
+            return
+        if self._stop:  # cut short by shutdown: publish nothing partial
             return
         self._publish_paths(p.trajectories, frame, stamp)
         width = max(2 * float(i.resolution), 0.02)
@@ -188,7 +178,7 @@ class Predictor(Node):
         self.get_logger().info(
             f"prediction: map {i.width}x{i.height} at {i.resolution:g} m, {p.n_windows} windows of "
             f"{p.cell_size:g} m cells, "
-            f"{len(p.trajectories)} paths, {p.valid}/{p.attempts} accepted/attempted, {p.ms:.0f} ms "
+            f"{len(p.trajectories)} paths, {p.valid}/{p.attempts} accepted/attempted, seed {seed}, {p.ms:.0f} ms "
             f"(received -> published {1000 * (time.perf_counter() - received):.0f} ms)")
 
     def _publish_paths(self, trajs: np.ndarray, frame: str, stamp) -> None:
@@ -202,20 +192,17 @@ class Predictor(Node):
         for t, z, w in zip(trajs, qz, qw):
             self.paths_pub.publish(path_cdr(t, z, w, frame, stamp.sec, stamp.nanosec))
 
-    def shutdown(self) -> None:
-        try:  # peak resident memory, for the benchmark and for operators
-            hwm = next(ln.split()[1] for ln in open("/proc/self/status") if ln.startswith("VmHWM"))
-            # printed, not logged: after SIGINT the context (and /rosout) is already shut down
-            print(f"predictor stopping; peak memory {hwm} kB", file=sys.stderr, flush=True)
-        except (OSError, StopIteration):
-            pass
+    def destroy_node(self) -> None:
+        """Stop the worker (a prediction in progress stops at its next round) and join it."""
         with self._cond:
             self._stop = True
             self._cond.notify()
+        self._worker.join(timeout=10.0)
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:
-    return run(Predictor, "predictor", args, threads=2)
+    return run(Predictor, "predictor", args)
 
 
 if __name__ == "__main__":

@@ -5,25 +5,21 @@ import sys
 from typing import Callable
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from octnet_core.errors import OctnetError
 
 
-def run(make_node: Callable[[], Node], name: str, args: list[str] | None = None, threads: int = 1) -> int:
-    """Init rclpy, build the node, spin it (multi-threaded with ``threads`` > 1) until shut down.
+def run(make_node: Callable[[], Node], name: str, args: list[str] | None = None) -> int:
+    """Init rclpy, build the node, spin it in a single-threaded executor until SIGINT/SIGTERM
+    (a node's own work threads are its business: it stops them in ``destroy_node``).
     A user's mistake (bad parameter, missing file) prints one line and returns 2."""
     rclpy.init(args=args if args is not None else sys.argv)
     node = None
     try:
         node = make_node()
-        if threads > 1:
-            executor = MultiThreadedExecutor(num_threads=threads)
-            executor.add_node(node)
-            executor.spin()
-        else:
-            rclpy.spin(node)
+        rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except OctnetError as e:
@@ -31,7 +27,6 @@ def run(make_node: Callable[[], Node], name: str, args: list[str] | None = None,
         return 2
     finally:
         if node is not None:
-            getattr(node, "shutdown", lambda: None)()
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

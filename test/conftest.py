@@ -14,27 +14,7 @@ sys.path.insert(0, str(ROOT))
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 
 from octnet_core.datasets import Environment  # noqa: E402
-from octnet_core.maps import from_binary  # noqa: E402
-
-
-def corridor_environment(seed: int, size: int = 40, n_traj: int = 30) -> Environment:
-    """A walled square with one horizontal corridor at a seeded height and trajectories along it."""
-    rng = np.random.default_rng(seed)
-    g = np.ones((size, size), dtype=int)
-    y0 = int(rng.integers(8, size - 14))
-    width = int(rng.integers(4, 8))
-    g[y0:y0 + width, 2:size - 2] = 0
-    if seed % 2:  # a vertical branch on odd seeds
-        x0 = int(rng.integers(8, size - 14))
-        g[2:size - 2, x0:x0 + 5] = 0
-    trajs = []
-    for _ in range(n_traj):
-        y = rng.uniform(y0 + 1, y0 + width - 1)
-        xs = np.linspace(rng.uniform(3, 8), rng.uniform(size - 8, size - 3), int(rng.integers(8, 30)))
-        if rng.random() < 0.5:
-            xs = xs[::-1]
-        trajs.append(np.stack([xs, np.full_like(xs, y) + rng.normal(0, 0.2, xs.size)], axis=1))
-    return Environment(from_binary(g, name=f"synthetic{seed:02d}"), trajs)
+from octnet_core.synthetic import corridor_environment  # noqa: E402
 
 
 @pytest.fixture(scope="session")
@@ -45,12 +25,12 @@ def synthetic_envs() -> list[Environment]:
 @pytest.fixture(scope="session")
 def tiny_model(synthetic_envs):
     """A model trained in seconds on synthetic maps, saved and reloaded (exercises persistence)."""
-    from octnet_core.model import OCTNetConfig
-    from octnet_core.training import fit
+    from octnet_core.mdn import MDNConfig
+    from octnet_core.octnet import OCTNetConfig, fit_octnet
 
-    cfg = OCTNetConfig(n_components=3, width=64, depth=1, epochs=40, augment=False, maps_per_batch=4, seed=0,
-                       lr=3e-3)
-    return fit(synthetic_envs[:10], synthetic_envs[10:], cfg, progress=False, log=lambda s: None)
+    cfg = OCTNetConfig(mdn=MDNConfig(n_components=3, width=64, depth=1), epochs=40, augment=False, maps_per_batch=4,
+                       seed=0, lr=3e-3)
+    return fit_octnet(synthetic_envs[:10], synthetic_envs[10:], cfg, progress=False, log=lambda s: None)
 
 
 @pytest.fixture(scope="session")
@@ -68,7 +48,7 @@ def _domains():
 @pytest.fixture
 def ros_env(tmp_path_factory, _domains):
     """A ROS domain of this test's own."""
-    from octnet_ros.demo import ros_environment
+    from octnet_ros.testing import ros_environment
 
     did = _domains()
     env = dict(ros_environment(did, str(tmp_path_factory.mktemp("roslog"))), OMP_NUM_THREADS="1")

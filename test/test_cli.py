@@ -37,7 +37,7 @@ def trained(dataset):
 def test_train_writes_safetensors_and_json(trained):
     assert trained.with_suffix(".safetensors").exists()
     meta = json.loads(trained.with_suffix(".json").read_text())
-    assert meta["mdn"]["distribution"] == "laplace" and len(meta["info"]["train_ids"]) == 10
+    assert meta["config"]["mdn"]["distribution"] == "laplace" and meta["method"] == "octnet-laplace" and len(meta["info"]["train_ids"]) == 10
 
 
 def test_generate_for_listed_dataset_maps_in_cells(trained, dataset, tmp_path, capsys):

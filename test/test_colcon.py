@@ -14,7 +14,7 @@ rclpy = pytest.importorskip("rclpy")
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from octnet_core.maps import read_map_server_yaml  # noqa: E402
-from octnet_ros.demo import stop_node  # noqa: E402
+from octnet_ros.testing import stop_node  # noqa: E402
 
 COLCON = Path(sys.executable).with_name("colcon")
 
@@ -23,7 +23,7 @@ def test_colcon_build_installs_a_working_predictor(tmp_path, ros_env, listener):
     from nav_msgs.msg import OccupancyGrid
 
     from octnet_ros.conversions import map_to_grid
-    from octnet_ros.map_publisher import MAP_QOS
+    from octnet_ros.qos import MAP_QOS
 
     assert COLCON.exists(), "colcon is not installed in this environment (requirements.txt)"
     ws = tmp_path / "ws"

@@ -8,7 +8,7 @@ from octnet_core.mdn import MDN, MDNConfig
 
 def _net(dist, **kw):
     torch.manual_seed(0)
-    return MDN(MDNConfig(in_dim=6, out_dim=4, n_components=3, width=16, depth=1, distribution=dist, **kw)).eval()
+    return MDN(MDNConfig(n_components=3, width=16, depth=1, distribution=dist, **kw), 6, 4).eval()
 
 
 @pytest.mark.parametrize("dist", ["normal", "laplace"])
@@ -36,8 +36,8 @@ def test_nll_is_finite_far_from_every_component():
 def test_sampling_is_seeded_and_matches_the_component_spread(dist):
     net = _net(dist)
     phi = torch.randn(1, 6)
-    a, ca = net.sample(phi, 20000, torch.Generator().manual_seed(1))
-    b, cb = net.sample(phi, 20000, torch.Generator().manual_seed(1))
+    a, ca = net.draw(net(phi), 20000, torch.Generator().manual_seed(1))
+    b, cb = net.draw(net(phi), 20000, torch.Generator().manual_seed(1))
     assert torch.equal(a, b) and torch.equal(ca, cb)
     with torch.no_grad():
         logits, mu, scale = net(phi)
@@ -48,16 +48,16 @@ def test_sampling_is_seeded_and_matches_the_component_spread(dist):
     assert torch.allclose(spread, scale[0, k], rtol=0.15)
     freq = ca[0].bincount(minlength=3).float() / 20000
     assert torch.allclose(freq, torch.softmax(logits[0], -1), atol=0.02)
-    cold, _ = net.sample(phi, 20000, torch.Generator().manual_seed(1), temperature=0.5)
+    cold, _ = net.draw(net(phi), 20000, torch.Generator().manual_seed(1), temperature=0.5)
     assert float((cold[0] - mu[0, ca[0]]).abs().mean()) == pytest.approx(
         0.5 * float((a[0] - mu[0, ca[0]]).abs().mean()), rel=1e-4)
 
 
 def test_bad_config_is_rejected():
     with pytest.raises(ValueError, match="distribution"):
-        MDNConfig(in_dim=2, out_dim=2, distribution="cauchy")
+        MDNConfig(distribution="cauchy")
     with pytest.raises(ValueError, match="n_components"):
-        MDNConfig(in_dim=2, out_dim=2, n_components=0)
+        MDNConfig(n_components=0)
 
 
 def test_mixture_temperature_flattens_component_frequencies():
@@ -65,8 +65,8 @@ def test_mixture_temperature_flattens_component_frequencies():
     phi = torch.randn(1, 6)
     with torch.no_grad():
         probs = torch.softmax(net(phi)[0][0], -1)
-    _, c1 = net.sample(phi, 30000, torch.Generator().manual_seed(2))
-    _, cu = net.sample(phi, 30000, torch.Generator().manual_seed(2), mixture_temperature=1e6)
+    _, c1 = net.draw(net(phi), 30000, torch.Generator().manual_seed(2))
+    _, cu = net.draw(net(phi), 30000, torch.Generator().manual_seed(2), mixture_temperature=1e6)
     f1 = c1[0].bincount(minlength=3).float() / 30000
     fu = cu[0].bincount(minlength=3).float() / 30000
     assert torch.allclose(f1, probs, atol=0.02)

@@ -1,26 +1,32 @@
-"""The compared methods: GAN, CVAE, nearest map, unconditional MDN; fallback; persistence."""
+"""The compared methods through the one interface: GAN, CVAE, nearest map, unconditional MDN;
+the registry; the paper's fallback; persistence."""
 import numpy as np
 import pytest
 
 from octnet_core.cvae import CVAEConfig, fit_cvae
 from octnet_core.gan import GANConfig, fit_gan
 from octnet_core.maps import OccupancyMap
-from octnet_core.methods import generate, load_model, method_of
-from octnet_core.model import OCTNetConfig
-from octnet_core.nearest import fit_nearest
-from octnet_core.sampler import overlap_fraction, sample_with_fallback
-from octnet_core.training import fit
+from octnet_core.mdn import MDNConfig
+from octnet_core.methods import REGISTRY, UnknownSettings, load_model, method_named, sample_map
+from octnet_core.nearest import NearestConfig, fit_nearest
+from octnet_core.octnet import OCTNetConfig, fit_octnet
+from octnet_core.sampler import overlap_fraction
+
+QUIET = dict(progress=False, log=lambda s: None)
 
 
 @pytest.fixture(scope="module")
 def gan(synthetic_envs):
-    return fit_gan(synthetic_envs[:10], GANConfig(steps=6, hidden=32, map_dim=16, maps_per_batch=4), False, lambda s: None)
+    return fit_gan(synthetic_envs[:10], None, GANConfig(steps=6, hidden=32, map_dim=16, maps_per_batch=4), **QUIET)
 
 
 @pytest.fixture(scope="module")
 def cvae(synthetic_envs):
-    return fit_cvae(synthetic_envs[:10], CVAEConfig(steps=150, hidden=64, map_dim=16, maps_per_batch=4), False,
-                    lambda s: None)
+    return fit_cvae(synthetic_envs[:10], None, CVAEConfig(steps=150, hidden=64, map_dim=16, maps_per_batch=4), **QUIET)
+
+
+def _first(model, m, seed, b):
+    return model.draws(m.blocked()[None], seed)(np.zeros(1, np.intp), b)[0]
 
 
 @pytest.mark.parametrize("which", ["gan", "cvae"])
@@ -28,25 +34,31 @@ def test_generators_round_trip_and_draw_reproducibly(which, gan, cvae, synthetic
     model = {"gan": gan, "cvae": cvae}[which]
     model.save(tmp_path / which)
     again = load_model(tmp_path / which)
-    assert type(again) is type(model) and method_of(again) == which
+    assert type(again) is type(model) and again.method == which
     m = synthetic_envs[10].map
-    a, _ = model.map_drawer(m, 3)(7)
-    b, _ = again.map_drawer(m, 3)(7)
+    a, b = _first(model, m, 3, 7), _first(again, m, 3, 7)
     assert a.shape == (7, 40) and np.allclose(a, b)
-    c, _ = again.map_drawer(m, 4)(7)
-    assert not np.allclose(a, c)
+    assert not np.allclose(a, _first(again, m, 4, 7))
+
+
+@pytest.mark.parametrize("which", ["gan", "cvae"])
+def test_generator_configs_are_checked(which):
+    config = {"gan": GANConfig, "cvae": CVAEConfig}[which]
+    for bad in ({"latent": -5}, {"hidden": 0}, {"map_dim": 0}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            config(**bad)
 
 
 def test_fallback_fills_the_gap_with_least_overlap_candidates(gan, synthetic_envs):
     m = synthetic_envs[10].map
-    g = generate(gan, "gan", m, 20, n_points=30, seed=0, max_attempts=50)
+    g = sample_map(gan, m, 20, n_points=30, seed=0, max_attempts=50, fallback_draws=3000)
     assert len(g.trajectories) == 20 and g.trajectories.shape[1:] == (30, 2)
     valid = 20 - g.fallback
     assert 0 <= valid <= g.valid
-    # the fallback ones are the best of their draws; the valid ones come first and lie in free space
+    # the valid ones come first and lie in free space
     assert not m.cells_blocked(g.trajectories[:valid]).any()
-    # without the fallback (OCTNet's rule) only valid trajectories come back
-    plain = generate(gan, "octnet", m, 20, n_points=30, seed=0, max_attempts=50)
+    # without the fallback only valid trajectories come back
+    plain = sample_map(gan, m, 20, n_points=30, seed=0, max_attempts=50)
     assert plain.fallback == 0 and len(plain.trajectories) == valid
 
 
@@ -54,73 +66,80 @@ def test_overlap_fraction_measures_the_blocked_share_of_a_curve():
     from octnet_core.embedding import RBFEmbedding
 
     emb = RBFEmbedding()
-    data = np.zeros((40, 40), np.int8)
-    data[:, 20:] = 100  # right half blocked
-    m = OccupancyMap(data, 1.0)
+    blocked = np.zeros((40, 40), bool)
+    blocked[:, 20:] = True  # right half blocked
     line = np.stack([np.linspace(5, 35, 60), np.full(60, 20.5)], axis=1)  # x 5..35: 15 of 30 cells blocked
     inside = np.stack([np.linspace(5, 15, 60), np.full(60, 20.5)], axis=1)
-    w = emb.fit([line, inside])
-    frac = overlap_fraction(emb, w, m)
-    assert abs(frac[0] - 0.5) < 0.03 and frac[1] == 0.0
-    draws = iter([w[:1], w[1:]])
-    res, fb = sample_with_fallback(lambda k: (next(draws), np.zeros(1, np.int64)), emb, m, 1, max_attempts=1,
-                                   fallback_draws=1)
-    # the one draw allowed (half in the wall) was invalid; the fallback's draw filled the gap
-    assert res.valid == 0 and fb == 1 and np.allclose(res.weights, w[1:])
+    outside = np.stack([np.linspace(-10, -5, 60), np.full(60, 20.5)], axis=1)
+    frac = overlap_fraction(emb, emb.fit([line, inside, outside]), blocked)
+    assert abs(frac[0] - 0.5) < 0.03 and frac[1] == 0.0 and frac[2] == 1.0
 
 
 def test_nearest_map_retrieves_the_most_similar_map_but_never_the_query(synthetic_envs, tmp_path):
-    model = fit_nearest(synthetic_envs[:10], per_map=20)
+    model = fit_nearest(synthetic_envs[:10], None, NearestConfig(per_map=20), **QUIET)
     model.save(tmp_path / "nm")
     again = load_model(tmp_path / "nm")
     assert np.array_equal(again.weights.astype(np.float32), model.weights.astype(np.float32))
     assert np.array_equal(again.owner, model.owner)
-    # a query identical to reference 3 but named otherwise: its own trajectories come first
+    # a query like reference 3 but for one cell: reference 3's trajectories come first
     q = synthetic_envs[3].map
-    first, owner = again.map_drawer(OccupancyMap(q.data, q.resolution, name="other"), 0)(20)
-    assert (owner == 3).all()
-    # named like reference 3 (a training map evaluated against itself): reference 3 is skipped
-    _, owner = again.map_drawer(q, 0)(200)
-    assert 3 not in owner and len(owner) == 180
-    g = generate(again, "nearest-map", OccupancyMap(q.data, q.resolution, name="other"), 10, seed=1)
+    near = q.data.copy()
+    near[1, 1] = 0
+    draws = again.draws(np.stack([OccupancyMap(near).blocked(), q.blocked()]), 0)
+    first = draws(np.array([0]), 20)[0]
+    stored3 = again.weights[again.owner == 3]
+    assert all(np.isclose(stored3, w).all(axis=1).any() for w in first)
+    # identical to reference 3 (a training map evaluated against itself): reference 3 is skipped
+    assert draws.capacity.tolist() == [200, 180]
+    rest = draws(np.array([1]), 180)[0]
+    assert not any(np.isclose(stored3, w).all(axis=1).any() for w in rest)
+    assert np.isnan(draws(np.array([1]), 1)).all()  # past the store: nothing
+    g = sample_map(again, OccupancyMap(near), 10, seed=1)
     assert len(g.trajectories) == 10 and not q.cells_blocked(g.trajectories).any()
 
 
 def test_unconditional_model_ignores_the_map(synthetic_envs, tmp_path):
-    cfg = OCTNetConfig(n_components=3, width=32, depth=1, epochs=3, maps_per_batch=4, conditional=False)
-    model = fit(synthetic_envs[:10], None, cfg, progress=False, log=lambda s: None)
+    cfg = method_named("unconditional").make_config(n_components=3, width=32, depth=1, epochs=3, maps_per_batch=4)
+    assert cfg.conditional is False
+    model = fit_octnet(synthetic_envs[:10], None, cfg, **QUIET)
     model.save(tmp_path / "u")
     again = load_model(tmp_path / "u")
-    assert method_of(again) == "unconditional"
-    a = again.map_drawer(synthetic_envs[10].map, 5)(6)[0]
-    b = again.map_drawer(synthetic_envs[11].map, 5)(6)[0]
+    assert again.method == "unconditional"
+    a = _first(again, synthetic_envs[10].map, 5, 6)
+    b = _first(again, synthetic_envs[11].map, 5, 6)
     assert np.allclose(a, b)  # the same draws whatever the map
 
 
-def test_generate_rejects_a_map_of_the_wrong_shape(gan):
+def test_sample_map_rejects_a_map_of_the_wrong_shape(gan):
     with pytest.raises(ValueError, match="40x40"):
-        generate(gan, "gan", OccupancyMap(np.zeros((30, 30), np.int8), 1.0), 3)
+        sample_map(gan, OccupancyMap(np.zeros((30, 30), np.int8), 1.0), 3)
 
 
-@pytest.mark.parametrize("which", ["gan", "cvae"])
-def test_generators_predict_on_large_maps_like_octnet(which, gan, cvae):
+def test_the_registry_builds_every_method_from_flat_settings():
+    for name, entry in REGISTRY.items():
+        config = entry.make_config(seed=3, n_basis=12)
+        assert isinstance(config, entry.config_type) and config.seed == 3 and config.n_basis == 12, name
+    laplace = method_named("octnet-laplace").make_config(n_components=7, epochs=2)
+    assert laplace == OCTNetConfig(mdn=MDNConfig(n_components=7, distribution="laplace"), epochs=2)
+    with pytest.raises(UnknownSettings, match="n_components"):
+        method_named("gan").make_config(n_components=3)
+    assert method_named("octnet") is REGISTRY["cvae"]  # 'octnet' names the shipped default's method
+    with pytest.raises(ValueError, match="unknown method"):
+        method_named("teleport")
+
+
+@pytest.mark.parametrize("which", ["gan", "cvae", "nearest"])
+def test_every_method_predicts_on_large_maps_like_octnet(which, gan, cvae, synthetic_envs):
     from octnet_core.prediction import PredictionSettings, predict
 
     data = np.full((200, 300), 100, np.int8)
     data[40:160, 20:280] = 0  # one big room
     m = OccupancyMap(data, 0.1, (2.0, -3.0, 0.4))
-    model = {"gan": gan, "cvae": cvae}[which]
-    p = predict(model, m, PredictionSettings(cell_size=0.25, per_window=3, max_attempts=300), seed=0)
+    model = {"gan": gan, "cvae": cvae,
+             "nearest": fit_nearest(synthetic_envs[:5], None, NearestConfig(per_map=10), **QUIET)}[which]
+    s = PredictionSettings(model_cell_size=0.25, trajectories_per_window=3, max_attempts=300)
+    p = predict(model, m, s, seed=0)
     assert p.n_windows > 1 and p.attempts > 0
     if len(p.trajectories):
         assert not m.cells_blocked(m.world_to_grid(p.trajectories)).any()
-    again = predict(model, m, PredictionSettings(cell_size=0.25, per_window=3, max_attempts=300), seed=0)
-    assert np.array_equal(p.trajectories, again.trajectories)
-
-
-def test_nearest_map_cannot_predict_on_maps(synthetic_envs):
-    from octnet_core.errors import OctnetError
-    from octnet_core.prediction import predict
-
-    with pytest.raises(OctnetError, match="cannot predict"):
-        predict(fit_nearest(synthetic_envs[:3], per_map=5), OccupancyMap(np.zeros((80, 80), np.int8), 0.5))
+    assert np.array_equal(p.trajectories, predict(model, m, s, seed=0).trajectories)

@@ -24,13 +24,13 @@ def _corridors(h, w, res, origin):
 ])
 def test_every_pose_lies_in_free_space_of_the_input_map(tiny_model, shape, res, origin):
     m = _corridors(*shape, res, origin)
-    p = predict(tiny_model, m, PredictionSettings(cell_size=0.5, per_window=3, max_attempts=300), seed=1)
+    p = predict(tiny_model, m, PredictionSettings(model_cell_size=0.5, trajectories_per_window=3, max_attempts=300), seed=1)
     assert p.n_windows > 1 and len(p.trajectories) > 0
     assert p.trajectories.shape[1:] == (50, 2)
     grid = m.world_to_grid(p.trajectories)
     assert not m.cells_blocked(grid).any()
     assert np.array_equal(p.trajectories, predict(tiny_model, m, PredictionSettings(
-        cell_size=0.5, per_window=3, max_attempts=300), seed=1).trajectories)
+        model_cell_size=0.5, trajectories_per_window=3, max_attempts=300), seed=1).trajectories)
 
 
 def test_maps_without_free_windows_raise_a_named_error(tiny_model):
@@ -50,7 +50,8 @@ def test_attempt_budget_per_window_and_hopeless_windows_stop_early(tiny_model, s
     for c in (40, 80):
         data[10:13, c + 10:c + 13] = 0
     m = OccupancyMap(data, 0.5)
-    s = PredictionSettings(cell_size=0.5, stride=40, min_free_fraction=0.005, per_window=5, max_attempts=2000)
+    s = PredictionSettings(model_cell_size=0.5, window_stride=40, min_free_fraction=0.005, trajectories_per_window=5,
+                           max_attempts=2000)
     p = predict(tiny_model, m, s, seed=0)
     assert p.n_windows == 3
     assert set(p.window.tolist()) == {0}  # paths only where they fit
@@ -62,6 +63,31 @@ def test_attempt_budget_per_window_and_hopeless_windows_stop_early(tiny_model, s
 
 def test_valid_never_exceeds_attempts_and_paths_per_window_are_capped(tiny_model):
     m = _corridors(400, 400, 0.1, (0.0, 0.0, 0.0))
-    p = predict(tiny_model, m, PredictionSettings(cell_size=0.5, per_window=4, max_attempts=500), seed=3)
+    p = predict(tiny_model, m, PredictionSettings(model_cell_size=0.5, trajectories_per_window=4, max_attempts=500), seed=3)
     assert p.valid <= p.attempts <= p.n_windows * 500
     assert np.bincount(p.window, minlength=p.n_windows).max() <= 4
+
+
+def test_settings_are_range_checked():
+    with pytest.raises(ValueError, match="window_stride"):
+        PredictionSettings(window_stride=0)
+    with pytest.raises(ValueError, match="model_cell_size"):
+        PredictionSettings(model_cell_size=float("nan"))
+
+
+def test_the_cli_path_and_the_node_path_give_identical_trajectories(tiny_model, synthetic_envs):
+    """One map of the model's window shape: sample_map (what `octnet generate` runs) and predict at
+    the map's own cell size (what the node runs) are the same loop with one window."""
+    from octnet_core.methods import sample_map
+
+    got = 0
+    for env in synthetic_envs[8:]:
+        m = OccupancyMap(env.map.data, 0.25, (1.5, -2.0, 0.3), env.id)
+        g = sample_map(tiny_model, m, 10, n_points=30, seed=4, max_attempts=20000)
+        p = predict(tiny_model, m, PredictionSettings(model_cell_size=0.25, trajectories_per_window=10,
+                                                      points_per_trajectory=30, max_attempts=20000), seed=4)
+        assert p.n_windows == 1
+        assert np.array_equal(g.trajectories, p.trajectories)
+        assert (g.attempts, g.valid) == (p.attempts, p.valid)
+        got += len(g.trajectories)
+    assert got > 0

@@ -1,6 +1,8 @@
 """The nodes in separate processes over real DDS on localhost, in a domain of their own."""
 from __future__ import annotations
 
+import json
+import re
 import time
 
 import numpy as np
@@ -10,12 +12,13 @@ from conftest import ROOT
 
 rclpy = pytest.importorskip("rclpy")
 from nav_msgs.msg import Path  # noqa: E402
-from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from octnet_ros.qos import PATHS_QOS  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
+from octnet_core.cli import main as cli_main  # noqa: E402
 from octnet_core.maps import read_map_server_yaml  # noqa: E402
-from octnet_ros.demo import start_node, stop_node  # noqa: E402
+from octnet_ros.testing import start_node, stop_node  # noqa: E402
 
 EXAMPLE = ROOT / "octnet_core/data/example_office.yaml"
 
@@ -27,12 +30,12 @@ pytestmark = pytest.mark.flaky(reruns=2)
 _start, _stop = start_node, stop_node
 
 
-def test_latched_map_is_predicted_on_and_paths_lie_in_free_space(ros_env, listener):
+def test_latched_map_is_predicted_on_and_paths_lie_in_free_space(ros_env, listener, tmp_path):
     node, executor = listener.node, listener.executor
     paths: list[Path] = []
     markers: list[MarkerArray] = []
     node.create_subscription(Path, "predicted_paths", paths.append,
-                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+                             PATHS_QOS)
     node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
     regen = node.create_client(Trigger, "/predictor/regenerate")
     pub = _start("octnet_ros.map_publisher", ros_env, f"yaml_filename:={EXAMPLE}")
@@ -75,13 +78,23 @@ def test_latched_map_is_predicted_on_and_paths_lie_in_free_space(ros_env, listen
         log = _stop(pred) if pred else ""
         _stop(pub)
     assert "prediction: map 40x40" in log
+    # the CLI gives the very same trajectories for this map, model and seed (one window at the
+    # map's own cell size: the same sampling loop)
+    seed = int(re.findall(r"prediction: map 40x40 .*? seed (\d+),", log)[-1])
+    out = tmp_path / "cli.json"
+    assert cli_main(["generate", "--map", str(EXAMPLE), "--num", "12", "--points", "50", "--seed", str(seed),
+                     "--max-attempts", "2000", "--out", str(out)]) == 0
+    cli = np.array(json.loads(out.read_text())["maps"]["example_office.yaml"]["trajectories"])
+    node_xy = np.array([[[q.pose.position.x, q.pose.position.y] for q in p.poses] for p in batch])
+    assert cli.shape == node_xy.shape == (12, 50, 2)
+    assert np.abs(cli - node_xy).max() < 1e-4  # the CLI's JSON holds 4 decimals
 
 
 def test_bad_maps_never_kill_the_node_and_the_next_good_map_is_served(ros_env, listener):
     from nav_msgs.msg import OccupancyGrid
 
     from octnet_ros.conversions import map_to_grid
-    from octnet_ros.map_publisher import MAP_QOS
+    from octnet_ros.qos import MAP_QOS
 
     node = listener.node
     map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
@@ -148,7 +161,7 @@ def test_unchanged_republish_is_ignored_regenerate_resamples_and_growing_maps_ar
 
     from octnet_core.maps import OccupancyMap
     from octnet_ros.conversions import map_to_grid
-    from octnet_ros.map_publisher import MAP_QOS
+    from octnet_ros.qos import MAP_QOS
 
     node = listener.node
     map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
@@ -156,7 +169,7 @@ def test_unchanged_republish_is_ignored_regenerate_resamples_and_growing_maps_ar
     paths: list[Path] = []
     node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
     node.create_subscription(Path, "predicted_paths", paths.append,
-                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+                             PATHS_QOS)
     regen = node.create_client(Trigger, "/predictor/regenerate")
     pred = _start("octnet_ros.predictor", ros_env, "model_cell_size:=0.5")
     good = read_map_server_yaml(EXAMPLE)
@@ -212,7 +225,7 @@ def test_a_hundred_malformed_maps_interleaved_with_good_ones(ros_env, listener):
 
     from octnet_core.maps import OccupancyMap
     from octnet_ros.conversions import map_to_grid
-    from octnet_ros.map_publisher import MAP_QOS
+    from octnet_ros.qos import MAP_QOS
 
     node = listener.node
     map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
@@ -272,14 +285,14 @@ def test_a_large_rotated_map_is_tiled_and_every_pose_is_free(ros_env, listener):
 
     from octnet_core.maps import OccupancyMap
     from octnet_ros.conversions import map_to_grid
-    from octnet_ros.map_publisher import MAP_QOS
+    from octnet_ros.qos import MAP_QOS
 
     node = listener.node
     map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
     paths: list[Path] = []
     markers: list[MarkerArray] = []
     node.create_subscription(Path, "predicted_paths", paths.append,
-                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+                             PATHS_QOS)
     node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
     # 2000 x 2000 cells at 0.05 m: 2 m corridors every 6 m, an unknown strip, a rotated origin
     data = np.full((2000, 2000), 100, np.int8)
@@ -302,3 +315,46 @@ def test_a_large_rotated_map_is_tiled_and_every_pose_is_free(ros_env, listener):
     finally:
         log = _stop(pred)
     assert "map 2000x2000 at 0.05 m, 256 windows of 0.3 m cells" in log, log
+
+
+def test_parameters_are_checked_by_their_descriptors_and_one_sigint_stops_the_node(ros_env, listener):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    node = listener.node
+    setp = node.create_client(SetParameters, "/predictor/set_parameters")
+    regen = node.create_client(Trigger, "/predictor/regenerate")
+    pred = _start("octnet_ros.predictor", ros_env)
+    try:
+        assert listener.spin_until(lambda: setp.service_is_ready() and regen.service_is_ready(), 30, 0.1), \
+            "predictor did not come up"
+
+        def value(v) -> ParameterValue:
+            if isinstance(v, bool):
+                return ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=v)
+            if isinstance(v, int):
+                return ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=v)
+            if isinstance(v, float):
+                return ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=v)
+            return ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=v)
+
+        def set_one(name, v):
+            fut = setp.call_async(SetParameters.Request(parameters=[Parameter(name=name, value=value(v))]))
+            assert listener.spin_until(fut.done, 10), "no answer from set_parameters"
+            return fut.result().results[0]
+
+        for name, v in [("window_stride", 0), ("window_stride", 41), ("window_stride", 2.5), ("window_stride", True),
+                        ("model_cell_size", -0.1), ("model_cell_size", float("nan")), ("temperature", 11.0),
+                        ("min_free_fraction", "lots"), ("seed", -2), ("model_path", "/elsewhere"),
+                        ("map_durability", "volatile")]:
+            r = set_one(name, v)
+            assert not r.successful and r.reason, (name, v)
+        assert set_one("window_stride", 10).successful and set_one("model_cell_size", 0.3).successful
+        fut = regen.call_async(Trigger.Request())
+        assert listener.spin_until(fut.done, 10)
+        t = time.perf_counter()
+        pred.send_signal(2)  # one SIGINT
+        pred.wait(timeout=5)
+        assert time.perf_counter() - t < 2.0 and pred.returncode == 0
+    finally:
+        _stop(pred)

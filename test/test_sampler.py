@@ -2,8 +2,14 @@ import numpy as np
 import pytest
 
 from octnet_core.embedding import RBFEmbedding
+from octnet_core.interface import Draws
 from octnet_core.maps import from_binary
-from octnet_core.sampler import curve_valid, rejection_sample
+from octnet_core.sampler import curves_valid, sample_windows
+
+
+def curve_valid(emb, w, m):
+    """The one validity check on one map: ``(B, 2M)`` weights -> ``(B,)``."""
+    return curves_valid(emb, w[None], m.blocked()[None])[0]
 
 
 def _wall_map():
@@ -46,39 +52,43 @@ def test_rejection_sampling_returns_valid_curves_and_honest_rates():
     m = _wall_map()
     rng = np.random.default_rng(0)
     left, right = _line(emb, [3.5, 3.5], [3.5, 16.5])[0], _line(emb, [3.5, 5.5], [16.5, 5.5])[0]
+    through = []
 
-    def draw(k):
-        c = rng.integers(0, 2, k)
-        w = np.where(c[:, None] == 0, left, right) + rng.normal(0, 0.2, (k, left.size))
-        return w, c
+    def draw(active, b):
+        c = rng.integers(0, 2, (len(active), b))
+        through.append(c)
+        return np.where(c[..., None] == 0, left, right) + rng.normal(0, 0.2, (len(active), b, left.size))
 
-    r = rejection_sample(draw, emb, m, 30, n_points=17, max_attempts=5000)
-    assert r.trajectories.shape == (30, 17, 2)
+    blocked = m.blocked()[None]
+    r = sample_windows(Draws(draw), emb, blocked, 30, n_points=17, max_attempts=5000)
+    assert r.weights.shape == (30, left.size) and (r.window == 0).all()
     assert curve_valid(emb, r.weights, m).all()
-    assert (r.components == 0).all()  # every curve through the wall was rejected
-    assert 0.3 < r.accept_rate < 0.7 and r.valid >= 30
-    # bounded attempts: an impossible request stops at max_attempts with what it has
-    def bad(k):
-        return np.tile(right, (k, 1)), np.ones(k, int)
-
-    r2 = rejection_sample(bad, emb, m, 5, max_attempts=700)
-    assert len(r2.trajectories) == 0 and r2.attempts == 700 and r2.accept_rate == 0.0
+    # every curve through the wall was rejected: only draws of the left line were valid
+    assert r.n_valid <= (np.concatenate([c.ravel() for c in through])[:r.attempts] == 0).sum()
+    assert 0.3 < r.n_valid / r.attempts < 0.7 and r.n_valid >= 30
+    # bounded attempts: an impossible request stops with what it has, after a quarter of the
+    # budget gave nothing (max_attempts bounds it in any case)
+    r2 = sample_windows(Draws(lambda a, b: np.tile(right, (len(a), b, 1))), emb, blocked, 5, max_attempts=700)
+    assert len(r2.weights) == 0 and 175 <= r2.attempts <= 700 and r2.n_valid == 0
+    # a finite source (capacity) is never asked for more than it has
+    r3 = sample_windows(Draws(lambda a, b: np.tile(left, (len(a), b, 1)), np.array([7])), emb, blocked, 30)
+    assert r3.attempts == 7 and len(r3.weights) == 7
     with pytest.raises(ValueError):
-        rejection_sample(draw, emb, m, 5, n_points=1)
+        sample_windows(Draws(draw), emb, blocked, 5, n_points=1)
 
 
 def test_grid_batch_check_agrees_with_the_single_map_check():
-    from octnet_core.sampler import curves_valid_in_grids
-
     emb = RBFEmbedding()
     rng = np.random.default_rng(4)
     grids = rng.random((3, 20, 20)) < 0.08
     base = _line(emb, [2.5, 2.5], [17.5, 15.5])[0]
     w = base + rng.normal(0, 1.0, (3, 40, base.size))
-    got = curves_valid_in_grids(emb, w, grids)
+    got = curves_valid(emb, w, grids)
     for k in range(3):
         m = from_binary(grids[k].astype(int))
+        pts = emb.evaluate(w[k], 4000)  # a brute-force check along the curve
         assert np.array_equal(got[k], curve_valid(emb, w[k], m))
+        assert (~m.cells_blocked(pts).any(axis=1) >= got[k]).all()
     assert got.any() and not got.all()
 
 

@@ -1,27 +1,32 @@
 """What the GAN and CVAE baselines share: the training set in weight space, a convolutional map
-encoder, and a model class that draws RBF weights for a map and saves as safetensors + JSON.
+encoder, dense layers, and the model class that draws RBF weights for windows and saves itself.
 
 Both baselines condition on the binary map image (as in the paper), not on OCTNet's S_H features.
 """
 from __future__ import annotations
 
-import json
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
 import torch
-from safetensors.numpy import load_file, save_file
 from torch import nn
 
 from .datasets import Environment
 from .embedding import RBFEmbedding
-from .errors import DatasetError, ModelFileError
-from .maps import OccupancyMap
+from .errors import DatasetError
+from .interface import Draws, check_windows, torch_generator
+from .persistence import ModelFile, module_arrays, write_model
+from .training import MapBatches
 
-FORMAT = "octnet-generator"
-FORMAT_VERSION = 1
+
+def check_positive(config, names: tuple[str, ...]) -> None:
+    """Raise ValueError naming the first of ``names`` that is not a positive number in ``config``."""
+    for name in names:
+        v = getattr(config, name)
+        if not v > 0:
+            raise ValueError(f"{name} must be > 0, got {v}")
 
 
 @dataclass
@@ -36,8 +41,7 @@ class TrainingSet:
     w_std: np.ndarray
 
     def __post_init__(self) -> None:
-        self._order = np.argsort(self.owner, kind="stable")
-        self._starts = np.searchsorted(self.owner[self._order], np.arange(len(self.images) + 1))
+        self._batches = MapBatches(self.owner, len(self.images))
 
     def batch(self, rng: np.random.Generator, n_maps: int, per_map: int
               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -45,11 +49,8 @@ class TrainingSet:
         (their images ``(m, 1, H, W)``, the row of each trajectory's map among them ``(B,)``,
         standardised weights ``(B, 2M)``): the map encoder runs once per map, not per trajectory."""
         maps = rng.choice(len(self.images), size=min(n_maps, len(self.images)), replace=False)
-        counts = self._starts[maps + 1] - self._starts[maps]
-        pick = (rng.random((len(maps), per_map)) * counts[:, None]).astype(np.intp)
-        rows = self._order[(self._starts[maps][:, None] + pick).ravel()]
-        local = torch.from_numpy(np.repeat(np.arange(len(maps)), per_map))
-        return self.images[torch.from_numpy(maps)], local, self.z[torch.from_numpy(rows)]
+        rows, local = self._batches.rows(rng, maps, per_map)
+        return self.images[torch.from_numpy(maps)], torch.from_numpy(local), self.z[torch.from_numpy(rows)]
 
 
 def training_set(envs: list[Environment], embedding: RBFEmbedding) -> TrainingSet:
@@ -141,15 +142,15 @@ class WeightGenerator:
         """Median clearance (cells) of the training maps' free space, if training recorded it."""
         return float(self.info.get("reference_clearance", float("nan")))
 
-    def windows_drawer(self, occupied: np.ndarray, seed: int | None, temperature: float | None = None):
-        """For K maps ``(K, H, W)`` bool, a function ``(active (A,) map indices, b) -> (A, b, 2M)``
-        weights in cells; the map encoder runs once here. ``temperature`` is accepted for a
-        common interface and ignored."""
-        gen = torch.Generator().manual_seed(int(seed) if seed is not None else int(torch.seed() % 2**63))
+    def draws(self, blocked: np.ndarray, seed: int | None, temperature: float | None = None) -> Draws:
+        """Draws for windows ``(K, H, W)``; the map encoder runs once here. ``temperature`` is
+        accepted for the common interface and ignored."""
+        blocked = check_windows(blocked, self.window_shape)
+        gen = torch_generator(seed)
         net = self.network
         first, rest = net.decoder[0], net.decoder[1:]  # the first layer acts on cat([z, condition])
         with torch.no_grad():
-            cond = net.condition(torch.from_numpy(np.asarray(occupied, np.float32)[:, None]))
+            cond = net.condition(torch.from_numpy(blocked.astype(np.float32)[:, None]))
             # the condition's share of the first layer, once per map instead of once per draw
             from_cond = cond @ first.weight[:, net.latent:].T + first.bias  # (K, hidden)
             w_z = first.weight[:, :net.latent].T.contiguous()  # (latent, hidden)
@@ -160,51 +161,21 @@ class WeightGenerator:
             z = torch.randn(len(a) * b, net.latent, generator=gen)
             h = (z @ w_z).view(len(a), b, -1) + from_cond[a][:, None, :]
             w = rest(h.view(len(a) * b, -1)).view(len(a), b, -1)
-            return w.double().numpy() * self.w_std + self.w_mean
+            return w.double().numpy() * self.w_std + self.w_mean  # (A, b, 2M) cells
 
-        return draw
-
-    def map_drawer(self, m: OccupancyMap, seed: int | None, temperature: float | None = None):
-        """``k -> (weights (k, 2M) cells, zeros (k,))`` for map ``m`` (the model's window shape)."""
-        if m.shape != self.window_shape:
-            raise ValueError(f"map is {m.shape[0]}x{m.shape[1]} cells; this model takes "
-                             f"{self.window_shape[0]}x{self.window_shape[1]}-cell maps")
-        draw_windows = self.windows_drawer(m.occupied()[None], seed)
-
-        def draw(k: int) -> tuple[np.ndarray, np.ndarray]:
-            return draw_windows(np.zeros(1, np.int64), k)[0], np.zeros(k, dtype=np.int64)
-
-        return draw
+        return Draws(draw)
 
     def save(self, path: str | Path) -> tuple[Path, Path]:
         """Write ``path.safetensors`` (network, standardisation) and ``path.json`` (metadata)."""
-        from .model import model_paths
-
-        st, js = model_paths(path)
-        st.parent.mkdir(parents=True, exist_ok=True)
-        tensors = {f"net.{k}": np.ascontiguousarray(v.detach().cpu().numpy()) for k, v in self.network.state_dict().items()}
-        tensors["w_mean"], tensors["w_std"] = self.w_mean.astype(np.float64), self.w_std.astype(np.float64)
-        save_file(tensors, str(st))
-        meta = {"format": FORMAT, "format_version": FORMAT_VERSION, "method": self.method,
-                "config": asdict(self.config), "window_shape": list(self.window_shape),
-                "out_dim": int(len(self.w_mean)), "info": self.info}
-        js.write_text(json.dumps(meta, indent=1))
-        return st, js
+        arrays = {**module_arrays(self.network), "w_mean": self.w_mean.astype(np.float64),
+                  "w_std": self.w_std.astype(np.float64)}
+        return write_model(path, self.method, self.config, self.window_shape, arrays, self.info)
 
     @classmethod
-    def from_files(cls, meta: dict, st: Path) -> "WeightGenerator":
-        """The model of ``meta`` (its JSON, already read) with the arrays of ``st``."""
-        known = {f.name for f in fields(cls.config_type)}
-        config = cls.config_type(**{k: v for k, v in meta["config"].items() if k in known})
-        try:
-            arrays = load_file(str(st))
-        except (OSError, Exception) as e:  # safetensors raises its own error types
-            raise ModelFileError(f"{st}: cannot read weights ({type(e).__name__}: {e})") from None
-        net = cls.build(config, int(meta["out_dim"]))
-        state = {k[4:]: torch.from_numpy(v) for k, v in arrays.items() if k.startswith("net.")}
-        try:
-            net.load_state_dict(state)
-        except RuntimeError as e:
-            first = str(e).splitlines()[0] if str(e) else "mismatch"
-            raise ModelFileError(f"{st}: network weights do not match the metadata ({first})") from None
-        return cls(config, net, arrays["w_mean"], arrays["w_std"], tuple(meta["window_shape"]), meta.get("info", {}))
+    def from_file(cls, f: ModelFile) -> "WeightGenerator":
+        config = f.config(cls.config_type)
+        d = 2 * config.n_basis
+        net = cls.build(config, d)
+        f.load_state(net)
+        return cls(config, net, f.array("w_mean", (d,)), f.array("w_std", (d,)), f.window_shape,
+                   f.meta.get("info", {}))

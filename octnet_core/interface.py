@@ -1,0 +1,79 @@
+"""The one interface every trajectory model has: OCTNet and each baseline alike.
+
+Verbs: a method's ``fit`` (in the registry, :mod:`octnet_core.methods`) returns a model;
+``model.draws(blocked, seed)`` gives raw candidates for a batch of windows; the sampler
+(:func:`octnet_core.sampler.sample_windows`) keeps the valid ones; ``predict``
+(:mod:`octnet_core.prediction`) does that over a whole map. ``save`` / ``from_file`` persist
+a model (:mod:`octnet_core.persistence`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, ClassVar, Protocol
+
+import numpy as np
+
+from .embedding import RBFEmbedding
+from .persistence import ModelFile
+
+
+@dataclass(frozen=True)
+class Draws:
+    """Raw candidates for K windows: ``draws(active (A,) window indices, b) -> (A, b, 2M)`` RBF
+    weights in window cells, b from each active window's distribution, reproducible from the
+    seed the draws were made with. ``capacity`` ``(K,)``: how many draws each window can give at
+    most (a finite store, as the nearest-map baseline's), or None for no limit."""
+
+    fn: Callable[[np.ndarray, int], np.ndarray]
+    capacity: np.ndarray | None = None
+
+    def __call__(self, active: np.ndarray, b: int) -> np.ndarray:
+        return self.fn(np.asarray(active, dtype=np.intp), int(b))
+
+
+class TrajectoryModel(Protocol):
+    """What the sampler, the evaluation, the CLI and the node use of a model."""
+
+    method: ClassVar[str]  # registry name of the model's class; OCTNet's instances refine it
+    config: object  # the method's config dataclass
+    info: dict  # training record (ids, history, seconds); saved with the model
+    embedding: RBFEmbedding  # the weights' basis: weights -> curves
+
+    @property
+    def window_shape(self) -> tuple[int, int]:
+        """(H, W) cells of the windows (maps) the model takes."""
+
+    @property
+    def reference_clearance(self) -> float:
+        """Median clearance (cells) of the free space of the model's training maps; NaN if unknown."""
+
+    def draws(self, blocked: np.ndarray, seed: int | None, temperature: float | None = None) -> Draws:
+        """Raw candidates for windows ``(K, H, W)`` bool (True: occupied, unknown or padding);
+        ``temperature`` None: the model's default (ignored by models without one)."""
+
+    def save(self, path) -> tuple:
+        """Write the model file pair; returns (safetensors path, JSON path)."""
+
+    @classmethod
+    def from_file(cls, f: ModelFile) -> "TrajectoryModel":
+        """The model in a validated model file."""
+
+
+def check_windows(blocked: np.ndarray, window_shape: tuple[int, int]) -> np.ndarray:
+    """``(K, H, W)`` (or one ``(H, W)``) grids of the model's window shape as bool ``(K, H, W)``;
+    the one shape check of every model."""
+    g = np.asarray(blocked, dtype=bool)
+    if g.ndim == 2:
+        g = g[None]
+    if g.ndim != 3 or tuple(g.shape[1:]) != tuple(window_shape):
+        got = "x".join(str(v) for v in g.shape[-2:]) if g.ndim >= 2 else str(g.shape)
+        raise ValueError(f"the map is {got} cells; this model takes {window_shape[0]}x{window_shape[1]}-cell "
+                         "maps (larger maps are tiled by octnet_core.prediction.predict)")
+    return g
+
+
+def torch_generator(seed: int | None):
+    """A torch.Generator seeded with ``seed`` (None: a fresh random seed)."""
+    import torch
+
+    return torch.Generator().manual_seed(int(seed) if seed is not None else int(torch.seed() % 2**63))

@@ -1,0 +1,246 @@
+"""OCTNet: Hausdorff features of a map -> mixture density network over RBF trajectory weights.
+
+:class:`OCTNetConfig` holds the whole recipe (the network's part nested as
+:class:`~octnet_core.mdn.MDNConfig`); :func:`fit_octnet` trains a model on maps with
+trajectories; :class:`OCTNet` draws candidate weights for windows and saves as safetensors + JSON.
+The unconditional baseline is the same model with phi held constant (``conditional=False``).
+"""
+from __future__ import annotations
+
+import functools
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .datasets import Environment, augment
+from .embedding import RBFEmbedding
+from .errors import DatasetError, ModelFileError
+from .features import HausdorffEncoder
+from .interface import Draws, check_windows, torch_generator
+from .mdn import MDN, MDNConfig
+from .persistence import ModelFile, module_arrays, write_model
+from .training import Log, MapBatches, train_loop
+
+
+@dataclass(frozen=True)
+class OCTNetConfig:
+    """Everything that defines an OCTNet model and its training recipe (defaults: the shipped one)."""
+
+    mdn: MDNConfig = field(default_factory=MDNConfig)
+    n_basis: int = 20
+    basis_length_scale: float | None = None  # None: spacing^2
+    ridge: float = 1e-3
+    hausdorff_length_scale: float = 50.0
+    augment: bool = False  # train on the 8 symmetries of every training map (measured worse: RESULTS.md)
+    epochs: int = 300  # passes over the training maps
+    maps_per_batch: int = 32  # a batch is this many maps with their trajectories
+    trajectories_per_map: int = 16  # per map and step, drawn at random with replacement; 0: all of them
+    lr: float = 1e-3
+    weight_decay: float = 0.0
+    bn_recalibrate: bool = True  # recompute BatchNorm statistics over the training maps each epoch
+    temperature: float = 1.0  # default sampling temperature (multiplies component scales)
+    mixture_temperature: float = 1.0  # default temperature of the mixture weights (divides logits)
+    seed: int = 0
+    conditional: bool = True  # False: phi is a constant (the unconditional baseline)
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "maps_per_batch"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.trajectories_per_map < 0 or self.weight_decay < 0:
+            raise ValueError("trajectories_per_map and weight_decay must be >= 0")
+        for name in ("lr", "hausdorff_length_scale", "temperature", "mixture_temperature"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+
+
+@dataclass
+class OCTNet:
+    """A fitted OCTNet. Construct through :func:`fit_octnet` or :meth:`from_file`."""
+
+    config: OCTNetConfig
+    reference_occupied: np.ndarray  # (N, H, W) bool, the maps phi is measured against
+    reference_ids: list[str]
+    w_mean: np.ndarray  # (2M,) cells
+    w_std: np.ndarray  # (2M,) cells
+    network: MDN
+    info: dict = field(default_factory=dict)  # training record: ids, times, losses
+
+    def __post_init__(self) -> None:
+        self.embedding = RBFEmbedding(self.config.n_basis, self.config.basis_length_scale, self.config.ridge)
+        self.encoder = HausdorffEncoder(self.reference_occupied, self.config.hausdorff_length_scale)
+        self.network.eval()
+
+    @property
+    def method(self) -> str:
+        """``octnet-normal``, ``octnet-laplace`` or ``unconditional``."""
+        return f"octnet-{self.config.mdn.distribution}" if self.config.conditional else "unconditional"
+
+    @property
+    def window_shape(self) -> tuple[int, int]:
+        return self.encoder.shape
+
+    @functools.cached_property
+    def reference_clearance(self) -> float:
+        from .windows import median_clearance
+
+        return median_clearance(self.reference_occupied)
+
+    def features(self, occupied: np.ndarray) -> np.ndarray:
+        """Grids ``(K, H, W)`` bool -> phi ``(K, N)`` float32: S_H against each reference map, or
+        zeros for an unconditional model."""
+        occupied = check_windows(occupied, self.window_shape)
+        if not self.config.conditional:
+            return np.zeros((len(occupied), len(self.reference_ids)), np.float32)
+        return self.encoder.encode(occupied)
+
+    def draws(self, blocked: np.ndarray, seed: int | None, temperature: float | None = None) -> Draws:
+        """Draws from p(w | phi) of each window; the network runs once here, every later round
+        only samples the mixtures."""
+        with torch.no_grad():
+            params = self.network(torch.from_numpy(self.features(blocked)))
+        gen = torch_generator(seed)
+        temp = self.config.temperature if temperature is None else float(temperature)
+        mix = self.config.mixture_temperature
+
+        def draw(active: np.ndarray, b: int) -> np.ndarray:
+            z, _ = self.network.draw(tuple(t[active] for t in params), b, generator=gen, temperature=temp,
+                                     mixture_temperature=mix)
+            return z.double().numpy() * self.w_std + self.w_mean  # (A, b, 2M) cells
+
+        return Draws(draw)
+
+    def save(self, path: str | Path) -> tuple[Path, Path]:
+        """Write ``path.safetensors`` and ``path.json``."""
+        arrays = {**module_arrays(self.network), "reference_occupied": np.packbits(self.reference_occupied, axis=-1),
+                  "w_mean": self.w_mean.astype(np.float64), "w_std": self.w_std.astype(np.float64)}
+        return write_model(path, self.method, self.config, self.window_shape, arrays, self.info,
+                           reference_ids=self.reference_ids)
+
+    @classmethod
+    def from_file(cls, f: ModelFile) -> "OCTNet":
+        config = f.config(OCTNetConfig)
+        ids = [str(i) for i in f.field("reference_ids", list)]
+        h, w = f.window_shape
+        d = 2 * config.n_basis
+        packed = f.array("reference_occupied", (len(ids), h, (w + 7) // 8))
+        ref = np.unpackbits(packed, axis=-1)[..., :w].astype(bool)
+        net = MDN(config.mdn, len(ids), d)
+        f.load_state(net)
+        model = cls(config, ref, ids, f.array("w_mean", (d,)), f.array("w_std", (d,)), net, f.meta.get("info", {}))
+        if model.method != f.method:
+            raise ModelFileError(f"{f.json_path}: method '{f.method}' but its config describes '{model.method}'")
+        return model
+
+
+# --- training ---------------------------------------------------------------------------------
+def _weights(envs: list[Environment], emb: RBFEmbedding) -> tuple[np.ndarray, np.ndarray]:
+    """All trajectories' RBF weights ``(P, 2M)`` and the index of their environment ``(P,)``."""
+    trajs = [t for e in envs for t in e.trajectories]
+    owner = np.concatenate([np.full(len(e.trajectories), i) for i, e in enumerate(envs)])
+    return emb.fit(trajs), owner
+
+
+@torch.no_grad()
+def _recalibrate_batchnorm(net: MDN, phi: torch.Tensor) -> None:
+    """Set every BatchNorm's running statistics to the exact mean/variance over ``phi`` (the
+    distinct training maps): inference then sees the statistics it was trained under."""
+    bns = [m for m in net.modules() if isinstance(m, torch.nn.BatchNorm1d)]
+    saved = [bn.momentum for bn in bns]
+    for bn in bns:
+        bn.reset_running_stats()
+        bn.momentum = None  # cumulative average: one full batch gives the exact statistics
+    net.train()
+    net.body(phi)
+    for bn, m in zip(bns, saved):
+        bn.momentum = m
+
+
+def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None = None,
+               config: OCTNetConfig = OCTNetConfig(), progress: bool = True, log: Log = print,
+               checkpoint: str | Path | None = None) -> OCTNet:
+    """Train OCTNet on ``train_envs`` (maps of one shape with trajectories in cells); validation
+    NLL on ``val_envs`` after every epoch; with ``checkpoint``, the model so far is written there
+    after every epoch."""
+    if not train_envs:
+        raise DatasetError("no training environments")
+    shapes = {e.map.shape for e in train_envs + (val_envs or [])}
+    if len(shapes) != 1:
+        raise DatasetError(f"all maps must have one shape, got {sorted(shapes)}")
+    if any(not e.trajectories for e in train_envs):
+        raise DatasetError("every training map needs trajectories")
+    t0 = time.perf_counter()
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    envs = augment(train_envs) if config.augment else list(train_envs)
+    emb = RBFEmbedding(config.n_basis, config.basis_length_scale, config.ridge)
+    ref_occ = np.stack([e.map.occupied() for e in envs])
+    encoder = HausdorffEncoder(ref_occ, config.hausdorff_length_scale)
+
+    def features(occ: np.ndarray) -> torch.Tensor:  # (K, N); a constant for the unconditional baseline
+        return torch.from_numpy(encoder.encode(occ) if config.conditional
+                                else np.zeros((len(occ), len(ref_occ)), np.float32))
+
+    phi = features(ref_occ)
+    w, owner = _weights(envs, emb)
+    w_mean, w_std = w.mean(axis=0), w.std(axis=0) + 1e-6
+    z = torch.from_numpy(((w - w_mean) / w_std).astype(np.float32))
+    if val_envs:
+        val_phi = features(np.stack([e.map.occupied() for e in val_envs]))
+        vw, vowner = _weights(val_envs, emb)
+        val_z, val_owner = torch.from_numpy(((vw - w_mean) / w_std).astype(np.float32)), torch.from_numpy(vowner)
+    log(f"{len(envs)} training maps ({len(train_envs)} before symmetries), {len(w)} trajectories, "
+        f"phi {phi.shape[1]}-d, w {w.shape[1]}-d; features and embedding in {time.perf_counter() - t0:.1f} s")
+
+    net = MDN(config.mdn, phi.shape[1], w.shape[1])
+    opt = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    batches = MapBatches(owner, len(envs))
+    per_epoch = -(-len(envs) // config.maps_per_batch)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=config.epochs * per_epoch)
+    perm = np.zeros(0, np.intp)
+
+    def step(i: int) -> dict[str, float] | None:
+        nonlocal perm
+        s = i % per_epoch
+        if s == 0:  # a new epoch: the maps in a new order
+            net.train()
+            perm = rng.permutation(len(envs))
+        maps = perm[s * config.maps_per_batch:(s + 1) * config.maps_per_batch]
+        if len(maps) < 2:  # BatchNorm needs two rows
+            return None
+        rows, local = batches.rows(rng, maps, config.trajectories_per_map)
+        loss = net.nll(phi[torch.from_numpy(maps)], z[torch.from_numpy(rows)], torch.from_numpy(local))
+        if torch.isfinite(loss):
+            opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)
+            opt.step()
+            sched.step()
+        return {"train_nll": loss.item()}
+
+    def evaluate() -> dict[str, float]:  # end of an epoch
+        if config.bn_recalibrate:
+            _recalibrate_batchnorm(net, phi)
+        net.eval()
+        if not val_envs:
+            return {}
+        with torch.no_grad():
+            return {"val_nll": float(net.nll(val_phi, val_z, val_owner))}
+
+    def model(history: list[dict]) -> OCTNet:
+        info = {"train_ids": [e.id for e in train_envs], "val_ids": [e.id for e in val_envs or []],
+                "history": [{"epoch": k + 1, **r} for k, r in enumerate(history)],
+                "train_seconds": time.perf_counter() - t0, "torch": torch.__version__}
+        return OCTNet(config, ref_occ, [e.id for e in envs], w_mean, w_std, net, info)
+
+    save = (lambda history: model(history).save(checkpoint)) if checkpoint else None
+    history, periods = train_loop(step, config.epochs * per_epoch, per_epoch, name="OCTNet", evaluate=evaluate,
+                                  checkpoint=save, progress=progress, log=log,
+                                  hint=f". Try a lower --lr (now {config.lr}) or a larger --scale-floor")
+    out = model(history)
+    out.info["seconds_per_epoch"] = float(np.mean(periods)) if periods else 0.0
+    return out
+

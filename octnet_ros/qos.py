@@ -1,0 +1,28 @@
+"""The QoS profiles of the package's topics, named once by purpose (as nav2 does)."""
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+#: ``map`` as nav2 map_server and slam_toolbox publish it: reliable, transient_local, keep_last 1,
+#: so a subscriber that starts later still gets the latched map
+MAP_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: ``map`` from a publisher that does not latch (``map_durability: volatile``)
+VOLATILE_MAP_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.VOLATILE)
+
+#: publisher/subscriber depth of ``predicted_paths``: one prediction's paths all fit
+PATH_QUEUE = 1000
+PATHS_QOS = QoSProfile(depth=PATH_QUEUE, reliability=ReliabilityPolicy.RELIABLE)
+
+#: ``predicted_paths/markers``: the latest few MarkerArrays, for RViz
+MARKERS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def map_qos(durability: str) -> QoSProfile:
+    """The map subscription's profile for ``durability`` (``transient_local`` or ``volatile``)."""
+    profiles = {"transient_local": MAP_QOS, "volatile": VOLATILE_MAP_QOS}
+    if durability not in profiles:
+        raise ValueError(f"map_durability must be transient_local or volatile, got '{durability}'")
+    return profiles[durability]

@@ -1,0 +1,131 @@
+"""OCTNet: fit, draws, persistence (strict), determinism, divergence."""
+import json
+
+import numpy as np
+import pytest
+import torch
+from safetensors.numpy import load_file, save_file
+
+from octnet_core.errors import ModelFileError, TrainingDivergedError
+from octnet_core.mdn import MDNConfig
+from octnet_core.methods import load_model, sample_map
+from octnet_core.octnet import OCTNet, OCTNetConfig, fit_octnet
+from octnet_core.persistence import model_paths
+from octnet_core.sampler import curves_valid
+
+
+def test_fit_sample_valid_and_learns_the_corridors(tiny_model, synthetic_envs):
+    env = synthetic_envs[10]  # a validation map
+    r = sample_map(tiny_model, env.map, 20, n_points=30, seed=3)
+    assert r.trajectories.shape == (20, 30, 2) and 0 < r.accept_rate <= 1
+    assert not env.map.cells_blocked(r.trajectories).any()
+    same = sample_map(tiny_model, env.map, 20, n_points=30, seed=3)
+    assert np.array_equal(r.trajectories, same.trajectories)  # seeded
+
+
+def test_draws_are_seeded_per_window_batch(tiny_model, synthetic_envs):
+    blocked = np.stack([e.map.blocked() for e in synthetic_envs[10:]])
+    a = tiny_model.draws(blocked, 7)(np.array([0, 1]), 5)
+    b = tiny_model.draws(blocked, 7)(np.array([0, 1]), 5)
+    assert a.shape == (2, 5, 40) and np.array_equal(a, b)
+    ok = curves_valid(tiny_model.embedding, a, blocked)
+    assert ok.shape == (2, 5)
+
+
+def test_save_load_round_trip_reproduces_samples(tiny_model, synthetic_envs, tmp_path):
+    st, js = tiny_model.save(tmp_path / "m")
+    assert st.suffix == ".safetensors" and js.suffix == ".json"
+    back = load_model(tmp_path / "m.json")
+    assert isinstance(back, OCTNet) and back.config == tiny_model.config
+    env = synthetic_envs[11]
+    a = sample_map(tiny_model, env.map, 10, seed=5)
+    b = sample_map(back, env.map, 10, seed=5)
+    assert np.allclose(a.trajectories, b.trajectories)
+    meta = json.loads(js.read_text())
+    assert meta["format"] == "octnet-model" and meta["version"] == 2 and meta["method"] == "octnet-normal"
+    assert meta["config"]["mdn"]["n_components"] == 3
+    assert meta["info"]["train_ids"] and "val_nll" in meta["info"]["history"][-1]
+    assert not list(tmp_path.glob(".m.*"))  # no temporary file left from the atomic write
+
+
+def test_loading_rejects_bad_files_with_clear_messages(tiny_model, tmp_path):
+    st, js = tiny_model.save(tmp_path / "m")
+    with pytest.raises(ModelFileError, match="model not found"):
+        load_model(tmp_path / "other")
+    good = json.loads(js.read_text())
+
+    def rejects(change, match):
+        meta = json.loads(json.dumps(good))
+        change(meta)
+        js.write_text(json.dumps(meta))
+        with pytest.raises(ModelFileError, match=match):
+            load_model(js)
+
+    rejects(lambda d: d.update(version=99), "version 99")
+    rejects(lambda d: d.update(reference_ids=d["reference_ids"][:-1]), "shape")
+    rejects(lambda d: d["config"].update(colour="red"), "no setting.*colour")  # unknown keys are refused
+    rejects(lambda d: d["config"]["mdn"].update(width="wide"), "width.*must be an integer")
+    rejects(lambda d: d["config"]["mdn"].update(n_components=0), "n_components must be >= 1")
+    rejects(lambda d: d["config"].update(epochs=True), "epochs")
+    rejects(lambda d: d.update(method="octnet-laplace"), "describes 'octnet-normal'")
+    rejects(lambda d: d.update(method="teleport"), "unknown method 'teleport'")
+    rejects(lambda d: d.update(window_shape=[40, 40, 1]), "window_shape")
+    rejects(lambda d: d.update(window_shape="40x40"), "window_shape")
+    js.write_text(json.dumps(good))
+    arrays = load_file(str(st))
+    arrays["net.mu.weight"] = arrays["net.mu.weight"][:-1]
+    save_file(arrays, str(st))
+    with pytest.raises(ModelFileError, match="do not match"):
+        load_model(js)
+    st.write_bytes(b"not safetensors")
+    with pytest.raises(ModelFileError, match="safetensors"):
+        load_model(js)
+    js.write_text("{")
+    with pytest.raises(ModelFileError, match="JSON"):
+        load_model(js)
+
+
+def test_version_1_files_still_load(tiny_model, tmp_path):
+    """The layout before one format served every method (flat config, a separate 'mdn' entry)."""
+    st, js = tiny_model.save(tmp_path / "m")
+    meta = json.loads(js.read_text())
+    mdn = meta["config"].pop("mdn")
+    meta["config"].update(mdn)
+    meta.update(version=1, mdn={**mdn, "in_dim": len(meta["reference_ids"]), "out_dim": 40})
+    del meta["method"]
+    js.write_text(json.dumps(meta))
+    back = load_model(js)
+    assert back.config == tiny_model.config and back.method == "octnet-normal"
+
+
+def test_training_is_deterministic_on_cpu(synthetic_envs):
+    cfg = OCTNetConfig(mdn=MDNConfig(n_components=2, width=16, depth=1), epochs=3, augment=True, maps_per_batch=4,
+                       trajectories_per_map=8, seed=7)
+    a = fit_octnet(synthetic_envs[:4], None, cfg, progress=False, log=lambda s: None)
+    b = fit_octnet(synthetic_envs[:4], None, cfg, progress=False, log=lambda s: None)
+    for (k, v), (_, u) in zip(a.network.state_dict().items(), b.network.state_dict().items()):
+        assert torch.equal(v, u), k
+    assert len(a.reference_ids) == 4 * 8  # the 8 symmetries of each map serve as references
+
+
+def test_divergence_raises_instead_of_returning_nan_weights(synthetic_envs, monkeypatch, tmp_path):
+    from octnet_core import mdn
+
+    monkeypatch.setattr(mdn.MDN, "nll", lambda self, *a, **k: torch.tensor(float("nan"), requires_grad=True))
+    with pytest.raises(TrainingDivergedError, match="diverged at step 1.*lower --lr"):
+        fit_octnet(synthetic_envs[:4], None, OCTNetConfig(mdn=MDNConfig(width=8), epochs=2, maps_per_batch=2),
+                   progress=False, log=lambda s: None, checkpoint=tmp_path / "ck")
+    assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_checkpoint_writes_the_model_so_far_every_epoch(synthetic_envs, tmp_path):
+    saved = []
+    cfg = OCTNetConfig(mdn=MDNConfig(n_components=2, width=16, depth=1), epochs=3, maps_per_batch=4)
+    model = fit_octnet(synthetic_envs[:4], None, cfg, progress=False, log=saved.append, checkpoint=tmp_path / "ck")
+    back = load_model(tmp_path / "ck")
+    assert len(back.info["history"]) == 3 and len(model.info["history"]) == 3
+    assert sum("OCTNet 3/3" in line for line in saved) == 1
+
+
+def test_model_paths():
+    assert model_paths("a/m") == model_paths("a/m.json") == model_paths("a/m.safetensors")
