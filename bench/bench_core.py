@@ -33,7 +33,7 @@ def _best(fn, repeat: int) -> float:
 
 
 def naive_encode(query: np.ndarray, refs: np.ndarray) -> np.ndarray:
-    """The baseline: per-pair directed_hausdorff on occupied cell coordinates."""
+    """Encode naively (the baseline): per-pair directed_hausdorff on occupied cell coordinates."""
     q = np.argwhere(query).astype(float)
     out = np.empty(len(refs))
     for i, r in enumerate(refs):

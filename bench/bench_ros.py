@@ -4,7 +4,8 @@ Publishes maps repeatedly (one cell changed each time, so every one is predicted
 and p95 over the repeats, the node's own figure from its log line (map received in the callback ->
 last Path and the MarkerArray published; and the prediction alone within it) and the end-to-end
 figure seen here (map published -> MarkerArray received, DDS both ways included), for a
-40x40-cell map and a 2000x2000 map at 0.05 m; then the node's peak resident memory (VmHWM, read from /proc before it stops).
+40x40-cell map and a 2000x2000 map at 0.05 m; then the node's peak resident memory
+(VmHWM, read from /proc before it stops).
 
     python bench/bench_ros.py [--repeats 10]
 """
@@ -58,7 +59,8 @@ def main() -> None:
         rclpy.init()
         node = rclpy.create_node("bench_ros")
         got: list[tuple[float, MarkerArray]] = []
-        node.create_subscription(MarkerArray, "predicted_paths/markers", lambda m: got.append((time.perf_counter(), m)), 10)
+        node.create_subscription(MarkerArray, "predicted_paths/markers",
+                                 lambda m: got.append((time.perf_counter(), m)), 10)
         pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
         pred = start_node("octnet_ros.predictor", env, "max_cells:=5000000")
         deadline = time.time() + 60
@@ -96,7 +98,8 @@ def main() -> None:
           "|---|---|---|---|---|---|")
     for (label, lat), m in zip(results.items(), maps.values()):
         h, w = m.shape
-        lines = re.findall(rf"map {w}x{h} .*? accepted/attempted, seed \S+, (\d+) ms \(received -> published (\d+) ms\)", log)
+        lines = re.findall(rf"map {w}x{h} .*? accepted/attempted, seed \S+, (\d+) ms "
+                           r"\(received -> published (\d+) ms\)", log)
         own = np.array(lines[1:], float).reshape(-1, 2)  # the first is the warm-up
         pct = lambda a, q: f"{np.percentile(a, q):.0f} ms" if len(a) else "n/a"  # noqa: E731
         print(f"| {label} | {pct(own[:, 1], 50)} | {pct(own[:, 1], 95)} | {pct(own[:, 0], 50)} | "

@@ -1,6 +1,20 @@
 """octnet_core: OCTNet trajectory priors from occupancy maps, without ROS.
 
-Modules: maps, features, embedding, mdn, sampler, metrics, datasets, model, training, evaluation,
-plotting, cli.
+Data flows one way: map -> windows -> features -> model -> samples -> prior.
+
+- maps: OccupancyMap and its readers (Occ-Traj120, map_server YAML, OccupancyGrid arrays)
+- datasets: Occ-Traj120 folders, splits by map, the 8 symmetries; synthetic: small test maps
+- features: distance transforms and the Hausdorff similarities phi
+- embedding: the RBF basis over tau and its batched ridge fit
+- mdn: the mixture density network p(w | phi)
+- interface: what every model is (Draws, TrajectoryModel, the one window-shape check)
+- persistence: model files (safetensors + JSON) of every method, strictly validated
+- training: the one gradient loop and batching by map
+- octnet: OCTNet (config, model, fit); conditional, gan, cvae, nearest: the baselines
+- methods: the registry of methods, loading any model, sampling one map
+- sampler: the one rejection loop and the one validity check
+- windows: a real map to model windows and back; prediction: a whole map's trajectories
+- metrics, evaluation: distances, MTD/coverage, the comparison protocol
+- plotting, cli: pictures and the ``octnet`` command
 """
 __version__ = "0.1.0"

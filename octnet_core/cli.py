@@ -126,8 +126,11 @@ def _maps_for_generate(args):
 
 
 def _model_for(method: str | None, path: str | None):
-    """(model, method name): ``path`` if given (any model file), else the shipped model of
-    ``method`` (no method: the shipped default)."""
+    """Load the model a command names.
+
+    (model, method name): ``path`` if given (any model file), else the shipped model of
+    ``method`` (no method: the shipped default).
+    """
     from .methods import load_model, shipped_model_path
 
     model = load_model(path if path else shipped_model_path(method or "octnet"))
@@ -230,7 +233,8 @@ def cmd_evaluate(args) -> int:
             method, label = "floor", name
         else:
             model = models[name]
-            label = f"{name} ({Path(paths[name]).name if name in paths else ('default model' if name == 'octnet' else 'shipped')})"
+            source = Path(paths[name]).name if name in paths else ("default model" if name == "octnet" else "shipped")
+            label = f"{name} ({source})"
             method = ModelMethod(model, label, temperature=args.temperature, max_attempts=args.max_attempts)
         results[label] = evaluate(method, envs, args.num, args.points, args.seed)
         print(f"{name}: {time.perf_counter() - t:.0f} s", file=sys.stderr)

@@ -1,4 +1,6 @@
-"""What the GAN and CVAE baselines share: the training set in weight space, a convolutional map
+"""Shared parts of the GAN and CVAE baselines.
+
+What the GAN and CVAE baselines share: the training set in weight space, a convolutional map
 encoder, dense layers, and the model class that draws RBF weights for windows and saves itself.
 
 Both baselines condition on the binary map image (as in the paper), not on OCTNet's S_H features.
@@ -31,8 +33,11 @@ def check_positive(config, names: tuple[str, ...]) -> None:
 
 @dataclass
 class TrainingSet:
-    """Training maps as images ``(N, 1, H, W)`` float (1 = occupied), their trajectories' RBF
-    weights standardised ``(P, 2M)`` and the map of each ``(P,)``; the standardisation in cells."""
+    """Training data of a map-image generator, in weight space.
+
+    Training maps as images ``(N, 1, H, W)`` float (1 = occupied), their trajectories' RBF
+    weights standardised ``(P, 2M)`` and the map of each ``(P,)``; the standardisation in cells.
+    """
 
     images: torch.Tensor
     z: torch.Tensor
@@ -45,9 +50,12 @@ class TrainingSet:
 
     def batch(self, rng: np.random.Generator, n_maps: int, per_map: int
               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """``n_maps`` random maps with ``per_map`` of their trajectories each (with replacement) ->
+        """Draw a batch of maps with some of their trajectories.
+
+        ``n_maps`` random maps with ``per_map`` of their trajectories each (with replacement) ->
         (their images ``(m, 1, H, W)``, the row of each trajectory's map among them ``(B,)``,
-        standardised weights ``(B, 2M)``): the map encoder runs once per map, not per trajectory."""
+        standardised weights ``(B, 2M)``): the map encoder runs once per map, not per trajectory.
+        """
         maps = rng.choice(len(self.images), size=min(n_maps, len(self.images)), replace=False)
         rows, local = self._batches.rows(rng, maps, per_map)
         return self.images[torch.from_numpy(maps)], torch.from_numpy(local), self.z[torch.from_numpy(rows)]
@@ -68,15 +76,18 @@ def training_set(envs: list[Environment], embedding: RBFEmbedding) -> TrainingSe
 
 
 def start_training(train_envs: list[Environment], config) -> tuple[np.random.Generator, TrainingSet]:
-    """Seed torch and numpy from ``config.seed`` and fit the embedding (``config.n_basis``,
-    ``config.ridge``) to the training trajectories: the common start of the GAN's and CVAE's fits."""
+    """Start a GAN or CVAE fit: seed everything and embed the trajectories.
+
+    Seed torch and numpy from ``config.seed`` and fit the embedding (``config.n_basis``,
+    ``config.ridge``) to the training trajectories: the common start of the GAN's and CVAE's fits.
+    """
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     return rng, training_set(train_envs, RBFEmbedding(config.n_basis, None, config.ridge))
 
 
 def training_info(train_envs: list[Environment], history: list[dict], seconds: float) -> dict:
-    """The training record stored in a generator's metadata."""
+    """Return the training record stored in a generator's metadata."""
     from .windows import median_clearance
 
     return {"train_ids": [e.id for e in train_envs], "history": history,
@@ -85,8 +96,11 @@ def training_info(train_envs: list[Environment], history: list[dict], seconds: f
 
 
 class MapEncoder(nn.Module):
-    """Binary map image ``(B, 1, H, W)`` -> ``(B, out_dim)``: three stride-2 convolutions
-    (16, 32, 64 channels, LeakyReLU), pooled to 5x5, one linear layer."""
+    """Convolutional encoder of binary map images.
+
+    Binary map image ``(B, 1, H, W)`` -> ``(B, out_dim)``: three stride-2 convolutions
+    (16, 32, 64 channels, LeakyReLU), pooled to 5x5, one linear layer.
+    """
 
     def __init__(self, out_dim: int = 128):
         super().__init__()
@@ -117,7 +131,8 @@ class WeightGenerator:
     Subclasses set ``method``, ``config_type`` and ``build(config, out_dim) -> nn.Module`` with
     ``latent``, ``condition(images (K, 1, H, W)) -> (K, C)`` and ``decoder``, a Sequential
     whose first layer is Linear on ``cat([z, condition])`` and whose output is standardised
-    weights ``(B, 2M)``."""
+    weights ``(B, 2M)``.
+    """
 
     method: ClassVar[str] = ""
     config_type: ClassVar[type] = object
@@ -143,8 +158,11 @@ class WeightGenerator:
         return float(self.info.get("reference_clearance", float("nan")))
 
     def draws(self, blocked: np.ndarray, seed: int | None, temperature: float | None = None) -> Draws:
-        """Draws for windows ``(K, H, W)``; the map encoder runs once here. ``temperature`` is
-        accepted for the common interface and ignored."""
+        """Return raw candidates for windows from the generator.
+
+        Draws for windows ``(K, H, W)``; the map encoder runs once here. ``temperature`` is
+        accepted for the common interface and ignored.
+        """
         blocked = check_windows(blocked, self.window_shape)
         gen = torch_generator(seed)
         net = self.network

@@ -49,8 +49,11 @@ class CVAENetwork(nn.Module):
         self.log_sigma = nn.Parameter(torch.zeros(out_dim))
 
     def loss(self, images: torch.Tensor, local: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
-        """Negative ELBO per trajectory (nats) of standardised weights ``w`` ``(B, 2M)``; row b
-        belongs to map ``local[b]`` of ``images`` ``(m, 1, H, W)``."""
+        """Return the negative ELBO of a batch.
+
+        Negative ELBO per trajectory (nats) of standardised weights ``w`` ``(B, 2M)``; row b
+        belongs to map ``local[b]`` of ``images`` ``(m, 1, H, W)``.
+        """
         c = self.map(images)[local]
         mu, log_var = self.q(torch.cat([w, c], dim=1)).chunk(2, dim=1)
         log_var = log_var.clamp(-12, 8)

@@ -15,8 +15,11 @@ import numpy as np
 
 @dataclass(frozen=True)
 class RBFEmbedding:
-    """RBF basis and ridge fit. ``n_basis`` = M, ``length_scale`` = l_b in tau^2 (None: s^2),
-    ``ridge`` = lambda, ``fit_points`` = resampling resolution used for the fit."""
+    """RBF basis over tau with a ridge fit.
+
+    RBF basis and ridge fit. ``n_basis`` = M, ``length_scale`` = l_b in tau^2 (None: s^2),
+    ``ridge`` = lambda, ``fit_points`` = resampling resolution used for the fit.
+    """
 
     n_basis: int = 20
     length_scale: float | None = None
@@ -49,8 +52,11 @@ class RBFEmbedding:
         return np.exp(-np.square(t - self.centres[None, :]) / (2.0 * self.lb))
 
     def fit(self, trajectories: list[np.ndarray]) -> np.ndarray:
-        """Ridge-fit a batch of trajectories (each ``(T_i, 2)``, T_i >= 2) -> ``(B, 2M)`` weights
-        ``[w_x, w_y]``."""
+        """Fit RBF weights to a batch of trajectories.
+
+        Ridge-fit a batch of trajectories (each ``(T_i, 2)``, T_i >= 2) -> ``(B, 2M)`` weights
+        ``[w_x, w_y]``.
+        """
         pts = resample(trajectories, self.fit_points)  # (B, F, 2)
         k = self.basis(np.linspace(0.0, 1.0, self.fit_points))  # (F, M)
         a = k.T @ k + self.ridge * np.eye(self.n_basis)
@@ -59,8 +65,11 @@ class RBFEmbedding:
         return np.concatenate([w[:, :, 0].T, w[:, :, 1].T], axis=1)
 
     def evaluate(self, weights: np.ndarray, n_points: int | np.ndarray) -> np.ndarray:
-        """``(B, 2M)`` weights -> ``(B, P, 2)`` points at ``n_points`` evenly spaced tau, or at the
-        given tau array."""
+        """Evaluate curves from their weights.
+
+        ``(B, 2M)`` weights -> ``(B, P, 2)`` points at ``n_points`` evenly spaced tau, or at the
+        given tau array.
+        """
         tau = np.linspace(0.0, 1.0, n_points) if np.isscalar(n_points) else np.asarray(n_points)
         k = self.basis(tau)  # (P, M)
         w = np.asarray(weights, dtype=np.float64)
@@ -72,8 +81,11 @@ class RBFEmbedding:
 
 
 def resample(trajectories: list[np.ndarray], n_points: int) -> np.ndarray:
-    """Linear resampling of trajectories of different lengths at ``n_points`` evenly spaced tau
-    (tau = index / (T - 1)) -> ``(B, n_points, 2)``; vectorised over the padded batch."""
+    """Resample trajectories linearly at evenly spaced tau.
+
+    Linear resampling of trajectories of different lengths at ``n_points`` evenly spaced tau
+    (tau = index / (T - 1)) -> ``(B, n_points, 2)``; vectorised over the padded batch.
+    """
     lengths = np.array([len(t) for t in trajectories])
     if lengths.size == 0:
         return np.zeros((0, n_points, 2))

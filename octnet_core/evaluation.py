@@ -27,8 +27,11 @@ class Method(Protocol):
 
 
 class ModelMethod:
-    """A trained model of any method under the evaluation protocol (with the paper's fallback
-    where its registry entry says so: the GAN and CVAE)."""
+    """A trained model under the evaluation protocol.
+
+    A trained model of any method under the evaluation protocol (with the paper's fallback
+    where its registry entry says so: the GAN and CVAE).
+    """
 
     def __init__(self, model: TrajectoryModel, name: str | None = None, temperature: float | None = None,
                  max_attempts: int = 20000):
@@ -41,8 +44,11 @@ class ModelMethod:
 
 
 def floor_scores(env: Environment, n: int, n_points: int, seed: int, metrics=METRICS) -> dict[str, float]:
-    """The floor: ``n`` true trajectories of the map, resampled at ``n_points`` tau like every
-    method's output, scored against the map's other true trajectories (raw waypoints)."""
+    """Score the floor of a map.
+
+    The floor: ``n`` true trajectories of the map, resampled at ``n_points`` tau like every
+    method's output, scored against the map's other true trajectories (raw waypoints).
+    """
     rng = np.random.default_rng(seed)
     perm = rng.permutation(len(env.trajectories))
     chosen = resample([env.trajectories[i] for i in perm[:n]], n_points)
@@ -52,8 +58,11 @@ def floor_scores(env: Environment, n: int, n_points: int, seed: int, metrics=MET
 
 def evaluate(method: Method | str, envs: list[Environment], n: int = 50, n_points: int = 50, seed: int = 0,
              metrics=METRICS, progress: Callable[[str], None] | None = None) -> dict[str, float]:
-    """Mean over maps of each score, plus accept_rate, seconds per map and how many maps produced
-    no trajectory at all (those are left out of the distance means and counted in 'failed_maps')."""
+    """Score a method on maps under the protocol.
+
+    Mean over maps of each score, plus accept_rate, seconds per map and how many maps produced
+    no trajectory at all (those are left out of the distance means and counted in 'failed_maps').
+    """
     rows = []
     failed = 0
     seconds, gen_seconds = [], []
@@ -92,9 +101,12 @@ def evaluate(method: Method | str, envs: list[Environment], n: int = 50, n_point
 
 
 def markdown_table(results: dict[str, dict[str, float]], metrics=METRICS) -> str:
-    """One row per method: MTD and coverage for each metric, acceptance, fallback share of the
+    """Format results as a markdown table.
+
+    One row per method: MTD and coverage for each metric, acceptance, fallback share of the
     returned trajectories (and on how many maps it fired), generation seconds per map (scoring
-    excluded), maps with any trajectory."""
+    excluded), maps with any trajectory.
+    """
     head = ["method"] + [f"MTD {m}" for m in metrics] + [f"coverage {m}" for m in metrics] + \
         ["accept", "fallback", "generation s/map", "maps"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]

@@ -14,8 +14,11 @@ DEFAULT_LENGTH_SCALE = 50.0  # l_H, cells^2, as in the paper
 
 
 def distance_transforms(occupied: np.ndarray) -> np.ndarray:
-    """``(N, H, W)`` bool occupied grids -> ``(N, H, W)`` float32 distance (cells) from every cell to
-    the nearest occupied cell of the same grid. A grid with no occupied cell gets +inf everywhere."""
+    """Compute Euclidean distance transforms of occupied grids.
+
+    ``(N, H, W)`` bool occupied grids -> ``(N, H, W)`` float32 distance (cells) from every cell to
+    the nearest occupied cell of the same grid. A grid with no occupied cell gets +inf everywhere.
+    """
     occ = np.asarray(occupied, dtype=bool)
     if occ.ndim == 2:
         occ = occ[None]
@@ -27,13 +30,16 @@ def distance_transforms(occupied: np.ndarray) -> np.ndarray:
 
 def hausdorff_matrix(query_occ: np.ndarray, query_dt: np.ndarray,
                      ref_occ: np.ndarray, ref_dt: np.ndarray, max_elements: int = 16_000_000) -> np.ndarray:
-    """Symmetrised (mean of the two one-sided) Hausdorff distances ``(K, N)`` between K query grids and
+    """Compute symmetrised Hausdorff distances between query and reference grids.
+
+    Symmetrised (mean of the two one-sided) Hausdorff distances ``(K, N)`` between K query grids and
     N reference grids, all ``(H, W)`` of one shape, cells. Distance to an empty map is the grid's
     diagonal (the largest possible), 0 between two empty maps.
 
     One-sided ``h(Q -> R) = max over Q's occupied cells of R's distance transform``; as distance
     transforms are >= 0 this is ``max(mask_Q * DT_R)``, computed for blocks of (query, reference)
-    pairs bounded by ``max_elements`` cells at a time."""
+    pairs bounded by ``max_elements`` cells at a time.
+    """
     k, n = query_occ.shape[0], ref_occ.shape[0]
     h, w = query_occ.shape[1:]
     diag = np.float32(np.hypot(h, w))

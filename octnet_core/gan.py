@@ -51,7 +51,7 @@ class GANNetwork(nn.Module):
         self.d = mlp([out_dim + c.map_dim, c.hidden, c.hidden, 1])
 
     def decode(self, enc: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
-        """Generator's map encodings ``(B, map_dim)`` and latents ``(B, latent)`` -> standardised weights."""
+        """Decode generator map encodings ``(B, map_dim)`` and latents ``(B, latent)`` to standardised weights."""
         return self.g(torch.cat([z, enc], dim=1))
 
     def score(self, enc: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
@@ -80,8 +80,11 @@ class GANModel(WeightGenerator):
 def fit_gan(train_envs: list[Environment], val_envs: list[Environment] | None = None,
             config: GANConfig = GANConfig(), progress: bool = True, log: Log = print,
             checkpoint=None) -> GANModel:
-    """Train the conditional WGAN-GP on the training maps' trajectories (``val_envs`` unused:
-    a GAN has no likelihood to validate)."""
+    """Train the GAN baseline.
+
+    Train the conditional WGAN-GP on the training maps' trajectories (``val_envs`` unused:
+    a GAN has no likelihood to validate).
+    """
     t0 = time.perf_counter()
     rng, data = start_training(train_envs, config)
     net = GANNetwork(config, data.z.shape[1])

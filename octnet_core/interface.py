@@ -19,10 +19,13 @@ from .persistence import ModelFile
 
 @dataclass(frozen=True)
 class Draws:
-    """Raw candidates for K windows: ``draws(active (A,) window indices, b) -> (A, b, 2M)`` RBF
+    """Raw candidate weights for a batch of windows.
+
+    Raw candidates for K windows: ``draws(active (A,) window indices, b) -> (A, b, 2M)`` RBF
     weights in window cells, b from each active window's distribution, reproducible from the
     seed the draws were made with. ``capacity`` ``(K,)``: how many draws each window can give at
-    most (a finite store, as the nearest-map baseline's), or None for no limit."""
+    most (a finite store, as the nearest-map baseline's), or None for no limit.
+    """
 
     fn: Callable[[np.ndarray, int], np.ndarray]
     capacity: np.ndarray | None = None
@@ -48,20 +51,26 @@ class TrajectoryModel(Protocol):
         """Median clearance (cells) of the free space of the model's training maps; NaN if unknown."""
 
     def draws(self, blocked: np.ndarray, seed: int | None, temperature: float | None = None) -> Draws:
-        """Raw candidates for windows ``(K, H, W)`` bool (True: occupied, unknown or padding);
-        ``temperature`` None: the model's default (ignored by models without one)."""
+        """Return raw candidates for windows.
+
+        Raw candidates for windows ``(K, H, W)`` bool (True: occupied, unknown or padding);
+        ``temperature`` None: the model's default (ignored by models without one).
+        """
 
     def save(self, path) -> tuple:
         """Write the model file pair; returns (safetensors path, JSON path)."""
 
     @classmethod
     def from_file(cls, f: ModelFile) -> "TrajectoryModel":
-        """The model in a validated model file."""
+        """Build the model in a validated model file."""
 
 
 def check_windows(blocked: np.ndarray, window_shape: tuple[int, int]) -> np.ndarray:
-    """``(K, H, W)`` (or one ``(H, W)``) grids of the model's window shape as bool ``(K, H, W)``;
-    the one shape check of every model."""
+    """Check windows against a model's window shape.
+
+    ``(K, H, W)`` (or one ``(H, W)``) grids of the model's window shape as bool ``(K, H, W)``;
+    the one shape check of every model.
+    """
     g = np.asarray(blocked, dtype=bool)
     if g.ndim == 2:
         g = g[None]
@@ -73,7 +82,7 @@ def check_windows(blocked: np.ndarray, window_shape: tuple[int, int]) -> np.ndar
 
 
 def torch_generator(seed: int | None):
-    """A torch.Generator seeded with ``seed`` (None: a fresh random seed)."""
+    """Return a torch.Generator seeded with ``seed`` (None: a fresh random seed)."""
     import torch
 
     return torch.Generator().manual_seed(int(seed) if seed is not None else int(torch.seed() % 2**63))

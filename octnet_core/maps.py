@@ -68,8 +68,11 @@ class OccupancyMap:
         return self.data >= occupied_threshold
 
     def world_to_grid(self, xy: np.ndarray) -> np.ndarray:
-        """Map-frame points ``(..., 2)`` metres -> continuous grid coordinates ``(..., 2)`` in cells
-        (x along columns, y along rows), honouring the origin's position and yaw."""
+        """Convert map-frame points to grid coordinates.
+
+        Map-frame points ``(..., 2)`` metres -> continuous grid coordinates ``(..., 2)`` in cells
+        (x along columns, y along rows), honouring the origin's position and yaw.
+        """
         ox, oy, yaw = self.origin
         c, s = math.cos(yaw), math.sin(yaw)
         dx = xy[..., 0] - ox
@@ -87,8 +90,11 @@ class OccupancyMap:
         return np.stack([ox + c * gx - s * gy, oy + s * gx + c * gy], axis=-1)
 
     def cells_blocked(self, g: np.ndarray, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> np.ndarray:
-        """For grid coordinates ``(..., 2)`` (cells): True where the point is outside the map or in a
-        blocked (occupied or unknown) cell."""
+        """Tell which points are outside the map or in blocked cells.
+
+        For grid coordinates ``(..., 2)`` (cells): True where the point is outside the map or in a
+        blocked (occupied or unknown) cell.
+        """
         col = np.floor(g[..., 0])
         row = np.floor(g[..., 1])
         h, w = self.shape
@@ -101,7 +107,7 @@ class OccupancyMap:
 
 def from_binary(grid: np.ndarray, name: str = "map", resolution: float = 1.0,
                 origin: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> OccupancyMap:
-    """A map from a binary grid ``(H, W)`` (1/True occupied, 0 free), rows as given."""
+    """Build a map from a binary grid ``(H, W)`` (1/True occupied, 0 free), rows as given."""
     g = np.asarray(grid)
     if g.ndim != 2:
         raise MapFormatError(f"{name}: a binary map must be 2-D, got shape {g.shape}")
@@ -112,7 +118,7 @@ def from_binary(grid: np.ndarray, name: str = "map", resolution: float = 1.0,
 
 def from_occupancy_grid(data, width: int, height: int, resolution: float,
                         origin: tuple[float, float, float] = (0.0, 0.0, 0.0), name: str = "map") -> OccupancyMap:
-    """A map from OccupancyGrid-style row-major int8 data (-1 unknown, 0..100), length width*height."""
+    """Build a map from OccupancyGrid-style row-major int8 data (-1 unknown, 0..100)."""
     arr = np.asarray(data)
     if width <= 0 or height <= 0:
         raise MapFormatError(f"{name}: width and height must be positive, got {width}x{height}")
@@ -153,11 +159,14 @@ def write_occtraj_map(grid: np.ndarray, path: str | Path) -> None:
 
 
 def read_map_server_yaml(path: str | Path) -> OccupancyMap:
-    """Read a nav2 map_server map (YAML + image), following nav2_map_server's map_io rules:
+    """Read a nav2 map_server map (YAML + image).
+
+    Read a nav2 map_server map (YAML + image), following nav2_map_server's map_io rules:
     v = gray/255, inverted (1 - v) unless ``negate``; trinary: occupied (100) where
     v >= occupied_thresh, free (0) where v <= free_thresh, unknown (-1) between; scale: values between
     the thresholds map linearly onto 0..100; raw: the gray value itself (> 100 unknown);
-    pixels with alpha < 255 unknown (trinary, scale); the image's first row is the grid's top row."""
+    pixels with alpha < 255 unknown (trinary, scale); the image's first row is the grid's top row.
+    """
     import yaml  # local: only this reader needs it
     from PIL import Image
 
@@ -224,8 +233,11 @@ def read_map_server_yaml(path: str | Path) -> OccupancyMap:
 
 
 def write_map_server_yaml(m: OccupancyMap, yaml_path: str | Path) -> None:
-    """Write ``m`` as a trinary map_server YAML + PGM (free 254, occupied 0, unknown 205; free_thresh
-    0.196 keeps 205 unknown, as in nav2's tb3 maps)."""
+    """Write a map as a trinary map_server YAML + PGM.
+
+    Write ``m`` as a trinary map_server YAML + PGM (free 254, occupied 0, unknown 205; free_thresh
+    0.196 keeps 205 unknown, as in nav2's tb3 maps).
+    """
     from PIL import Image
 
     yaml_path = Path(yaml_path)

@@ -18,8 +18,11 @@ DISTRIBUTIONS = {"normal": Normal, "laplace": Laplace}
 
 @dataclass(frozen=True)
 class MDNConfig:
-    """Hyper-parameters of the network (its input and output sizes come from the data: N
-    reference maps in, 2M weights out). The defaults are OCTNet's shipped recipe's."""
+    """Hyper-parameters of the mixture density network.
+
+    Hyper-parameters of the network (its input and output sizes come from the data: N
+    reference maps in, 2M weights out). The defaults are OCTNet's shipped recipe's.
+    """
 
     n_components: int = 60
     width: int = 500
@@ -72,7 +75,7 @@ class MDN(nn.Module):
 
     def mixture(self, logits: torch.Tensor, mu: torch.Tensor, scale: torch.Tensor,
                 temperature: float = 1.0) -> MixtureSameFamily:
-        """The mixture with these parameters; ``temperature`` multiplies every component's scale."""
+        """Return the mixture with these parameters; ``temperature`` multiplies every component's scale."""
         comp = Independent(DISTRIBUTIONS[self.config.distribution](mu, scale * temperature), 1)
         return MixtureSameFamily(Categorical(logits=logits), comp)
 
@@ -80,7 +83,8 @@ class MDN(nn.Module):
         """Mean negative log-likelihood of standardised weights ``w`` ``(P, D)``.
 
         With ``owner`` ``(P,)``, row p of w belongs to map ``owner[p]`` of phi ``(B, in_dim)``: the
-        network runs once per map, not once per trajectory (all trajectories of a map share phi)."""
+        network runs once per map, not once per trajectory (all trajectories of a map share phi).
+        """
         logits, mu, scale = self(phi)
         if owner is not None:
             logits, mu, scale = logits[owner], mu[owner], scale[owner]
@@ -90,12 +94,15 @@ class MDN(nn.Module):
     def draw(self, params: tuple[torch.Tensor, torch.Tensor, torch.Tensor], n: int,
              generator: torch.Generator | None = None, temperature: float = 1.0,
              mixture_temperature: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
-        """``n`` draws for each row of the mixture parameters ``self(phi)`` (computed once, so
+        """Draw weights from the mixtures.
+
+        ``n`` draws for each row of the mixture parameters ``self(phi)`` (computed once, so
         repeated rejection rounds cost no network pass) -> (w ``(B, n, D)``, component ``(B, n)``).
 
         ``temperature`` multiplies the component scales; ``mixture_temperature`` divides the mixture
         logits (> 1 flattens the weights towards uniform, spreading draws over more components).
-        Both 1: exact draws from the model. Draws use the explicit generator: a seed reproduces them."""
+        Both 1: exact draws from the model. Draws use the explicit generator: a seed reproduces them.
+        """
         logits, mu, scale = params
         b, q, d = mu.shape
         probs = torch.softmax(logits / mixture_temperature, -1)

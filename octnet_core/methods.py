@@ -33,10 +33,13 @@ class UnknownSettings(ValueError):
 
 @dataclass(frozen=True)
 class Method:
-    """One method. ``module`` holds ``config``, ``fit`` and ``model`` (names in it, imported when
+    """One method of the registry.
+
+    One method. ``module`` holds ``config``, ``fit`` and ``model`` (names in it, imported when
     used); ``defaults`` are settings this entry fixes in its config (``octnet-laplace``: the
     distribution); ``fallback``: the paper's least-overlap fallback applies to it in the
-    evaluation protocol (the GAN and CVAE); ``temperature``: its draws take a temperature."""
+    evaluation protocol (the GAN and CVAE); ``temperature``: its draws take a temperature.
+    """
 
     name: str
     module: str
@@ -65,9 +68,12 @@ class Method:
         return self._get(self.fit)
 
     def make_config(self, **settings):
-        """The method's config with ``settings`` (flat names; a nested config's settings reach
+        """Build the method's config from settings.
+
+        The method's config with ``settings`` (flat names; a nested config's settings reach
         it by their own names) over its defaults; an unknown setting raises :class:`UnknownSettings`,
-        an invalid value ValueError."""
+        an invalid value ValueError.
+        """
         return _with_settings(self.config_type, {**self.defaults, **settings}, self.name)
 
 
@@ -95,7 +101,7 @@ DEFAULT_METHOD = "cvae"
 
 
 def method_named(name: str) -> Method:
-    """The registry entry of ``name`` (``octnet``: the default model's method)."""
+    """Return the registry entry of ``name`` (``octnet``: the default model's method)."""
     name = DEFAULT_METHOD if name == "octnet" else name
     if name not in REGISTRY:
         raise ValueError(f"unknown method '{name}'; choose from {', '.join(METHODS)}")
@@ -103,14 +109,14 @@ def method_named(name: str) -> Method:
 
 
 def shipped_model_path(method: str) -> Path:
-    """The model of ``method`` shipped inside the package (``octnet``: the default model)."""
+    """Return the model of ``method`` shipped inside the package (``octnet``: the default model)."""
     from importlib.resources import files
 
     return Path(str(files("octnet_core") / "data" / "models" / f"{method_named(method).name}.json"))
 
 
 def default_model_path() -> Path:
-    """The shipped default model (used when no model or method is named)."""
+    """Return the shipped default model (used when no model or method is named)."""
     return shipped_model_path(DEFAULT_METHOD)
 
 
@@ -123,14 +129,17 @@ def load_model(path: str | Path) -> TrajectoryModel:
 
 
 def method_of(model: TrajectoryModel) -> str:
-    """The registry name of a model's method."""
+    """Return the registry name of a model's method."""
     return model.method
 
 
 @dataclass(frozen=True)
 class Generation:
-    """One method's trajectories for one map ``(K, P, 2)`` in the map frame (cells for
-    Occ-Traj120 maps), candidates drawn and valid, and how many of the K came from the fallback."""
+    """One method's trajectories for one map.
+
+    One method's trajectories for one map ``(K, P, 2)`` in the map frame (cells for
+    Occ-Traj120 maps), candidates drawn and valid, and how many of the K came from the fallback.
+    """
 
     trajectories: np.ndarray
     attempts: int
@@ -145,10 +154,13 @@ class Generation:
 def sample_map(model: TrajectoryModel, m: OccupancyMap, n: int, n_points: int = 50, seed: int | None = 0,
                max_attempts: int = 20000, temperature: float | None = None, fallback_draws: int = 0,
                occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> Generation:
-    """Up to ``n`` valid trajectories of ``model`` for ``m``, a map of the model's window shape:
+    """Sample valid trajectories for one map of the model's window shape.
+
+    Up to ``n`` valid trajectories of ``model`` for ``m``, a map of the model's window shape:
     the sampler's loop with one window. With ``fallback_draws`` > 0 (the paper's protocol for
     the GAN and CVAE), a shortfall is filled by the least-overlap candidates of that many more
-    draws; those are not valid."""
+    draws; those are not valid.
+    """
     blocked = check_windows(m.blocked(occupied_threshold), model.window_shape)
     draws = model.draws(blocked, seed, temperature)
     s = sample_windows(draws, model.embedding, blocked, n, n_points, max_attempts)
@@ -162,8 +174,11 @@ def sample_map(model: TrajectoryModel, m: OccupancyMap, n: int, n_points: int = 
 
 
 def _with_settings(config_type: type, settings: dict, method: str):
-    """``config_type`` with flat ``settings``; fields that are configs themselves take the
-    settings named like their own fields."""
+    """Build a config dataclass from flat settings.
+
+    ``config_type`` with flat ``settings``; fields that are configs themselves take the
+    settings named like their own fields.
+    """
     fields = {f.name: f for f in dataclasses.fields(config_type)}
     nested = {n: f for n, f in fields.items() if isinstance(f.default_factory, type)
               and dataclasses.is_dataclass(f.default_factory)}

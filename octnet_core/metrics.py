@@ -1,4 +1,6 @@
-"""Trajectory distances (Hausdorff, discrete Frechet, DTW) batched over all pairs, and the scores
+"""Trajectory distances and the scores built on them.
+
+Trajectory distances (Hausdorff, discrete Frechet, DTW) batched over all pairs, and the scores
 built on them: MTD (min trajectory distance of each generated trajectory to the true set, averaged)
 and coverage (min distance of each true trajectory to the generated set, averaged).
 
@@ -27,8 +29,11 @@ def pad(trajectories: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _point_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``(G, Ta, 2)``, ``(R, Tb, 2)`` -> ``(Ta, Tb, G, R)`` Euclidean distances (pairs last, so the
-    recursions below read contiguous vectors)."""
+    """Compute all pairwise point distances of two trajectory batches.
+
+    ``(G, Ta, 2)``, ``(R, Tb, 2)`` -> ``(Ta, Tb, G, R)`` Euclidean distances (pairs last, so the
+    recursions below read contiguous vectors).
+    """
     diff = a.transpose(1, 0, 2)[:, None, :, None, :] - b.transpose(1, 0, 2)[None, :, None, :, :]
     return np.sqrt(np.einsum("...k,...k->...", diff, diff)).astype(np.float32)
 
@@ -44,8 +49,11 @@ def _hausdorff(d: np.ndarray, la: np.ndarray, lb: np.ndarray) -> np.ndarray:
 
 def _dynamic_programme(d: np.ndarray, la: np.ndarray, lb: np.ndarray,
                        step: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> np.ndarray:
-    """Generic coupling recursion ``F[i,j] = step(d[i,j], min(F[i-1,j], F[i,j-1], F[i-1,j-1]))``,
-    one grid row at a time and vectorised over all pairs; read off at each pair's (la-1, lb-1)."""
+    """Run a coupling recursion (Frechet, DTW) over all pairs at once.
+
+    Generic coupling recursion ``F[i,j] = step(d[i,j], min(F[i-1,j], F[i,j-1], F[i-1,j-1]))``,
+    one grid row at a time and vectorised over all pairs; read off at each pair's (la-1, lb-1).
+    """
     ta, tb, g, r = d.shape
     f = np.full((ta + 1, tb + 1, g, r), np.inf, dtype=np.float32)
     f[0, 0] = 0.0
@@ -72,7 +80,8 @@ def distance_matrix(a: Sequence[np.ndarray], b: Sequence[np.ndarray], metric: st
     """``(len(a), len(b))`` distances between every trajectory of ``a`` and every one of ``b``.
 
     metric: 'hausdorff' (symmetric: max of the two directed), 'frechet' (discrete), 'dtw' (sum of
-    Euclidean point distances along the optimal warping path)."""
+    Euclidean point distances along the optimal warping path).
+    """
     if metric not in _KERNELS:
         raise ValueError(f"unknown metric '{metric}'; choose from {', '.join(METRICS)}")
     pa, la = pad(a)
@@ -108,8 +117,11 @@ def score(generated: Sequence[np.ndarray], truth: Sequence[np.ndarray],
 
 
 def paired_hausdorff(a: Sequence[np.ndarray], b: Sequence[np.ndarray]) -> np.ndarray:
-    """``(n,)`` Hausdorff distances between ``a[i]`` and ``b[i]`` (e.g. trajectories and their
-    reconstructions)."""
+    """Compute Hausdorff distances of paired trajectories.
+
+    ``(n,)`` Hausdorff distances between ``a[i]`` and ``b[i]`` (e.g. trajectories and their
+    reconstructions).
+    """
     if len(a) != len(b):
         raise ValueError(f"need equally many trajectories, got {len(a)} and {len(b)}")
     pa, la = pad(a)

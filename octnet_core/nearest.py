@@ -38,8 +38,11 @@ class NearestConfig:
 
 @dataclass
 class NearestMapModel:
-    """``reference_occupied`` ``(N, H, W)`` bool, ``weights`` ``(R, 2M)`` cells of the stored
-    trajectories, ``owner`` ``(R,)`` the reference map of each."""
+    """The nearest-map model: reference maps and their stored trajectories.
+
+    ``reference_occupied`` ``(N, H, W)`` bool, ``weights`` ``(R, 2M)`` cells of the stored
+    trajectories, ``owner`` ``(R,)`` the reference map of each.
+    """
 
     method = "nearest-map"
 
@@ -65,8 +68,11 @@ class NearestMapModel:
         return median_clearance(self.reference_occupied)
 
     def draws(self, blocked: np.ndarray, seed: int | None, temperature: float | None = None) -> Draws:
-        """Stored weights for windows ``(K, H, W)``, most similar reference map first; each
-        window can give as many as are stored for the maps other than itself (``capacity``)."""
+        """Return stored weights for windows, most similar map first.
+
+        Stored weights for windows ``(K, H, W)``, most similar reference map first; each
+        window can give as many as are stored for the maps other than itself (``capacity``).
+        """
         blocked = check_windows(blocked, self.window_shape)
         rng = np.random.default_rng(seed)
         delta = self.encoder.distances(blocked)  # (K, N) cells; 0: the same occupied set

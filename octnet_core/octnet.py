@@ -90,16 +90,22 @@ class OCTNet:
         return median_clearance(self.reference_occupied)
 
     def features(self, occupied: np.ndarray) -> np.ndarray:
-        """Grids ``(K, H, W)`` bool -> phi ``(K, N)`` float32: S_H against each reference map, or
-        zeros for an unconditional model."""
+        """Compute the features phi of grids.
+
+        Grids ``(K, H, W)`` bool -> phi ``(K, N)`` float32: S_H against each reference map, or
+        zeros for an unconditional model.
+        """
         occupied = check_windows(occupied, self.window_shape)
         if not self.config.conditional:
             return np.zeros((len(occupied), len(self.reference_ids)), np.float32)
         return self.encoder.encode(occupied)
 
     def draws(self, blocked: np.ndarray, seed: int | None, temperature: float | None = None) -> Draws:
-        """Draws from p(w | phi) of each window; the network runs once here, every later round
-        only samples the mixtures."""
+        """Return draws from p(w | phi) of each window.
+
+        Draws from p(w | phi) of each window; the network runs once here, every later round
+        only samples the mixtures.
+        """
         with torch.no_grad():
             params = self.network(torch.from_numpy(self.features(blocked)))
         gen = torch_generator(seed)
@@ -146,8 +152,11 @@ def _weights(envs: list[Environment], emb: RBFEmbedding) -> tuple[np.ndarray, np
 
 @torch.no_grad()
 def _recalibrate_batchnorm(net: MDN, phi: torch.Tensor) -> None:
-    """Set every BatchNorm's running statistics to the exact mean/variance over ``phi`` (the
-    distinct training maps): inference then sees the statistics it was trained under."""
+    """Recompute BatchNorm statistics exactly over the training maps.
+
+    Set every BatchNorm's running statistics to the exact mean/variance over ``phi`` (the
+    distinct training maps): inference then sees the statistics it was trained under.
+    """
     bns = [m for m in net.modules() if isinstance(m, torch.nn.BatchNorm1d)]
     saved = [bn.momentum for bn in bns]
     for bn in bns:
@@ -162,9 +171,12 @@ def _recalibrate_batchnorm(net: MDN, phi: torch.Tensor) -> None:
 def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None = None,
                config: OCTNetConfig = OCTNetConfig(), progress: bool = True, log: Log = print,
                checkpoint: str | Path | None = None) -> OCTNet:
-    """Train OCTNet on ``train_envs`` (maps of one shape with trajectories in cells); validation
+    """Train OCTNet.
+
+    Train OCTNet on ``train_envs`` (maps of one shape with trajectories in cells); validation
     NLL on ``val_envs`` after every epoch; with ``checkpoint``, the model so far is written there
-    after every epoch."""
+    after every epoch.
+    """
     if not train_envs:
         raise DatasetError("no training environments")
     shapes = {e.map.shape for e in train_envs + (val_envs or [])}

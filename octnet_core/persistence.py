@@ -58,7 +58,7 @@ class ModelFile:
         return int(h), int(w)
 
     def config(self, config_type: type):
-        """The ``config`` object as a ``config_type`` dataclass (strict, see :func:`config_from_dict`)."""
+        """Return the ``config`` object as a ``config_type`` dataclass (strict, see :func:`config_from_dict`)."""
         return config_from_dict(config_type, self.meta.get("config"), str(self.json_path))
 
     def array(self, name: str, shape: tuple[int, ...] | None = None) -> np.ndarray:
@@ -91,14 +91,17 @@ class ModelFile:
 
 
 def module_arrays(module, prefix: str = "net.") -> dict[str, np.ndarray]:
-    """A torch module's state as named numpy arrays, for :func:`write_model`."""
+    """Return a torch module's state as named numpy arrays, for :func:`write_model`."""
     return {prefix + k: v.detach().cpu().numpy() for k, v in module.state_dict().items()}
 
 
 def write_model(path: str | Path, method: str, config, window_shape: tuple[int, int],
                 arrays: dict[str, np.ndarray], info: dict, **extra) -> tuple[Path, Path]:
-    """Write ``path.safetensors`` (``arrays``) and ``path.json`` (metadata; ``extra`` entries are
-    added to it), each atomically. Returns (safetensors path, JSON path)."""
+    """Write a model file pair.
+
+    Write ``path.safetensors`` (``arrays``) and ``path.json`` (metadata; ``extra`` entries are
+    added to it), each atomically. Returns (safetensors path, JSON path).
+    """
     st, js = model_paths(path)
     st.parent.mkdir(parents=True, exist_ok=True)
     # safetensors writes the raw buffer: a Fortran-ordered array would come back scrambled
@@ -145,9 +148,12 @@ def read_model(path: str | Path) -> ModelFile:
 
 
 def config_from_dict(config_type: type, d, where: str):
-    """Build the dataclass ``config_type`` from ``d``, strictly: every key must be a field, every
+    """Build a config dataclass from JSON, strictly.
+
+    Build the dataclass ``config_type`` from ``d``, strictly: every key must be a field, every
     value of the field's type (nested dataclasses from nested objects); missing keys take their
-    defaults; the dataclass's own checks apply. Errors name ``where``."""
+    defaults; the dataclass's own checks apply. Errors name ``where``.
+    """
     if not isinstance(d, dict):
         raise ModelFileError(f"{where}: 'config' must be an object, got {type(d).__name__}")
     hints = typing.get_type_hints(config_type)
@@ -203,8 +209,11 @@ def _kind_name(kind) -> str:
 
 
 class _atomic:
-    """``with _atomic(path) as tmp``: write ``tmp``; on success it replaces ``path``, on error it
-    is removed and ``path`` is untouched."""
+    """Write a file atomically.
+
+    ``with _atomic(path) as tmp``: write ``tmp``; on success it replaces ``path``, on error it
+    is removed and ``path`` is untouched.
+    """
 
     def __init__(self, path: Path):
         self.path = path
@@ -227,8 +236,11 @@ _V1_MDN_KEYS = ("distribution", "n_components", "width", "depth", "dropout", "sc
 
 
 def _upgrade(meta: dict, js: Path) -> dict:
-    """Version 1 metadata (``octnet-model`` v1 for OCTNet, ``octnet-generator`` v1 for the GAN,
-    CVAE and nearest map) -> the current layout; anything else is returned as it is."""
+    """Upgrade version 1 metadata to the current layout.
+
+    Version 1 metadata (``octnet-model`` v1 for OCTNet, ``octnet-generator`` v1 for the GAN,
+    CVAE and nearest map) -> the current layout; anything else is returned as it is.
+    """
     fmt = meta.get("format")
     if fmt == FORMAT and meta.get("version") == 1:
         c = meta.get("config")

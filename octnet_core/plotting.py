@@ -10,8 +10,11 @@ from .maps import OccupancyMap
 
 def plot_map(m: OccupancyMap, trajectories: np.ndarray | list[np.ndarray], path: str | Path,
              title: str | None = None, truth: list[np.ndarray] | None = None) -> Path:
-    """Write a PNG of ``m`` (free white, occupied black, unknown grey) with ``trajectories`` in the
-    map frame (metres), each a coloured line with a dot at its start; ``truth`` under-laid in blue."""
+    """Plot trajectories on a map.
+
+    Write a PNG of ``m`` (free white, occupied black, unknown grey) with ``trajectories`` in the
+    map frame (metres), each a coloured line with a dot at its start; ``truth`` under-laid in blue.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -44,9 +47,12 @@ def plot_map(m: OccupancyMap, trajectories: np.ndarray | list[np.ndarray], path:
 
 def plot_comparison(maps: list[OccupancyMap], samples: dict[str, list[np.ndarray]], path: str | Path,
                     title: str | None = None) -> Path:
-    """A grid of panels (a row per map, a column per method) like the paper's Fig. 5:
+    """Plot raw samples of several methods on several maps.
+
+    A grid of panels (a row per map, a column per method) like the paper's Fig. 5:
     ``samples[method][i]`` ``(K, P, 2)`` are that method's curves on ``maps[i]`` in its frame
-    (for Occ-Traj120 maps, cells), drawn over the map (free white, occupied black)."""
+    (for Occ-Traj120 maps, cells), drawn over the map (free white, occupied black).
+    """
     import matplotlib
 
     matplotlib.use("Agg")

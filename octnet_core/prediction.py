@@ -1,4 +1,6 @@
-"""Trajectory prediction on a real map: tile it into model windows, sample every window in one
+"""Trajectory prediction on a real map of any size.
+
+Trajectory prediction on a real map: tile it into model windows, sample every window in one
 batch with the sampler's loop, return the valid curves in metres.
 
 :class:`PredictionSettings` is the one definition of these settings: their names, defaults,
@@ -25,8 +27,11 @@ class NoFreeSpaceError(OctnetError):
 
 
 def setting(default, lo=None, hi=None, description: str = "", read_only: bool = False):
-    """A settings field with its allowed range ``[lo, hi]`` and description (also the ROS
-    parameter's descriptor)."""
+    """Declare a settings field with its range and description.
+
+    A settings field with its allowed range ``[lo, hi]`` and description (also the ROS
+    parameter's descriptor).
+    """
     return dataclasses.field(default=default, metadata={"range": (lo, hi), "description": description,
                                                          "read_only": read_only})
 
@@ -62,8 +67,11 @@ class PredictionSettings:
 
 @dataclass(frozen=True)
 class Prediction:
-    """Trajectories ``(K, P, 2)`` metres in the map frame, the window of each ``(K,)``, candidates
-    drawn and valid, number of windows, milliseconds, metres per model cell used."""
+    """The trajectories predicted on one map.
+
+    Trajectories ``(K, P, 2)`` metres in the map frame, the window of each ``(K,)``, candidates
+    drawn and valid, number of windows, milliseconds, metres per model cell used.
+    """
 
     trajectories: np.ndarray
     window: np.ndarray
@@ -76,8 +84,11 @@ class Prediction:
 
 def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = PredictionSettings(),
             seed: int | None = 0, cancelled: Callable[[], bool] | None = None) -> Prediction:
-    """Sample trajectories over the whole of ``m`` (any size, resolution and origin).
-    ``cancelled()`` true stops the sampling early (see :func:`~octnet_core.sampler.sample_windows`)."""
+    """Predict trajectories over a whole map.
+
+    Sample trajectories over the whole of ``m`` (any size, resolution and origin).
+    ``cancelled()`` true stops the sampling early (see :func:`~octnet_core.sampler.sample_windows`).
+    """
     t0 = time.perf_counter()
     size = model.window_shape[0]
     cell = s.model_cell_size

@@ -25,9 +25,12 @@ ROUND_MIN, ROUND_MAX = 32, 512  # candidates per window and round
 
 @dataclass(frozen=True)
 class Samples:
-    """Accepted candidates of K windows: weights ``(S, 2M)`` cells, the window of each ``(S,)``
+    """The valid candidates of a batch of windows.
+
+    Accepted candidates of K windows: weights ``(S, 2M)`` cells, the window of each ``(S,)``
     (round by round, in draw order within a window); per window ``(K,)``: candidates drawn and how many of them
-    were valid (valid may exceed what was kept: the last round can overshoot)."""
+    were valid (valid may exceed what was kept: the last round can overshoot).
+    """
 
     weights: np.ndarray
     window: np.ndarray
@@ -45,13 +48,16 @@ class Samples:
 
 def checked_points(embedding: RBFEmbedding, weights: np.ndarray, check_spacing: float = 0.1,
                    dense_points: int = 200):
-    """``(B, 2M)`` weights -> groups ``(indices (G,), points (G, C, 2))`` covering the batch:
+    """Return points along curves, dense enough to check them.
+
+    ``(B, 2M)`` weights -> groups ``(indices (G,), points (G, C, 2))`` covering the batch:
     points on each curve at tau fine enough that consecutive points are at most
     ``check_spacing`` cells apart (the spacing is set from each curve's longest step at
     ``dense_points`` tau, and curves are grouped by it, so one fast curve does not make every
     curve's check dense). Non-finite curves, and curves that move more than ``MAX_SUBDIVISION``
     x ``check_spacing`` cells between dense points (no trajectory does), give NaN points: they
-    count as outside the map."""
+    count as outside the map.
+    """
     dense = embedding.evaluate(weights, dense_points)  # (B, T, 2)
     longest = np.linalg.norm(np.diff(dense, axis=1), axis=-1).max(axis=1)  # NaN for non-finite curves
     wild = ~(longest <= MAX_SUBDIVISION * check_spacing)
@@ -68,9 +74,12 @@ def checked_points(embedding: RBFEmbedding, weights: np.ndarray, check_spacing: 
 
 def curves_valid(embedding: RBFEmbedding, weights: np.ndarray, blocked: np.ndarray,
                  check_spacing: float = 0.1, dense_points: int = 200, output_points: int = 32) -> np.ndarray:
-    """Weights ``(K, B, 2M)`` of curves in K grids ``(K, H, W)`` bool blocked -> ``(K, B)`` bool:
+    """Check curves against the free space of their grids.
+
+    Weights ``(K, B, 2M)`` of curves in K grids ``(K, H, W)`` bool blocked -> ``(K, B)`` bool:
     curve b of grid k lies wholly in free cells of grid k, checked exactly at ``output_points``
-    evenly spaced tau (the points a caller outputs) and at sub-cell spacing in between."""
+    evenly spaced tau (the points a caller outputs) and at sub-cell spacing in between.
+    """
     k, b, d = weights.shape
     flat = weights.reshape(k * b, d)
     owner = np.repeat(np.arange(k), b)
@@ -86,8 +95,11 @@ def curves_valid(embedding: RBFEmbedding, weights: np.ndarray, blocked: np.ndarr
 
 
 def _blocked_points(pts: np.ndarray, owner: np.ndarray, padded: np.ndarray) -> np.ndarray:
-    """Points ``(B, C, 2)`` (cells; overwritten) of curves in grids ``padded[owner]`` (each grid
-    with a one-cell blocked border) -> ``(B, C)``: the point is blocked or outside its grid."""
+    """Tell which points of curves are blocked or outside their grids.
+
+    Points ``(B, C, 2)`` (cells; overwritten) of curves in grids ``padded[owner]`` (each grid
+    with a one-cell blocked border) -> ``(B, C)``: the point is blocked or outside its grid.
+    """
     hp, wp = padded.shape[1:]
     np.nan_to_num(pts, copy=False, nan=-1.0, posinf=-1.0, neginf=-1.0)  # non-finite: outside
     np.floor(pts, out=pts)
@@ -110,7 +122,8 @@ def sample_windows(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, p
     ``draws.capacity``), or until a quarter of ``max_attempts`` gave it nothing (its free space is
     nothing like what the model knows). Rounds are sized from the pooled acceptance so far (the
     first assumes ``PROBE_RATE``): few large rounds, not many small ones. ``cancelled()`` is
-    asked before each round; when true, the loop stops with what it has."""
+    asked before each round; when true, the loop stops with what it has.
+    """
     if per_window < 0 or n_points < 2 or max_attempts < 1:
         raise ValueError("need per_window >= 0, n_points >= 2, max_attempts >= 1")
     k = len(blocked)
@@ -152,9 +165,12 @@ def sample_windows(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, p
 
 def overlap_fraction(embedding: RBFEmbedding, weights: np.ndarray, blocked: np.ndarray,
                      check_spacing: float = 0.1, dense_points: int = 200) -> np.ndarray:
-    """``(B, 2M)`` weights -> ``(B,)`` fraction of each curve's length (checked points at most
+    """Return the blocked share of each curve's length.
+
+    ``(B, 2M)`` weights -> ``(B,)`` fraction of each curve's length (checked points at most
     ``check_spacing`` cells apart) in blocked or outside cells of one grid ``(H, W)``; 1 for
-    non-finite curves."""
+    non-finite curves.
+    """
     if len(weights) == 0:
         return np.zeros(0)
     padded = np.pad(blocked, ((1, 1), (1, 1)), constant_values=True)[None]

@@ -1,5 +1,8 @@
-"""Small synthetic environments (walled corridors with trajectories along them), for tests,
-benches and examples that must run without any dataset."""
+"""Small synthetic environments for tests and benches.
+
+Walled corridors with trajectories along them, for tests, benches and examples that must run
+without any dataset.
+"""
 from __future__ import annotations
 
 import numpy as np
@@ -9,8 +12,11 @@ from .maps import from_binary
 
 
 def corridor_environment(seed: int, size: int = 40, n_traj: int = 30) -> Environment:
-    """A walled square with one horizontal corridor at a seeded height and trajectories along it
-    (in cells); odd seeds add a vertical branch."""
+    """Build a synthetic corridor environment.
+
+    A walled square with one horizontal corridor at a seeded height and trajectories along it
+    (in cells); odd seeds add a vertical branch.
+    """
     rng = np.random.default_rng(seed)
     g = np.ones((size, size), dtype=int)
     y0 = int(rng.integers(8, size - 14))

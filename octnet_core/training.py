@@ -30,8 +30,11 @@ class MapBatches:
         self.starts = np.searchsorted(self.owner[self.order], np.arange(n_maps + 1))
 
     def rows(self, rng: np.random.Generator, maps: np.ndarray, per_map: int) -> tuple[np.ndarray, np.ndarray]:
-        """For maps ``(m,)``: ``per_map`` of each one's trajectories drawn with replacement (0: all
-        of them) -> (trajectory rows ``(B,)``, the position of each row's map in ``maps`` ``(B,)``)."""
+        """Return the rows of some trajectories of the given maps.
+
+        For maps ``(m,)``: ``per_map`` of each one's trajectories drawn with replacement (0: all
+        of them) -> (trajectory rows ``(B,)``, the position of each row's map in ``maps`` ``(B,)``).
+        """
         counts = self.starts[maps + 1] - self.starts[maps]
         if per_map:
             pick = (rng.random((len(maps), per_map)) * counts[:, None]).astype(np.intp)
@@ -44,9 +47,12 @@ def train_loop(step: Callable[[int], dict[str, float] | None], steps: int, recor
                name: str, evaluate: Callable[[], dict[str, float]] | None = None,
                checkpoint: Callable[[list[dict]], None] | None = None, progress: bool = True,
                log: Log = print, hint: str = "") -> tuple[list[dict], list[float]]:
-    """Run ``step(i)`` for i in 0..steps-1; it returns its losses as floats (None: a step that
+    """Run a training loop.
+
+    Run ``step(i)`` for i in 0..steps-1; it returns its losses as floats (None: a step that
     did nothing). Returns (history: one record per ``record_every`` steps with the mean losses
-    and ``evaluate()``'s figures; seconds per record period). ``hint`` ends the divergence error."""
+    and ``evaluate()``'s figures; seconds per record period). ``hint`` ends the divergence error.
+    """
     history: list[dict] = []
     periods: list[float] = []
     sums: dict[str, float] = {}

@@ -19,8 +19,11 @@ from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
 
 def resample_blocked(m: OccupancyMap, cell_size: float,
                      occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> np.ndarray:
-    """``(h, w)`` bool blocked grid at ``cell_size`` metres per cell, same origin and axes as ``m``:
-    True where any part of the cell is blocked or unknown in ``m`` or lies outside it."""
+    """Resample a map's blocked cells conservatively to another cell size.
+
+    ``(h, w)`` bool blocked grid at ``cell_size`` metres per cell, same origin and axes as ``m``:
+    True where any part of the cell is blocked or unknown in ``m`` or lies outside it.
+    """
     if not (math.isfinite(cell_size) and cell_size > 0):
         raise ValueError(f"cell size must be a positive number of metres, got {cell_size}")
     f = cell_size / m.resolution  # source cells per model cell
@@ -49,9 +52,12 @@ def resample_blocked(m: OccupancyMap, cell_size: float,
 
 
 def median_clearance(blocked: np.ndarray) -> float:
-    """Median over the free cells of a blocked grid ``(..., H, W)`` bool of the Euclidean distance
+    """Return the median clearance of free cells.
+
+    Median over the free cells of a blocked grid ``(..., H, W)`` bool of the Euclidean distance
     to the nearest blocked cell, in cells (each grid separately, then the median of all); NaN if
-    nothing is free."""
+    nothing is free.
+    """
     grids = blocked.reshape(-1, *blocked.shape[-2:])
     d = [ndimage.distance_transform_edt(~g)[~g] for g in grids]
     d = np.concatenate(d) if d else np.zeros(0)
@@ -60,11 +66,14 @@ def median_clearance(blocked: np.ndarray) -> float:
 
 def matched_cell_size(m: OccupancyMap, reference_clearance: float,
                       occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> float:
-    """Metres per model cell that give ``m``'s free space the median clearance (cells) of the
+    """Return the cell size matched to the model's training maps.
+
+    Metres per model cell that give ``m``'s free space the median clearance (cells) of the
     model's reference maps: a map's corridors then look as wide to the model as the ones it
     learned from, whatever the map's resolution. Never finer than the map's own cells; quantised
     to 1 cm so that a growing SLAM map keeps its scale. Maps over a million cells are measured on
-    every f-th row and column (f = ceil(sqrt(cells / 1e6)))."""
+    every f-th row and column (f = ceil(sqrt(cells / 1e6))).
+    """
     blocked = m.blocked(occupied_threshold)
     f = max(1, math.ceil(math.sqrt(blocked.size / 1e6)))  # a statistic: a subsample of large maps does
     c = median_clearance(blocked[::f, ::f]) * m.resolution * f  # metres
@@ -90,9 +99,12 @@ class Windows:
 
 def tile(blocked: np.ndarray, size: int, stride: int, min_free_fraction: float = 0.05,
          cell_size: float = 1.0) -> Windows:
-    """Cover a blocked grid ``(h, w)`` with ``size``-cell windows every ``stride`` cells (the last
+    """Cover a blocked grid with model-sized windows.
+
+    Cover a blocked grid ``(h, w)`` with ``size``-cell windows every ``stride`` cells (the last
     window is aligned with the far edge, so every cell is covered); pad a smaller grid as blocked;
-    keep the windows whose free fraction is at least ``min_free_fraction``."""
+    keep the windows whose free fraction is at least ``min_free_fraction``.
+    """
     if size < 1 or stride < 1:
         raise ValueError("window size and stride must be >= 1")
     h, w = blocked.shape
@@ -126,8 +138,11 @@ def windows_for_map(m: OccupancyMap, cell_size: float, size: int, stride: int,
 
 
 def window_to_world(m: OccupancyMap, windows: Windows, index: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Points ``(..., 2)`` in the cells of window ``index`` (broadcast with points' leading shape)
-    -> metres in ``m``'s map frame."""
+    """Convert window cells to metres in the map frame.
+
+    Points ``(..., 2)`` in the cells of window ``index`` (broadcast with points' leading shape)
+    -> metres in ``m``'s map frame.
+    """
     off = windows.offsets[index].astype(np.float64)
     model_cells = points + off[..., None, :] if points.ndim == off.ndim + 1 else points + off
     return m.grid_to_world(model_cells * (windows.cell_size / m.resolution))

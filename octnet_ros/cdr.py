@@ -1,4 +1,6 @@
-"""nav_msgs/Path and visualization_msgs/MarkerArray encoded from numpy into the CDR bytes that
+"""Messages encoded from numpy straight into CDR bytes.
+
+nav_msgs/Path and visualization_msgs/MarkerArray encoded from numpy into the CDR bytes that
 ``Publisher.publish`` accepts.
 
 Why not the message classes: building one ``PoseStamped`` (four Python message objects with
@@ -75,10 +77,13 @@ class _Writer:
 
 
 def markers_cdr(parts) -> bytes:
-    """A visualization_msgs/MarkerArray of ``(marker without points, id or None, points (N, 3)
+    """Encode a MarkerArray from its parts.
+
+    A visualization_msgs/MarkerArray of ``(marker without points, id or None, points (N, 3)
     or None)`` (:func:`~octnet_ros.conversions.marker_parts`). A marker object that appears again
     (the LINE_STRIPs' shared template) reuses its encoding with the id patched in: encoding every
-    field of 2,000 markers in Python is slow."""
+    field of 2,000 markers in Python is slow.
+    """
     w = _Writer()
     w.value("I", len(parts))
     cache: dict = {}  # (marker object, before/after points, phase) -> (bytes, id offset)
@@ -107,8 +112,11 @@ def markers_cdr(parts) -> bytes:
 
 
 def _encoded(mk, names: list[str], phase: int) -> tuple[bytes, int]:
-    """The fields ``names`` of ``mk`` encoded from ``phase`` (position mod 8), and the offset in
-    them at which ``id`` is (or -1)."""
+    """Encode a marker's fields once for an alignment phase.
+
+    The fields ``names`` of ``mk`` encoded from ``phase`` (position mod 8), and the offset in
+    them at which ``id`` is (or -1).
+    """
     types = mk.get_fields_and_field_types()
     w = _Writer()
     w.parts, w.pos = [], phase
@@ -126,8 +134,11 @@ def _align(pos: int, n: int) -> int:
 
 
 def path_cdr(xy: np.ndarray, qz: np.ndarray, qw: np.ndarray, frame_id: str, sec: int, nanosec: int) -> bytes:
-    """One nav_msgs/Path: positions ``xy`` ``(P, 2)`` metres, orientations ``(0, 0, qz, qw)``
-    ``(P,)``, every pose and the path stamped ``(sec, nanosec)`` in ``frame_id``."""
+    """Encode one nav_msgs/Path.
+
+    One nav_msgs/Path: positions ``xy`` ``(P, 2)`` metres, orientations ``(0, 0, qz, qw)``
+    ``(P,)``, every pose and the path stamped ``(sec, nanosec)`` in ``frame_id``.
+    """
     frame = frame_id.encode() + b"\x00"
     header = struct.pack("<iII", sec, nanosec, len(frame)) + frame  # stamp, frame_id
     n_poses = len(xy)
@@ -152,9 +163,12 @@ def path_cdr(xy: np.ndarray, qz: np.ndarray, qw: np.ndarray, frame_id: str, sec:
 
 
 def encoding_matches() -> bool:
-    """True if, on this RMW, :func:`path_cdr` and :func:`markers_cdr` give as many bytes as ``rclpy.serialization``
+    """Tell whether the numpy encoding matches this RMW.
+
+    True if, on this RMW, :func:`path_cdr` and :func:`markers_cdr` give as many bytes as ``rclpy.serialization``
     and they deserialize to the very message the classes build (checked for frame ids of every
-    length modulo 8). Bytes are not compared: the RMW leaves alignment padding uninitialised."""
+    length modulo 8). Bytes are not compared: the RMW leaves alignment padding uninitialised.
+    """
     from builtin_interfaces.msg import Time
     from nav_msgs.msg import Path
     from rclpy.serialization import deserialize_message, serialize_message

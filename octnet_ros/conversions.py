@@ -44,7 +44,7 @@ def grid_to_map(msg: OccupancyGrid, max_cells: int) -> OccupancyMap:
 
 
 def map_to_grid(m: OccupancyMap, frame_id: str, stamp) -> OccupancyGrid:
-    """An OccupancyGrid of ``m`` (data filled from the int8 array in bulk)."""
+    """Return an OccupancyGrid of ``m`` (data filled from the int8 array in bulk)."""
     msg = OccupancyGrid()
     msg.header.frame_id = frame_id
     msg.header.stamp = stamp
@@ -59,8 +59,11 @@ def map_to_grid(m: OccupancyMap, frame_id: str, stamp) -> OccupancyGrid:
 
 
 def headings(traj: np.ndarray) -> np.ndarray:
-    """``(..., P, 2)`` -> ``(..., P)`` yaw along the direction of travel (the last point keeps
-    the last segment's)."""
+    """Return the heading along each trajectory.
+
+    ``(..., P, 2)`` -> ``(..., P)`` yaw along the direction of travel (the last point keeps
+    the last segment's).
+    """
     d = np.diff(traj, axis=-2)
     yaw = np.arctan2(d[..., 1], d[..., 0])
     return np.concatenate([yaw, yaw[..., -1:]], axis=-1) if yaw.shape[-1] else np.zeros(traj.shape[:-1])
@@ -90,10 +93,13 @@ MAX_MARKER_POINTS = 10000  # stay far below RViz's per-marker limits
 
 def marker_parts(trajs: np.ndarray, frame_id: str, stamp, width: float
                  ) -> list[tuple[Marker, int | None, np.ndarray | None]]:
-    """The markers of :func:`trajectories_to_markers` as ``(marker without points, id or None,
+    """Return the parts of a prediction's MarkerArray.
+
+    The markers of :func:`trajectories_to_markers` as ``(marker without points, id or None,
     points (N, 3) metres or None)``: DELETEALL, a LINE_STRIP per trajectory, SPHERE_LISTs of starts
     and ends. The LINE_STRIPs share one marker object and carry their own id: building 2,000
-    Marker objects costs ~0.1 s."""
+    Marker objects costs ~0.1 s.
+    """
     clear = Marker()
     clear.header.frame_id = frame_id
     clear.header.stamp = stamp

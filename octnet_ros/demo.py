@@ -1,4 +1,6 @@
-"""The main job, end to end over ROS 2 on this machine only: start ``map_publisher`` with the
+"""The main job, end to end over ROS 2 on this machine only.
+
+The main job, end to end over ROS 2 on this machine only: start ``map_publisher`` with the
 example map and ``predictor`` with the shipped model (separate processes), collect one
 prediction's paths here, write a PNG of the map with them, print how many arrived and the latency.
 
@@ -24,7 +26,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--map", default=str(EXAMPLE), help="map_server YAML to publish")
     ap.add_argument("--out", default="demo_out/ros_paths.png", help="PNG to write")
-    ap.add_argument("--cell-size", default="0.0", help="predictor model_cell_size (m; 0: matched to the map, the node's default)")
+    ap.add_argument("--cell-size", default="0.0",
+                    help="predictor model_cell_size (m; 0: matched to the map, the node's default)")
     ap.add_argument("--timeout", type=float, default=60.0)
     args = ap.parse_args(argv)
 

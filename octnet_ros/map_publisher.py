@@ -1,4 +1,6 @@
-"""The ``map_publisher`` node: publishes a map_server YAML + image as nav_msgs/OccupancyGrid on
+"""The ``map_publisher`` node: a map_server-like latched map publisher.
+
+The ``map_publisher`` node: publishes a map_server YAML + image as nav_msgs/OccupancyGrid on
 ``map`` with map_server's QoS (reliable, transient_local, keep_last 1), once, latched.
 
     map_publisher --ros-args -p yaml_filename:=octnet_core/data/example_office.yaml [-p frame_id:=map]

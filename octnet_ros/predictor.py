@@ -1,4 +1,6 @@
-"""The ``predictor`` node: OccupancyGrid on ``map`` -> predicted trajectories on
+"""The ``predictor`` node: occupancy maps in, predicted trajectories out.
+
+The ``predictor`` node: OccupancyGrid on ``map`` -> predicted trajectories on
 ``predicted_paths`` (nav_msgs/Path, one message per trajectory, all of one prediction sharing
 one stamp) and ``predicted_paths/markers`` (visualization_msgs/MarkerArray).
 
@@ -53,8 +55,11 @@ PARAMETER_SETTINGS = (NodeSettings, PredictionSettings)
 
 
 def descriptor(f: dataclasses.Field, kind: type) -> ParameterDescriptor:
-    """The ROS parameter descriptor of a settings field: its description, read-only flag and
-    range (rclpy then rejects out-of-range and wrongly typed values itself)."""
+    """Build the ROS parameter descriptor of a settings field.
+
+    The ROS parameter descriptor of a settings field: its description, read-only flag and
+    range (rclpy then rejects out-of-range and wrongly typed values itself).
+    """
     d = ParameterDescriptor(description=f.metadata.get("description", ""), read_only=f.metadata.get("read_only", False))
     lo, hi = f.metadata.get("range", (None, None))
     if lo is not None and kind is int:
@@ -98,9 +103,9 @@ class Predictor(Node):
         self._raw_paths = encoding_matches()
         self._worker = threading.Thread(target=self._work, name="predictor-worker")
         self._worker.start()
+        encoding = "from numpy" if self._raw_paths else "by rclpy (numpy encoding does not match this RMW)"
         self.get_logger().info(f"predictor ready: model {path} ({self.model.method}), "
-                               f"map QoS durability {durability}, paths and markers encoded "
-                               f"{'from numpy' if self._raw_paths else 'by rclpy (numpy encoding does not match this RMW)'}")
+                               f"map QoS durability {durability}, paths and markers encoded {encoding}")
 
     def _settings(self) -> PredictionSettings:
         return PredictionSettings(**{f.name: self.get_parameter(f.name).value

@@ -21,7 +21,7 @@ MARKERS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def map_qos(durability: str) -> QoSProfile:
-    """The map subscription's profile for ``durability`` (``transient_local`` or ``volatile``)."""
+    """Return the map subscription's profile for ``durability`` (``transient_local`` or ``volatile``)."""
     profiles = {"transient_local": MAP_QOS, "volatile": VOLATILE_MAP_QOS}
     if durability not in profiles:
         raise ValueError(f"map_durability must be transient_local or volatile, got '{durability}'")

@@ -12,9 +12,12 @@ from octnet_core.errors import OctnetError
 
 
 def run(make_node: Callable[[], Node], name: str, args: list[str] | None = None) -> int:
-    """Init rclpy, build the node, spin it in a single-threaded executor until SIGINT/SIGTERM
+    """Run a node until it is shut down.
+
+    Init rclpy, build the node, spin it in a single-threaded executor until SIGINT/SIGTERM
     (a node's own work threads are its business: it stops them in ``destroy_node``).
-    A user's mistake (bad parameter, missing file) prints one line and returns 2."""
+    A user's mistake (bad parameter, missing file) prints one line and returns 2.
+    """
     rclpy.init(args=args if args is not None else sys.argv)
     node = None
     try:

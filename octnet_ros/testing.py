@@ -1,5 +1,8 @@
-"""Process helpers for the tests, the demo and the benches: nodes in processes of their own, in
-a ROS domain of their own, that never send traffic off the machine, stopped by PID with SIGINT."""
+"""Process helpers for the tests, the demo and the benches.
+
+Process helpers for the tests, the demo and the benches: nodes in processes of their own, in
+a ROS domain of their own, that never send traffic off the machine, stopped by PID with SIGINT.
+"""
 from __future__ import annotations
 
 import os

@@ -1,6 +1,9 @@
-"""Draw the project's own example map (40 x 40 cells, an office: a corridor with rooms and doors)
+"""Draw the project's example map.
+
+Draw the project's own example map (40 x 40 cells, an office: a corridor with rooms and doors)
 and write it as a map_server YAML + PGM at 0.5 m per cell. Run once; the output ships in
-octnet_core/data/."""
+octnet_core/data/.
+"""
 import sys
 from pathlib import Path
 

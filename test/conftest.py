@@ -1,12 +1,14 @@
-"""Shared fixtures: small synthetic environments (no dataset needed), and the CI rule that a
-skipped test fails the run."""
+"""Shared fixtures and the CI rule on skipped tests.
+
+Shared fixtures: small synthetic environments (no dataset needed), and the CI rule that a
+skipped test fails the run.
+"""
 from __future__ import annotations
 
 import os
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -24,7 +26,7 @@ def synthetic_envs() -> list[Environment]:
 
 @pytest.fixture(scope="session")
 def tiny_model(synthetic_envs):
-    """A model trained in seconds on synthetic maps, saved and reloaded (exercises persistence)."""
+    """Train a model in seconds on synthetic maps."""
     from octnet_core.mdn import MDNConfig
     from octnet_core.octnet import OCTNetConfig, fit_octnet
 
@@ -35,8 +37,11 @@ def tiny_model(synthetic_envs):
 
 @pytest.fixture(scope="session")
 def _domains():
-    """Domains reserved for the whole session, so no two tests share one (Fast DDS can deliver a
-    dead process's latched samples for a while in a reused domain)."""
+    """Reserve ROS domains for the whole session.
+
+    Domains reserved for the whole session, so no two tests share one (Fast DDS can deliver a
+    dead process's latched samples for a while in a reused domain).
+    """
     from contextlib import ExitStack
 
     from domain_coordinator import domain_id
@@ -47,7 +52,7 @@ def _domains():
 
 @pytest.fixture
 def ros_env(tmp_path_factory, _domains):
-    """A ROS domain of this test's own."""
+    """Give the test a ROS domain of its own."""
     from octnet_ros.testing import ros_environment
 
     did = _domains()
@@ -99,7 +104,7 @@ class Listener:
 
 @pytest.fixture
 def listener(ros_env, request):
-    """A :class:`Listener` in the test's own ROS domain, closed after the test."""
+    """Give the test a :class:`Listener` in its own ROS domain, closed after the test."""
     name = "test_" + "".join(c if c.isalnum() else "_" for c in request.node.name)[:40]
     lst = Listener(name)
     yield lst

@@ -37,7 +37,8 @@ def trained(dataset):
 def test_train_writes_safetensors_and_json(trained):
     assert trained.with_suffix(".safetensors").exists()
     meta = json.loads(trained.with_suffix(".json").read_text())
-    assert meta["config"]["mdn"]["distribution"] == "laplace" and meta["method"] == "octnet-laplace" and len(meta["info"]["train_ids"]) == 10
+    assert meta["config"]["mdn"]["distribution"] == "laplace" and meta["method"] == "octnet-laplace"
+    assert len(meta["info"]["train_ids"]) == 10
 
 
 def test_generate_for_listed_dataset_maps_in_cells(trained, dataset, tmp_path, capsys):
@@ -101,7 +102,8 @@ def test_plot_draws_a_generate_json(trained, dataset, tmp_path):
 ])
 def test_user_mistakes_give_one_line_and_exit_2(argv, message, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    with pytest.raises(SystemExit) if message in ("expected an integer >= 0", "invalid choice", "--points must be >= 2") \
+    argparse_errors = ("expected an integer >= 0", "invalid choice", "--points must be >= 2")
+    with pytest.raises(SystemExit) if message in argparse_errors \
             else _no_exit() as ctx:
         rc = main(argv)
     code = ctx.value.code if isinstance(ctx, pytest.ExceptionInfo) else rc

@@ -1,5 +1,8 @@
-"""The model shipped inside the package: it loads, and generates valid trajectories on the
-shipped example map (the README's main job)."""
+"""The model shipped inside the package.
+
+The model shipped inside the package: it loads, and generates valid trajectories on the
+shipped example map (the README's main job).
+"""
 import json
 
 import numpy as np

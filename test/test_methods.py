@@ -1,5 +1,8 @@
-"""The compared methods through the one interface: GAN, CVAE, nearest map, unconditional MDN;
-the registry; the paper's fallback; persistence."""
+"""The compared methods through the one interface.
+
+The compared methods through the one interface: GAN, CVAE, nearest map, unconditional MDN;
+the registry; the paper's fallback; persistence.
+"""
 import numpy as np
 import pytest
 

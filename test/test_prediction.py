@@ -7,7 +7,7 @@ from octnet_core.prediction import NoFreeSpaceError, PredictionSettings, predict
 
 
 def _corridors(h, w, res, origin):
-    """A large map of walls with a grid of free corridors, unknown border strip."""
+    """Build a large map of walls with a grid of free corridors and an unknown border strip."""
     data = np.full((h, w), 100, np.int8)
     step, width = int(6 / res), int(2 / res)  # corridors 2 m wide every 6 m
     for r in range(step // 2, h, step):
@@ -24,7 +24,8 @@ def _corridors(h, w, res, origin):
 ])
 def test_every_pose_lies_in_free_space_of_the_input_map(tiny_model, shape, res, origin):
     m = _corridors(*shape, res, origin)
-    p = predict(tiny_model, m, PredictionSettings(model_cell_size=0.5, trajectories_per_window=3, max_attempts=300), seed=1)
+    s = PredictionSettings(model_cell_size=0.5, trajectories_per_window=3, max_attempts=300)
+    p = predict(tiny_model, m, s, seed=1)
     assert p.n_windows > 1 and len(p.trajectories) > 0
     assert p.trajectories.shape[1:] == (50, 2)
     grid = m.world_to_grid(p.trajectories)
@@ -63,7 +64,8 @@ def test_attempt_budget_per_window_and_hopeless_windows_stop_early(tiny_model, s
 
 def test_valid_never_exceeds_attempts_and_paths_per_window_are_capped(tiny_model):
     m = _corridors(400, 400, 0.1, (0.0, 0.0, 0.0))
-    p = predict(tiny_model, m, PredictionSettings(model_cell_size=0.5, trajectories_per_window=4, max_attempts=500), seed=3)
+    s = PredictionSettings(model_cell_size=0.5, trajectories_per_window=4, max_attempts=500)
+    p = predict(tiny_model, m, s, seed=3)
     assert p.valid <= p.attempts <= p.n_windows * 500
     assert np.bincount(p.window, minlength=p.n_windows).max() <= 4
 
@@ -76,8 +78,11 @@ def test_settings_are_range_checked():
 
 
 def test_the_cli_path_and_the_node_path_give_identical_trajectories(tiny_model, synthetic_envs):
-    """One map of the model's window shape: sample_map (what `octnet generate` runs) and predict at
-    the map's own cell size (what the node runs) are the same loop with one window."""
+    """The CLI's path and the node's path give identical trajectories.
+
+    One map of the model's window shape: sample_map (what `octnet generate` runs) and predict at
+    the map's own cell size (what the node runs) are the same loop with one window.
+    """
     from octnet_core.methods import sample_map
 
     got = 0

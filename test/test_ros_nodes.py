@@ -177,7 +177,7 @@ def test_unchanged_republish_is_ignored_regenerate_resamples_and_growing_maps_ar
     seen: set = set()
 
     def wait_prediction(timeout=20.0):
-        """True once a MarkerArray of a prediction not seen before (by stamp) arrives."""
+        """Tell whether a MarkerArray of a prediction not seen before (by stamp) has arrived."""
         def new() -> bool:
             fresh = {(ma.markers[0].header.stamp.sec, ma.markers[0].header.stamp.nanosec)
                      for ma in markers if len(ma.markers) > 1} - seen

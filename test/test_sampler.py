@@ -8,7 +8,7 @@ from octnet_core.sampler import curves_valid, sample_windows
 
 
 def curve_valid(emb, w, m):
-    """The one validity check on one map: ``(B, 2M)`` weights -> ``(B,)``."""
+    """Check curves on one map with the one validity check: ``(B, 2M)`` weights -> ``(B,)``."""
     return curves_valid(emb, w[None], m.blocked()[None])[0]
 
 
