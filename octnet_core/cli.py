@@ -15,8 +15,13 @@ import numpy as np
 
 from .errors import OctnetError
 from .methods import METHODS as TRAINABLE
+from .outputs import Staged, check_output
 
 EXIT_USAGE = 2
+MAX_NUM = 100_000  # trajectories per map at most
+MAX_POINTS = 10_000  # points per trajectory at most
+MAX_OUTPUT_POINTS = 10_000_000  # trajectories x points of one map at most (160 MB of coordinates)
+MAX_ATTEMPTS = 10_000_000
 
 
 class _Parser(argparse.ArgumentParser):
@@ -42,6 +47,20 @@ def _nonneg_int(text: str) -> int:
     if v < 0:
         raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
     return v
+
+
+def _int_in(lo: int, hi: int):
+    """Return an argparse type: an integer in ``[lo, hi]``, else a one-line error naming the bound."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer in [{lo}, {hi:,}], got '{text}'") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"expected an integer in [{lo}, {hi:,}], got {v:,}")
+        return v
+
+    return parse
 
 
 def _positive_float(text: str) -> float:
@@ -79,7 +98,9 @@ SETTING_FLAGS = {"steps": "--steps", "per_map": "--nearest-per-map", "epochs": "
 def cmd_train(args) -> int:
     from .datasets import load_environments, read_ids
     from .methods import UnknownSettings, method_named
+    from .persistence import model_paths
 
+    check_output(model_paths(args.out)[1], "--out")
     ids = _ids_for(args)
     val_ids = read_ids(args.val_ids) if args.val_ids else []
     overlap = set(ids) & set(val_ids)
@@ -146,9 +167,19 @@ def cmd_generate(args) -> int:
     from .methods import method_named, sample_map
     from .plotting import plot_map
 
+    out_path = check_output(args.out, "--out")
+    plot_path = check_output(args.plot, "--plot") if args.plot is not None else None
+    if plot_path is not None and plot_path.resolve() == out_path.resolve():
+        raise OctnetError("--out and --plot name the same file")
+    if args.num * args.points > MAX_OUTPUT_POINTS:
+        raise OctnetError(f"--num {args.num} x --points {args.points} is more than {MAX_OUTPUT_POINTS:,} points "
+                          "per map; ask for fewer")
     maps, units = _maps_for_generate(args)
     model, method = _model_for(args.method, args.model)
     entry = method_named(model.method)
+    if args.fallback and not entry.fallback:
+        print(f"octnet: warning: --fallback is the paper's protocol for gan and cvae; ignored for {method}",
+              file=sys.stderr)
     if args.temperature is not None and not entry.temperature:
         print(f"octnet: warning: --temperature applies to OCTNet models; ignored for {method}", file=sys.stderr)
     for key, m, _ in maps:
@@ -161,7 +192,8 @@ def cmd_generate(args) -> int:
     for key, m, truth in maps:
         t = time.perf_counter()
         r = sample_map(model, m, args.num, args.points, seed=args.seed, max_attempts=args.max_attempts,
-                       temperature=args.temperature, fallback_draws=FALLBACK_DRAWS if entry.fallback else 0)
+                       temperature=args.temperature,
+                       fallback_draws=FALLBACK_DRAWS if entry.fallback and args.fallback else 0)
         ms = 1000 * (time.perf_counter() - t)
         out["maps"][key] = {"trajectories": np.round(r.trajectories, 4).tolist(),
                             "accept_rate": round(r.accept_rate, 4), "fallback": r.fallback}
@@ -173,12 +205,13 @@ def cmd_generate(args) -> int:
         elif len(r.trajectories) < args.num:
             print(f"octnet: warning: {key}: only {len(r.trajectories)} of {args.num} trajectories were valid "
                   f"within {args.max_attempts} attempts", file=sys.stderr)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(out))
-    if args.plot:
-        key, m, truth = maps[0]
-        trajs = [np.asarray(t) for t in out["maps"][key]["trajectories"]]
-        plot_map(m, trajs, args.plot, title=f"{key}: {len(trajs)} generated trajectories", truth=truth)
+    with Staged() as staged:  # all outputs or none
+        staged.path(out_path).write_text(json.dumps(out))
+        if plot_path is not None:
+            key, m, truth = maps[0]
+            trajs = [np.asarray(t) for t in out["maps"][key]["trajectories"]]
+            plot_map(m, trajs, staged.path(plot_path), title=f"{key}: {len(trajs)} generated trajectories",
+                     truth=truth)
     for key, n, fb, att, rate, ms in summary[:20]:
         kind = f"{n - fb} valid + {fb} fallback trajectories" if fb else f"{n} valid trajectories"
         print(f"{key}: {method}: {kind} of {args.points} points, {att} drawn "
@@ -207,6 +240,7 @@ def cmd_evaluate(args) -> int:
     from .datasets import load_environments
     from .evaluation import ModelMethod, evaluate, markdown_table
 
+    json_path = check_output(args.json, "--json") if args.json is not None else None
     methods = [s.strip() for s in args.methods.split(",") if s.strip()]
     bad = [m for m in methods if m not in EVAL_METHODS]
     if bad or not methods:
@@ -234,15 +268,17 @@ def cmd_evaluate(args) -> int:
         else:
             model = models[name]
             source = Path(paths[name]).name if name in paths else ("default model" if name == "octnet" else "shipped")
-            label = f"{name} ({source})"
-            method = ModelMethod(model, label, temperature=args.temperature, max_attempts=args.max_attempts)
+            method = ModelMethod(model, "", temperature=args.temperature, max_attempts=args.max_attempts)
+            label = f"{name} ({source}" + (", paper's fallback)" if method.fallback_draws else ")")
+            method.name = label
         results[label] = evaluate(method, envs, args.num, args.points, args.seed)
         print(f"{name}: {time.perf_counter() - t:.0f} s", file=sys.stderr)
     print(f"{len(envs)} maps, {args.num} trajectories per map at {args.points} tau, seed {args.seed}; "
           "distances in cells; ground truth at its raw waypoints\n")
     print(markdown_table(results))
-    if args.json:
-        Path(args.json).write_text(json.dumps(results, indent=1))
+    if json_path is not None:
+        with Staged() as staged:
+            staged.path(json_path).write_text(json.dumps(results, indent=1))
     return 0
 
 
@@ -267,8 +303,9 @@ def _plot_comparison(args) -> int:
             w = model.draws(e.map.blocked()[None], args.seed)(np.zeros(1, np.intp), args.num)[0]
             rows.append(e.map.grid_to_world(model.embedding.evaluate(w[np.isfinite(w).all(axis=1)], 50)))
         samples[name] = rows
-    plot_comparison([e.map for e in envs], samples, args.out,
-                    title=f"{args.num} samples per method without rejection (seed {args.seed})")
+    with Staged() as staged:
+        plot_comparison([e.map for e in envs], samples, staged.path(args.out),
+                        title=f"{args.num} samples per method without rejection (seed {args.seed})")
     print(f"wrote {args.out}: {len(envs)} maps x {len(names)} methods")
     return 0
 
@@ -277,6 +314,7 @@ def cmd_plot(args) -> int:
     from .maps import read_map
     from .plotting import plot_map
 
+    check_output(args.out, "--out")
     if args.compare:
         return _plot_comparison(args)
     if not (args.map and args.trajectories):
@@ -287,14 +325,31 @@ def cmd_plot(args) -> int:
         maps = data["maps"]
     except OSError as e:
         raise OctnetError(f"cannot read {args.trajectories}: {e.strerror}") from None
-    except (json.JSONDecodeError, KeyError, TypeError):
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError):
         raise OctnetError(f"{args.trajectories}: not an 'octnet generate' JSON file") from None
+    if not isinstance(maps, dict):
+        raise OctnetError(f"{args.trajectories}: not an 'octnet generate' JSON file ('maps' is not an object)")
     key = args.key or next(iter(maps), None)
     if key not in maps:
         raise OctnetError(f"{args.trajectories}: no map '{key}'; it has {', '.join(list(maps)[:5])}")
     m = read_map(args.map)
-    trajs = [np.asarray(t, dtype=float) for t in maps[key]["trajectories"]]
-    plot_map(m, trajs, args.out, title=f"{key}: {len(trajs)} trajectories")
+    try:
+        trajs = [np.asarray(t, dtype=float) for t in maps[key]["trajectories"]]
+    except (KeyError, TypeError, ValueError):
+        raise OctnetError(f"{args.trajectories}: map '{key}' has no list of trajectories") from None
+    bad = next((i for i, t in enumerate(trajs) if t.ndim != 2 or t.shape[0] < 1 or t.shape[1] != 2
+                or not np.isfinite(t).all()), None)
+    if bad is not None:
+        raise OctnetError(f"{args.trajectories}: trajectory {bad} of map '{key}' is not a list of finite [x, y] "
+                          f"points (shape {trajs[bad].shape})")
+    if trajs:
+        pts = np.concatenate(trajs)
+        off = m.cells_blocked(m.world_to_grid(pts)).mean()
+        if off > 0.05:
+            print(f"octnet plot: warning: {100 * off:.0f} % of the points lie outside {args.map}'s free space: "
+                  "are these trajectories from another map?", file=sys.stderr)
+    with Staged() as staged:
+        plot_map(m, trajs, staged.path(args.out), title=f"{key}: {len(trajs)} trajectories")
     print(f"wrote {args.out}")
     return 0
 
@@ -345,41 +400,49 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--quiet", action="store_true", help="no progress or log lines")
     t.set_defaults(func=cmd_train)
 
-    g = sub.add_parser("generate", help="sample valid trajectories for maps",
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+    g = sub.add_parser("generate", help="sample valid trajectories for maps", formatter_class=fmt,
                        description="Sample valid trajectories for a map file or for listed dataset maps.")
     g.add_argument("--method", choices=TRAINABLE, help="which method's model (default: the shipped default model)")
     g.add_argument("--model", help="model path (default: the shipped model of --method)")
     g.add_argument("--map", help="an Occ-Traj120 map file or a map_server YAML")
     g.add_argument("--dataset", help="Occ-Traj120 folder (with --ids)")
     g.add_argument("--ids", help="file of map ids")
-    g.add_argument("--num", type=_nonneg_int, default=50, help="trajectories per map")
-    g.add_argument("--points", type=_positive_int, default=50, help="points per trajectory (>= 2)")
-    g.add_argument("--seed", type=int, default=0)
-    g.add_argument("--max-attempts", type=_positive_int, default=20000, help="candidates drawn per map at most")
-    g.add_argument("--temperature", type=_positive_float, help="sampling temperature (default: the model's)")
+    g.add_argument("--num", type=_int_in(0, MAX_NUM), default=50, help="trajectories per map")
+    g.add_argument("--points", type=_int_in(2, MAX_POINTS), default=50, help="points per trajectory")
+    g.add_argument("--seed", type=int, default=0, help="random seed")
+    g.add_argument("--max-attempts", type=_int_in(1, MAX_ATTEMPTS), default=20000,
+                   help="candidates drawn per map at most")
+    g.add_argument("--temperature", type=_positive_float, help="sampling temperature (OCTNet; none: the model's)")
+    g.add_argument("--fallback", action="store_true",
+                   help="gan/cvae: fill a shortfall with the least-overlap candidates of 3,000 more draws (the "
+                        "paper's protocol); those are NOT valid. Without it, fewer valid trajectories than asked "
+                        "is a warning")
     g.add_argument("--out", required=True, help="output JSON")
     g.add_argument("--plot", help="also write a PNG of the (first) map with its trajectories")
     g.set_defaults(func=cmd_generate)
 
-    e = sub.add_parser("evaluate", help="score methods on held-out maps (markdown table)",
+    e = sub.add_parser("evaluate", help="score methods on held-out maps (markdown table)", formatter_class=fmt,
                        description="Score methods on held-out maps: MTD and coverage (Hausdorff, Frechet, DTW).")
     e.add_argument("--model", help="model path for the 'octnet' row (default: the shipped default model)")
     e.add_argument("--model-for", action="append", metavar="NAME=PATH",
                    help="a model for method NAME instead of its shipped one (repeatable)")
-    e.add_argument("--dataset", required=True)
+    e.add_argument("--dataset", required=True, help="Occ-Traj120 folder")
     e.add_argument("--ids", required=True, help="file of evaluated map ids")
     e.add_argument("--methods", default="octnet", help=f"comma-separated: {', '.join(EVAL_METHODS)}")
     e.add_argument("--train-dataset", help="unused since nearest-map ships its reference trajectories; accepted "
                    "so that older command lines still run")
-    e.add_argument("--num", type=_positive_int, default=50)
-    e.add_argument("--points", type=_positive_int, default=50)
-    e.add_argument("--seed", type=int, default=0)
-    e.add_argument("--max-attempts", type=_positive_int, default=20000)
-    e.add_argument("--temperature", type=_positive_float)
+    e.add_argument("--num", type=_int_in(1, MAX_NUM), default=50, help="trajectories generated per map")
+    e.add_argument("--points", type=_int_in(2, MAX_POINTS), default=50, help="points per generated trajectory")
+    e.add_argument("--seed", type=int, default=0, help="random seed")
+    e.add_argument("--max-attempts", type=_int_in(1, MAX_ATTEMPTS), default=20000,
+                   help="candidates drawn per map at most (the protocol spends them all on a hard map)")
+    e.add_argument("--temperature", type=_positive_float, help="sampling temperature of OCTNet models (none: each "
+                   "model's)")
     e.add_argument("--json", help="also write the figures as JSON")
     e.set_defaults(func=cmd_evaluate)
 
-    pl = sub.add_parser("plot", help="draw generated trajectories on their map",
+    pl = sub.add_parser("plot", help="draw generated trajectories on their map", formatter_class=fmt,
                         description="Draw trajectories from an 'octnet generate' JSON on a map.")
     pl.add_argument("--map", help="the map file the trajectories were generated for")
     pl.add_argument("--trajectories", help="JSON written by 'octnet generate'")
@@ -389,10 +452,10 @@ def build_parser() -> argparse.ArgumentParser:
                          "on the --dataset/--ids maps, a panel per map and method (the paper's Fig. 5)")
     pl.add_argument("--dataset", help="with --compare: Occ-Traj120 folder")
     pl.add_argument("--ids", help="with --compare: file of map ids")
-    pl.add_argument("--num", type=_positive_int, default=50, help="with --compare: samples per map and method")
+    pl.add_argument("--num", type=_int_in(1, MAX_NUM), default=50, help="with --compare: samples per map and method")
     pl.add_argument("--model-for", action="append", metavar="NAME=PATH",
                     help="with --compare: a model for method NAME instead of its shipped one (repeatable)")
-    pl.add_argument("--seed", type=int, default=0)
+    pl.add_argument("--seed", type=int, default=0, help="with --compare: random seed")
     pl.add_argument("--out", required=True, help="PNG to write")
     pl.set_defaults(func=cmd_plot)
     return p
@@ -401,13 +464,15 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    if getattr(args, "points", 2) < 2:
-        parser.exit(EXIT_USAGE, f"octnet {args.command}: error: --points must be >= 2\n")
     try:
         return args.func(args)
     except (OctnetError, ValueError) as e:
         print(f"octnet {args.command}: error: {e}", file=sys.stderr)
         return EXIT_USAGE
+    except OSError as e:  # the machine's, not the user's: a full disk, a file that vanished
+        print(f"octnet {args.command}: error: {e.strerror or e}" + (f": {e.filename}" if e.filename else ""),
+              file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("octnet: interrupted", file=sys.stderr)
         return 130

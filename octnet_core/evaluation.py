@@ -40,7 +40,9 @@ class ModelMethod:
         self.fallback_draws = FALLBACK_DRAWS if method_named(model.method).fallback else 0
 
     def sample(self, m, n, n_points, seed) -> Generation:
-        return sample_map(self.model, m, n, n_points, seed, self.max_attempts, self.temperature, self.fallback_draws)
+        # the protocol spends each map's whole budget: no early stop on a map that is hard to fit
+        return sample_map(self.model, m, n, n_points, seed, self.max_attempts, self.temperature, self.fallback_draws,
+                          give_up_after=1.0)
 
 
 def floor_scores(env: Environment, n: int, n_points: int, seed: int, metrics=METRICS) -> dict[str, float]:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,6 +22,11 @@ from .errors import MapFormatError
 
 #: nav2's costmap convention: an OccupancyGrid value at or above this is an obstacle.
 DEFAULT_OCCUPIED_THRESHOLD = 65
+#: metres per cell a map may have: finer than a millimetre or coarser than a kilometre is a
+#: broken header (a denormal float32 such as 1e-45 m would make every computation meaningless)
+MIN_RESOLUTION, MAX_RESOLUTION = 1e-3, 1e3
+#: pixels of a map_server image at most (a 10 km x 10 km building at 1 m, 10,000 x 10,000 at 5 cm)
+MAX_IMAGE_CELLS = 100_000_000
 
 
 @dataclass(frozen=True)
@@ -47,8 +53,9 @@ class OccupancyMap:
             raise MapFormatError(f"{self.name}: map values must be integers, got {data.dtype}")
         if data.min() < -1 or data.max() > 100:
             raise MapFormatError(f"{self.name}: map values must lie in -1..100, got {data.min()}..{data.max()}")
-        if not (math.isfinite(self.resolution) and self.resolution > 0):
-            raise MapFormatError(f"{self.name}: resolution must be a positive finite number, got {self.resolution}")
+        if not (math.isfinite(self.resolution) and MIN_RESOLUTION <= self.resolution <= MAX_RESOLUTION):
+            raise MapFormatError(f"{self.name}: resolution must be a finite number of metres in "
+                                 f"[{MIN_RESOLUTION:g}, {MAX_RESOLUTION:g}], got {self.resolution:g}")
         if len(self.origin) != 3 or not all(math.isfinite(v) for v in self.origin):
             raise MapFormatError(f"{self.name}: origin must be three finite numbers (x, y, yaw), got {self.origin}")
         object.__setattr__(self, "data", data.astype(np.int8, copy=False))
@@ -137,6 +144,8 @@ def read_occtraj_map(path: str | Path) -> OccupancyMap:
         text = path.read_text()
     except OSError as e:
         raise MapFormatError(f"cannot read map file {path}: {e.strerror}") from None
+    except UnicodeDecodeError:
+        raise MapFormatError(f"{path}: a binary file, not an Occ-Traj120 map (text rows like '[1 0 1 ...]')") from None
     rows = _ROW.findall(text)
     if not rows:
         raise MapFormatError(f"{path}: not an Occ-Traj120 map file (expected rows like '[1 0 1 ...]')")
@@ -175,6 +184,8 @@ def read_map_server_yaml(path: str | Path) -> OccupancyMap:
         meta = yaml.safe_load(path.read_text())
     except OSError as e:
         raise MapFormatError(f"cannot read map YAML {path}: {e.strerror}") from None
+    except UnicodeDecodeError:
+        raise MapFormatError(f"{path}: a binary file, not a map_server YAML") from None
     except yaml.YAMLError as e:
         raise MapFormatError(f"{path}: not valid YAML ({e.__class__.__name__})") from None
     if not isinstance(meta, dict):
@@ -195,11 +206,24 @@ def read_map_server_yaml(path: str | Path) -> OccupancyMap:
         raise MapFormatError(f"{path}: resolution, origin, negate and thresholds must be numbers") from None
     if len(origin) != 3:
         raise MapFormatError(f"{path}: origin must be [x, y, yaw], got {meta['origin']}")
+    if not (0 <= free_t <= occ_t <= 1):
+        raise MapFormatError(f"{path}: thresholds must satisfy 0 <= free_thresh <= occupied_thresh <= 1, "
+                             f"got free_thresh {free_t:g}, occupied_thresh {occ_t:g}")
     image_path = Path(str(meta["image"]))
     if not image_path.is_absolute():
         image_path = path.parent / image_path
     try:
-        img = Image.open(image_path)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)  # the size is checked below
+            img = Image.open(image_path)
+    except Image.DecompressionBombError as e:
+        raise MapFormatError(f"{path}: image {image_path} is too large for a map ({e})") from None
+    except (OSError, ValueError) as e:
+        raise MapFormatError(f"{path}: cannot read image {image_path}: {e}") from None
+    if img.size[0] * img.size[1] > MAX_IMAGE_CELLS:
+        raise MapFormatError(f"{path}: image {image_path} is too large for a map: {img.size[0]}x{img.size[1]} "
+                             f"pixels, more than {MAX_IMAGE_CELLS:,}")
+    try:
         img.load()
     except (OSError, ValueError) as e:
         raise MapFormatError(f"{path}: cannot read image {image_path}: {e}") from None
@@ -254,10 +278,19 @@ def write_map_server_yaml(m: OccupancyMap, yaml_path: str | Path) -> None:
 
 
 def read_map(path: str | Path) -> OccupancyMap:
-    """Read a map file by its kind: ``.yaml``/``.yml`` map_server, otherwise Occ-Traj120 text."""
+    """Read a map file by its kind: ``.yaml``/``.yml`` map_server, ``.txt`` Occ-Traj120 text."""
     path = Path(path)
     if not path.exists():
         raise MapFormatError(f"map file not found: {path}")
-    if path.suffix.lower() in (".yaml", ".yml"):
+    if path.is_dir():
+        raise MapFormatError(f"{path} is a folder, not a map file")
+    suffix = path.suffix.lower()
+    if suffix in (".yaml", ".yml"):
         return read_map_server_yaml(path)
-    return read_occtraj_map(path)
+    if suffix == ".txt":
+        return read_occtraj_map(path)
+    if suffix in (".pgm", ".png", ".bmp", ".jpg", ".jpeg", ".tif", ".tiff"):
+        raise MapFormatError(f"{path} is an image: give the map_server YAML that names it (image, resolution, "
+                             "origin)")
+    raise MapFormatError(f"{path}: unknown map format '{suffix or 'no extension'}'; expected a map_server YAML "
+                         "(.yaml) or an Occ-Traj120 map (.txt)")

@@ -17,10 +17,14 @@ import numpy as np
 from .embedding import RBFEmbedding
 from .interface import Draws
 
+PREPASS_POINTS = 9  # a first, cheap check of every candidate at this many points
 MAX_SUBDIVISION = 64  # checked points per dense step at most (a curve moving faster is rejected)
 ROUND_CANDIDATES = 32768  # candidates drawn in one round over all windows at most (bounds memory)
 PROBE_RATE = 0.05  # acceptance assumed for sizing the first round
 ROUND_MIN, ROUND_MAX = 32, 512  # candidates per window and round
+GIVE_UP_AFTER = 0.25  # a window with nothing valid after this share of its attempts stops
+OVERDRAW = 1.15  # a round draws this many times what the expected acceptance needs
+PRIOR_DRAWS = 64  # a window's acceptance is estimated as if it had drawn this many more at the pooled rate
 
 
 @dataclass(frozen=True)
@@ -84,11 +88,14 @@ def curves_valid(embedding: RBFEmbedding, weights: np.ndarray, blocked: np.ndarr
     flat = weights.reshape(k * b, d)
     owner = np.repeat(np.arange(k), b)
     padded = np.pad(blocked, ((0, 0), (1, 1), (1, 1)), constant_values=True)  # outside = blocked
-    # cheap first pass at the output points: most rejected candidates fail there; survivors get
-    # the full check
-    ok = ~_blocked_any(embedding.evaluate(flat, output_points), owner, padded)
-    if ok.any():
-        idx = np.nonzero(ok)[0]
+    # cheap passes first: any point of a curve in a blocked cell rejects it, and most rejected
+    # candidates fail at a few points; survivors are checked at the output points, then densely
+    ok = ~_blocked_any(embedding.evaluate(flat, PREPASS_POINTS), owner, padded)
+    idx = np.nonzero(ok)[0]
+    if len(idx):
+        ok[idx] = ~_blocked_any(embedding.evaluate(flat[idx], output_points), owner[idx], padded)
+        idx = idx[ok[idx]]
+    if len(idx):
         for sub, pts in checked_points(embedding, flat[idx], check_spacing, dense_points):
             ok[idx[sub]] = ~_blocked_any(pts, owner[idx[sub]], padded)
     return ok.reshape(k, b)
@@ -115,14 +122,15 @@ def _blocked_any(pts: np.ndarray, owner: np.ndarray, padded: np.ndarray) -> np.n
 
 def sample_windows(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, per_window: int,
                    n_points: int = 50, max_attempts: int = 2000, check_spacing: float = 0.1,
-                   cancelled: Callable[[], bool] | None = None) -> Samples:
+                   cancelled: Callable[[], bool] | None = None, give_up_after: float = GIVE_UP_AFTER) -> Samples:
     """Up to ``per_window`` valid candidates for each of K windows ``(K, H, W)`` bool blocked.
 
     A window draws until it has ``per_window``, until it has drawn ``max_attempts`` (or all its
-    ``draws.capacity``), or until a quarter of ``max_attempts`` gave it nothing (its free space is
-    nothing like what the model knows). Rounds are sized from the pooled acceptance so far (the
-    first assumes ``PROBE_RATE``): few large rounds, not many small ones. ``cancelled()`` is
-    asked before each round; when true, the loop stops with what it has.
+    ``draws.capacity``), or until ``give_up_after`` x ``max_attempts`` draws gave it nothing (its
+    free space is nothing like what the model knows; 1: spend the whole budget). Rounds are sized
+    from the pooled acceptance so far (the first assumes ``PROBE_RATE``): few large rounds, not
+    many small ones. ``cancelled()`` is asked before each round; when true, the loop stops with
+    what it has.
     """
     if per_window < 0 or n_points < 2 or max_attempts < 1:
         raise ValueError("need per_window >= 0, n_points >= 2, max_attempts >= 1")
@@ -136,31 +144,58 @@ def sample_windows(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, p
     kept_w: list[np.ndarray] = []
     kept_k: list[np.ndarray] = []
     while cancelled is None or not cancelled():
-        active = np.nonzero((have < per_window) & (drawn < budget) & ~((have == 0) & (4 * drawn >= max_attempts)))[0]
+        hopeless = (have == 0) & (drawn >= give_up_after * max_attempts)
+        active = np.nonzero((have < per_window) & (drawn < budget) & ~hopeless)[0]
         if len(active) == 0:
             break
-        total = drawn.sum()
-        rate = max(valid.sum() / total, 1.0 / max_attempts) if total else PROBE_RATE
-        need = int((per_window - have[active]).max())
-        b = int(min(int((budget - drawn)[active].max()),
-                    max(ROUND_MIN, min(ROUND_MAX, np.ceil(1.3 * need / rate)))))
-        b = max(1, min(b, ROUND_CANDIDATES // len(active)))
-        w = draws(active, b)  # (A, b, 2M) cells
-        left = np.minimum(budget[active] - drawn[active], b)  # a window near its budget uses only what it has left
-        ok = curves_valid(embedding, w, blocked[active], check_spacing, output_points=n_points)
-        ok &= np.arange(b)[None] < left[:, None]
-        drawn[active] += left
-        valid[active] += ok.sum(axis=1)
-        # keep, per window, as many as it still needs (in draw order)
-        rank = np.cumsum(ok, axis=1) - 1
-        take = ok & (rank < (per_window - have[active])[:, None])
-        aa, bb = np.nonzero(take)
-        kept_w.append(w[aa, bb])
-        kept_k.append(active[aa])
-        have[active] += take.sum(axis=1)
+        left = budget[active] - drawn[active]
+        # a window with nothing yet draws no further than its give-up point in this round
+        until_give_up = np.ceil(give_up_after * max_attempts).astype(np.intp) - drawn[active]
+        left = np.where(have[active] == 0, np.minimum(left, np.maximum(until_give_up, ROUND_MIN)), left)
+        for group, b in _round_sizes(active, per_window - have[active], drawn[active], valid[active], left,
+                                     max_attempts):
+            w = draws(group, b)  # (A, b, 2M) cells
+            left = np.minimum(budget[group] - drawn[group], b)  # a window near its budget uses only what it has left
+            ok = curves_valid(embedding, w, blocked[group], check_spacing, output_points=n_points)
+            ok &= np.arange(b)[None] < left[:, None]
+            drawn[group] += left
+            valid[group] += ok.sum(axis=1)
+            # keep, per window, as many as it still needs (in draw order)
+            rank = np.cumsum(ok, axis=1) - 1
+            take = ok & (rank < (per_window - have[group])[:, None])
+            aa, bb = np.nonzero(take)
+            kept_w.append(w[aa, bb])
+            kept_k.append(group[aa])
+            have[group] += take.sum(axis=1)
     weights = np.concatenate(kept_w) if kept_w else np.zeros((0, 2 * embedding.n_basis))
     which = np.concatenate(kept_k) if kept_k else np.zeros(0, dtype=np.intp)
     return Samples(weights, which, drawn, valid)
+
+
+#: candidates per window and round come in these sizes (steps of 2^(1/4)), so one round
+#: makes a few batched calls instead of one per window
+_SIZES = np.unique(np.round(ROUND_MIN * 2.0 ** (np.arange(int(4 * np.log2(ROUND_MAX / ROUND_MIN)) + 1) / 4)
+                            ).astype(np.intp))
+
+
+def _round_sizes(active: np.ndarray, need: np.ndarray, drawn: np.ndarray, valid: np.ndarray, left: np.ndarray,
+                 max_attempts: int) -> list[tuple[np.ndarray, int]]:
+    """Size this round's draws per window.
+
+    ``OVERDRAW x need / rate``, the rate of each window estimated from its own draws shrunk
+    towards the pooled rate (worth ``PRIOR_DRAWS`` draws; the first round assumes
+    ``PROBE_RATE``), clipped to ``[ROUND_MIN, ROUND_MAX]`` and to what the window has left, then
+    rounded up to a size of ``_SIZES``. Returns (windows ``(A_g,)``, b) groups; all groups
+    together draw at most ``ROUND_CANDIDATES`` (bounding one round's memory).
+    """
+    total = drawn.sum()
+    pooled = max(valid.sum() / total, 1.0 / max_attempts) if total else PROBE_RATE
+    rate = (valid + PRIOR_DRAWS * pooled) / (drawn + PRIOR_DRAWS)
+    want = np.clip(np.ceil(OVERDRAW * need / rate), ROUND_MIN, ROUND_MAX)
+    scale = min(1.0, ROUND_CANDIDATES / float(want.sum()))
+    size = _SIZES[np.minimum(np.searchsorted(_SIZES, want * scale), len(_SIZES) - 1)]
+    size = np.maximum(1, np.minimum(size, left))
+    return [(active[size == b], int(b)) for b in np.unique(size)]
 
 
 def overlap_fraction(embedding: RBFEmbedding, weights: np.ndarray, blocked: np.ndarray,

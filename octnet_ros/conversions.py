@@ -9,12 +9,21 @@ from nav_msgs.msg import OccupancyGrid, Path
 from visualization_msgs.msg import Marker, MarkerArray
 
 from octnet_core.errors import MapFormatError
-from octnet_core.maps import OccupancyMap
+from octnet_core.maps import MAX_RESOLUTION, MIN_RESOLUTION, OccupancyMap
 
 
 def yaw_of(q) -> float:
-    """Yaw (rad) of a quaternion message (x, y, z, w)."""
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    """Return the yaw (rad) of a quaternion message (x, y, z, w), normalised first.
+
+    Raises MapFormatError for a quaternion that is no rotation (zero or non-finite length).
+    """
+    x, y, z, w = float(q.x), float(q.y), float(q.z), float(q.w)
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    if not (math.isfinite(n) and n > 1e-9):
+        raise MapFormatError(f"origin orientation ({x:g}, {y:g}, {z:g}, {w:g}) is not a rotation (quaternion "
+                             "of zero or non-finite length)")
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def grid_to_map(msg: OccupancyGrid, max_cells: int) -> OccupancyMap:
@@ -29,8 +38,9 @@ def grid_to_map(msg: OccupancyGrid, max_cells: int) -> OccupancyMap:
     if data.size != w * h:
         raise MapFormatError(f"data has {data.size} values, expected width*height = {w * h}")
     res = float(info.resolution)
-    if not (math.isfinite(res) and res > 0):
-        raise MapFormatError(f"resolution must be a positive finite number, got {res}")
+    if not (math.isfinite(res) and MIN_RESOLUTION <= res <= MAX_RESOLUTION):
+        raise MapFormatError(f"resolution must be a finite number of metres in [{MIN_RESOLUTION:g}, "
+                             f"{MAX_RESOLUTION:g}], got {res:g}")
     # the message carries float32: 0.05 arrives as 0.0500000007; take the decimal it was written as
     res = float(np.format_float_positional(np.float32(res), unique=True))
     p, q = info.origin.position, info.origin.orientation

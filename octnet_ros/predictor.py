@@ -52,6 +52,8 @@ class NodeSettings:
 
 #: every parameter of the node, in declaration order
 PARAMETER_SETTINGS = (NodeSettings, PredictionSettings)
+#: parameters whose change makes the node predict again on the current map
+_REPREDICT = {f.name for f in dataclasses.fields(PredictionSettings)} | {"seed"}
 
 
 def descriptor(f: dataclasses.Field, kind: type) -> ParameterDescriptor:
@@ -90,6 +92,7 @@ class Predictor(Node):
         self.markers_pub = self.create_publisher(MarkerArray, "predicted_paths/markers", MARKERS_QOS)
         self.create_subscription(OccupancyGrid, "map", self._on_map, qos)
         self.create_service(Trigger, "~/regenerate", self._on_regenerate)
+        self.add_post_set_parameters_callback(self._on_parameters_set)
 
         self._cond = threading.Condition()
         self._pending: OccupancyGrid | None = None
@@ -97,6 +100,7 @@ class Predictor(Node):
         self._current: OccupancyGrid | None = None
         self._last_digest: bytes | None = None
         self._force = False
+        self._superseded = False  # a newer map or changed parameters: the running prediction is stale
         self._count = 0
         self._stop = False
         # paths and markers go out as CDR bytes built with numpy when that encoding is right for this RMW
@@ -114,22 +118,35 @@ class Predictor(Node):
     # --- callbacks: store and notify only ---------------------------------------------------
     def _on_map(self, msg: OccupancyGrid) -> None:
         with self._cond:
-            self._pending = msg  # a newer map replaces one not yet started
+            self._pending = msg  # a newer map replaces one not yet started...
+            self._superseded = True  # ...and cuts short the prediction of an older one
             self._received = time.perf_counter()
             self._cond.notify()
 
     def _on_regenerate(self, request, response):
+        if not self._repredict(supersede=False):
+            response.success, response.message = False, "no map received yet"
+            return response
+        response.success, response.message = True, "a fresh sample set was requested"
+        return response
+
+    def _on_parameters_set(self, params) -> None:
+        """Predict again when a parameter that shapes the prediction was changed."""
+        if any(p.name in _REPREDICT for p in params):
+            self._repredict(supersede=True)
+
+    def _repredict(self, supersede: bool) -> bool:
+        """Ask for a fresh prediction on the current map (False: there is none yet)."""
         with self._cond:
             if self._current is None and self._pending is None:
-                response.success, response.message = False, "no map received yet"
-                return response
+                return False
             if self._pending is None:
                 self._pending = self._current
             self._force = True
+            self._superseded = self._superseded or supersede
             self._received = time.perf_counter()
             self._cond.notify()
-        response.success, response.message = True, "a fresh sample set was requested"
-        return response
+        return True
 
     # --- worker -----------------------------------------------------------------------------
     def _work(self) -> None:
@@ -140,7 +157,7 @@ class Predictor(Node):
                 if self._stop:
                     return
                 msg, force, received = self._pending, self._force, self._received
-                self._pending, self._force = None, False
+                self._pending, self._force, self._superseded = None, False, False
             try:
                 self._predict(msg, force, received)
             except Exception:  # a bug, not a bad map (those are warnings): log it whole, keep serving
@@ -162,17 +179,19 @@ class Predictor(Node):
         if digest == self._last_digest and not force:
             return  # republished map with unchanged content
         self._current = msg
-        self._last_digest = digest
+        self._last_digest = None  # set once this map's prediction is out
         seed = self.get_parameter("seed").value
         seed = None if seed < 0 else seed + self._count
         self._count += 1
         try:
-            p = predict(self.model, m, self._settings(), seed, cancelled=lambda: self._stop)
+            p = predict(self.model, m, self._settings(), seed, cancelled=lambda: self._stop or self._superseded)
         except OctnetError as e:
             self.get_logger().warning(f"no prediction for the {i.width}x{i.height} map: {e}")
             self.markers_pub.publish(clear_markers(frame, stamp))
+            self._last_digest = digest
             return
-        if self._stop:  # cut short by shutdown: publish nothing partial
+        if self._stop or self._superseded:  # cut short by shutdown or a newer map: publish nothing partial
+            self.get_logger().debug("prediction superseded before it was complete")
             return
         self._publish_paths(p.trajectories, frame, stamp)
         width = max(2 * float(i.resolution), 0.02)
@@ -180,6 +199,7 @@ class Predictor(Node):
             self.markers_pub.publish(markers_cdr(marker_parts(p.trajectories, frame, stamp, width)))
         else:
             self.markers_pub.publish(trajectories_to_markers(p.trajectories, frame, stamp, width))
+        self._last_digest = digest
         self.get_logger().info(
             f"prediction: map {i.width}x{i.height} at {i.resolution:g} m, {p.n_windows} windows of "
             f"{p.cell_size:g} m cells, "

@@ -14,10 +14,14 @@ VOLATILE_MAP_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliabil
 
 #: publisher/subscriber depth of ``predicted_paths``: one prediction's paths all fit
 PATH_QUEUE = 1000
-PATHS_QOS = QoSProfile(depth=PATH_QUEUE, reliability=ReliabilityPolicy.RELIABLE)
+#: ``predicted_paths``: reliable and transient_local, so a subscriber that starts (or is
+#: discovered) after a prediction went out still gets its paths; a volatile subscriber works too
+PATHS_QOS = QoSProfile(depth=PATH_QUEUE, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-#: ``predicted_paths/markers``: the latest few MarkerArrays, for RViz
-MARKERS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+#: ``predicted_paths/markers``: the latest MarkerArray, latched like the paths (for RViz)
+MARKERS_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def map_qos(durability: str) -> QoSProfile:

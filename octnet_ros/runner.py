@@ -1,10 +1,13 @@
 """Spinning a node until SIGINT/SIGTERM, shared by the package's nodes."""
 from __future__ import annotations
 
+import os
 import sys
 from typing import Callable
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
@@ -16,16 +19,27 @@ def run(make_node: Callable[[], Node], name: str, args: list[str] | None = None)
 
     Init rclpy, build the node, spin it in a single-threaded executor until SIGINT/SIGTERM
     (a node's own work threads are its business: it stops them in ``destroy_node``).
-    A user's mistake (bad parameter, missing file) prints one line and returns 2.
+    A user's mistake (a parameter out of range or of the wrong type, a params file that cannot
+    be read, a missing model file) prints one line and returns 2.
     """
-    rclpy.init(args=args if args is not None else sys.argv)
+    argv = list(args if args is not None else sys.argv)
+    for flag, path in zip(argv, argv[1:]):
+        if flag == "--params-file" and not os.access(path, os.R_OK):
+            print(f"{name}: error: --params-file {path}: no such readable file", file=sys.stderr)
+            return 2
+    try:
+        rclpy.init(args=argv)
+    except RCLError as e:  # e.g. --params-file that does not exist or does not parse
+        first = str(e).split(", at ")[0]
+        print(f"{name}: error: {first}", file=sys.stderr)
+        return 2
     node = None
     try:
         node = make_node()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except OctnetError as e:
+    except (OctnetError, ParameterException) as e:
         print(f"{name}: error: {e}", file=sys.stderr)
         return 2
     finally:

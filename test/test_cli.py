@@ -93,8 +93,8 @@ def test_plot_draws_a_generate_json(trained, dataset, tmp_path):
 
 @pytest.mark.parametrize("argv, message", [
     (["generate", "--map", "missing.txt", "--out", "x.json"], "map file not found"),
-    (["generate", "--num", "-1", "--map", "m.txt", "--out", "x.json"], "expected an integer >= 0"),
-    (["generate", "--points", "1", "--map", "m.txt", "--out", "x.json"], "--points must be >= 2"),
+    (["generate", "--num", "-1", "--map", "m.txt", "--out", "x.json"], "expected an integer in [0, 100,000]"),
+    (["generate", "--points", "1", "--map", "m.txt", "--out", "x.json"], "expected an integer in [2, 10,000]"),
     (["train", "--dataset", "nowhere", "--out", "m", "--epochs", "1"], "dataset folder not found"),
     (["train", "--dataset", ".", "--out", "m", "--dist", "cauchy"], "invalid choice"),
     (["generate", "--model", "nowhere/model", "--map", str(ROOT / "octnet_core/data/example_office.yaml"),
@@ -102,8 +102,8 @@ def test_plot_draws_a_generate_json(trained, dataset, tmp_path):
 ])
 def test_user_mistakes_give_one_line_and_exit_2(argv, message, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    argparse_errors = ("expected an integer >= 0", "invalid choice", "--points must be >= 2")
-    with pytest.raises(SystemExit) if message in argparse_errors \
+    argparse_errors = ("expected an integer in", "invalid choice")
+    with pytest.raises(SystemExit) if any(message.startswith(a) for a in argparse_errors) \
             else _no_exit() as ctx:
         rc = main(argv)
     code = ctx.value.code if isinstance(ctx, pytest.ExceptionInfo) else rc
@@ -151,7 +151,7 @@ def test_every_method_trains_generates_and_evaluates_through_the_cli(dataset, tm
     capsys.readouterr()
     out = tmp_path / "g.json"
     assert main(["generate", "--method", "gan", "--model", str(tmp_path / "gan"), "--map",
-                 str(dataset / "occtraj_synthetic11_map.txt"), "--num", "4", "--max-attempts", "20",
+                 str(dataset / "occtraj_synthetic11_map.txt"), "--num", "4", "--max-attempts", "20", "--fallback",
                  "--out", str(out)]) == 0
     data = json.loads(out.read_text())
     assert data["method"] == "gan"
@@ -165,7 +165,8 @@ def test_every_method_trains_generates_and_evaluates_through_the_cli(dataset, tm
     table = capsys.readouterr().out
     assert "| accept | fallback | generation s/map | maps |" in table
     for method in small:
-        assert f"| {method} ({method}) |" in table
+        fallback = ", paper's fallback" if method in ("gan", "cvae") else ""
+        assert f"| {method} ({method}{fallback}) |" in table
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -13,6 +13,8 @@ from conftest import ROOT
 rclpy = pytest.importorskip("rclpy")
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
+from octnet_ros.qos import MARKERS_QOS  # noqa: E402
+
 from octnet_core.maps import read_map_server_yaml  # noqa: E402
 from octnet_ros.testing import stop_node  # noqa: E402
 
@@ -42,7 +44,7 @@ def test_colcon_build_installs_a_working_predictor(tmp_path, ros_env, listener):
                             stderr=subprocess.STDOUT, text=True)
     node = listener.node
     markers: list[MarkerArray] = []
-    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
+    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, MARKERS_QOS)
     pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
     try:
         good = read_map_server_yaml(ROOT / "octnet_core/data/example_office.yaml")

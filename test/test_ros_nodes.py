@@ -12,7 +12,7 @@ from conftest import ROOT
 
 rclpy = pytest.importorskip("rclpy")
 from nav_msgs.msg import Path  # noqa: E402
-from octnet_ros.qos import PATHS_QOS  # noqa: E402
+from octnet_ros.qos import MARKERS_QOS, PATHS_QOS  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
@@ -22,9 +22,8 @@ from octnet_ros.testing import start_node, stop_node  # noqa: E402
 
 EXAMPLE = ROOT / "octnet_core/data/example_office.yaml"
 
-# Separate processes over real DDS: discovery timing on a loaded 2-core machine occasionally makes
-# a run fail (about 1 in 6 full runs of this file, seen while developing); each test gets two reruns.
-pytestmark = pytest.mark.flaky(reruns=2)
+# No reruns: the node's outputs are transient_local, so a subscription matched after a prediction
+# went out still receives it (the race that made these tests flaky).
 
 
 _start, _stop = start_node, stop_node
@@ -36,26 +35,18 @@ def test_latched_map_is_predicted_on_and_paths_lie_in_free_space(ros_env, listen
     markers: list[MarkerArray] = []
     node.create_subscription(Path, "predicted_paths", paths.append,
                              PATHS_QOS)
-    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
-    regen = node.create_client(Trigger, "/predictor/regenerate")
+    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, MARKERS_QOS)
     pub = _start("octnet_ros.map_publisher", ros_env, f"yaml_filename:={EXAMPLE}")
     pred = None
     try:
         listener.spin_until(lambda: node.count_publishers("/map") >= 1, 20, 0.1)
         assert node.count_publishers("/map") == 1, "map_publisher did not come up"
-        # the map is latched before the predictor exists
+        # the map is latched before the predictor exists; the paths are latched for us in turn,
+        # however late our subscription is matched
         pred = _start("octnet_ros.predictor", ros_env, "model_cell_size:=0.5", "trajectories_per_window:=12",
                       params_file=str(ROOT / "config/predictor.yaml"))
-        deadline = time.time() + 40
-        asked = False
-        while not (markers and len(markers[-1].markers) > 1) and time.time() < deadline:
-            executor.spin_once(timeout_sec=0.1)
-            if not asked and node.count_publishers("/predicted_paths") and time.time() > deadline - 30:
-                # our subscription may have been discovered after the first prediction went out
-                if regen.wait_for_service(timeout_sec=0.1) and not paths:
-                    regen.call_async(Trigger.Request())
-                    asked = True
-        assert markers and len(markers[-1].markers) > 1, "no prediction arrived"
+        assert listener.spin_until(lambda: markers and len(markers[-1].markers) > 1 and len(paths) >= 12, 40), \
+            "no prediction arrived"
         for _ in range(20):
             executor.spin_once(timeout_sec=0.05)
         m = read_map_server_yaml(EXAMPLE)
@@ -99,7 +90,7 @@ def test_bad_maps_never_kill_the_node_and_the_next_good_map_is_served(ros_env, l
     node = listener.node
     map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
     markers: list[MarkerArray] = []
-    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
+    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, MARKERS_QOS)
     pred = _start("octnet_ros.predictor", ros_env, "model_cell_size:=0.5", "max_cells:=1000000")
     good = read_map_server_yaml(EXAMPLE)
     try:
@@ -167,7 +158,7 @@ def test_unchanged_republish_is_ignored_regenerate_resamples_and_growing_maps_ar
     map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
     markers: list[MarkerArray] = []
     paths: list[Path] = []
-    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
+    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, MARKERS_QOS)
     node.create_subscription(Path, "predicted_paths", paths.append,
                              PATHS_QOS)
     regen = node.create_client(Trigger, "/predictor/regenerate")
@@ -230,7 +221,7 @@ def test_a_hundred_malformed_maps_interleaved_with_good_ones(ros_env, listener):
     node = listener.node
     map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
     markers: list[MarkerArray] = []
-    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
+    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, MARKERS_QOS)
     pred = _start("octnet_ros.predictor", ros_env, "model_cell_size:=0.5", "max_cells:=1000000",
                   "trajectories_per_window:=3")
     good = read_map_server_yaml(EXAMPLE)
@@ -242,17 +233,26 @@ def test_a_hundred_malformed_maps_interleaved_with_good_ones(ros_env, listener):
 
     def malformed(i):
         m = map_to_grid(good, "map", node.get_clock().now().to_msg())
-        k = i % 5
+        k = i % 8
         if k == 0:
             m.data = m.data[: -(1 + i % 7)]
-        elif k == 1:
-            m.info.resolution = (0.0, float("nan"), -0.5, float("inf"))[i % 4]
+        elif k == 1:  # zero, NaN, negative, infinite, denormal (float32 1e-45) and absurdly coarse
+            m.info.resolution = (0.0, float("nan"), -0.5, float("inf"), 1e-45, 1e9)[i % 6]
         elif k == 2:
             m.info.origin.position.y = float("nan")
         elif k == 3:
             m.info.width, m.info.height, m.data = 0, 0, []
+        elif k == 4:  # an origin orientation that is no rotation
+            q = m.info.origin.orientation
+            q.x = q.y = q.z = q.w = 0.0 if (i // 8) % 2 == 0 else float("nan")
+        elif k == 5:  # cell values outside -1..100 (int8 101..127, -2..-128)
+            data = np.frombuffer(bytes(m.data), np.int8).copy()
+            data[i % data.size] = (101, -2, 127, -128)[(i // 8) % 4]
+            m.data = data.tobytes()
+        elif k == 6:  # width x height that disagrees with the data
+            m.info.width += 1
         else:  # no free window: all occupied or all unknown, alternately (an unchanged map is ignored)
-            m.data = bytes([100 if (i // 5) % 2 == 0 else 0xFF]) * (good.shape[0] * good.shape[1])
+            m.data = bytes([100 if (i // 8) % 2 == 0 else 0xFF]) * (good.shape[0] * good.shape[1])
         return m
 
     try:
@@ -275,7 +275,8 @@ def test_a_hundred_malformed_maps_interleaved_with_good_ones(ros_env, listener):
         log = _stop(pred)
     # a map still pending when a newer one arrives is replaced (keep only the latest), so not every
     # one of the hundred need be logged; every kind must be, and each with its reason
-    for text in ("data has", "resolution must be", "non-finite", "map size is 0x0", "no 40x40-cell window"):
+    for text in ("data has", "resolution must be", "non-finite", "map size is 0x0", "no 40x40-cell window",
+                 "is not a rotation", "outside -1..100"):
         assert text in log, text
     assert "Traceback" not in log
 
@@ -293,7 +294,7 @@ def test_a_large_rotated_map_is_tiled_and_every_pose_is_free(ros_env, listener):
     markers: list[MarkerArray] = []
     node.create_subscription(Path, "predicted_paths", paths.append,
                              PATHS_QOS)
-    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, 10)
+    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, MARKERS_QOS)
     # 2000 x 2000 cells at 0.05 m: 2 m corridors every 6 m, an unknown strip, a rotated origin
     data = np.full((2000, 2000), 100, np.int8)
     for k in range(60, 2000, 120):

@@ -1,0 +1,187 @@
+"""The predictor under odd input, floods, parameter changes and signals (separate processes, DDS)."""
+from __future__ import annotations
+
+import math
+import re
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+
+rclpy = pytest.importorskip("rclpy")
+from nav_msgs.msg import OccupancyGrid, Path  # noqa: E402
+from visualization_msgs.msg import MarkerArray  # noqa: E402
+
+from octnet_core.maps import OccupancyMap, read_map_server_yaml  # noqa: E402
+from octnet_ros.conversions import map_to_grid  # noqa: E402
+from octnet_ros.qos import MAP_QOS, MARKERS_QOS, PATHS_QOS  # noqa: E402
+from octnet_ros.testing import start_node, stop_node  # noqa: E402
+
+EXAMPLE = ROOT / "octnet_core/data/example_office.yaml"
+
+
+def _room(n: int = 100, res: float = 0.1) -> np.ndarray:
+    data = np.full((n, n), 100, np.int8)
+    data[5:n - 5, 5:n - 5] = 0
+    data[n // 2 - 2:n // 2 + 2, 5:n // 2] = 100  # a wall into the room
+    return data
+
+
+def _batches(paths: list[Path]) -> dict:
+    out: dict = {}
+    for p in paths:
+        out.setdefault((p.header.stamp.sec, p.header.stamp.nanosec), []).append(p)
+    return out
+
+
+def test_origin_quaternions_of_any_length_are_normalised_and_zero_is_refused(ros_env, listener):
+    node = listener.node
+    map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
+    paths: list[Path] = []
+    markers: list[MarkerArray] = []
+    node.create_subscription(Path, "predicted_paths", paths.append, PATHS_QOS)
+    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, MARKERS_QOS)
+    pred = start_node("octnet_ros.predictor", ros_env, "model_cell_size:=0.1", "trajectories_per_window:=5")
+    try:
+        listener.wait_for_predictor()
+        yaw = 0.7
+        for i, k in enumerate((1e-3, 0.5, 2.0, 10.0)):
+            data = _room()
+            data[0, i] = 0  # new content each time
+            m = OccupancyMap(data, 0.1, (1.0, -2.0, yaw))
+            msg = map_to_grid(m, "map", node.get_clock().now().to_msg())
+            q = msg.info.origin.orientation
+            q.z, q.w = k * math.sin(yaw / 2), k * math.cos(yaw / 2)
+            markers.clear()
+            paths.clear()
+            map_pub.publish(msg)
+            assert listener.spin_until(lambda: any(len(ma.markers) > 1 for ma in markers), 20), f"no prediction, k={k}"
+            listener.spin_until(lambda: False, 0.3)
+            batch = max(_batches(paths).items())[1]
+            xy = np.array([[[q.pose.position.x, q.pose.position.y] for q in p.poses] for p in batch])
+            assert len(batch) > 0 and not m.cells_blocked(m.world_to_grid(xy)).any(), f"poses off free cells, k={k}"
+        msg = map_to_grid(OccupancyMap(_room(), 0.1), "map", node.get_clock().now().to_msg())
+        msg.info.origin.orientation.w = 0.0
+        markers.clear()
+        map_pub.publish(msg)
+        assert listener.spin_until(lambda: any(len(ma.markers) == 1 for ma in markers), 10), "no clearing"
+    finally:
+        log = stop_node(pred)
+    assert "is not a rotation" in log
+
+
+def test_one_sigint_stops_the_node_twenty_times_in_a_row(ros_env, listener):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    from std_srvs.srv import Trigger
+
+    node = listener.node
+    map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
+    map_pub.publish(map_to_grid(read_map_server_yaml(EXAMPLE), "map", node.get_clock().now().to_msg()))
+    setp = node.create_client(SetParameters, "/predictor/set_parameters")
+    regen = node.create_client(Trigger, "/predictor/regenerate")
+    times = []
+    for run in range(20):
+        pred = start_node("octnet_ros.predictor", ros_env)
+        try:
+            assert listener.spin_until(lambda: setp.service_is_ready() and regen.service_is_ready(), 30, 0.05), \
+                f"run {run}: predictor did not come up"
+            value = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=3 + run % 5)
+            calls = [regen.call_async(Trigger.Request()),
+                     setp.call_async(SetParameters.Request(
+                         parameters=[Parameter(name="trajectories_per_window", value=value)])),
+                     regen.call_async(Trigger.Request())]
+            assert listener.spin_until(lambda: all(c.done() for c in calls), 10), f"run {run}: no answers"
+            t = time.perf_counter()
+            pred.send_signal(2)  # one SIGINT, while predictions are requested or running
+            try:
+                pred.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                pytest.fail(f"run {run}: the predictor ignored SIGINT for 10 s")
+            times.append(time.perf_counter() - t)
+            assert pred.returncode == 0, f"run {run}: exit status {pred.returncode}"
+        finally:
+            stop_node(pred)
+    assert max(times) < 2.0, f"SIGINT to exit took up to {max(times):.2f} s: {np.round(times, 2)}"
+
+
+def test_the_newest_map_of_a_flood_wins(ros_env, listener):
+    """100 Hz of growing maps with a moving origin: the last one is answered soon after the flood."""
+    node = listener.node
+    map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
+    markers: list[tuple[float, MarkerArray]] = []
+    node.create_subscription(MarkerArray, "predicted_paths/markers",
+                             lambda ma: markers.append((time.perf_counter(), ma)), MARKERS_QOS)
+    pred = start_node("octnet_ros.predictor", ros_env, "max_cells:=1000000")
+    try:
+        listener.wait_for_predictor()
+        n_maps = 300
+        t_end = 0.0
+        for i in range(n_maps):
+            n = 100 + i  # growing, 100 -> 399 cells
+            data = np.full((n, n), 100, np.int8)
+            for k in range(5, n - 20, 30):
+                data[k:k + 15, 5:n - 5] = 0
+                data[5:n - 5, k:k + 15] = 0
+            m = OccupancyMap(data, 0.1, (-0.05 * i, 0.03 * i, 0.0))
+            map_pub.publish(map_to_grid(m, "map", node.get_clock().now().to_msg()))
+            t_end = time.perf_counter()
+            listener.spin_until(lambda: False, 0.01, 0.005)  # ~100 Hz, and take what arrives
+        # the last map is answered; then nothing more comes (no stale map after it)
+        assert listener.spin_until(lambda: markers and markers[-1][0] > t_end and len(markers[-1][1].markers) > 1,
+                                   15), "the last map was not answered"
+        first_after = next(t for t, ma in markers if t > t_end and len(ma.markers) > 1)
+        listener.spin_until(lambda: False, 1.5)
+        assert pred.poll() is None
+    finally:
+        log = stop_node(pred)
+    sizes = re.findall(r"prediction: map (\d+)x(\d+)", log)
+    assert sizes and sizes[-1] == (str(99 + n_maps), str(99 + n_maps)), f"last prediction was for {sizes[-1:]}"
+    assert len(sizes) < n_maps / 2  # stale maps were skipped or cut short, not all predicted
+    latency = first_after - t_end
+    assert latency < 5.0, f"the last map was answered {latency:.2f} s after the flood"  # bench: < 1 s idle
+
+
+def test_a_changed_parameter_predicts_again(ros_env, listener):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    node = listener.node
+    map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
+    paths: list[Path] = []
+    node.create_subscription(Path, "predicted_paths", paths.append, PATHS_QOS)
+    setp = node.create_client(SetParameters, "/predictor/set_parameters")
+    pred = start_node("octnet_ros.predictor", ros_env, "model_cell_size:=0.5", "trajectories_per_window:=8")
+    try:
+        listener.wait_for_predictor()
+        map_pub.publish(map_to_grid(read_map_server_yaml(EXAMPLE), "map", node.get_clock().now().to_msg()))
+        assert listener.spin_until(lambda: len(_batches(paths)) == 1 and len(paths) == 8, 20), "no first prediction"
+        assert listener.spin_until(setp.service_is_ready, 10)
+        value = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=3)
+        fut = setp.call_async(SetParameters.Request(parameters=[Parameter(name="trajectories_per_window",
+                                                                          value=value)]))
+        assert listener.spin_until(fut.done, 10) and fut.result().results[0].successful
+        assert listener.spin_until(lambda: len(_batches(paths)) == 2 and len(max(_batches(paths).items())[1]) >= 3,
+                                   20), "no prediction after the change"
+        listener.spin_until(lambda: False, 0.5)
+        assert len(_batches(paths)) == 2 and len(max(_batches(paths).items())[1]) == 3
+    finally:
+        stop_node(pred)
+
+
+@pytest.mark.parametrize("args, text", [
+    (["-p", "window_stride:=0"], "window_stride out of range"),
+    (["-p", "window_stride:=abc"], "expecting type 'INTEGER'"),
+    (["--params-file", "/nonexistent/predictor.yaml"], "no such readable file"),
+    (["-p", "model_path:=/nonexistent/model"], "model not found"),
+    (["-p", "map_durability:=sometimes"], "map_durability must be"),
+])
+def test_startup_mistakes_give_one_line_and_exit_2(ros_env, args, text):
+    r = subprocess.run([sys.executable, "-m", "octnet_ros.predictor", "--ros-args", *args], env=ros_env,
+                       capture_output=True, text=True, timeout=60)
+    lines = [ln for ln in (r.stdout + r.stderr).splitlines() if ln.strip()]
+    assert r.returncode == 2 and len(lines) == 1 and text in lines[0], (r.returncode, lines)
