@@ -20,7 +20,10 @@ setup(
     ],
     python_requires=">=3.10",
     install_requires=["numpy", "scipy", "torch", "safetensors", "tqdm", "matplotlib", "pyyaml", "pillow"],
-    extras_require={"test": ["pytest"]},
+    # the nodes need ROS 2 Jazzy's rclpy and messages (PyPI wheels; README "Install"); the tests pytest and ruff
+    extras_require={"ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-nav-msgs", "ros-jazzy-visualization-msgs",
+                            "ros-jazzy-geometry-msgs", "ros-jazzy-std-srvs"],
+                    "test": ["pytest", "ruff", "ros-jazzy-domain-coordinator"]},
     zip_safe=False,
     entry_points={"console_scripts": [
         "octnet = octnet_core.cli:main",

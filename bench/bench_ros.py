@@ -71,6 +71,7 @@ def main() -> None:
         maps = {"40x40 cells (example map, 0.5 m)": read_map_server_yaml(ROOT / "octnet_core/data/example_office.yaml"),
                 "2000x2000 cells at 0.05 m": corridors(2000, 0.05)}
         results = {}
+        peaks = {"idle (model loaded)": peak_memory_mib(pred.pid)}
         for label, m in maps.items():
             lat = []
             for r in range(args.repeats + 1):
@@ -89,7 +90,7 @@ def main() -> None:
                 if r:  # the first is a warm-up
                     lat.append(got[0][0] - t)
             results[label] = np.array(lat)
-        peak = peak_memory_mib(pred.pid)  # read before the process ends
+            peaks[label] = peak_memory_mib(pred.pid)  # VmHWM so far, read while the process runs
         log = stop_node(pred)
         node.destroy_node()
         rclpy.try_shutdown()
@@ -106,7 +107,8 @@ def main() -> None:
               f"{pct(1000 * lat, 50)} | {pct(1000 * lat, 95)} |")
     if args.log:
         print("\n".join(ln for ln in log.splitlines() if "prediction:" in ln))
-    print(f"\nnode peak resident memory (VmHWM): {peak:.0f} MiB" if peak else "\n(peak memory not readable)")
+    print("\nnode peak resident memory (VmHWM) " + ", ".join(
+        f"after {label}: {mib:.0f} MiB" if mib else f"after {label}: not readable" for label, mib in peaks.items()))
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, complete_predictions
 
 rclpy = pytest.importorskip("rclpy")
 from nav_msgs.msg import OccupancyGrid, Path  # noqa: E402
@@ -59,9 +59,8 @@ def test_origin_quaternions_of_any_length_are_normalised_and_zero_is_refused(ros
             markers.clear()
             paths.clear()
             map_pub.publish(msg)
-            assert listener.spin_until(lambda: any(len(ma.markers) > 1 for ma in markers), 20), f"no prediction, k={k}"
-            listener.spin_until(lambda: False, 0.3)
-            batch = max(_batches(paths).items())[1]
+            assert listener.spin_until(lambda: complete_predictions(paths, markers), 20), f"no prediction, k={k}"
+            batch = max(complete_predictions(paths, markers).items())[1]
             xy = np.array([[[q.pose.position.x, q.pose.position.y] for q in p.poses] for p in batch])
             assert len(batch) > 0 and not m.cells_blocked(m.world_to_grid(xy)).any(), f"poses off free cells, k={k}"
         msg = map_to_grid(OccupancyMap(_room(), 0.1), "map", node.get_clock().now().to_msg())

@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, complete_predictions
 
 rclpy = pytest.importorskip("rclpy")
 from nav_msgs.msg import Path  # noqa: E402
@@ -168,22 +168,19 @@ def test_unchanged_republish_is_ignored_regenerate_resamples_and_growing_maps_ar
     seen: set = set()
 
     def wait_prediction(timeout=20.0):
-        """Tell whether a MarkerArray of a prediction not seen before (by stamp) has arrived."""
+        """Tell whether a prediction not seen before (by stamp) has arrived whole."""
         def new() -> bool:
-            fresh = {(ma.markers[0].header.stamp.sec, ma.markers[0].header.stamp.nanosec)
-                     for ma in markers if len(ma.markers) > 1} - seen
+            fresh = set(complete_predictions(paths, markers)) - seen
             seen.update(fresh)
             return bool(fresh)
 
         return listener.spin_until(new, timeout)
 
     def last_batch():
-        last = max((p.header.stamp.sec, p.header.stamp.nanosec) for p in paths)
-        return [p for p in paths if (p.header.stamp.sec, p.header.stamp.nanosec) == last]
+        return max(complete_predictions(paths, markers).items())[1]
 
     try:
         listener.wait_for_predictor("/predicted_paths")
-        time.sleep(1.0)  # let the predictor's publishers match our subscriptions
         map_pub.publish(map_to_grid(good, "map", node.get_clock().now().to_msg()))
         assert wait_prediction(), "no prediction for the first map"
         first = [[(q.pose.position.x, q.pose.position.y) for q in p.poses] for p in last_batch()]
@@ -305,10 +302,8 @@ def test_a_large_rotated_map_is_tiled_and_every_pose_is_free(ros_env, listener):
     pred = _start("octnet_ros.predictor", ros_env, "max_cells:=5000000", "trajectories_per_window:=2")
     try:
         listener.wait_for_predictor("/predicted_paths")
-        time.sleep(1.0)  # let the predictor's publishers match our subscriptions
         map_pub.publish(map_to_grid(big, "map", node.get_clock().now().to_msg()))
-        assert listener.spin_until(lambda: any(len(ma.markers) > 1 for ma in markers), 90), "no prediction"
-        listener.spin_until(lambda: False, 1.0)  # the last paths
+        assert listener.spin_until(lambda: complete_predictions(paths, markers), 90), "no prediction"
         assert len(paths) > 50  # many windows, two paths each
         xy = np.array([[q.pose.position.x, q.pose.position.y] for p in paths for q in p.poses])
         assert not big.cells_blocked(big.world_to_grid(xy)).any()  # metres, rotated frame, free cells
