@@ -119,11 +119,12 @@ def main() -> None:
         for i in range(args.bad):
             markers.clear()
             pub.publish(bad_map(i, good, node.get_clock().now().to_msg()))
-            cleared += spin(0.05, lambda: any(len(ma.markers) == 1 for _, ma in markers))  # 20 Hz
+            cleared += spin(0.05, lambda: any(len(ma.markers) == 1 for _, ma in markers))
+            spin(max(0.0, t0 + (i + 1) / 20 - time.perf_counter()))  # 20 Hz
             if i % 10 == 9:
                 data = good.data.copy()
-                data[0, (i // 10) % good.shape[1]] ^= 100  # new content
-                data[1, (i // 400) % good.shape[1]] ^= 100
+                for r, c in ((0, (i // 10) % good.shape[1]), (1, (i // 400) % good.shape[1])):
+                    data[r, c] = 0 if data[r, c] else 100  # new content, every value valid
                 m = OccupancyMap(data, good.resolution, good.origin)
                 markers.clear()
                 paths.clear()

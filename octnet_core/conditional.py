@@ -124,6 +124,29 @@ def mlp(sizes: list[int], final_activation: bool = False) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+def _fused_layers(seq: nn.Sequential, w_std: np.ndarray, w_mean: np.ndarray) -> list:
+    """Return a decoder's layers for sampling: ``(weight.T, bias)`` per Linear, ``(None, None)``
+    per LeakyReLU, with the standardisation (``* w_std + w_mean``, cells) folded into the last
+    Linear so the output needs no further arithmetic."""
+    mods = list(seq)
+    if not mods or not all(isinstance(m, (nn.Linear, nn.LeakyReLU)) for m in mods) \
+            or not isinstance(mods[-1], nn.Linear) \
+            or any(isinstance(m, nn.LeakyReLU) and m.negative_slope != 0.2 for m in mods):
+        raise TypeError("the decoder must be Linear layers with LeakyReLU(0.2) between them")
+    std = torch.from_numpy(np.asarray(w_std, np.float32))
+    mean = torch.from_numpy(np.asarray(w_mean, np.float32))
+    out = []
+    with torch.no_grad():
+        for i, m in enumerate(mods):
+            if isinstance(m, nn.LeakyReLU):
+                out.append((None, None))
+            elif i == len(mods) - 1:
+                out.append(((m.weight * std[:, None]).T.contiguous(), m.bias * std + mean))
+            else:
+                out.append((m.weight.T.contiguous(), m.bias.detach().clone()))
+    return out
+
+
 @dataclass
 class WeightGenerator:
     """A trained generator of RBF weights conditioned on a map image (subclassed per method).
@@ -167,6 +190,7 @@ class WeightGenerator:
         gen = torch_generator(seed)
         net = self.network
         first, rest = net.decoder[0], net.decoder[1:]  # the first layer acts on cat([z, condition])
+        layers = _fused_layers(rest, self.w_std, self.w_mean)
         with torch.no_grad():
             cond = net.condition(torch.from_numpy(blocked.astype(np.float32)[:, None]))
             # the condition's share of the first layer, once per map instead of once per draw
@@ -177,14 +201,21 @@ class WeightGenerator:
         def draw(active: np.ndarray, b: int) -> np.ndarray:
             a = torch.from_numpy(np.asarray(active, np.int64))
             z = torch.randn(len(a) * b, net.latent, generator=gen)
-            h = (z @ w_z).view(len(a), b, -1) + from_cond[a][:, None, :]
-            w = rest(h.view(len(a) * b, -1)).view(len(a), b, -1)
-            return w.double().numpy() * self.w_std + self.w_mean  # (A, b, 2M) cells
+            h = (z @ w_z).view(len(a), b, -1).add_(from_cond[a][:, None, :]).view(len(a) * b, -1)
+            for weight, bias in layers:  # Linear layers, LeakyReLU(0.2) in place between them
+                if weight is None:
+                    torch.nn.functional.leaky_relu_(h, 0.2)
+                else:
+                    h = torch.addmm(bias, h, weight)
+            return h.view(len(a), b, -1).double().numpy()  # (A, b, 2M) cells
 
         return Draws(draw)
 
     def save(self, path: str | Path) -> tuple[Path, Path]:
-        """Write ``path.safetensors`` (network, standardisation) and ``path.json`` (metadata)."""
+        """Write ``path.safetensors`` (network, standardisation) and ``path.json`` (metadata).
+
+        The arrays written are the network's own, not the fused ones of :meth:`draws`.
+        """
         arrays = {**module_arrays(self.network), "w_mean": self.w_mean.astype(np.float64),
                   "w_std": self.w_std.astype(np.float64)}
         return write_model(path, self.method, self.config, self.window_shape, arrays, self.info)

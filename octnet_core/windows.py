@@ -30,6 +30,23 @@ def resample_blocked(m: OccupancyMap, cell_size: float,
     blocked = m.blocked(occupied_threshold)
     hs, ws = blocked.shape
     h, w = max(1, math.ceil(hs / f - 1e-6)), max(1, math.ceil(ws / f - 1e-6))
+    k = round(f)
+    if k >= 1 and abs(f - k) <= 1e-6 * max(1.0, f):  # a whole number of source cells per model cell
+        return _blockwise_any(blocked, k, h, w)
+    return _summed_area_any(blocked, f, h, w)
+
+
+def _blockwise_any(blocked: np.ndarray, k: int, h: int, w: int) -> np.ndarray:
+    """Return ``(h, w)``: any blocked cell in each k x k block (beyond the map counts as blocked)."""
+    hs, ws = blocked.shape
+    padded = np.ones((h * k, w * k), dtype=bool)
+    padded[:hs, :ws] = blocked[:h * k, :w * k]
+    return padded.reshape(h, k, w, k).any(axis=(1, 3))
+
+
+def _summed_area_any(blocked: np.ndarray, f: float, h: int, w: int) -> np.ndarray:
+    """Return ``(h, w)``: any blocked source cell under each cell of ``f`` source cells (any f)."""
+    hs, ws = blocked.shape
     # summed-area table: blocked count of any source rectangle in O(1), vectorised over all cells
     sat = np.zeros((hs + 1, ws + 1), dtype=np.int32)  # counts < 2**31 up to max_cells
     np.cumsum(blocked, axis=0, dtype=np.int32, out=sat[1:, 1:])

@@ -20,6 +20,7 @@ import typing
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 from nav_msgs.msg import OccupancyGrid, Path
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
@@ -80,6 +81,9 @@ class Predictor(Node):
                 self.declare_parameter(f.name, f.default, descriptor(f, hints[f.name]))
 
         path = self.get_parameter("model_path").value or str(default_model_path())
+        # one torch thread: the sampler's batches are too small for intra-op threads to pay on two
+        # cores (a 2000x2000 map: 590 ms with one thread, 600-1100 ms with two, in-process)
+        torch.set_num_threads(1)
         self.model = load_model(path)
         durability = self.get_parameter("map_durability").value
         try:

@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -23,25 +24,44 @@ def ros_environment(domain: int, log_dir: str) -> dict:
 
 
 def start_node(module: str, env: dict, *params: str, params_file: str | None = None) -> subprocess.Popen:
-    """``python -m module --ros-args [--params-file F] -p NAME:=VALUE ...`` in its own process."""
+    """Start ``python -m module --ros-args [--params-file F] -p NAME:=VALUE ...`` in its own process.
+
+    Its output goes to a temporary file, not a pipe: a pipe nobody reads fills up after 64 KB of
+    log lines and then blocks the node's next log call (a soak of a thousand warnings did).
+    """
     args = [sys.executable, "-m", module, "--ros-args"]
     if params_file:
         args += ["--params-file", params_file]
     for p in params:
         args += ["-p", p]
-    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    log = tempfile.TemporaryFile(mode="w+")
+    proc = subprocess.Popen(args, env=env, stdout=log, stderr=subprocess.STDOUT, text=True)
+    proc.log_file = log
+    return proc
 
 
 def stop_node(p: subprocess.Popen, timeout: float = 10.0) -> str:
-    """SIGINT by PID, then collect its output (SIGKILL only if it has not stopped in ``timeout`` s)."""
+    """SIGINT by PID, then return its output (SIGKILL only if it has not stopped in ``timeout`` s)."""
     if p.poll() is None:
         p.send_signal(signal.SIGINT)
+    if getattr(p, "log_file", None) is None and p.stdout is not None:  # started elsewhere, with a pipe
+        try:
+            out, _ = p.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            out, _ = p.communicate()
+        return out or ""
     try:
-        out, _ = p.communicate(timeout=timeout)
+        p.wait(timeout=timeout)
     except subprocess.TimeoutExpired:
         p.kill()
-        out, _ = p.communicate()
-    return out or ""
+        p.wait()
+    log = getattr(p, "log_file", None)
+    if log is not None and not log.closed:
+        log.seek(0)
+        p.log_text = log.read()
+        log.close()
+    return getattr(p, "log_text", "")
 
 
 def peak_memory_mib(pid: int) -> float | None:

@@ -91,3 +91,16 @@ def test_resampling_is_not_thrown_off_by_float32_resolutions():
     rounded = resample_blocked(OccupancyMap(data, float(np.float32(0.05))), 0.3)
     assert np.array_equal(exact, rounded)
     assert exact[:, :5].all() and not exact[:, 5:].any()
+
+
+def test_blockwise_resampling_agrees_with_the_summed_area_table():
+    import math
+
+    from octnet_core.windows import _blockwise_any, _summed_area_any
+
+    rng = np.random.default_rng(0)
+    for shape, f in [((200, 200), 6.0), ((97, 131), 5.0), ((50, 61), 1.0), ((333, 222), 0.3 / 0.05000000074505806),
+                     ((7, 9), 4.0)]:
+        b = rng.random(shape) < 0.03
+        h, w = max(1, math.ceil(shape[0] / f - 1e-6)), max(1, math.ceil(shape[1] / f - 1e-6))
+        assert np.array_equal(_blockwise_any(b, round(f), h, w), _summed_area_any(b, f, h, w)), (shape, f)
