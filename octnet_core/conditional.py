@@ -125,9 +125,12 @@ def mlp(sizes: list[int], final_activation: bool = False) -> nn.Sequential:
 
 
 def _fused_layers(seq: nn.Sequential, w_std: np.ndarray, w_mean: np.ndarray) -> list:
-    """Return a decoder's layers for sampling: ``(weight.T, bias)`` per Linear, ``(None, None)``
-    per LeakyReLU, with the standardisation (``* w_std + w_mean``, cells) folded into the last
-    Linear so the output needs no further arithmetic."""
+    """Return a decoder's layers prepared for sampling.
+
+    ``(weight.T, bias)`` per Linear, ``(None, None)`` per LeakyReLU, with the standardisation
+    (``* w_std + w_mean``, cells) folded into the last Linear so the output needs no further
+    arithmetic.
+    """
     mods = list(seq)
     if not mods or not all(isinstance(m, (nn.Linear, nn.LeakyReLU)) for m in mods) \
             or not isinstance(mods[-1], nn.Linear) \

@@ -146,3 +146,20 @@ def test_every_method_predicts_on_large_maps_like_octnet(which, gan, cvae, synth
     if len(p.trajectories):
         assert not m.cells_blocked(m.world_to_grid(p.trajectories)).any()
     assert np.array_equal(p.trajectories, predict(model, m, s, seed=0).trajectories)
+
+
+@pytest.mark.parametrize("which", ["gan", "cvae"])
+def test_the_fused_decoder_draws_what_the_network_computes(which, gan, cvae, synthetic_envs):
+    import torch
+
+    from octnet_core.interface import torch_generator
+
+    model = {"gan": gan, "cvae": cvae}[which]
+    blocked = np.stack([e.map.blocked() for e in synthetic_envs[8:11]])
+    got = model.draws(blocked, 11)(np.array([2, 0]), 5)  # (2, 5, 2M)
+    net = model.network
+    with torch.no_grad():
+        z = torch.randn(10, net.latent, generator=torch_generator(11))
+        cond = net.condition(torch.from_numpy(blocked.astype(np.float32)[:, None]))[[2, 2, 2, 2, 2, 0, 0, 0, 0, 0]]
+        want = net.decoder(torch.cat([z, cond], dim=1)).double().numpy() * model.w_std + model.w_mean
+    assert np.allclose(got.reshape(10, -1), want, atol=1e-4 * np.abs(want).max())
