@@ -282,6 +282,41 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+# --- evaluate-tracks ----------------------------------------------------------------------------
+def cmd_evaluate_tracks(args) -> int:
+    from .maps import read_map_server_yaml
+    from .prediction import NoFreeSpaceError, PredictionSettings, predict
+    from .track_eval import Prior, baselines, score_prior
+    from .tracks import path_length, read_tracks
+
+    json_path = check_output(args.json, "--json") if args.json is not None else None
+    m = read_map_server_yaml(args.map)
+    held = read_tracks(args.tracks, args.split)
+    other = {"test": "reference", "reference": "test"}.get(args.split)
+    reference = [t.xy for t in read_tracks(args.tracks, other)] if other else None
+    model, method = _model_for(args.method, args.model)
+    try:
+        p = predict(model, m, PredictionSettings(), args.seed)
+        paths, note = list(p.trajectories), f"{p.n_windows} windows of {p.cell_size:g} m cells"
+    except NoFreeSpaceError as e:
+        paths, note = [], f"no prediction: {e}"
+    length = float(np.median([path_length(q) for q in paths])) if paths else 10.0
+    priors = [Prior(f"{method} (the node's defaults)", paths)] + baselines(m, paths, reference, args.seed)
+    rows = {pr.name: score_prior(m, pr, [t.xy for t in held], length, args.blur, args.seed) for pr in priors}
+    print(f"{Path(args.map).name}: {len(held)} held-out people ({args.split or 'all'}), {len(paths)} predicted paths "
+          f"({note}), segments of {length:.1f} m, heat maps blurred {args.blur:g} m\n")
+    cols = ["auc_free", "auc_tracked", "top10_share", "recall_m", "recall_1m", "precision_m", "paths"]
+    print("| prior | " + " | ".join(cols) + " |\n|" + "---|" * (len(cols) + 1))
+    for name, r in rows.items():
+        print(f"| {name} | " + " | ".join(f"{r[c]:.3f}" if isinstance(r[c], float) else str(r[c]) for c in cols) + " |")
+    if json_path is not None:
+        with Staged() as staged:
+            staged.path(json_path).write_text(json.dumps({"map": str(args.map), "tracks": str(args.tracks),
+                                                          "split": args.split, "segment_length_m": length,
+                                                          "blur_m": args.blur, "rows": rows}, indent=1))
+    return 0
+
+
 # --- plot -------------------------------------------------------------------------------------
 def _plot_comparison(args) -> int:
     from .datasets import load_environments
@@ -441,6 +476,21 @@ def build_parser() -> argparse.ArgumentParser:
                    "model's)")
     e.add_argument("--json", help="also write the figures as JSON")
     e.set_defaults(func=cmd_evaluate)
+
+    et = sub.add_parser("evaluate-tracks", formatter_class=fmt,
+                        help="score a model's prior on a map against real tracks of people, beside baselines",
+                        description="How good is this prior in my building: the node's prediction on a "
+                                    "map_server map scored against recorded tracks (docs/RESULTS.md, 'Real tracks').")
+    et.add_argument("--map", required=True, help="map_server YAML of the building")
+    et.add_argument("--tracks", required=True, help="CSV t,person,x,y[,split] in metres in the map's frame")
+    et.add_argument("--split", help="score against this split only (test: the other half, reference, is the "
+                                   "upper reference)")
+    et.add_argument("--method", choices=TRAINABLE, help="which method's shipped model (default: the default model)")
+    et.add_argument("--model", help="model path (default: the shipped model of --method)")
+    et.add_argument("--blur", type=_positive_float, default=0.5, help="heat maps' Gaussian blur, metres")
+    et.add_argument("--seed", type=int, default=0, help="random seed (prediction, baselines, ties)")
+    et.add_argument("--json", help="also write the figures as JSON")
+    et.set_defaults(func=cmd_evaluate_tracks)
 
     pl = sub.add_parser("plot", help="draw generated trajectories on their map", formatter_class=fmt,
                         description="Draw trajectories from an 'octnet generate' JSON on a map.")

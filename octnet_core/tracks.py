@@ -1,0 +1,90 @@
+"""Real tracks of people: ``t,person,x,y[,split]`` CSV files in metres in a map's frame.
+
+The format of ``realtracks-dev`` (one row per observation, sorted or not; ``split`` is
+``reference`` or ``test`` when present): :func:`read_tracks` returns each person's track in
+time order, and :func:`cut_segments` cuts tracks into pieces of a given length.
+"""
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import DatasetError
+
+
+@dataclass(frozen=True)
+class Track:
+    """One person's track: times ``(T,)`` seconds and points ``(T, 2)`` metres, in time order."""
+
+    person: str
+    t: np.ndarray
+    xy: np.ndarray
+    split: str | None = None
+
+
+def read_tracks(path: str | Path, split: str | None = None) -> list[Track]:
+    """Read a tracks CSV (columns ``t,person,x,y`` and optionally ``split``).
+
+    With ``split``, only the tracks of that split. Tracks of fewer than two points are dropped.
+    """
+    path = Path(path)
+    try:
+        with path.open(newline="") as f:
+            rows = list(csv.DictReader(f))
+    except OSError as e:
+        raise DatasetError(f"cannot read tracks {path}: {e.strerror}") from None
+    except (UnicodeDecodeError, csv.Error) as e:
+        raise DatasetError(f"{path}: not a CSV file ({e})") from None
+    if not rows or not {"t", "person", "x", "y"} <= set(rows[0]):
+        raise DatasetError(f"{path}: a tracks CSV needs the columns t,person,x,y[,split]")
+    if split is not None and "split" not in rows[0]:
+        raise DatasetError(f"{path}: has no 'split' column, so --split {split} cannot be applied")
+    people: dict[str, list[tuple[float, float, float]]] = {}
+    splits: dict[str, str | None] = {}
+    for i, r in enumerate(rows, start=2):
+        try:
+            t, x, y = float(r["t"]), float(r["x"]), float(r["y"])
+        except (TypeError, ValueError):
+            raise DatasetError(f"{path}: line {i}: t, x and y must be numbers") from None
+        if not (np.isfinite(t) and np.isfinite(x) and np.isfinite(y)):
+            raise DatasetError(f"{path}: line {i}: t, x and y must be finite")
+        people.setdefault(r["person"], []).append((t, x, y))
+        splits[r["person"]] = r.get("split")
+    tracks = []
+    for person, obs in people.items():
+        if split is not None and splits[person] != split:
+            continue
+        a = np.array(sorted(obs))
+        if len(a) >= 2:
+            tracks.append(Track(person, a[:, 0], a[:, 1:], splits[person]))
+    if not tracks:
+        raise DatasetError(f"{path}: no track of two points or more" + (f" in split '{split}'" if split else ""))
+    return tracks
+
+
+def path_length(xy: np.ndarray) -> float:
+    """Return the length (metres) of a polyline ``(T, 2)``."""
+    return float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()) if len(xy) > 1 else 0.0
+
+
+def cut_segments(polylines: list[np.ndarray], length: float, n_points: int = 20) -> np.ndarray:
+    """Cut polylines into consecutive pieces of ``length`` metres.
+
+    A shorter rest is dropped, a polyline shorter than ``length`` is kept whole if at least half
+    as long; each piece is resampled at ``n_points`` evenly spaced arc lengths -> ``(S, n_points, 2)``.
+    """
+    out = []
+    for xy in polylines:
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
+        total = s[-1]
+        if total <= 0:
+            continue
+        starts = np.arange(0.0, total - length + 1e-9, length) if total >= length else (
+            [0.0] if total >= length / 2 else [])
+        for a in starts:
+            q = np.linspace(a, min(a + length, total), n_points)
+            out.append(np.stack([np.interp(q, s, xy[:, 0]), np.interp(q, s, xy[:, 1])], axis=1))
+    return np.array(out) if out else np.zeros((0, n_points, 2))

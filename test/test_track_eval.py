@@ -1,0 +1,96 @@
+"""Scoring priors against real tracks: the tracks reader, heat maps, AUC, baselines, the CLI."""
+import json
+
+import numpy as np
+import pytest
+
+from octnet_core.cli import main
+from octnet_core.errors import DatasetError
+from octnet_core.maps import OccupancyMap, write_map_server_yaml
+from octnet_core.track_eval import Prior, auc, baselines, clearance, random_shortest_paths, score_prior, visits
+from octnet_core.tracks import cut_segments, path_length, read_tracks
+
+
+def _hall(res=0.1):
+    """Build a 20 x 10 m hall: a 3 m corridor along y = 5 m, walled off from two rooms."""
+    data = np.full((100, 200), 100, np.int8)
+    data[35:65, 5:195] = 0  # corridor, y 3.5..6.5 m
+    data[5:30, 20:80] = 0  # room below, not connected
+    data[70:95, 120:180] = 0  # room above, not connected
+    return OccupancyMap(data, res)
+
+
+def _walkers(n, seed):
+    """People in two lanes (y = 4.0 and 6.0 m) along the corridor, in both directions."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        x = np.linspace(1.0, 19.0, 40) if rng.random() < 0.5 else np.linspace(19.0, 1.0, 40)
+        out.append(np.stack([x, (4.0 if k % 2 else 6.0) + rng.normal(0, 0.05) + 0 * x], axis=1))
+    return out
+
+
+def test_reading_tracks_by_split_and_its_errors(tmp_path):
+    p = tmp_path / "t.csv"
+    p.write_text("t,person,x,y,split\n0.4,1,1,1,test\n0.0,1,0,0,test\n0,2,5,5,reference\n0.4,2,6,5,reference\n"
+                 "0,3,9,9,test\n")
+    test = read_tracks(p, "test")
+    assert [t.person for t in test] == ["1"] and np.allclose(test[0].xy, [[0, 0], [1, 1]])  # sorted by time
+    assert len(read_tracks(p)) == 2  # person 3 has one point
+    for text, match in [("a,b\n1,2\n", "columns"), ("t,person,x,y\n0,1,x,0\n", "numbers"),
+                        ("t,person,x,y\n0,1,nan,0\n", "finite")]:
+        p.write_text(text)
+        with pytest.raises(DatasetError, match=match):
+            read_tracks(p)
+    with pytest.raises(DatasetError, match="split"):
+        read_tracks(p, "test")
+
+
+def test_cut_segments_have_the_length_asked():
+    seg = cut_segments([np.array([[0.0, 0.0], [10.0, 0.0]])], 3.0, 5)
+    assert seg.shape == (3, 5, 2) and np.allclose([path_length(s) for s in seg], 3.0)
+
+
+def test_auc_and_visits():
+    assert auc(np.array([1.0, 2, 3, 4]), np.array([False, False, True, True])) == 1.0
+    assert auc(np.zeros(4), np.array([False, True, False, True])) == 0.5
+    m = _hall()
+    v = visits(m, [np.array([[1.0, 5.0], [2.0, 5.0]])] * 2)
+    assert v.max() == 2 and (v > 0).sum() == 11  # 1 m at 0.1 m cells: 11 cells, each counted once per path
+
+
+def test_baselines_and_scores_order_as_they_should():
+    m = _hall()
+    held, other = _walkers(30, 0), _walkers(30, 1)
+    assert clearance(m)[50, 100] == pytest.approx(1.5, abs=0.11)
+    paths = random_shortest_paths(m, np.full(20, 8.0), seed=0)
+    assert len(paths) == 20
+    for p in paths:  # in free space, never much longer than asked
+        assert not m.cells_blocked(m.world_to_grid(p)).any() and path_length(p) < 11.0
+    # about as long as asked, except from a room too small for 8 m (then the farthest point)
+    assert np.mean([path_length(p) > 6.0 for p in paths]) > 0.5
+    rows = {pr.name: score_prior(m, pr, held, 8.0) for pr in baselines(m, other, other)}
+    assert rows["uniform"]["auc_free"] == 0.5 and rows["uniform"]["top10_share"] < 0.3
+    assert rows["clearance"]["auc_free"] < rows["other half of the people (upper reference)"]["auc_free"]
+    upper = rows["other half of the people (upper reference)"]
+    assert upper["auc_tracked"] > 0.9 and upper["recall_m"] < 0.8 and upper["recall_1m"] > 0.9
+    elsewhere = score_prior(m, Prior("rooms", [np.array([[3.0, 1.0], [7.0, 2.5]])]), held, 8.0)
+    assert elsewhere["auc_free"] < upper["auc_free"] and elsewhere["recall_m"] > 2.0
+
+
+def test_evaluate_tracks_command(tmp_path, capsys):
+    m = _hall(0.1)
+    write_map_server_yaml(m, tmp_path / "hall.yaml")
+    rows = ["t,person,x,y,split"]
+    for k, xy in enumerate(_walkers(20, 3)):
+        rows += [f"{0.4 * i:.1f},{k},{x:.3f},{y:.3f},{'reference' if k % 2 else 'test'}" for i, (x, y) in enumerate(xy)]
+    (tmp_path / "tracks.csv").write_text("\n".join(rows) + "\n")
+    out = tmp_path / "r.json"
+    assert main(["evaluate-tracks", "--map", str(tmp_path / "hall.yaml"), "--tracks", str(tmp_path / "tracks.csv"),
+                 "--split", "test", "--json", str(out)]) == 0
+    table = capsys.readouterr().out
+    for name in ("(the node's defaults)", "uniform", "clearance", "random shortest paths", "upper reference"):
+        assert name in table
+    data = json.loads(out.read_text())
+    assert data["split"] == "test" and len(data["rows"]) == 5
+    assert main(["evaluate-tracks", "--map", str(tmp_path / "hall.yaml"), "--tracks", str(tmp_path / "none.csv")]) == 2
