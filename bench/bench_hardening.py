@@ -18,6 +18,7 @@ import argparse
 import math
 import os
 import re
+import subprocess
 import sys
 import tempfile
 import time
@@ -189,7 +190,7 @@ def main() -> None:
                 proc.wait(timeout=10)
                 stops.append(time.perf_counter() - t)
                 failed += proc.returncode != 0
-            except Exception:
+            except subprocess.TimeoutExpired:  # ignored the signal for 10 s
                 stops.append(math.inf)
             stop_node(proc)
         print(f"SIGINT loop: {args.sigint} runs with ~/regenerate and SetParameters before the signal; "
