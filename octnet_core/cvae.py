@@ -16,7 +16,7 @@ from torch import nn
 
 from .conditional import MapEncoder, WeightGenerator, check_positive, mlp, start_training, training_info
 from .datasets import Environment
-from .training import Log, train_loop
+from .training import Log, gradient_step, train_loop
 
 
 @dataclass(frozen=True)
@@ -96,13 +96,7 @@ def fit_cvae(train_envs: list[Environment], val_envs: list[Environment] | None =
 
     def step(i: int) -> dict[str, float]:
         loss = net.loss(*data.batch(rng, config.maps_per_batch, config.trajectories_per_map))
-        if torch.isfinite(loss):
-            opt.zero_grad()
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)
-            opt.step()
-            sched.step()
-        return {"neg_elbo": loss.item()}
+        return {"neg_elbo": gradient_step(loss, opt, net.parameters(), sched)}
 
     def model(history: list[dict]) -> CVAEModel:
         info = training_info(train_envs, history, time.perf_counter() - t0)

@@ -22,7 +22,7 @@ from .features import HausdorffEncoder
 from .interface import Draws, check_windows, torch_generator
 from .mdn import MDN, MDNConfig
 from .persistence import ModelFile, module_arrays, write_model
-from .training import Log, MapBatches, train_loop
+from .training import Log, MapBatches, gradient_step, train_loop
 
 
 @dataclass(frozen=True)
@@ -225,13 +225,7 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
             return None
         rows, local = batches.rows(rng, maps, config.trajectories_per_map)
         loss = net.nll(phi[torch.from_numpy(maps)], z[torch.from_numpy(rows)], torch.from_numpy(local))
-        if torch.isfinite(loss):
-            opt.zero_grad()
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)
-            opt.step()
-            sched.step()
-        return {"train_nll": loss.item()}
+        return {"train_nll": gradient_step(loss, opt, net.parameters(), sched)}
 
     def evaluate() -> dict[str, float]:  # end of an epoch
         if config.bn_recalibrate:

@@ -43,6 +43,23 @@ class MapBatches:
         return rows, np.repeat(np.arange(len(maps)), counts)
 
 
+def gradient_step(loss, opt, params, sched=None, clip: float = 10.0) -> float:
+    """Take one Adam-style step on ``loss`` (gradient norm clipped to ``clip``) and return its value.
+
+    A non-finite loss takes no step: the value goes back to :func:`train_loop`, which stops.
+    """
+    import torch
+
+    if torch.isfinite(loss):
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(params, clip)
+        opt.step()
+        if sched is not None:
+            sched.step()
+    return loss.item()
+
+
 def train_loop(step: Callable[[int], dict[str, float] | None], steps: int, record_every: int, *,
                name: str, evaluate: Callable[[], dict[str, float]] | None = None,
                checkpoint: Callable[[list[dict]], None] | None = None, progress: bool = True,
