@@ -92,6 +92,23 @@ class Listener:
             self.executor.spin_once(timeout_sec=step)
         return True
 
+    def call(self, client, request, timeout: float = 20.0, resend: float = 2.0):
+        """Call a service and return its response (None if none came within ``timeout`` s).
+
+        ``service_is_ready`` only says that the server sees requests; its reply can still be lost
+        while the reply topic is being matched (a ROS 2 discovery race), so a request that got no
+        answer within ``resend`` s is sent again. Use it only for idempotent requests.
+        """
+        import time
+
+        end = time.time() + timeout
+        while time.time() < end:
+            fut = client.call_async(request)
+            if self.spin_until(fut.done, min(resend, max(0.0, end - time.time()))):
+                return fut.result()
+            client.remove_pending_request(fut)
+        return None
+
     def wait_for_predictor(self, topic: str = "/predicted_paths/markers", timeout: float = 30.0) -> None:
         """Spin until the predictor subscribes ``/map`` and publishes ``topic`` (seen from here)."""
         assert self.spin_until(lambda: self.node.count_subscribers("/map") >= 1

@@ -90,11 +90,11 @@ def test_one_sigint_stops_the_node_twenty_times_in_a_row(ros_env, listener):
             assert listener.spin_until(lambda: setp.service_is_ready() and regen.service_is_ready(), 30, 0.05), \
                 f"run {run}: predictor did not come up"
             value = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=3 + run % 5)
-            calls = [regen.call_async(Trigger.Request()),
-                     setp.call_async(SetParameters.Request(
-                         parameters=[Parameter(name="trajectories_per_window", value=value)])),
-                     regen.call_async(Trigger.Request())]
-            assert listener.spin_until(lambda: all(c.done() for c in calls), 10), f"run {run}: no answers"
+            answers = [listener.call(regen, Trigger.Request()),
+                       listener.call(setp, SetParameters.Request(
+                           parameters=[Parameter(name="trajectories_per_window", value=value)])),
+                       listener.call(regen, Trigger.Request())]
+            assert all(a is not None for a in answers), f"run {run}: no answers"
             t = time.perf_counter()
             pred.send_signal(2)  # one SIGINT, while predictions are requested or running
             try:
@@ -161,9 +161,9 @@ def test_a_changed_parameter_predicts_again(ros_env, listener):
         assert listener.spin_until(lambda: len(_batches(paths)) == 1 and len(paths) == 8, 20), "no first prediction"
         assert listener.spin_until(setp.service_is_ready, 10)
         value = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=3)
-        fut = setp.call_async(SetParameters.Request(parameters=[Parameter(name="trajectories_per_window",
-                                                                          value=value)]))
-        assert listener.spin_until(fut.done, 10) and fut.result().results[0].successful
+        answer = listener.call(setp, SetParameters.Request(parameters=[Parameter(name="trajectories_per_window",
+                                                                                 value=value)]))
+        assert answer is not None and answer.results[0].successful
         assert listener.spin_until(lambda: len(_batches(paths)) == 2 and len(max(_batches(paths).items())[1]) >= 3,
                                    20), "no prediction after the change"
         listener.spin_until(lambda: False, 0.5)

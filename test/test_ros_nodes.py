@@ -335,9 +335,9 @@ def test_parameters_are_checked_by_their_descriptors_and_one_sigint_stops_the_no
             return ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=v)
 
         def set_one(name, v):
-            fut = setp.call_async(SetParameters.Request(parameters=[Parameter(name=name, value=value(v))]))
-            assert listener.spin_until(fut.done, 10), "no answer from set_parameters"
-            return fut.result().results[0]
+            answer = listener.call(setp, SetParameters.Request(parameters=[Parameter(name=name, value=value(v))]))
+            assert answer is not None, "no answer from set_parameters"
+            return answer.results[0]
 
         for name, v in [("window_stride", 0), ("window_stride", 41), ("window_stride", 2.5), ("window_stride", True),
                         ("model_cell_size", -0.1), ("model_cell_size", float("nan")), ("temperature", 11.0),
@@ -346,8 +346,7 @@ def test_parameters_are_checked_by_their_descriptors_and_one_sigint_stops_the_no
             r = set_one(name, v)
             assert not r.successful and r.reason, (name, v)
         assert set_one("window_stride", 10).successful and set_one("model_cell_size", 0.3).successful
-        fut = regen.call_async(Trigger.Request())
-        assert listener.spin_until(fut.done, 10)
+        assert listener.call(regen, Trigger.Request()) is not None
         t = time.perf_counter()
         pred.send_signal(2)  # one SIGINT
         pred.wait(timeout=5)
