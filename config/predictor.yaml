@@ -15,3 +15,5 @@ predictor:
     max_attempts: 2000            # candidates drawn per window at most
     temperature: 0.0              # sampling temperature; 0 = the model's own default
     max_cells: 25000000           # maps with more cells are rejected with a warning
+    heatmap_resolution: 0.25      # metres per cell of predicted_paths/heatmap; 0.0 = the map's own (slow on big maps)
+    heatmap_blur: 0.5             # Gaussian blur (sigma, metres) of the paths' density in the heat map

@@ -28,6 +28,7 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import ConvexHull, QhullError
 from scipy.stats import rankdata
 
+from .heatmap import heat_map, visits
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
 from .metrics import distance_matrix
 from .tracks import cut_segments, path_length
@@ -46,34 +47,6 @@ class Prior:
     name: str
     paths: list[np.ndarray]
     heat: np.ndarray | None = None
-
-
-def visits(m: OccupancyMap, polylines: list[np.ndarray]) -> np.ndarray:
-    """Return ``(H, W)`` counts: how many polylines pass through each cell (each counts a cell once)."""
-    h, w = m.shape
-    counts = np.zeros(h * w)
-    keys = []
-    for k, xy in enumerate(polylines):
-        g = m.world_to_grid(np.asarray(xy, float))
-        if len(g) == 1:
-            pts = g
-        else:  # points every half cell along each segment
-            seg = np.diff(g, axis=0)
-            n = np.maximum(1, np.ceil(2 * np.linalg.norm(seg, axis=1)).astype(int))
-            idx = np.repeat(np.arange(len(seg)), n)
-            frac = np.concatenate([np.arange(v) / v for v in n])
-            pts = np.concatenate([g[idx] + seg[idx] * frac[:, None], g[-1:]])
-        c, r = np.floor(pts[:, 0]).astype(np.int64), np.floor(pts[:, 1]).astype(np.int64)
-        ok = (c >= 0) & (c < w) & (r >= 0) & (r < h)
-        keys.append(np.unique(k * (h * w) + r[ok] * w + c[ok]))
-    if keys:
-        np.add.at(counts, np.concatenate(keys) % (h * w), 1.0)
-    return counts.reshape(h, w)
-
-
-def heat_map(m: OccupancyMap, polylines: list[np.ndarray], blur: float = 0.5) -> np.ndarray:
-    """Return the blurred visit counts of ``polylines`` on ``m`` ``(H, W)`` (``blur`` metres, sigma)."""
-    return ndimage.gaussian_filter(visits(m, polylines), sigma=max(blur / m.resolution, 1e-6), mode="constant")
 
 
 def clearance(m: OccupancyMap, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> np.ndarray:

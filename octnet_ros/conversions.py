@@ -68,6 +68,22 @@ def map_to_grid(m: OccupancyMap, frame_id: str, stamp) -> OccupancyGrid:
     return msg
 
 
+def density_to_grid(data: np.ndarray, resolution: float, origin: tuple[float, float, float], frame_id: str,
+                    stamp) -> OccupancyGrid:
+    """Return an OccupancyGrid of density values ``(h, w)`` int8 (0..100, -1 unknown) on a map's origin."""
+    msg = OccupancyGrid()
+    msg.header.frame_id = frame_id
+    msg.header.stamp = stamp
+    msg.info.map_load_time = stamp
+    msg.info.resolution = float(resolution)
+    msg.info.height, msg.info.width = data.shape
+    ox, oy, yaw = origin
+    msg.info.origin.position.x, msg.info.origin.position.y = ox, oy
+    msg.info.origin.orientation.z, msg.info.origin.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+    msg.data = np.ascontiguousarray(data, np.int8).tobytes()
+    return msg
+
+
 def headings(traj: np.ndarray) -> np.ndarray:
     """Return the heading along each trajectory.
 

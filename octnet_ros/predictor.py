@@ -28,13 +28,14 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from octnet_core.errors import OctnetError
+from octnet_core.heatmap import density_grid
 from octnet_core.methods import default_model_path, load_model
 from octnet_core.prediction import PredictionSettings, predict, setting
 
 from .cdr import encoding_matches, markers_cdr, path_cdr
-from .conversions import (clear_markers, grid_to_map, headings, marker_parts, trajectories_to_markers,
-                          trajectory_to_path)
-from .qos import MARKERS_QOS, PATHS_QOS, map_qos
+from .conversions import (clear_markers, density_to_grid, grid_to_map, headings, marker_parts,
+                          trajectories_to_markers, trajectory_to_path)
+from .qos import HEATMAP_QOS, MARKERS_QOS, PATHS_QOS, map_qos
 from .runner import run
 
 
@@ -49,12 +50,16 @@ class NodeSettings:
     seed: int = setting(0, -1, 2**31 - 1, "random seed of the first prediction (-1: random); each later "
                         "prediction adds 1")
     max_cells: int = setting(25_000_000, 1, 2**31 - 1, "maps with more cells than this are rejected")
+    heatmap_resolution: float = setting(0.25, 0.0, 100.0, "metres per cell of predicted_paths/heatmap; 0: the "
+                                        "map's own resolution (slow on large maps: 1.3 s for 2000x2000 cells)")
+    heatmap_blur: float = setting(0.5, 0.0, 100.0, "Gaussian blur (sigma, metres) of the paths' density in "
+                                  "predicted_paths/heatmap")
 
 
 #: every parameter of the node, in declaration order
 PARAMETER_SETTINGS = (NodeSettings, PredictionSettings)
 #: parameters whose change makes the node predict again on the current map
-_REPREDICT = {f.name for f in dataclasses.fields(PredictionSettings)} | {"seed"}
+_REPREDICT = {f.name for f in dataclasses.fields(PredictionSettings)} | {"seed", "heatmap_resolution", "heatmap_blur"}
 
 
 def descriptor(f: dataclasses.Field, kind: type) -> ParameterDescriptor:
@@ -94,6 +99,7 @@ class Predictor(Node):
         # only store a map or a request and notify the worker thread, which does the predicting.
         self.paths_pub = self.create_publisher(Path, "predicted_paths", PATHS_QOS)
         self.markers_pub = self.create_publisher(MarkerArray, "predicted_paths/markers", MARKERS_QOS)
+        self.heatmap_pub = self.create_publisher(OccupancyGrid, "predicted_paths/heatmap", HEATMAP_QOS)
         self.create_subscription(OccupancyGrid, "map", self._on_map, qos)
         self.create_service(Trigger, "~/regenerate", self._on_regenerate)
         self.add_post_set_parameters_callback(self._on_parameters_set)
@@ -111,6 +117,13 @@ class Predictor(Node):
         self._raw_paths = encoding_matches()
         self._worker = threading.Thread(target=self._work, name="predictor-worker")
         self._worker.start()
+        try:  # nav2 costmap filters take a CostmapFilterInfo beside the mask
+            import nav2_msgs.msg  # noqa: F401
+            self.get_logger().info("nav2_msgs is importable, but publishing a CostmapFilterInfo for "
+                                   "predicted_paths/heatmap is not implemented yet")
+        except ImportError:
+            self.get_logger().info("nav2_msgs is not importable here: predicted_paths/heatmap is published "
+                                   "without a CostmapFilterInfo")
         encoding = "from numpy" if self._raw_paths else "by rclpy (numpy encoding does not match this RMW)"
         self.get_logger().info(f"predictor ready: model {path} ({self.model.method}), "
                                f"map QoS durability {durability}, paths and markers encoded {encoding}")
@@ -203,6 +216,9 @@ class Predictor(Node):
             self.markers_pub.publish(markers_cdr(marker_parts(p.trajectories, frame, stamp, width)))
         else:
             self.markers_pub.publish(trajectories_to_markers(p.trajectories, frame, stamp, width))
+        data, res = density_grid(m, list(p.trajectories), self.get_parameter("heatmap_resolution").value,
+                                 self.get_parameter("heatmap_blur").value)
+        self.heatmap_pub.publish(density_to_grid(data, res, m.origin, frame, stamp))
         self._last_digest = digest
         self.get_logger().info(
             f"prediction: map {i.width}x{i.height} at {i.resolution:g} m, {p.n_windows} windows of "

@@ -24,6 +24,10 @@ MARKERS_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=R
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+#: ``predicted_paths/heatmap``: latched like a map (a costmap filter that starts later gets it)
+HEATMAP_QOS = MAP_QOS
+
+
 def map_qos(durability: str) -> QoSProfile:
     """Return the map subscription's profile for ``durability`` (``transient_local`` or ``volatile``)."""
     profiles = {"transient_local": MAP_QOS, "volatile": VOLATILE_MAP_QOS}

@@ -184,3 +184,38 @@ def test_startup_mistakes_give_one_line_and_exit_2(ros_env, args, text):
                        capture_output=True, text=True, timeout=60)
     lines = [ln for ln in (r.stdout + r.stderr).splitlines() if ln.strip()]
     assert r.returncode == 2 and len(lines) == 1 and text in lines[0], (r.returncode, lines)
+
+
+def test_the_heat_map_is_latched_in_the_maps_frame_and_origin(ros_env, listener):
+    node = listener.node
+    map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
+    paths: list[Path] = []
+    markers: list[MarkerArray] = []
+    node.create_subscription(Path, "predicted_paths", paths.append, PATHS_QOS)
+    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, MARKERS_QOS)
+    pred = start_node("octnet_ros.predictor", ros_env, "model_cell_size:=0.5", "heatmap_resolution:=1.0")
+    try:
+        listener.wait_for_predictor()
+        good = read_map_server_yaml(EXAMPLE)
+        m = OccupancyMap(good.data, good.resolution, (3.0, -4.0, 0.5))
+        map_pub.publish(map_to_grid(m, "map", node.get_clock().now().to_msg()))
+        assert listener.spin_until(lambda: complete_predictions(paths, markers), 20), "no prediction"
+        # a subscriber that starts after the prediction still gets the heat map
+        heat: list[OccupancyGrid] = []
+        node.create_subscription(OccupancyGrid, "predicted_paths/heatmap", heat.append, MAP_QOS)
+        assert listener.spin_until(lambda: heat, 10), "no heat map for a late subscriber"
+        h = heat[-1]
+        assert h.header.frame_id == "map" and h.info.resolution == pytest.approx(1.0)
+        assert (h.info.width, h.info.height) == (20, 20)  # 20 m at 1 m per cell
+        assert h.info.origin.position.x == pytest.approx(3.0) and h.info.origin.position.y == pytest.approx(-4.0)
+        assert h.info.origin.orientation.z == pytest.approx(math.sin(0.25))
+        data = np.frombuffer(bytes(h.data), np.int8).reshape(20, 20)
+        assert data.max() == 100 and data.min() >= -1
+        batch = max(complete_predictions(paths, markers).items())[1]
+        cells = OccupancyMap(np.zeros((20, 20), np.int8), 1.0, m.origin)
+        xy = np.concatenate([[[q.pose.position.x, q.pose.position.y] for q in p.poses] for p in batch])
+        g = np.floor(cells.world_to_grid(xy)).astype(int)
+        assert (data[g[:, 1], g[:, 0]] > 0).all()  # every cell a path crosses has some density
+    finally:
+        log = stop_node(pred)
+    assert "CostmapFilterInfo" in log

@@ -7,7 +7,8 @@ import pytest
 from octnet_core.cli import main
 from octnet_core.errors import DatasetError
 from octnet_core.maps import OccupancyMap, write_map_server_yaml
-from octnet_core.track_eval import Prior, auc, baselines, clearance, random_shortest_paths, score_prior, visits
+from octnet_core.heatmap import visits
+from octnet_core.track_eval import Prior, auc, baselines, clearance, random_shortest_paths, score_prior
 from octnet_core.tracks import cut_segments, path_length, read_tracks
 
 
@@ -94,3 +95,18 @@ def test_evaluate_tracks_command(tmp_path, capsys):
     data = json.loads(out.read_text())
     assert data["split"] == "test" and len(data["rows"]) == 5
     assert main(["evaluate-tracks", "--map", str(tmp_path / "hall.yaml"), "--tracks", str(tmp_path / "none.csv")]) == 2
+
+
+def test_density_grid_is_an_occupancy_grid_of_the_prior():
+    from octnet_core.heatmap import density_grid
+
+    data = np.zeros((40, 60), np.int8)
+    data[:, 50:] = -1  # unknown strip
+    m = OccupancyMap(data, 0.1, (2.0, -1.0, 0.3))
+    path = m.grid_to_world(np.stack([np.linspace(5, 45, 30), np.full(30, 20.0)], axis=1))
+    grid, res = density_grid(m, [path], resolution=0.2, blur=0.2)
+    assert res == 0.2 and grid.shape == (20, 30) and grid.dtype == np.int8
+    assert grid.max() == 100 and (grid[:, 25:] == -1).all() and (grid[:, :25] >= 0).all()
+    assert grid[10, 5:20].min() > 50 and grid[2, 5:20].max() < 10  # along the path, not beside it
+    empty, _ = density_grid(m, [])
+    assert empty.shape == m.shape and set(np.unique(empty)) == {-1, 0}

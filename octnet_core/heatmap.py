@@ -1,0 +1,70 @@
+"""Heat maps of paths: how many paths pass through each cell, as a field or as a costmap grid.
+
+:func:`visits` counts, per cell of a map, the paths through it (each path counts a cell once);
+:func:`heat_map` blurs those counts; :func:`density_grid` gives a prior's density of people on a
+grid of any resolution over the map, as OccupancyGrid values (0..100, -1 where the map is
+unknown), for a nav2 costmap filter or layer.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import ndimage
+
+from .maps import OccupancyMap
+
+
+def visits(m: OccupancyMap, polylines: list[np.ndarray]) -> np.ndarray:
+    """Return ``(H, W)`` counts: how many polylines (metres) pass through each cell, each once.
+
+    Every segment is sampled every half cell; all polylines are handled in one batch.
+    """
+    h, w = m.shape
+    polylines = [np.asarray(p, float).reshape(-1, 2) for p in polylines if len(p)]
+    if not polylines:
+        return np.zeros((h, w))
+    lens = np.array([len(p) for p in polylines])
+    g = m.world_to_grid(np.concatenate(polylines))  # (N, 2) cells
+    pid = np.repeat(np.arange(len(polylines)), lens)
+    seg = g[1:] - g[:-1]
+    inner = pid[1:] == pid[:-1]  # segments within one polyline
+    n = np.where(inner, np.maximum(1, np.ceil(2 * np.linalg.norm(seg, axis=1))).astype(np.int64), 0)
+    start = np.repeat(np.arange(len(seg)), n)
+    frac = (np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(np.maximum(n, 1), n)
+    pts = np.concatenate([g[start] + seg[start] * frac[:, None], g])  # the vertices themselves too
+    owner = np.concatenate([pid[start], pid])
+    c, r = np.floor(pts[:, 0]).astype(np.int64), np.floor(pts[:, 1]).astype(np.int64)
+    ok = (c >= 0) & (c < w) & (r >= 0) & (r < h)
+    keys = np.unique(owner[ok] * (h * w) + r[ok] * w + c[ok])  # each polyline counts a cell once
+    return np.bincount(keys % (h * w), minlength=h * w).astype(float).reshape(h, w)
+
+
+def heat_map(m: OccupancyMap, polylines: list[np.ndarray], blur: float = 0.5) -> np.ndarray:
+    """Return the blurred visit counts of ``polylines`` on ``m`` ``(H, W)`` (``blur`` metres, sigma)."""
+    return ndimage.gaussian_filter(visits(m, polylines), sigma=max(blur / m.resolution, 1e-6), mode="constant")
+
+
+def density_grid(m: OccupancyMap, polylines: list[np.ndarray], resolution: float = 0.0, blur: float = 0.5
+                 ) -> tuple[np.ndarray, float]:
+    """Return a prior's density of people as OccupancyGrid values, and the grid's resolution.
+
+    The grid has ``m``'s origin and axes and cells of ``resolution`` metres (0: ``m``'s own);
+    values ``(h, w)`` int8: 0..100, the blurred path counts scaled so the densest cell is 100
+    (all 0 without paths), and -1 where ``m`` is unknown at the cell's centre.
+    """
+    res = float(resolution) or m.resolution
+    if not (math.isfinite(res) and res > 0):
+        raise ValueError(f"heat map resolution must be a positive number of metres, got {resolution}")
+    hs, ws = m.shape
+    h, w = max(1, math.ceil(hs * m.resolution / res - 1e-9)), max(1, math.ceil(ws * m.resolution / res - 1e-9))
+    grid = OccupancyMap(np.zeros((h, w), np.int8), res, m.origin, m.name)
+    heat = heat_map(grid, polylines, blur)
+    peak = heat.max()
+    data = np.rint(100.0 * heat / peak).astype(np.int8) if peak > 0 else np.zeros((h, w), np.int8)
+    # the source cell under each heat cell's centre decides what is unknown
+    rr, cc = np.mgrid[0:h, 0:w]
+    src = ((np.stack([cc, rr], -1) + 0.5) * (res / m.resolution)).astype(np.intp)
+    col, row = np.minimum(src[..., 0], ws - 1), np.minimum(src[..., 1], hs - 1)
+    data[m.data[row, col] < 0] = -1
+    return data, res
