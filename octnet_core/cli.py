@@ -163,7 +163,6 @@ def _model_for(method: str | None, path: str | None):
 
 def cmd_generate(args) -> int:
     from .evaluation import FALLBACK_DRAWS
-    from .interface import check_windows
     from .methods import method_named, sample_map
     from .plotting import plot_map
 
@@ -182,29 +181,28 @@ def cmd_generate(args) -> int:
               file=sys.stderr)
     if args.temperature is not None and not entry.temperature:
         print(f"octnet: warning: --temperature applies to OCTNet models; ignored for {method}", file=sys.stderr)
-    for key, m, _ in maps:
-        try:
-            check_windows(m.blocked(), model.window_shape)
-        except ValueError as e:
-            raise OctnetError(f"map '{key}': {e}") from None
     out = {"units": units, "method": method, "maps": {}}
     summary = []
     for key, m, truth in maps:
         t = time.perf_counter()
-        r = sample_map(model, m, args.num, args.points, seed=args.seed, max_attempts=args.max_attempts,
-                       temperature=args.temperature,
-                       fallback_draws=FALLBACK_DRAWS if entry.fallback and args.fallback else 0)
+        if m.shape == model.window_shape:  # one window at the map's own cells
+            r = sample_map(model, m, args.num, args.points, seed=args.seed, max_attempts=args.max_attempts or 20000,
+                           temperature=args.temperature,
+                           fallback_draws=FALLBACK_DRAWS if entry.fallback and args.fallback else 0)
+            extra = {}
+        else:  # tiled as the node tiles it, with the node's settings: the same prior for the same seed
+            r, extra = _tiled(model, m, key, args)
         ms = 1000 * (time.perf_counter() - t)
         out["maps"][key] = {"trajectories": np.round(r.trajectories, 4).tolist(),
-                            "accept_rate": round(r.accept_rate, 4), "fallback": r.fallback}
+                            "accept_rate": round(r.accept_rate, 4), "fallback": r.fallback, **extra}
         summary.append((key, len(r.trajectories), r.fallback, r.attempts, r.accept_rate, ms))
         if r.fallback:
             print(f"octnet: warning: {key}: {r.fallback} of {len(r.trajectories)} trajectories are the "
-                  f"least-overlap fallback (not valid): fewer were valid within {args.max_attempts} attempts",
+                  f"least-overlap fallback (not valid): fewer were valid within {args.max_attempts or 20000} attempts",
                   file=sys.stderr)
-        elif len(r.trajectories) < args.num:
+        elif not extra and len(r.trajectories) < args.num:
             print(f"octnet: warning: {key}: only {len(r.trajectories)} of {args.num} trajectories were valid "
-                  f"within {args.max_attempts} attempts", file=sys.stderr)
+                  f"within {args.max_attempts or 20000} attempts", file=sys.stderr)
     with Staged() as staged:  # all outputs or none
         staged.path(out_path).write_text(json.dumps(out))
         if plot_path is not None:
@@ -220,6 +218,26 @@ def cmd_generate(args) -> int:
         print(f"... and {len(summary) - 20} more maps")
     print(f"wrote {args.out}" + (f" and {args.plot}" if args.plot else "") + f" (units: {units})")
     return 0
+
+
+def _tiled(model, m, key: str, args):
+    """Predict on a map of any size as the node does (``--cell-size``, ``--per-window``)."""
+    from .methods import Generation
+    from .prediction import NoFreeSpaceError, PredictionSettings, predict
+
+    try:
+        settings = PredictionSettings(model_cell_size=args.cell_size, trajectories_per_window=args.per_window,
+                                      points_per_trajectory=args.points,
+                                      max_attempts=args.max_attempts or PredictionSettings().max_attempts,
+                                      temperature=args.temperature or 0.0)
+    except ValueError as e:
+        raise OctnetError(str(e)) from None
+    try:
+        p = predict(model, m, settings, args.seed)
+    except NoFreeSpaceError as e:
+        raise OctnetError(f"map '{key}': {e}") from None
+    return (Generation(p.trajectories, p.attempts, p.valid, 0),
+            {"windows": p.n_windows, "cell_size": p.cell_size, "per_window": args.per_window})
 
 
 # --- evaluate ---------------------------------------------------------------------------------
@@ -443,11 +461,17 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--map", help="an Occ-Traj120 map file or a map_server YAML")
     g.add_argument("--dataset", help="Occ-Traj120 folder (with --ids)")
     g.add_argument("--ids", help="file of map ids")
-    g.add_argument("--num", type=_int_in(0, MAX_NUM), default=50, help="trajectories per map")
+    g.add_argument("--num", type=_int_in(0, MAX_NUM), default=50,
+                   help="trajectories per map, for maps of the model's window shape (40 x 40 cells)")
+    g.add_argument("--per-window", type=_int_in(1, 1000), default=10,
+                   help="other maps are tiled as the predictor node tiles them: trajectories per window")
+    g.add_argument("--cell-size", type=float, default=0.0,
+                   help="tiled maps: metres per model cell (0: matched to the map, the node's default)")
     g.add_argument("--points", type=_int_in(2, MAX_POINTS), default=50, help="points per trajectory")
     g.add_argument("--seed", type=int, default=0, help="random seed")
-    g.add_argument("--max-attempts", type=_int_in(1, MAX_ATTEMPTS), default=20000,
-                   help="candidates drawn per map at most")
+    g.add_argument("--max-attempts", type=_int_in(1, MAX_ATTEMPTS),
+                   help="candidates drawn per map at most (default 20000); tiled maps: per window (default: the "
+                        "node's 2000)")
     g.add_argument("--temperature", type=_positive_float, help="sampling temperature (OCTNet; none: the model's)")
     g.add_argument("--fallback", action="store_true",
                    help="gan/cvae: fill a shortfall with the least-overlap candidates of 3,000 more draws (the "

@@ -9,7 +9,7 @@ import pytest
 from conftest import ROOT
 from octnet_core.cli import main
 from octnet_core.datasets import write_environment
-from octnet_core.maps import read_map
+from octnet_core.maps import OccupancyMap, read_map, write_map_server_yaml
 
 
 @pytest.fixture(scope="module")
@@ -119,7 +119,7 @@ def test_evaluate_rejects_unknown_method_and_wrong_map_shape(trained, dataset, t
     (tmp_path / "small.txt").write_text("[[1 1 1]\n [1 0 1]\n [1 1 1]]\n")
     assert main(["generate", "--model", str(trained), "--map", str(tmp_path / "small.txt"), "--out",
                  str(tmp_path / "o.json")]) == 2
-    assert "3x3 cells; this model takes 40x40" in capsys.readouterr().err
+    assert "no 40x40-cell window" in capsys.readouterr().err  # tiled like the node: no free window
 
 
 def test_console_entry_point_has_no_traceback_for_mistakes(tmp_path):
@@ -194,3 +194,23 @@ def test_plot_compare_draws_raw_samples_per_map_and_method(dataset, tmp_path, ca
     assert png.stat().st_size > 20_000 and "3 maps x 2 methods" in capsys.readouterr().out
     assert main(["plot", "--out", str(png)]) == 2
     assert "--compare" in capsys.readouterr().err
+
+
+def test_generate_tiles_other_maps_as_the_node_does(tmp_path):
+    """A map of any size: the CLI's prior is the node's (its default settings), for the same seed."""
+    from octnet_core.methods import default_model_path, load_model
+    from octnet_core.prediction import PredictionSettings, predict
+
+    data = np.full((400, 400), 100, np.int8)
+    for k in range(60, 400, 120):  # 2 m corridors every 6 m at 0.05 m, as in the node's bench
+        data[k:k + 40, :] = 0
+        data[:, k:k + 40] = 0
+    m = OccupancyMap(data, 0.05, (1.0, 2.0, 0.2))
+    write_map_server_yaml(m, tmp_path / "hall.yaml")
+    out = tmp_path / "o.json"
+    assert main(["generate", "--map", str(tmp_path / "hall.yaml"), "--seed", "3", "--out", str(out)]) == 0
+    entry = json.loads(out.read_text())["maps"]["hall.yaml"]
+    got = np.asarray(entry["trajectories"])
+    p = predict(load_model(default_model_path()), read_map(tmp_path / "hall.yaml"), PredictionSettings(), 3)
+    assert entry["windows"] == p.n_windows and entry["cell_size"] == p.cell_size and len(got) == len(p.trajectories)
+    assert len(got) > 0 and np.abs(got - p.trajectories).max() < 1e-4
