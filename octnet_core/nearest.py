@@ -76,10 +76,11 @@ class NearestMapModel:
         blocked = check_windows(blocked, self.window_shape)
         rng = np.random.default_rng(seed)
         delta = self.encoder.distances(blocked)  # (K, N) cells; 0: the same occupied set
-        usable = delta[:, self.owner] > 0  # (K, R)
+        to_owner = delta[:, self.owner]  # (K, R) cells
+        usable = to_owner > 0
         # per window: the stored trajectories by their map's distance (then map), shuffled within
         # each map, the window's own map's last
-        key = np.where(usable, delta[:, self.owner], np.inf)
+        key = np.where(usable, to_owner, np.inf)
         owner = np.broadcast_to(self.owner, key.shape)
         order = np.lexsort((rng.random(key.shape), owner, key), axis=-1).astype(np.int32)  # (K, R)
         capacity = usable.sum(axis=1)

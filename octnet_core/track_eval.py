@@ -31,7 +31,7 @@ from scipy.stats import rankdata
 from .heatmap import heat_map, visits
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
 from .metrics import distance_matrix
-from .tracks import cut_segments, path_length
+from .tracks import cut_segments, path_length, resample_by_length
 
 SEGMENT_POINTS = 20
 
@@ -148,19 +148,13 @@ def score_prior(m: OccupancyMap, prior: Prior, held_out: list[np.ndarray], segme
     segments = cut_segments(held_out, segment_length, SEGMENT_POINTS)
     if prior.paths and len(segments):
         pieces = cut_segments(prior.paths, segment_length, SEGMENT_POINTS)
-        pieces = pieces if len(pieces) else np.array([_resample(p) for p in prior.paths])
+        pieces = pieces if len(pieces) else np.array([resample_by_length(p, SEGMENT_POINTS) for p in prior.paths])
         d = _chunked_hausdorff(segments, pieces)  # (S, P)
         out.update(recall_m=float(d.min(axis=1).mean()), recall_1m=float((d.min(axis=1) <= 1.0).mean()),
                    precision_m=float(d.min(axis=0).mean()))
     else:
         out.update(recall_m=float("nan"), recall_1m=float("nan"), precision_m=float("nan"))
     return out
-
-
-def _resample(xy: np.ndarray, n: int = SEGMENT_POINTS) -> np.ndarray:
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
-    q = np.linspace(0, s[-1], n)
-    return np.stack([np.interp(q, s, xy[:, 0]), np.interp(q, s, xy[:, 1])], axis=1)
 
 
 def _chunked_hausdorff(a: np.ndarray, b: np.ndarray, budget: float = 5e7) -> np.ndarray:

@@ -70,6 +70,16 @@ def path_length(xy: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()) if len(xy) > 1 else 0.0
 
 
+def resample_by_length(xy: np.ndarray, n_points: int, start: float = 0.0, end: float | None = None) -> np.ndarray:
+    """Return ``n_points`` points evenly spaced in arc length along a polyline ``(T, 2)``.
+
+    They run from arc length ``start`` to ``end`` metres (None: the polyline's end).
+    """
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
+    q = np.linspace(start, s[-1] if end is None else min(end, s[-1]), n_points)
+    return np.stack([np.interp(q, s, xy[:, 0]), np.interp(q, s, xy[:, 1])], axis=1)
+
+
 def cut_segments(polylines: list[np.ndarray], length: float, n_points: int = 20) -> np.ndarray:
     """Cut polylines into consecutive pieces of ``length`` metres.
 
@@ -78,13 +88,10 @@ def cut_segments(polylines: list[np.ndarray], length: float, n_points: int = 20)
     """
     out = []
     for xy in polylines:
-        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
-        total = s[-1]
+        total = path_length(xy)
         if total <= 0:
             continue
         starts = np.arange(0.0, total - length + 1e-9, length) if total >= length else (
             [0.0] if total >= length / 2 else [])
-        for a in starts:
-            q = np.linspace(a, min(a + length, total), n_points)
-            out.append(np.stack([np.interp(q, s, xy[:, 0]), np.interp(q, s, xy[:, 1])], axis=1))
+        out += [resample_by_length(xy, n_points, a, a + length) for a in starts]
     return np.array(out) if out else np.zeros((0, n_points, 2))

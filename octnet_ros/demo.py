@@ -17,7 +17,7 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
-from .testing import ROOT, ros_environment, start_node, stop_node
+from .testing import ROOT, complete_predictions, ros_environment, start_node, stop_node
 
 EXAMPLE = ROOT / "octnet_core" / "data" / "example_office.yaml"
 
@@ -38,7 +38,6 @@ def main(argv: list[str] | None = None) -> int:
         os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")})
         import rclpy
         from nav_msgs.msg import Path
-        from std_srvs.srv import Trigger
         from visualization_msgs.msg import MarkerArray
 
         from octnet_core.maps import read_map_server_yaml
@@ -52,7 +51,6 @@ def main(argv: list[str] | None = None) -> int:
         node.create_subscription(Path, "predicted_paths", lambda m: paths.append((time.perf_counter(), m)),
                                  PATHS_QOS)
         node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, MARKERS_QOS)
-        regen = node.create_client(Trigger, "/predictor/regenerate")
         t0 = time.perf_counter()
         pred = start_node("octnet_ros.predictor", env, f"model_cell_size:={args.cell_size}")
         pub = None
@@ -64,17 +62,11 @@ def main(argv: list[str] | None = None) -> int:
                 rclpy.spin_once(node, timeout_sec=0.1)
             t_map = time.perf_counter()
             pub = start_node("octnet_ros.map_publisher", env, f"yaml_filename:={args.map}")
-            asked = False
-            while not any(len(ma.markers) > 1 for ma in markers) and time.time() < deadline:
+            # the outputs are latched, so a late match still gets them; wait until one prediction is whole
+            while not complete_predictions([p for _, p in paths], markers) and time.time() < deadline:
                 rclpy.spin_once(node, timeout_sec=0.1)
                 if pred.poll() is not None or pub.poll() is not None:
                     break
-                # if our subscription was discovered after the first prediction, ask for another
-                if not asked and not paths and time.perf_counter() > t_map + 10 and regen.service_is_ready():
-                    regen.call_async(Trigger.Request())
-                    asked = True
-            for _ in range(10):
-                rclpy.spin_once(node, timeout_sec=0.05)
         finally:
             log = stop_node(pred)
             if pub is not None:
@@ -82,10 +74,11 @@ def main(argv: list[str] | None = None) -> int:
             node.destroy_node()
             rclpy.try_shutdown()
     lines = [ln for ln in log.splitlines() if "prediction:" in ln]
-    if not paths:
-        print("demo: no paths arrived; predictor log:\n" + log, file=sys.stderr)
+    whole = complete_predictions([p for _, p in paths], markers)
+    if not whole:
+        print("demo: no whole prediction arrived; predictor log:\n" + log, file=sys.stderr)
         return 1
-    last = max((p.header.stamp.sec, p.header.stamp.nanosec) for _, p in paths)
+    last = max(whole)
     batch = [(t, p) for t, p in paths if (p.header.stamp.sec, p.header.stamp.nanosec) == last]
     trajs = [np.array([[q.pose.position.x, q.pose.position.y] for q in p.poses]) for _, p in batch]
     m = read_map_server_yaml(args.map)

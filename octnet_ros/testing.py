@@ -72,3 +72,21 @@ def peak_memory_mib(pid: int) -> float | None:
     except (OSError, StopIteration, ValueError):
         return None
     return kb / 1024
+
+
+def complete_predictions(paths: list, markers: list) -> dict:
+    """Return ``{stamp: paths}`` of the predictions whose every path has arrived.
+
+    The node's contract (README): all Paths of a prediction share its stamp, and its MarkerArray
+    (same stamp) holds one LINE_STRIP per path, so the set is complete when as many Paths with
+    that stamp have arrived, whatever order the two topics deliver in.
+    """
+    want = {}
+    for ma in markers:
+        if len(ma.markers) > 1:
+            st = ma.markers[0].header.stamp
+            want[(st.sec, st.nanosec)] = sum(mk.type == mk.LINE_STRIP for mk in ma.markers)
+    got: dict = {}
+    for p in paths:
+        got.setdefault((p.header.stamp.sec, p.header.stamp.nanosec), []).append(p)
+    return {st: got[st] for st, n in want.items() if len(got.get(st, [])) == n}

@@ -19,6 +19,13 @@ from octnet_core.datasets import Environment  # noqa: E402
 from octnet_core.synthetic import corridor_environment  # noqa: E402
 
 
+def complete_predictions(paths: list, markers: list) -> dict:
+    """Return the predictions whose every path has arrived (see octnet_ros.testing)."""
+    from octnet_ros.testing import complete_predictions as complete
+
+    return complete(paths, markers)
+
+
 @pytest.fixture(scope="session")
 def synthetic_envs() -> list[Environment]:
     return [corridor_environment(s) for s in range(12)]
@@ -126,24 +133,6 @@ def listener(ros_env, request):
     lst = Listener(name)
     yield lst
     lst.close()
-
-
-def complete_predictions(paths: list, markers: list) -> dict:
-    """Return ``{stamp: paths}`` of the predictions whose every path has arrived.
-
-    The node's contract (README): all Paths of a prediction share its stamp, and its MarkerArray
-    (same stamp) holds one LINE_STRIP per path, so the set is complete when as many Paths with
-    that stamp have arrived, whatever order the two topics deliver in.
-    """
-    want = {}
-    for ma in markers:
-        if len(ma.markers) > 1:
-            st = ma.markers[0].header.stamp
-            want[(st.sec, st.nanosec)] = sum(mk.type == mk.LINE_STRIP for mk in ma.markers)
-    got: dict = {}
-    for p in paths:
-        got.setdefault((p.header.stamp.sec, p.header.stamp.nanosec), []).append(p)
-    return {st: got[st] for st, n in want.items() if len(got.get(st, [])) == n}
 
 
 def pytest_sessionfinish(session, exitstatus):
