@@ -4,8 +4,8 @@ predictor:
   ros__parameters:
     model_path: ""                # model JSON/safetensors stem; "" = the model shipped in the package (read-only)
     map_durability: transient_local  # transient_local (nav2 map_server, slam_toolbox) or volatile (read-only)
-    model_cell_size: 0.0          # metres per model cell; 0.0 = matched per map: the cell size that gives the map's free
-                                  # space the median clearance of the model's training maps (2 cells); e.g. 0.3 fixes it
+    model_cell_size: 0.25         # metres per model cell (a 40-cell window is 10 m); 0.0 = matched per map: the cell size
+                                  # that gives the map's free space the median clearance of the model's training maps
     window_stride: 20             # step between overlapping 40x40-cell windows, model cells (1..40)
     min_free_fraction: 0.05       # windows with less free space are skipped (0..1)
     occupied_threshold: 65        # OccupancyGrid value at or above which a cell is occupied (nav2's); -1 is never free
@@ -14,6 +14,9 @@ predictor:
     seed: 0                       # seed of the first prediction (-1: random); each later prediction adds 1
     max_attempts: 2000            # candidates drawn per window at most
     temperature: 0.0              # sampling temperature; 0 = the model's own default
+    route_join_distance: 0.5      # metres: a path ending this close to another's start (heading on) continues into it
+    max_route_length: 200.0       # metres a joined route grows to at most
+    max_paths: 200                # Paths published per prediction at most: the most representative (heat map: all)
     max_cells: 25000000           # maps with more cells are rejected with a warning
     heatmap_resolution: 0.25      # metres per cell of predicted_paths/heatmap; 0.0 = the map's own (slow on big maps)
     heatmap_blur: 0.5             # Gaussian blur (sigma, metres) of the paths' density in the heat map

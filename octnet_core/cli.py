@@ -16,6 +16,7 @@ import numpy as np
 from .errors import OctnetError
 from .methods import METHODS as TRAINABLE
 from .outputs import Staged, check_output
+from .windows import DEFAULT_CELL_SIZE
 
 EXIT_USAGE = 2
 MAX_NUM = 100_000  # trajectories per map at most
@@ -92,7 +93,8 @@ SETTING_FLAGS = {"steps": "--steps", "per_map": "--nearest-per-map", "epochs": "
                  "maps_per_batch": "--maps-per-batch", "trajectories_per_map": "--trajectories-per-map",
                  "lr": "--lr", "weight_decay": "--weight-decay", "bn_eps": "--bn-eps", "bn_momentum": "--bn-momentum",
                  "bn_recalibrate": "--no-bn-recalibrate", "scale_floor": "--scale-floor",
-                 "temperature": "--temperature", "seed": "--seed"}
+                 "temperature": "--temperature", "seed": "--seed",
+                 "exclude_self": "--exclude-self", "feature_floor_quantile": "--feature-floor-quantile"}
 
 
 def cmd_train(args) -> int:
@@ -101,7 +103,9 @@ def cmd_train(args) -> int:
     from .persistence import model_paths
 
     check_output(model_paths(args.out)[1], "--out")
-    ids = _ids_for(args)
+    if not args.dataset and not args.scene:
+        raise OctnetError("give --dataset (Occ-Traj120) or --scene MAP_YAML TRACKS_CSV (or both)")
+    ids = _ids_for(args) if args.dataset else []
     val_ids = read_ids(args.val_ids) if args.val_ids else []
     overlap = set(ids) & set(val_ids)
     if overlap:
@@ -119,9 +123,12 @@ def cmd_train(args) -> int:
         raise OctnetError(f"{', '.join(flags)} do{'es' if len(flags) == 1 else ''} not apply to {method}") from None
     except ValueError as e:
         raise OctnetError(f"invalid settings for {method}: {e}") from None
-    train = load_environments(args.dataset, ids)
-    val = load_environments(args.dataset, val_ids) if val_ids else None
+    if val_ids and not args.dataset:
+        raise OctnetError("--val-ids needs --dataset")
     log = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr))
+    train = load_environments(args.dataset, ids) if args.dataset else []
+    val = load_environments(args.dataset, val_ids) if val_ids else None
+    train += _scene_environments(args, train[0].map.shape if train else (40, 40), log)
     progress = not args.quiet and sys.stderr.isatty()
     model = entry.fit_function(train, val, config, progress=progress, log=log,
                                checkpoint=args.out if args.checkpoint else None)
@@ -130,6 +137,25 @@ def cmd_train(args) -> int:
     st, js = model.save(args.out)
     print(f"{method}: trained on {len(train)} maps in {model.info['train_seconds']:.0f} s; wrote {js} and {st}")
     return 0
+
+
+def _scene_environments(args, shape: tuple[int, int], log) -> list:
+    """The training windows of every ``--scene MAP_YAML TRACKS_CSV`` (see :mod:`octnet_core.scenes`)."""
+    from .scenes import read_scene, scene_environments
+
+    if shape[0] != shape[1]:
+        raise OctnetError(f"scenes are cut into square windows; the dataset's maps are {shape[0]}x{shape[1]}")
+    out = []
+    for map_yaml, tracks_csv in args.scene or []:
+        scene = read_scene(map_yaml, tracks_csv, args.scene_split)
+        envs = scene_environments(scene, args.scene_cell_size, shape[0], args.scene_stride)
+        if not envs:
+            raise OctnetError(f"{map_yaml}: no {shape[0]}x{shape[0]} window of {args.scene_cell_size:g} m cells has "
+                              "three track runs in its free space")
+        log(f"scene {scene.name}: {len(envs)} windows of {args.scene_cell_size:g} m cells, "
+            f"{sum(len(e.trajectories) for e in envs)} track runs from {len(scene.tracks)} people")
+        out += envs
+    return out
 
 
 # --- generate ---------------------------------------------------------------------------------
@@ -193,7 +219,7 @@ def cmd_generate(args) -> int:
         else:  # tiled as the node tiles it, with the node's settings: the same prior for the same seed
             r, extra = _tiled(model, m, key, args)
         ms = 1000 * (time.perf_counter() - t)
-        out["maps"][key] = {"trajectories": np.round(r.trajectories, 4).tolist(),
+        out["maps"][key] = {"trajectories": [np.round(t, 4).tolist() for t in r.trajectories],
                             "accept_rate": round(r.accept_rate, 4), "fallback": r.fallback, **extra}
         summary.append((key, len(r.trajectories), r.fallback, r.attempts, r.accept_rate, ms))
         if r.fallback:
@@ -236,8 +262,10 @@ def _tiled(model, m, key: str, args):
         p = predict(model, m, settings, args.seed)
     except NoFreeSpaceError as e:
         raise OctnetError(f"map '{key}': {e}") from None
-    return (Generation(p.trajectories, p.attempts, p.valid, 0),
-            {"windows": p.n_windows, "cell_size": p.cell_size, "per_window": args.per_window})
+    # the routes the node publishes (window samples joined across windows, at most max_paths)
+    return (Generation(p.paths, p.attempts, p.valid, 0),
+            {"windows": p.n_windows, "cell_size": p.cell_size, "per_window": args.per_window,
+             "window_samples": len(p.trajectories), "routes": p.n_routes})
 
 
 # --- evaluate ---------------------------------------------------------------------------------
@@ -304,6 +332,7 @@ def cmd_evaluate(args) -> int:
 def cmd_evaluate_tracks(args) -> int:
     from .maps import read_map_server_yaml
     from .prediction import NoFreeSpaceError, PredictionSettings, predict
+    from .heatmap import heat_map
     from .track_eval import Prior, baselines, score_prior
     from .tracks import path_length, read_tracks
 
@@ -315,11 +344,14 @@ def cmd_evaluate_tracks(args) -> int:
     model, method = _model_for(args.method, args.model)
     try:
         p = predict(model, m, PredictionSettings(), args.seed)
-        paths, note = list(p.trajectories), f"{p.n_windows} windows of {p.cell_size:g} m cells"
+        # as the node: the published paths (routes) and the heat map of every valid sample
+        paths, samples = p.paths, list(p.trajectories)
+        note = f"{p.n_windows} windows of {p.cell_size:g} m cells, {len(samples)} samples, {p.n_routes} routes"
     except NoFreeSpaceError as e:
-        paths, note = [], f"no prediction: {e}"
+        paths, samples, note = [], [], f"no prediction: {e}"
     length = float(np.median([path_length(q) for q in paths])) if paths else 10.0
-    priors = [Prior(f"{method} (the node's defaults)", paths)] + baselines(m, paths, reference, args.seed)
+    priors = [Prior(f"{method} (the node's defaults)", paths, heat_map(m, samples, args.blur))]
+    priors += baselines(m, paths, reference, args.seed)
     rows = {pr.name: score_prior(m, pr, [t.xy for t in held], length, args.blur, args.seed) for pr in priors}
     print(f"{Path(args.map).name}: {len(held)} held-out people ({args.split or 'all'}), {len(paths)} predicted paths "
           f"({note}), segments of {length:.1f} m, heat maps blurred {args.blur:g} m\n")
@@ -413,8 +445,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     t = sub.add_parser("train", help="train a model on an Occ-Traj120 folder",
                        description="Train OCTNet on the maps of an Occ-Traj120 folder.")
-    t.add_argument("--dataset", required=True, help="Occ-Traj120 folder")
+    t.add_argument("--dataset", help="Occ-Traj120 folder")
     t.add_argument("--ids", help="file of training map ids, one per line (default: all maps)")
+    t.add_argument("--scene", nargs=2, action="append", metavar=("MAP_YAML", "TRACKS_CSV"),
+                   help="also train on a real scene: a map_server map and its tracks (t,person,x,y[,split], metres "
+                        "in the map frame), cut into windows; repeatable")
+    t.add_argument("--scene-split", help="use only the people of this split of the scenes' tracks (default: all)")
+    t.add_argument("--scene-cell-size", type=_positive_float, default=DEFAULT_CELL_SIZE,
+                   help=f"metres per model cell when cutting scenes into windows (default {DEFAULT_CELL_SIZE}, "
+                        "the node's default)")
+    t.add_argument("--scene-stride", type=_positive_int, default=10, help="cells between scene windows (default 10)")
     t.add_argument("--val-ids", help="file of validation map ids (validation NLL per epoch; never trained on)")
     t.add_argument("--method", choices=TRAINABLE,
                    help="what to train (default: octnet-normal, or octnet-DIST with --dist)")
@@ -436,6 +476,11 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--ridge", type=float, help=f"ridge lambda of the embedding {d}")
     t.add_argument("--augment", action="store_const", const=True,
                    help="octnet: also train on the 8 symmetries of every map (rotations/flips of map and paths)")
+    t.add_argument("--exclude-self", action="store_const", const=True,
+                   help="octnet: train each map on its similarities to the other references only (as a new map)")
+    t.add_argument("--feature-floor-quantile", type=float,
+                   help="octnet: lift the features of maps unlike every reference to this quantile of the training "
+                        "maps' similarity to their nearest other reference (0: off) (default: the method's)")
     t.add_argument("--maps-per-batch", type=_positive_int, help=f"maps per optimisation step {d}")
     t.add_argument("--trajectories-per-map", type=_nonneg_int,
                    help=f"trajectories drawn per map and step (octnet: 0 = all of the map's) {d}")
@@ -465,8 +510,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="trajectories per map, for maps of the model's window shape (40 x 40 cells)")
     g.add_argument("--per-window", type=_int_in(1, 1000), default=10,
                    help="other maps are tiled as the predictor node tiles them: trajectories per window")
-    g.add_argument("--cell-size", type=float, default=0.0,
-                   help="tiled maps: metres per model cell (0: matched to the map, the node's default)")
+    g.add_argument("--cell-size", type=float, default=DEFAULT_CELL_SIZE,
+                   help=f"tiled maps: metres per model cell (default {DEFAULT_CELL_SIZE}, the node's; 0: matched to "
+                        "the map's clearance)")
     g.add_argument("--points", type=_int_in(2, MAX_POINTS), default=50, help="points per trajectory")
     g.add_argument("--seed", type=int, default=0, help="random seed")
     g.add_argument("--max-attempts", type=_int_in(1, MAX_ATTEMPTS),

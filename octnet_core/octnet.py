@@ -45,11 +45,15 @@ class OCTNetConfig:
     mixture_temperature: float = 1.0  # default temperature of the mixture weights (divides logits)
     seed: int = 0
     conditional: bool = True  # False: phi is a constant (the unconditional baseline)
+    exclude_self: bool = False  # train on each map's similarities to the *other* references (measured worse)
+    feature_floor_quantile: float = 0.0  # lift phi of maps unlike every reference (see OCTNet.features); 0: off
 
     def __post_init__(self) -> None:
         for name in ("epochs", "maps_per_batch"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if not 0.0 <= self.feature_floor_quantile <= 1.0:
+            raise ValueError(f"feature_floor_quantile must be in [0, 1], got {self.feature_floor_quantile}")
         if self.trajectories_per_map < 0 or self.weight_decay < 0:
             raise ValueError("trajectories_per_map and weight_decay must be >= 0")
         for name in ("lr", "hausdorff_length_scale", "temperature", "mixture_temperature"):
@@ -68,6 +72,7 @@ class OCTNet:
     w_std: np.ndarray  # (2M,) cells
     network: MDN
     info: dict = field(default_factory=dict)  # training record: ids, times, losses
+    feature_floor: float = 0.0  # the largest entry of phi is lifted to at least this (0: never)
 
     def __post_init__(self) -> None:
         self.embedding = RBFEmbedding(self.config.n_basis, self.config.basis_length_scale, self.config.ridge)
@@ -93,12 +98,18 @@ class OCTNet:
         """Compute the features phi of grids.
 
         Grids ``(K, H, W)`` bool -> phi ``(K, N)`` float32: S_H against each reference map, or
-        zeros for an unconditional model.
+        zeros for an unconditional model. A row whose largest entry is below ``feature_floor``
+        is scaled up so that it is ``feature_floor``: a training map is one of the references
+        (its own S_H is 1), and the floor is a low quantile of how similar each training map is
+        to its nearest *other* reference, so maps like the training maps keep their phi; a map
+        unlike every reference (a real building's window: largest S_H 0.03-0.3) would otherwise
+        give the network inputs far outside what it was trained on, and its curves leave the
+        window. Lifted, the pattern of its nearest references is what counts.
         """
         occupied = check_windows(occupied, self.window_shape)
         if not self.config.conditional:
             return np.zeros((len(occupied), len(self.reference_ids)), np.float32)
-        return self.encoder.encode(occupied)
+        return lifted(self.encoder.encode(occupied), self.feature_floor)
 
     def draws(self, blocked: np.ndarray, seed: int | None, temperature: float | None = None) -> Draws:
         """Return draws from p(w | phi) of each window.
@@ -124,7 +135,7 @@ class OCTNet:
         arrays = {**module_arrays(self.network), "reference_occupied": np.packbits(self.reference_occupied, axis=-1),
                   "w_mean": self.w_mean.astype(np.float64), "w_std": self.w_std.astype(np.float64)}
         return write_model(path, self.method, self.config, self.window_shape, arrays, self.info,
-                           reference_ids=self.reference_ids)
+                           reference_ids=self.reference_ids, feature_floor=self.feature_floor)
 
     @classmethod
     def from_file(cls, f: ModelFile) -> "OCTNet":
@@ -136,10 +147,28 @@ class OCTNet:
         ref = np.unpackbits(packed, axis=-1)[..., :w].astype(bool)
         net = MDN(config.mdn, len(ids), d)
         f.load_state(net)
-        model = cls(config, ref, ids, f.array("w_mean", (d,)), f.array("w_std", (d,)), net, f.meta.get("info", {}))
+        floor = float(f.field("feature_floor", (int, float))) if "feature_floor" in f.meta else 0.0
+        if not 0.0 <= floor <= 1.0:
+            raise ModelFileError(f"{f.json_path}: 'feature_floor' must be in [0, 1], got {floor}")
+        model = cls(config, ref, ids, f.array("w_mean", (d,)), f.array("w_std", (d,)), net, f.meta.get("info", {}),
+                    floor)
         if model.method != f.method:
             raise ModelFileError(f"{f.json_path}: method '{f.method}' but its config describes '{model.method}'")
         return model
+
+
+def lifted(phi: np.ndarray, floor: float) -> np.ndarray:
+    """Return ``(K, N)`` features, each row whose largest entry is below ``floor`` scaled up to it."""
+    if not floor > 0:
+        return phi
+    top = phi.max(axis=1, keepdims=True)
+    scale = np.where((top > 0) & (top < floor), floor / np.where(top > 0, top, 1.0), 1.0)
+    return (phi * scale).astype(phi.dtype)
+
+
+def nearest_other_similarity(phi_refs: np.ndarray, source: np.ndarray) -> np.ndarray:
+    """Each reference's largest S_H to a reference of another source map ``(N,)``, from ``(N, N)`` phi."""
+    return np.where(source[:, None] == source[None, :], 0.0, phi_refs).max(axis=1)
 
 
 # --- training ---------------------------------------------------------------------------------
@@ -193,10 +222,19 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
     encoder = HausdorffEncoder(ref_occ, config.hausdorff_length_scale)
 
     def features(occ: np.ndarray) -> torch.Tensor:  # (K, N); a constant for the unconditional baseline
-        return torch.from_numpy(encoder.encode(occ) if config.conditional
-                                else np.zeros((len(occ), len(ref_occ)), np.float32))
+        if not config.conditional:
+            return torch.zeros((len(occ), len(ref_occ)))
+        return torch.from_numpy(lifted(encoder.encode(occ), floor))
 
-    phi = features(ref_occ)
+    floor = 0.0
+    phi = features(ref_occ)  # a training map's own entry is 1: the floor never lifts it
+    source = np.array([e.id.split("#")[0] for e in envs])
+    if config.feature_floor_quantile > 0 and config.conditional:
+        floor = float(np.quantile(nearest_other_similarity(phi.numpy(), source), config.feature_floor_quantile))
+    if config.exclude_self and config.conditional:
+        # a training map is one of the references, so its own entry is S_H = 1; no new map has
+        # that. Zero it (and its symmetric copies'), so training sees the features a new map gets.
+        phi = phi.masked_fill(torch.from_numpy(source[:, None] == source[None, :]), 0.0)
     w, owner = _weights(envs, emb)
     w_mean, w_std = w.mean(axis=0), w.std(axis=0) + 1e-6
     z = torch.from_numpy(((w - w_mean) / w_std).astype(np.float32))
@@ -240,7 +278,7 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
         info = {"train_ids": [e.id for e in train_envs], "val_ids": [e.id for e in val_envs or []],
                 "history": [{"epoch": k + 1, **r} for k, r in enumerate(history)],
                 "train_seconds": time.perf_counter() - t0, "torch": torch.__version__}
-        return OCTNet(config, ref_occ, [e.id for e in envs], w_mean, w_std, net, info)
+        return OCTNet(config, ref_occ, [e.id for e in envs], w_mean, w_std, net, info, floor)
 
     save = (lambda history: model(history).save(checkpoint)) if checkpoint else None
     history, periods = train_loop(step, config.epochs * per_epoch, per_epoch, name="OCTNet", evaluate=evaluate,

@@ -18,8 +18,9 @@ import numpy as np
 from .errors import OctnetError
 from .interface import TrajectoryModel
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
+from .routes import join_routes, representative
 from .sampler import sample_windows
-from .windows import matched_cell_size, window_to_world, windows_for_map
+from .windows import DEFAULT_CELL_SIZE, matched_cell_size, window_to_world, windows_for_map
 
 
 class NoFreeSpaceError(OctnetError):
@@ -50,8 +51,9 @@ class PredictionSettings:
     """How a map is predicted on (the node's parameters of the same names)."""
 
     model_cell_size: float = setting(
-        0.0, 0.0, 10.0, "metres per model cell; 0 (default): matched to each map, so that its free space has "
-        "the median clearance of the model's training maps")
+        DEFAULT_CELL_SIZE, 0.0, 10.0, f"metres per model cell (default {DEFAULT_CELL_SIZE}: people-sized, a window "
+        "is 10 m); 0: matched to each map, so that its free space has the median clearance of the model's "
+        "training maps (breaks on free exteriors and open halls)")
     window_stride: int = setting(20, 1, 40, "step between overlapping model windows, in model cells")
     min_free_fraction: float = setting(0.05, 0.0, 1.0, "windows with a smaller free fraction are skipped")
     trajectories_per_window: int = setting(10, 1, 1000, "trajectories sampled in each model window")
@@ -60,6 +62,11 @@ class PredictionSettings:
     occupied_threshold: int = setting(DEFAULT_OCCUPIED_THRESHOLD, 1, 100, "a cell at or above this value is "
                                       "occupied (nav2: 65); -1 is never free")
     temperature: float = setting(0.0, 0.0, 10.0, "sampling temperature; 0 uses the model's default")
+    route_join_distance: float = setting(0.5, 0.0, 100.0, "metres: a path that ends this close to where another "
+                                         "starts (or ends), heading on, continues as one route; 0: no routes")
+    max_route_length: float = setting(200.0, 0.0, 1e6, "metres a route grows to at most")
+    max_paths: int = setting(200, 1, 100_000, "paths published per prediction at most: the most representative "
+                             "(one per k-means cluster of the routes' shapes); the heat map counts them all")
 
     def __post_init__(self) -> None:
         check_ranges(self)
@@ -69,8 +76,10 @@ class PredictionSettings:
 class Prediction:
     """The trajectories predicted on one map.
 
-    Trajectories ``(K, P, 2)`` metres in the map frame, the window of each ``(K,)``, candidates
-    drawn and valid, number of windows, milliseconds, metres per model cell used.
+    Trajectories ``(K, P, 2)`` metres in the map frame (window-local, all valid samples), the
+    window of each ``(K,)``, candidates drawn and valid, number of windows, milliseconds, metres
+    per model cell used; ``paths``: the routes joined from them, at most ``max_paths`` of them
+    (list of ``(T_i, 2)`` metres; what the node publishes), out of ``n_routes``.
     """
 
     trajectories: np.ndarray
@@ -80,6 +89,8 @@ class Prediction:
     n_windows: int
     ms: float
     cell_size: float
+    paths: list = dataclasses.field(default_factory=list)
+    n_routes: int = 0
 
 
 def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = PredictionSettings(),
@@ -111,5 +122,7 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     n = s.points_per_trajectory
     pts = model.embedding.evaluate(r.weights, n) if len(r.weights) else np.zeros((0, n, 2))
     world = window_to_world(m, win, r.window, pts) if len(pts) else pts
+    routes = join_routes(list(world), s.route_join_distance, s.max_route_length)
+    keep = representative(routes, s.max_paths, seed=0 if seed is None else seed)
     return Prediction(world, r.window, r.attempts, r.n_valid, len(win.offsets), 1000 * (time.perf_counter() - t0),
-                      cell)
+                      cell, [routes[i] for i in keep], len(routes))

@@ -15,7 +15,8 @@ number of paths through each map cell (each path counts a cell once), blurred by
   prior's paths of the distance to the nearest segment.
 
 Baselines on the same map and free space (:func:`baselines`): uniform; mid-corridor clearance
-(the distance to the nearest blocked cell); random shortest paths between free points, as many
+(the heat map: the distance to the nearest blocked cell; the paths, for recall: clearance-following
+routes between random free points, as many and as long as the model's); random shortest paths between free points, as many
 as the model's paths and as long; and as the upper reference, the other half of the people.
 """
 from __future__ import annotations
@@ -89,8 +90,52 @@ def random_shortest_paths(m: OccupancyMap, lengths: np.ndarray, seed: int = 0, c
     return out
 
 
-def _grid_graph(blocked: np.ndarray, cell: float) -> sparse.csr_matrix:
-    """Return the 8-connected graph of the free cells of a grid, edge weights in metres."""
+def clearance_paths(m: OccupancyMap, lengths: np.ndarray, seed: int = 0, cell: float = 0.25,
+                    occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> list[np.ndarray]:
+    """Return one mid-corridor path per entry of ``lengths`` (metres): clearance-following routes.
+
+    Each runs between a random free point and a free point about that far away in a straight
+    line, along the path that is shortest when every metre costs ``1 / clearance`` (clearance in
+    metres, at least one cell): the route that keeps to the middle of corridors and open space.
+    """
+    from .windows import resample_blocked
+
+    rng = np.random.default_rng(seed)
+    cell = max(cell, m.resolution)
+    blocked = resample_blocked(m, cell, occupied_threshold)
+    h, w = blocked.shape
+    free = np.flatnonzero(~blocked.ravel())
+    if len(free) < 2 or len(lengths) == 0:
+        return []
+    clear = np.maximum(ndimage.distance_transform_edt(~blocked) * cell, cell).ravel()
+    graph = _grid_graph(blocked, cell, 1.0 / clear)
+    xy = np.stack([free % w, free // w], axis=1) * cell
+    out = []
+    for target in lengths:
+        src = int(rng.choice(free))
+        d = np.linalg.norm(xy - xy[np.searchsorted(free, src)], axis=1)
+        near = free[np.abs(d - target) <= 0.1 * target + cell]
+        if len(near) == 0:
+            near = free[[np.argmax(d)]]
+        end = int(rng.choice(near))
+        dist, pred = dijkstra(graph, indices=src, return_predecessors=True)
+        if not np.isfinite(dist[end]):
+            continue
+        nodes = [end]
+        while nodes[-1] != src:
+            nodes.append(int(pred[nodes[-1]]))
+        nodes = np.array(nodes[::-1])
+        g = np.stack([nodes % w + 0.5, nodes // w + 0.5], axis=1) * (cell / m.resolution)
+        out.append(m.grid_to_world(g))
+    return out
+
+
+def _grid_graph(blocked: np.ndarray, cell: float, cost: np.ndarray | None = None) -> sparse.csr_matrix:
+    """Return the 8-connected graph of the free cells of a grid.
+
+    Edge weights in metres, or with ``cost`` ``(H*W,)`` per cell, metres times the mean cost of
+    the edge's two cells.
+    """
     h, w = blocked.shape
     idx = np.arange(h * w).reshape(h, w)
     rows, cols, vals = [], [], []
@@ -100,7 +145,8 @@ def _grid_graph(blocked: np.ndarray, cell: float) -> sparse.csr_matrix:
         ok = ~blocked.ravel()[a.ravel()] & ~blocked.ravel()[b.ravel()]
         rows.append(a.ravel()[ok])
         cols.append(b.ravel()[ok])
-        vals.append(np.full(ok.sum(), cell * np.hypot(dr, dc)))
+        step = np.full(ok.sum(), cell * np.hypot(dr, dc))
+        vals.append(step if cost is None else step * 0.5 * (cost[a.ravel()[ok]] + cost[b.ravel()[ok]]))
     r, c, v = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
     return sparse.csr_matrix((np.concatenate([v, v]), (np.concatenate([r, c]), np.concatenate([c, r]))),
                              shape=(h * w, h * w))
@@ -177,7 +223,8 @@ def baselines(m: OccupancyMap, model_paths: list[np.ndarray], reference: list[np
     if len(lengths) > max_paths:
         lengths = np.random.default_rng(seed).choice(lengths, max_paths, replace=False)
     out = [Prior("uniform", [], np.zeros(m.shape)),
-           Prior("clearance", [], clearance(m, occupied_threshold)),
+           Prior("clearance", clearance_paths(m, lengths, seed, occupied_threshold=occupied_threshold),
+                 clearance(m, occupied_threshold)),
            Prior("random shortest paths",
                  random_shortest_paths(m, lengths, seed, occupied_threshold=occupied_threshold))]
     if reference:

@@ -16,6 +16,12 @@ from scipy import ndimage
 
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
 
+#: metres per model cell by default: a 40-cell window is 10 m, a one-cell corridor of the training
+#: maps a quarter metre. People are people-sized in every building, so this does not depend on the
+#: map (a scale matched to the map's clearance, ``model_cell_size 0``, fails on free exteriors:
+#: a mall's free car park made it 3.4 m).
+DEFAULT_CELL_SIZE = 0.25
+
 
 def resample_blocked(m: OccupancyMap, cell_size: float,
                      occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> np.ndarray:

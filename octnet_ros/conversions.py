@@ -114,16 +114,16 @@ def trajectory_to_path(traj: np.ndarray, frame_id: str, stamp) -> Path:
     return path
 
 
-MAX_MARKER_POINTS = 10000  # stay far below RViz's per-marker limits
+MAX_MARKERS = 10000  # LINE_STRIPs per MarkerArray at most: far below RViz's limits
 
 
-def marker_parts(trajs: np.ndarray, frame_id: str, stamp, width: float
+def marker_parts(trajs, frame_id: str, stamp, width: float
                  ) -> list[tuple[Marker, int | None, np.ndarray | None]]:
     """Return the parts of a prediction's MarkerArray.
 
-    The markers of :func:`trajectories_to_markers` as ``(marker without points, id or None,
-    points (N, 3) metres or None)``: DELETEALL, a LINE_STRIP per trajectory, SPHERE_LISTs of starts
-    and ends. The LINE_STRIPs share one marker object and carry their own id: building 2,000
+    The markers of :func:`trajectories_to_markers` (trajectories: ``(K, P, 2)`` or a list of
+    ``(P_i, 2)`` metres) as ``(marker without points, id or None, points (N, 3) metres or
+    None)``: DELETEALL, a LINE_STRIP per trajectory, SPHERE_LISTs of starts and ends. The LINE_STRIPs share one marker object and carry their own id: building 2,000
     Marker objects costs ~0.1 s.
     """
     clear = Marker()
@@ -131,10 +131,10 @@ def marker_parts(trajs: np.ndarray, frame_id: str, stamp, width: float
     clear.header.stamp = stamp
     clear.action = Marker.DELETEALL
     parts: list[tuple[Marker, int | None, np.ndarray | None]] = [(clear, None, None)]
-    trajs = np.asarray(trajs, dtype=np.float64)[:MAX_MARKER_POINTS]
+    trajs = [np.asarray(t, dtype=np.float64) for t in trajs[:MAX_MARKERS]]
     if not len(trajs):
         return parts
-    xyz = np.concatenate([trajs, np.zeros(trajs.shape[:-1] + (1,))], axis=-1)
+    xyz = [np.concatenate([t, np.zeros((len(t), 1))], axis=1) for t in trajs]
     line = Marker()
     line.header = clear.header
     line.ns, line.type, line.action = "predicted_paths", Marker.LINE_STRIP, Marker.ADD
@@ -150,11 +150,11 @@ def marker_parts(trajs: np.ndarray, frame_id: str, stamp, width: float
         mk.scale.x = mk.scale.y = mk.scale.z = 3 * width
         mk.color.r, mk.color.g, mk.color.b = rgb
         mk.color.a = 0.9
-        parts.append((mk, None, xyz[:, idx]))
+        parts.append((mk, None, np.array([t[idx] for t in xyz])))
     return parts
 
 
-def trajectories_to_markers(trajs: np.ndarray, frame_id: str, stamp, width: float) -> MarkerArray:
+def trajectories_to_markers(trajs, frame_id: str, stamp, width: float) -> MarkerArray:
     """DELETEALL first, then a LINE_STRIP per trajectory and SPHERE_LISTs of starts and ends."""
     out = MarkerArray()
     for mk, mid, pts in marker_parts(trajs, frame_id, stamp, width):

@@ -26,8 +26,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--map", default=str(EXAMPLE), help="map_server YAML to publish")
     ap.add_argument("--out", default="demo_out/ros_paths.png", help="PNG to write")
-    ap.add_argument("--cell-size", default="0.0",
-                    help="predictor model_cell_size (m; 0: matched to the map, the node's default)")
+    ap.add_argument("--cell-size", help="predictor model_cell_size (m; default: the node's, 0.25; 0: matched to the map)")
     ap.add_argument("--timeout", type=float, default=60.0)
     args = ap.parse_args(argv)
 
@@ -52,7 +51,8 @@ def main(argv: list[str] | None = None) -> int:
                                  PATHS_QOS)
         node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, MARKERS_QOS)
         t0 = time.perf_counter()
-        pred = start_node("octnet_ros.predictor", env, f"model_cell_size:={args.cell_size}")
+        pred = start_node("octnet_ros.predictor", env,
+                          *([f"model_cell_size:={float(args.cell_size)}"] if args.cell_size else []))
         pub = None
         log = ""
         try:

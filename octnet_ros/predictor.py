@@ -210,12 +210,12 @@ class Predictor(Node):
         if self._stop or self._superseded:  # cut short by shutdown or a newer map: publish nothing partial
             self.get_logger().debug("prediction superseded before it was complete")
             return
-        self._publish_paths(p.trajectories, frame, stamp)
+        self._publish_paths(p.paths, frame, stamp)
         width = max(2 * float(i.resolution), 0.02)
         if self._raw_paths:
-            self.markers_pub.publish(markers_cdr(marker_parts(p.trajectories, frame, stamp, width)))
+            self.markers_pub.publish(markers_cdr(marker_parts(p.paths, frame, stamp, width)))
         else:
-            self.markers_pub.publish(trajectories_to_markers(p.trajectories, frame, stamp, width))
+            self.markers_pub.publish(trajectories_to_markers(p.paths, frame, stamp, width))
         data, res = density_grid(m, list(p.trajectories), self.get_parameter("heatmap_resolution").value,
                                  self.get_parameter("heatmap_blur").value)
         self.heatmap_pub.publish(density_to_grid(data, res, m.origin, frame, stamp))
@@ -223,19 +223,19 @@ class Predictor(Node):
         self.get_logger().info(
             f"prediction: map {i.width}x{i.height} at {i.resolution:g} m, {p.n_windows} windows of "
             f"{p.cell_size:g} m cells, "
-            f"{len(p.trajectories)} paths, {p.valid}/{p.attempts} accepted/attempted, seed {seed}, {p.ms:.0f} ms "
+            f"{len(p.trajectories)} valid samples joined into {p.n_routes} routes, {len(p.paths)} published, "
+            f"{p.valid}/{p.attempts} accepted/attempted, seed {seed}, {p.ms:.0f} ms "
             f"(received -> published {1000 * (time.perf_counter() - received):.0f} ms)")
 
-    def _publish_paths(self, trajs: np.ndarray, frame: str, stamp) -> None:
-        """One nav_msgs/Path per ``(K, P, 2)`` trajectory, all with ``stamp``."""
+    def _publish_paths(self, trajs: list[np.ndarray], frame: str, stamp) -> None:
+        """One nav_msgs/Path per ``(P_i, 2)`` trajectory (metres), all with ``stamp``."""
         if not self._raw_paths:
             for t in trajs:
                 self.paths_pub.publish(trajectory_to_path(t, frame, stamp))
             return
-        half = headings(trajs) / 2
-        qz, qw = np.sin(half), np.cos(half)
-        for t, z, w in zip(trajs, qz, qw):
-            self.paths_pub.publish(path_cdr(t, z, w, frame, stamp.sec, stamp.nanosec))
+        for t in trajs:
+            half = headings(t) / 2
+            self.paths_pub.publish(path_cdr(t, np.sin(half), np.cos(half), frame, stamp.sec, stamp.nanosec))
 
     def destroy_node(self) -> None:
         """Stop the worker (a prediction in progress stops at its next round) and join it."""

@@ -210,7 +210,9 @@ def test_generate_tiles_other_maps_as_the_node_does(tmp_path):
     out = tmp_path / "o.json"
     assert main(["generate", "--map", str(tmp_path / "hall.yaml"), "--seed", "3", "--out", str(out)]) == 0
     entry = json.loads(out.read_text())["maps"]["hall.yaml"]
-    got = np.asarray(entry["trajectories"])
+    got = [np.asarray(t) for t in entry["trajectories"]]
     p = predict(load_model(default_model_path()), read_map(tmp_path / "hall.yaml"), PredictionSettings(), 3)
-    assert entry["windows"] == p.n_windows and entry["cell_size"] == p.cell_size and len(got) == len(p.trajectories)
-    assert len(got) > 0 and np.abs(got - p.trajectories).max() < 1e-4
+    assert entry["windows"] == p.n_windows and entry["cell_size"] == p.cell_size
+    assert entry["window_samples"] == len(p.trajectories) and entry["routes"] == p.n_routes
+    assert len(got) == len(p.paths) > 0  # the routes the node publishes
+    assert all(a.shape == b.shape and np.abs(a - b).max() < 1e-4 for a, b in zip(got, p.paths))

@@ -1,0 +1,80 @@
+"""Real scenes as training data: a map_server map with tracks of people, cut into model windows.
+
+A scene (map in metres + tracks ``t,person,x,y`` in its frame) becomes Occ-Traj120-like
+environments: the map is resampled conservatively to the model's cell size and tiled into
+model-sized windows exactly as the predictor tiles a map (:mod:`octnet_core.windows`); each
+track is cut into the runs of consecutive points that stay inside a window and on its free cells,
+and runs at least ``min_length`` cells long become that window's trajectories (cells, x along
+columns, y along rows). Windows with fewer than ``min_trajectories`` runs are dropped. A
+window's map marks every blocked cell (occupied, unknown, outside the map) occupied: the model's
+features see what the node's windows show it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .datasets import Environment
+from .errors import DatasetError
+from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap, read_map
+from .tracks import Track, read_tracks
+from .windows import windows_for_map
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A real scene: its map, its tracks and a name (the map file's folder)."""
+
+    name: str
+    map: OccupancyMap
+    tracks: list[Track]
+
+
+def read_scene(map_yaml: str | Path, tracks_csv: str | Path, split: str | None = None) -> Scene:
+    """Read a scene: a map_server YAML and a tracks CSV (optionally one split of its people)."""
+    m = read_map(map_yaml)
+    return Scene(Path(map_yaml).resolve().parent.name, m, read_tracks(tracks_csv, split))
+
+
+def scene_environments(scene: Scene, cell_size: float, size: int = 40, stride: int = 10,
+                       min_length: float = 8.0, min_trajectories: int = 3, min_points: int = 4,
+                       occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> list[Environment]:
+    """Cut a scene into training environments of ``size`` x ``size`` cells of ``cell_size`` metres.
+
+    Windows every ``stride`` cells (as :func:`~octnet_core.windows.tile`); a track's run is kept
+    if it has at least ``min_points`` points and is at least ``min_length`` cells long. Returns
+    the windows with at least ``min_trajectories`` runs, named ``<scene>@<col>,<row>``.
+    """
+    if not scene.tracks:
+        raise DatasetError(f"scene {scene.name}: no tracks")
+    m = scene.map
+    win = windows_for_map(m, cell_size, size, stride, 0.0, occupied_threshold)
+    scale = m.resolution / cell_size
+    cells = [m.world_to_grid(t.xy) * scale for t in scene.tracks]  # model cells of the whole grid
+    out = []
+    for blocked, off in zip(win.blocked, win.offsets):
+        trajs = []
+        for c in cells:
+            local = c - off  # (T, 2) window cells
+            col, row = np.floor(local[:, 0]).astype(int), np.floor(local[:, 1]).astype(int)
+            inside = (col >= 0) & (col < size) & (row >= 0) & (row < size)
+            ok = np.zeros(len(local), bool)
+            ok[inside] = ~blocked[row[inside], col[inside]]
+            trajs += [r for r in _runs(local, ok) if len(r) >= min_points and _length(r) >= min_length]
+        if len(trajs) >= min_trajectories:
+            data = np.where(blocked, 100, 0).astype(np.int8)
+            out.append(Environment(OccupancyMap(data, cell_size, (0.0, 0.0, 0.0), f"{scene.name}@{off[0]},{off[1]}"),
+                                   trajs))
+    return out
+
+
+def _runs(points: np.ndarray, ok: np.ndarray) -> list[np.ndarray]:
+    """Split ``(T, 2)`` points into the maximal runs of consecutive points where ``ok``."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(np.int8), [0]])))
+    return [points[a:b] for a, b in zip(edges[::2], edges[1::2])]
+
+
+def _length(xy: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
