@@ -94,7 +94,8 @@ SETTING_FLAGS = {"steps": "--steps", "per_map": "--nearest-per-map", "epochs": "
                  "lr": "--lr", "weight_decay": "--weight-decay", "bn_eps": "--bn-eps", "bn_momentum": "--bn-momentum",
                  "bn_recalibrate": "--no-bn-recalibrate", "scale_floor": "--scale-floor",
                  "temperature": "--temperature", "seed": "--seed",
-                 "exclude_self": "--exclude-self", "feature_floor_quantile": "--feature-floor-quantile"}
+                 "exclude_self": "--exclude-self", "feature_floor_quantile": "--feature-floor-quantile",
+                 "map_pixels": "--map-pixels"}
 
 
 def cmd_train(args) -> int:
@@ -140,7 +141,7 @@ def cmd_train(args) -> int:
 
 
 def _scene_environments(args, shape: tuple[int, int], log) -> list:
-    """The training windows of every ``--scene MAP_YAML TRACKS_CSV`` (see :mod:`octnet_core.scenes`)."""
+    """Return the training windows of every ``--scene MAP_YAML TRACKS_CSV`` (see :mod:`octnet_core.scenes`)."""
     from .scenes import read_scene, scene_environments
 
     if shape[0] != shape[1]:
@@ -478,6 +479,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="octnet: also train on the 8 symmetries of every map (rotations/flips of map and paths)")
     t.add_argument("--exclude-self", action="store_const", const=True,
                    help="octnet: train each map on its similarities to the other references only (as a new map)")
+    t.add_argument("--map-pixels", type=_nonneg_int,
+                   help="octnet: also feed the map's blocked share on an N x N grid beside phi (0: phi only) "
+                        "(default: the method's)")
     t.add_argument("--feature-floor-quantile", type=float,
                    help="octnet: lift the features of maps unlike every reference to this quantile of the training "
                         "maps' similarity to their nearest other reference (0: off) (default: the method's)")

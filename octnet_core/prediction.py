@@ -18,6 +18,7 @@ import numpy as np
 from .errors import OctnetError
 from .interface import TrajectoryModel
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
+from .orientation import MIN_TURN, aligned, wall_angle
 from .routes import join_routes, representative
 from .sampler import sample_windows
 from .windows import DEFAULT_CELL_SIZE, matched_cell_size, window_to_world, windows_for_map
@@ -62,6 +63,8 @@ class PredictionSettings:
     occupied_threshold: int = setting(DEFAULT_OCCUPIED_THRESHOLD, 1, 100, "a cell at or above this value is "
                                       "occupied (nav2: 65); -1 is never free")
     temperature: float = setting(0.0, 0.0, 10.0, "sampling temperature; 0 uses the model's default")
+    align_to_walls: bool = setting(True, description="cut windows along the map's dominant wall direction "
+                                   "(a building at any angle to the map axes); false: along the map axes")
     route_join_distance: float = setting(0.5, 0.0, 100.0, "metres: a path that ends this close to where another "
                                          "starts (or ends), heading on, continues as one route; 0: no routes")
     max_route_length: float = setting(200.0, 0.0, 1e6, "metres a route grows to at most")
@@ -102,6 +105,10 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     """
     t0 = time.perf_counter()
     size = model.window_shape[0]
+    if s.align_to_walls:
+        turn = wall_angle(m, s.occupied_threshold)
+        if abs(turn) >= MIN_TURN:  # the same map, on a grid along its walls (same map frame)
+            m = aligned(m, turn)
     cell = s.model_cell_size
     if cell == 0:
         ref = model.reference_clearance

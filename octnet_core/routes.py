@@ -78,7 +78,7 @@ def join_routes(paths: list[np.ndarray], join_distance: float, max_length: float
 
 
 def _outward(p: np.ndarray) -> np.ndarray:
-    """Unit directions ``(2, 2)`` leaving a path at its start and at its end."""
+    """Return the unit directions ``(2, 2)`` leaving a path at its start and at its end."""
     def unit(v: np.ndarray) -> np.ndarray:
         n = np.linalg.norm(v)
         return v / n if n > 0 else v
@@ -88,7 +88,7 @@ def _outward(p: np.ndarray) -> np.ndarray:
 
 
 def representative(paths: list[np.ndarray], k: int, seed: int = 0, points: int = 8) -> np.ndarray:
-    """Indices of at most ``k`` paths standing for all of ``paths`` (see the module docstring)."""
+    """Return the indices of at most ``k`` paths standing for all of ``paths`` (see the module docstring)."""
     n = len(paths)
     if n <= k:
         return np.arange(n)

@@ -16,8 +16,9 @@ number of paths through each map cell (each path counts a cell once), blurred by
 
 Baselines on the same map and free space (:func:`baselines`): uniform; mid-corridor clearance
 (the heat map: the distance to the nearest blocked cell; the paths, for recall: clearance-following
-routes between random free points, as many and as long as the model's); random shortest paths between free points, as many
-as the model's paths and as long; and as the upper reference, the other half of the people.
+routes between random free points, as many and as long as the model's); random shortest paths
+between free points, as many as the model's paths and as long; and as the upper reference, the
+other half of the people.
 """
 from __future__ import annotations
 
@@ -113,14 +114,13 @@ def clearance_paths(m: OccupancyMap, lengths: np.ndarray, seed: int = 0, cell: f
     out = []
     for target in lengths:
         src = int(rng.choice(free))
-        d = np.linalg.norm(xy - xy[np.searchsorted(free, src)], axis=1)
-        near = free[np.abs(d - target) <= 0.1 * target + cell]
-        if len(near) == 0:
-            near = free[[np.argmax(d)]]
-        end = int(rng.choice(near))
         dist, pred = dijkstra(graph, indices=src, return_predecessors=True)
-        if not np.isfinite(dist[end]):
+        reach = free[np.isfinite(dist[free])]  # the free points connected to src
+        if len(reach) < 2:
             continue
+        d = np.linalg.norm(xy[np.searchsorted(free, reach)] - xy[np.searchsorted(free, src)], axis=1)
+        near = reach[np.abs(d - target) <= 0.1 * target + cell]
+        end = int(rng.choice(near)) if len(near) else int(reach[np.argmax(d)])
         nodes = [end]
         while nodes[-1] != src:
             nodes.append(int(pred[nodes[-1]]))

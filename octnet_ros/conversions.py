@@ -123,8 +123,9 @@ def marker_parts(trajs, frame_id: str, stamp, width: float
 
     The markers of :func:`trajectories_to_markers` (trajectories: ``(K, P, 2)`` or a list of
     ``(P_i, 2)`` metres) as ``(marker without points, id or None, points (N, 3) metres or
-    None)``: DELETEALL, a LINE_STRIP per trajectory, SPHERE_LISTs of starts and ends. The LINE_STRIPs share one marker object and carry their own id: building 2,000
-    Marker objects costs ~0.1 s.
+    None)``: DELETEALL, a LINE_STRIP per trajectory, SPHERE_LISTs of starts and ends. The
+    LINE_STRIPs share one marker object and carry their own id: building 2,000 Marker objects
+    costs ~0.1 s.
     """
     clear = Marker()
     clear.header.frame_id = frame_id

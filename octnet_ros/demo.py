@@ -26,7 +26,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--map", default=str(EXAMPLE), help="map_server YAML to publish")
     ap.add_argument("--out", default="demo_out/ros_paths.png", help="PNG to write")
-    ap.add_argument("--cell-size", help="predictor model_cell_size (m; default: the node's, 0.25; 0: matched to the map)")
+    ap.add_argument("--cell-size",
+                    help="predictor model_cell_size (m; default: the node's, 0.25; 0: matched to the map)")
     ap.add_argument("--timeout", type=float, default=60.0)
     args = ap.parse_args(argv)
 

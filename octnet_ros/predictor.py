@@ -54,6 +54,12 @@ class NodeSettings:
                                         "map's own resolution (slow on large maps: 1.3 s for 2000x2000 cells)")
     heatmap_blur: float = setting(0.5, 0.0, 100.0, "Gaussian blur (sigma, metres) of the paths' density in "
                                   "predicted_paths/heatmap")
+    filter_type: int = setting(1, 0, 255, "CostmapFilterInfo.type published for predicted_paths/heatmap when "
+                               "nav2_msgs is importable (nav2: 1 = speed limit in percent)", read_only=True)
+    filter_base: float = setting(100.0, -1e6, 1e6, "CostmapFilterInfo.base (nav2 speed filter: limit = base + "
+                                 "multiplier x heat value)", read_only=True)
+    filter_multiplier: float = setting(-0.5, -1e6, 1e6, "CostmapFilterInfo.multiplier (-0.5: half speed where "
+                                       "the prior is densest)", read_only=True)
 
 
 #: every parameter of the node, in declaration order
@@ -117,16 +123,34 @@ class Predictor(Node):
         self._raw_paths = encoding_matches()
         self._worker = threading.Thread(target=self._work, name="predictor-worker")
         self._worker.start()
-        try:  # nav2 costmap filters take a CostmapFilterInfo beside the mask
-            import nav2_msgs.msg  # noqa: F401
-            self.get_logger().info("nav2_msgs is importable, but publishing a CostmapFilterInfo for "
-                                   "predicted_paths/heatmap is not implemented yet")
-        except ImportError:
-            self.get_logger().info("nav2_msgs is not importable here: predicted_paths/heatmap is published "
-                                   "without a CostmapFilterInfo")
+        self._filter_info_pub = self._publish_filter_info()
         encoding = "from numpy" if self._raw_paths else "by rclpy (numpy encoding does not match this RMW)"
         self.get_logger().info(f"predictor ready: model {path} ({self.model.method}), "
                                f"map QoS durability {durability}, paths and markers encoded {encoding}")
+
+    def _publish_filter_info(self):
+        """Publish nav2's CostmapFilterInfo for the heat map once (latched), if nav2_msgs is importable.
+
+        Untested here: nav2_msgs has no PyPI wheel for Jazzy, so only a full ROS install takes this path.
+        """
+        try:
+            from nav2_msgs.msg import CostmapFilterInfo
+        except ImportError:
+            self.get_logger().info("nav2_msgs is not importable here: predicted_paths/heatmap is published "
+                                   "without a CostmapFilterInfo")
+            return None
+        pub = self.create_publisher(CostmapFilterInfo, "predicted_paths/costmap_filter_info", HEATMAP_QOS)
+        info = CostmapFilterInfo()
+        info.header.frame_id = "map"
+        info.header.stamp = self.get_clock().now().to_msg()
+        info.type = int(self.get_parameter("filter_type").value)
+        info.filter_mask_topic = self.resolve_topic_name("predicted_paths/heatmap")
+        info.base = float(self.get_parameter("filter_base").value)
+        info.multiplier = float(self.get_parameter("filter_multiplier").value)
+        pub.publish(info)
+        self.get_logger().info(f"published a CostmapFilterInfo (type {info.type}) for {info.filter_mask_topic} on "
+                               "predicted_paths/costmap_filter_info")
+        return pub
 
     def _settings(self) -> PredictionSettings:
         return PredictionSettings(**{f.name: self.get_parameter(f.name).value

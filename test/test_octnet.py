@@ -129,3 +129,25 @@ def test_checkpoint_writes_the_model_so_far_every_epoch(synthetic_envs, tmp_path
 
 def test_model_paths():
     assert model_paths("a/m") == model_paths("a/m.json") == model_paths("a/m.safetensors")
+
+
+def test_the_feature_floor_lifts_maps_unlike_every_reference(synthetic_envs, tmp_path):
+    from octnet_core.mdn import MDNConfig
+    from octnet_core.methods import load_model
+    from octnet_core.octnet import OCTNetConfig, fit_octnet, lifted
+
+    phi = np.array([[0.02, 0.01, 0.0], [0.95, 0.5, 0.1], [0.0, 0.0, 0.0]], np.float32)
+    out = lifted(phi, 0.9)
+    assert np.allclose(out[0], [0.9, 0.45, 0.0]) and np.array_equal(out[1:], phi[1:])
+    cfg = OCTNetConfig(mdn=MDNConfig(n_components=2, width=16, depth=1), epochs=2, maps_per_batch=4,
+                       feature_floor_quantile=0.05)
+    model = fit_octnet(synthetic_envs[:6], None, cfg, progress=False, log=lambda s: None)
+    assert 0.0 < model.feature_floor < 1.0
+    empty = np.zeros((1, 40, 40), bool)
+    empty[0, 0, 0] = True  # one occupied cell: unlike every corridor map
+    assert model.features(empty).max() == np.float32(model.feature_floor) or \
+        np.isclose(model.features(empty).max(), model.feature_floor)
+    own = model.features(model.reference_occupied[:2])
+    assert np.allclose(own.max(axis=1), 1.0)  # a training map is its own reference: unchanged
+    model.save(tmp_path / "m")
+    assert load_model(tmp_path / "m").feature_floor == model.feature_floor

@@ -110,3 +110,16 @@ def test_density_grid_is_an_occupancy_grid_of_the_prior():
     assert grid[10, 5:20].min() > 50 and grid[2, 5:20].max() < 10  # along the path, not beside it
     empty, _ = density_grid(m, [])
     assert empty.shape == m.shape and set(np.unique(empty)) == {-1, 0}
+
+
+def test_clearance_paths_keep_to_the_middle():
+    from octnet_core.track_eval import clearance_paths
+
+    m = _hall()
+    paths = clearance_paths(m, np.full(10, 10.0), seed=1)
+    assert len(paths) == 10
+    for p in paths:
+        g = m.world_to_grid(p)
+        assert not m.cells_blocked(g).any()
+    corridor = [p for p in paths if (p[:, 1] > 3.5).all() and (p[:, 1] < 6.5).all()]
+    assert corridor and all(abs(np.median(p[:, 1]) - 5.0) < 0.4 for p in corridor)  # mid-corridor, not a wall
