@@ -9,7 +9,7 @@ predictor:
     window_stride: 20             # step between overlapping 40x40-cell windows, model cells (1..40)
     min_free_fraction: 0.05       # windows with less free space are skipped (0..1)
     occupied_threshold: 65        # OccupancyGrid value at or above which a cell is occupied (nav2's); -1 is never free
-    trajectories_per_window: 10   # trajectories sampled in each window
+    trajectories_per_window: 20   # trajectories sampled in each window
     points_per_trajectory: 50     # poses per published nav_msgs/Path
     seed: 0                       # seed of the first prediction (-1: random); each later prediction adds 1
     max_attempts: 2000            # candidates drawn per window at most

@@ -16,6 +16,7 @@ import numpy as np
 from .errors import OctnetError
 from .methods import METHODS as TRAINABLE
 from .outputs import Staged, check_output
+from .prediction import PredictionSettings
 from .windows import DEFAULT_CELL_SIZE
 
 EXIT_USAGE = 2
@@ -134,6 +135,9 @@ def cmd_train(args) -> int:
     model = entry.fit_function(train, val, config, progress=progress, log=log,
                                checkpoint=args.out if args.checkpoint else None)
     model.info["method"] = method
+    if args.scene:
+        model.info["scenes"] = [{"map": m, "tracks": t, "split": args.scene_split, "cell_size": args.scene_cell_size}
+                                for m, t in args.scene]
     model.info["command"] = " ".join(["octnet"] + sys.argv[1:]) if sys.argv[0].endswith("octnet") else None
     st, js = model.save(args.out)
     print(f"{method}: trained on {len(train)} maps in {model.info['train_seconds']:.0f} s; wrote {js} and {st}")
@@ -212,7 +216,7 @@ def cmd_generate(args) -> int:
     summary = []
     for key, m, truth in maps:
         t = time.perf_counter()
-        if m.shape == model.window_shape:  # one window at the map's own cells
+        if units == "cells" and m.shape == model.window_shape:  # an Occ-Traj120 map: one window at its own cells
             r = sample_map(model, m, args.num, args.points, seed=args.seed, max_attempts=args.max_attempts or 20000,
                            temperature=args.temperature,
                            fallback_draws=FALLBACK_DRAWS if entry.fallback and args.fallback else 0)
@@ -512,7 +516,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--ids", help="file of map ids")
     g.add_argument("--num", type=_int_in(0, MAX_NUM), default=50,
                    help="trajectories per map, for maps of the model's window shape (40 x 40 cells)")
-    g.add_argument("--per-window", type=_int_in(1, 1000), default=10,
+    g.add_argument("--per-window", type=_int_in(1, 1000), default=PredictionSettings().trajectories_per_window,
                    help="other maps are tiled as the predictor node tiles them: trajectories per window")
     g.add_argument("--cell-size", type=float, default=DEFAULT_CELL_SIZE,
                    help=f"tiled maps: metres per model cell (default {DEFAULT_CELL_SIZE}, the node's; 0: matched to "

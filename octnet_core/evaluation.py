@@ -15,7 +15,7 @@ from .embedding import resample
 from .maps import OccupancyMap
 from .interface import TrajectoryModel
 from .methods import Generation, method_named, sample_map
-from .metrics import METRICS, score
+from .metrics import METRICS, distance_matrix, score
 
 FALLBACK_DRAWS = 3000  # the paper's fallback: least-overlap candidates among this many more draws
 
@@ -55,7 +55,15 @@ def floor_scores(env: Environment, n: int, n_points: int, seed: int, metrics=MET
     perm = rng.permutation(len(env.trajectories))
     chosen = resample([env.trajectories[i] for i in perm[:n]], n_points)
     rest = [env.trajectories[i] for i in perm[n:]]
-    return score(list(chosen), rest, metrics)
+    return {**score(list(chosen), rest, metrics), "diversity_hausdorff": diversity(list(chosen))}
+
+
+def diversity(trajectories: list[np.ndarray]) -> float:
+    """Return the mean Hausdorff distance between two different trajectories of a set (cells; NaN below 2)."""
+    if len(trajectories) < 2:
+        return float("nan")
+    d = distance_matrix(trajectories, trajectories, "hausdorff")
+    return float(d[~np.eye(len(d), dtype=bool)].mean())
 
 
 def evaluate(method: Method | str, envs: list[Environment], n: int = 50, n_points: int = 50, seed: int = 0,
@@ -68,12 +76,13 @@ def evaluate(method: Method | str, envs: list[Environment], n: int = 50, n_point
     rows = []
     failed = 0
     seconds, gen_seconds = [], []
-    generated = fallback = fallback_maps = 0
+    generated = fallback = fallback_maps = full = 0
     for env in envs:
         t = time.perf_counter()
         if method == "floor":
             s = floor_scores(env, n, n_points, seed, metrics)
             s["accept_rate"] = 1.0
+            full += 1
             gen_seconds.append(0.0)
         else:
             g = method.sample(env.map, n, n_points, seed)
@@ -88,6 +97,8 @@ def evaluate(method: Method | str, envs: list[Environment], n: int = 50, n_point
             s = score(list(g.trajectories), env.trajectories, metrics)
             s["accept_rate"] = g.accept_rate
             s["n_generated"] = len(g.trajectories)
+            s["diversity_hausdorff"] = diversity(list(g.trajectories))
+            full += len(g.trajectories) == n and g.fallback == 0
         seconds.append(time.perf_counter() - t)
         rows.append(s)
         if progress:
@@ -99,6 +110,7 @@ def evaluate(method: Method | str, envs: list[Environment], n: int = 50, n_point
     out["generation_seconds_per_map"] = float(np.mean(gen_seconds)) if gen_seconds else 0.0
     out["fallback_rate"] = fallback / generated if generated else 0.0  # of the returned trajectories
     out["fallback_maps"] = int(fallback_maps)
+    out["full_maps"] = int(full)  # maps that got all n trajectories, every one valid
     return out
 
 
@@ -107,10 +119,11 @@ def markdown_table(results: dict[str, dict[str, float]], metrics=METRICS) -> str
 
     One row per method: MTD and coverage for each metric, acceptance, fallback share of the
     returned trajectories (and on how many maps it fired), generation seconds per map (scoring
-    excluded), maps with any trajectory.
+    excluded), maps with any trajectory, maps with all their trajectories valid, and diversity
+    (mean Hausdorff distance between two of a map's trajectories; the floor's: the truth's own).
     """
     head = ["method"] + [f"MTD {m}" for m in metrics] + [f"coverage {m}" for m in metrics] + \
-        ["accept", "fallback", "generation s/map", "maps"]
+        ["accept", "fallback", "generation s/map", "maps", "all valid", "diversity"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name, r in results.items():
         cells = [name] + [f"{r.get(f'mtd_{m}', float('nan')):.2f}" for m in metrics] + \
@@ -118,6 +131,7 @@ def markdown_table(results: dict[str, dict[str, float]], metrics=METRICS) -> str
             [f"{100 * r.get('accept_rate', float('nan')):.1f} %",
              f"{100 * r.get('fallback_rate', 0.0):.1f} % ({r.get('fallback_maps', 0)} maps)",
              f"{r.get('generation_seconds_per_map', float('nan')):.3f}",
-             f"{r['maps'] - r['failed_maps']}/{r['maps']}"]
+             f"{r['maps'] - r['failed_maps']}/{r['maps']}", f"{r.get('full_maps', 0)}/{r['maps']}",
+             f"{r.get('diversity_hausdorff', float('nan')):.2f}"]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

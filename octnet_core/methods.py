@@ -95,9 +95,9 @@ REGISTRY: dict[str, Method] = {m.name: m for m in [
 ]}
 METHODS = tuple(REGISTRY)
 
-#: the method of the shipped default model: the best row of the comparison (docs/RESULTS.md);
-#: ``octnet`` as a method name means this one
-DEFAULT_METHOD = "cvae"
+#: the method of the shipped default model: OCTNet, the mission's method (trained on Occ-Traj120 and
+#: the real scenes, docs/RESULTS.md); ``octnet`` as a method name means this one
+DEFAULT_METHOD = "octnet-normal"
 
 
 def method_named(name: str) -> Method:

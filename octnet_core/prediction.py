@@ -24,6 +24,9 @@ from .sampler import sample_windows
 from .windows import DEFAULT_CELL_SIZE, matched_cell_size, window_to_world, windows_for_map
 
 
+EDGE_CELLS = 3.0  # a path's end this close to its window's border (model cells) leaves the window there
+
+
 class NoFreeSpaceError(OctnetError):
     """No window of the map has enough free space to predict in."""
 
@@ -57,7 +60,7 @@ class PredictionSettings:
         "training maps (breaks on free exteriors and open halls)")
     window_stride: int = setting(20, 1, 40, "step between overlapping model windows, in model cells")
     min_free_fraction: float = setting(0.05, 0.0, 1.0, "windows with a smaller free fraction are skipped")
-    trajectories_per_window: int = setting(10, 1, 1000, "trajectories sampled in each model window")
+    trajectories_per_window: int = setting(20, 1, 1000, "trajectories sampled in each model window")
     points_per_trajectory: int = setting(50, 2, 2000, "poses per published path")
     max_attempts: int = setting(2000, 1, 1_000_000, "candidates drawn per window at most")
     occupied_threshold: int = setting(DEFAULT_OCCUPIED_THRESHOLD, 1, 100, "a cell at or above this value is "
@@ -129,7 +132,10 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     n = s.points_per_trajectory
     pts = model.embedding.evaluate(r.weights, n) if len(r.weights) else np.zeros((0, n, 2))
     world = window_to_world(m, win, r.window, pts) if len(pts) else pts
-    routes = join_routes(list(world), s.route_join_distance, s.max_route_length)
+    edge = np.minimum(pts, size - pts).min(axis=-1) if len(pts) else np.zeros((0, n))  # (K, P) cells to the border
+    open_ends = edge[:, [0, -1]] < EDGE_CELLS  # a path leaves its window there
+    routes = join_routes(list(world), s.route_join_distance, s.max_route_length, window=r.window,
+                         open_ends=open_ends)
     keep = representative(routes, s.max_paths, seed=0 if seed is None else seed)
     return Prediction(world, r.window, r.attempts, r.n_valid, len(win.offsets), 1000 * (time.perf_counter() - t0),
                       cell, [routes[i] for i in keep], len(routes))

@@ -1,11 +1,9 @@
 """Routes through a building from window-local paths, and a bounded, representative selection.
 
 A model samples paths inside one window each. :func:`join_routes` chains them into routes that
-run across windows: where one path ends and another (of any window) starts, or ends, within
-``join_distance`` metres, heading on within ``max_turn`` radians, the two become one route (the
-second reversed if need be; people walk both ways). Links are made greedily, closest first; each
-path end is linked at most once, no route closes on itself and no route grows past ``max_length``
-metres. :func:`representative` picks at most ``k`` paths that stand for all of them: the path
+run across windows: where a route ends, another path (of any window) that passes within
+``join_distance`` metres, heading on within ``max_turn`` radians, continues it from there (walked
+either way; people walk both ways); no route grows past ``max_length`` metres. :func:`representative` picks at most ``k`` paths that stand for all of them: the path
 nearest each of ``k`` k-means centres of the paths' shapes (each path resampled at a few points
 by arc length, in the orientation that starts nearer the map's lower left), so the selection
 keeps the flows in proportion to how many paths follow them.
@@ -20,61 +18,83 @@ from .tracks import path_length, resample_by_length
 
 
 def join_routes(paths: list[np.ndarray], join_distance: float, max_length: float,
-                max_turn: float = np.pi / 4) -> list[np.ndarray]:
-    """Chain paths ``(T_i, 2)`` metres into routes (a path no other continues stays as it is).
+                max_turn: float = np.pi / 4, min_piece: float = 1.0, window: np.ndarray | None = None,
+                open_ends: np.ndarray | None = None) -> list[np.ndarray]:
+    """Chain paths ``(T_i, 2)`` metres into routes that run across windows.
 
-    Returns the routes, each ``(T, 2)`` metres, longest first.
+    Longest paths first, each becomes a route's seed; the route is then extended at its end (and,
+    reversed, at its start) while it is shorter than ``max_length``: among the points of paths
+    not used yet that lie within ``join_distance`` of the route's end, the nearest where that
+    path, walked on from there in either direction, heads on within ``max_turn`` of the route and
+    still has at least ``min_piece`` metres to go; that rest of it is appended. Every path is used
+    once (the parts of a path before its joining point are dropped from the routes; callers
+    that need every sample, such as the heat map, keep them). With ``window`` ``(N,)`` (each
+    path's window) and ``open_ends`` ``(N, 2)`` bool (its start / end lies at its window's edge),
+    a route is only extended where it leaves its window, and only by a path of another window.
+    Returns the routes, longest first.
     """
     n = len(paths)
     if n < 2 or join_distance <= 0:
         return sorted(paths, key=path_length, reverse=True)
-    ends = np.array([[p[0], p[-1]] for p in paths]).reshape(2 * n, 2)  # node 2i: start of i, 2i+1: its end
-    out = np.array([_outward(p) for p in paths]).reshape(2 * n, 2)  # unit direction leaving the path there
-    lengths = np.array([path_length(p) for p in paths])
-    pairs = cKDTree(ends).query_pairs(join_distance, output_type="ndarray")
-    if len(pairs):
-        a, b = pairs[:, 0], pairs[:, 1]
-        # one path leaves where the other enters: opposite outward directions, not the same path
-        ok = (a // 2 != b // 2) & (np.einsum("ij,ij->i", out[a], out[b]) <= -np.cos(max_turn))
-        pairs = pairs[ok]
-        pairs = pairs[np.argsort(np.linalg.norm(ends[pairs[:, 0]] - ends[pairs[:, 1]], axis=1), kind="stable")]
-    link = np.full(2 * n, -1)  # the node each path end is linked to
-    root = np.arange(n)  # union-find over paths: one root per route
-    total = lengths.copy()  # route length, at its root
-
-    def find(i: int) -> int:
-        while root[i] != i:
-            root[i] = root[root[i]]
-            i = root[i]
-        return i
-
-    for u, v in pairs:  # a handful per path end: the loop is over candidate links, not points
-        if link[u] >= 0 or link[v] >= 0:
-            continue
-        ru, rv = find(u // 2), find(v // 2)
-        if ru == rv or total[ru] + total[rv] > max_length:
-            continue
-        link[u], link[v] = v, u
-        root[rv] = ru
-        total[ru] += total[rv]
+    window = np.zeros(n, np.intp) - np.arange(n) if window is None else np.asarray(window)  # default: all differ
+    open_ends = np.ones((n, 2), bool) if open_ends is None else np.asarray(open_ends, bool)
+    sizes = np.array([len(p) for p in paths])
+    pts = np.concatenate(paths)
+    owner = np.repeat(np.arange(n), sizes)
+    index = np.concatenate([np.arange(k) for k in sizes])
+    steps = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
+    arc = [np.concatenate([[0.0], np.cumsum(d)]) for d in steps]  # arc length at each point, per path
+    tree = cKDTree(pts)
+    used = np.zeros(n, bool)
+    cos_max = np.cos(max_turn)
     routes = []
-    seen = np.zeros(n, bool)
-    for i in range(n):  # walk each chain from a free end
-        for start in (2 * i, 2 * i + 1):
-            if seen[i] or link[start] >= 0:
-                continue
-            node, pieces = start, []
+    for k in np.argsort([-a[-1] for a in arc], kind="stable"):
+        if used[k]:
+            continue
+        used[k] = True
+        route = [paths[k]]
+        length = arc[k][-1]
+        # each piece: (path, walked forward); its far end is that path's end (forward) or start
+        pieces = [(k, True)]
+        for side in range(2):  # extend the end, then (reversed) the start
+            if side:
+                route = [p[::-1] for p in route[::-1]]
+                pieces = [(o, not f) for o, f in pieces[::-1]]
             while True:
-                k = node // 2
-                seen[k] = True
-                p = paths[k] if node % 2 == 0 else paths[k][::-1]  # entered at its start: as it is
-                pieces.append(p)
-                far = node ^ 1
-                if link[far] < 0:
+                tail = route[-1]
+                last, fwd = pieces[-1]
+                if not open_ends[last, 1 if fwd else 0]:
+                    break  # the route ends inside its window: nothing leaves it there
+                heading = _unit(tail[-1] - tail[max(0, len(tail) - 4)])
+                near = np.array(tree.query_ball_point(tail[-1], join_distance), dtype=np.intp)
+                near = near[~used[owner[near]] & (window[owner[near]] != window[last])] if len(near) else near
+                best = None
+                for q in near[np.argsort(np.linalg.norm(pts[near] - tail[-1], axis=1))]:
+                    o, i = owner[q], index[q]
+                    a = arc[o]
+                    for forward in (True, False):
+                        j = min(i + 3, len(a) - 1) if forward else max(i - 3, 0)
+                        rest = a[-1] - a[i] if forward else a[i]
+                        if rest < min_piece or j == i or length + rest > max_length:
+                            continue
+                        if _unit(paths[o][j] - paths[o][i]) @ heading >= cos_max:
+                            best = paths[o][i:] if forward else paths[o][:i + 1][::-1]
+                            used[o] = True
+                            pieces.append((o, forward))
+                            break
+                    if best is not None:
+                        break
+                if best is None:
                     break
-                node = link[far]
-            routes.append(np.concatenate(pieces))
+                route.append(best)
+                length += path_length(best) + float(np.linalg.norm(best[0] - tail[-1]))
+        routes.append(np.concatenate(route))
     return sorted(routes, key=path_length, reverse=True)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v)
+    return v / n if n > 0 else v
 
 
 def _outward(p: np.ndarray) -> np.ndarray:

@@ -17,12 +17,14 @@ def test_shipped_default_model_loads_and_records_how_it_was_trained():
     model = load_model(default_model_path())
     assert method_of(model) == DEFAULT_METHOD and model.window_shape == (40, 40)
     info = model.info
-    assert len(info["train_ids"]) == 256
+    occtraj = [i for i in info["train_ids"] if "@" not in i]  # scene windows are named <scene>@<col>,<row>
+    assert len(occtraj) == 256
     assert not set(info["train_ids"]) & set(info.get("val_ids", []))
     split = [ln for ln in (ROOT / "config/splits/occtraj120_train.txt").read_text().splitlines()
              if ln and not ln.startswith("#")]
-    assert sorted(info["train_ids"]) == sorted(split)
+    assert sorted(occtraj) == sorted(split)
     assert info["command"].startswith(f"octnet train --method {DEFAULT_METHOD} ")
+    assert DEFAULT_METHOD.startswith("octnet-")  # the mission's method is the default
 
 
 def test_main_job_on_the_example_map(tmp_path, capsys):
@@ -33,13 +35,13 @@ def test_main_job_on_the_example_map(tmp_path, capsys):
     data = json.loads(out.read_text())
     assert data["units"] == "m"
     entry = data["maps"]["example_office.yaml"]
-    t = np.asarray(entry["trajectories"])
-    assert t.shape == (50, 50, 2)
+    paths = [np.asarray(t) for t in entry["trajectories"]]  # tiled as the node tiles it: its routes
+    assert entry["cell_size"] == 0.25 and entry["windows"] > 1 and len(paths) >= 20
     m = read_map(example)
-    assert not m.cells_blocked(m.world_to_grid(t)).any()
-    assert entry["accept_rate"] > 0.02  # the example map is unlike the training maps (~5 % measured)
+    assert not m.cells_blocked(m.world_to_grid(np.concatenate(paths))).any()
+    assert entry["accept_rate"] > 0.02
     assert png.stat().st_size > 10_000
-    assert "50 valid trajectories" in capsys.readouterr().out
+    assert f"{len(paths)} valid trajectories" in capsys.readouterr().out
 
 
 def test_a_shipped_model_of_every_method_loads_and_was_trained_on_the_training_split():
@@ -50,7 +52,7 @@ def test_a_shipped_model_of_every_method_loads_and_was_trained_on_the_training_s
     for name in METHODS:
         model = load_model(shipped_model_path(name))
         assert method_of(model) == name and model.window_shape == (40, 40)
-        assert sorted(model.info["train_ids"]) == split, name
+        assert sorted(i for i in model.info["train_ids"] if "@" not in i) == split, name
 
 
 def test_every_shipped_method_generates_on_the_example_map(tmp_path):
@@ -63,8 +65,7 @@ def test_every_shipped_method_generates_on_the_example_map(tmp_path):
         assert main(["generate", "--method", name, "--map", str(example), "--num", "5", "--max-attempts", "3000",
                      "--out", str(out)]) == 0
         entry = json.loads(out.read_text())["maps"]["example_office.yaml"]
-        t = np.asarray(entry["trajectories"])
-        valid = len(t) - entry["fallback"]
-        assert valid >= 0 and (len(t) == 5 or entry["fallback"] == 0)
-        if valid:  # the valid ones come first
-            assert not m.cells_blocked(m.world_to_grid(t[:valid])).any()
+        paths = [np.asarray(t) for t in entry["trajectories"]]  # tiled: routes, all valid
+        assert entry["fallback"] == 0
+        if paths:
+            assert not m.cells_blocked(m.world_to_grid(np.concatenate(paths))).any()

@@ -96,3 +96,17 @@ def test_the_cli_path_and_the_node_path_give_identical_trajectories(tiny_model, 
         assert (g.attempts, g.valid) == (p.attempts, p.valid)
         got += len(g.trajectories)
     assert got > 0
+
+
+def test_default_parameters_give_paths_on_a_large_map_with_a_free_exterior():
+    """A 140 x 60 m mall whose car park is free space: the default cell size is not fooled by it."""
+    from octnet_core.methods import default_model_path, load_model
+    from octnet_core.synthetic import mall_map
+
+    m = mall_map()
+    p = predict(load_model(default_model_path()), m, PredictionSettings(), seed=0)
+    assert p.cell_size == 0.25 and p.n_windows > 200
+    assert 50 <= len(p.paths) <= PredictionSettings().max_paths < p.n_routes
+    assert not m.cells_blocked(m.world_to_grid(np.concatenate(p.paths))).any()
+    inside = [q for q in p.paths if ((q[:, 0] > 21) & (q[:, 0] < 119) & (q[:, 1] > 13) & (q[:, 1] < 47)).all()]
+    assert inside  # the building's concourse and shops, not only the car park

@@ -66,3 +66,13 @@ def test_real_scenes_become_training_windows(tmp_path):
             assert (c >= 0).all() and (c < 40).all() and not blocked[c[:, 1], c[:, 0]].any()
             assert path_length(t) >= 8.0
             assert np.ptp(t[:, 1]) < 1.0  # walks along x stay along x in the window
+
+
+def test_routes_continue_only_where_a_path_leaves_its_window():
+    a = _line([0.0, 0.0], [5.0, 0.0])
+    b = _line([5.2, 0.0], [10.0, 0.0])
+    both_open = np.ones((2, 2), bool)
+    assert len(join_routes([a, b], 0.5, 100.0, window=np.array([0, 1]), open_ends=both_open)) == 1
+    assert len(join_routes([a, b], 0.5, 100.0, window=np.array([0, 0]), open_ends=both_open)) == 2  # one window
+    inside = np.array([[True, False], [True, True]])  # a (the longer, joined first) ends inside its window
+    assert len(join_routes([a, b], 0.5, 100.0, window=np.array([0, 1]), open_ends=inside)) == 2
