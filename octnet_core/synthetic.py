@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from .datasets import Environment
-from .maps import from_binary
+from .maps import OccupancyMap, from_binary
 
 
 def corridor_environment(seed: int, size: int = 40, n_traj: int = 30) -> Environment:
@@ -35,7 +35,7 @@ def corridor_environment(seed: int, size: int = 40, n_traj: int = 30) -> Environ
     return Environment(from_binary(g, name=f"synthetic{seed:02d}"), trajs)
 
 
-def mall_map(seed: int = 0, resolution: float = 0.05) -> "OccupancyMap":
+def mall_map(seed: int = 0, resolution: float = 0.05) -> OccupancyMap:
     """Build a 140 x 60 m laser-style map of a shopping mall whose exterior is free (a car park).
 
     A 100 x 36 m building (0.15 m walls) with a 6 m concourse along its length, 8 m deep shops
@@ -44,14 +44,13 @@ def mall_map(seed: int = 0, resolution: float = 0.05) -> "OccupancyMap":
     the kind of map on which a scale matched to the free space's clearance breaks (the car park's
     clearance is metres). ``(1200, 2800)`` cells at 0.05 m, origin (0, 0).
     """
-    from .maps import OccupancyMap
-
     rng = np.random.default_rng(seed)
     h, w = int(round(60 / resolution)), int(round(140 / resolution))
     occ = np.zeros((h, w), bool)
 
     def box(x0, y0, x1, y1, value=True):  # metres
-        occ[int(y0 / resolution):int(np.ceil(y1 / resolution)), int(x0 / resolution):int(np.ceil(x1 / resolution))] = value
+        rows = slice(int(y0 / resolution), int(np.ceil(y1 / resolution)))
+        occ[rows, int(x0 / resolution):int(np.ceil(x1 / resolution))] = value
 
     t = 0.15
     bx0, by0, bx1, by1 = 20.0, 12.0, 120.0, 48.0
