@@ -4,9 +4,10 @@ A model samples paths inside one window each. :func:`join_routes` chains them in
 run across windows: where a route leaves its window, a path of another window that passes within
 ``join_distance`` metres, heading on within ``max_turn`` radians, continues it from there (walked
 either way; people walk both ways); no route grows past ``max_length`` metres.
-:func:`representative` picks at most ``k`` paths that stand for all of them: the path nearest each of ``k`` k-means centres of the paths' shapes (each path resampled at a few points
-by arc length, in the orientation that starts nearer the map's lower left), so the selection
-keeps the flows in proportion to how many paths follow them.
+:func:`representative` picks at most ``k`` paths that stand for all of them: the path nearest
+each of ``k`` k-means centres of the paths' shapes (each path resampled at a few points by arc
+length, in the orientation that starts nearer the map's lower left), so the selection keeps the
+flows in proportion to how many paths follow them.
 """
 from __future__ import annotations
 
