@@ -17,7 +17,7 @@ predictor:
     align_to_walls: true          # cut windows along the map's dominant wall direction (buildings at any angle)
     route_join_distance: 0.5      # metres: a path ending this close to another's start (heading on) continues into it
     max_route_length: 200.0       # metres a joined route grows to at most
-    max_paths: 200                # Paths published per prediction at most: the most representative (heat map: all)
+    max_paths: 100                # Paths published per prediction at most: the most representative (heat map: all)
     max_cells: 25000000           # maps with more cells are rejected with a warning
     heatmap_resolution: 0.25      # metres per cell of predicted_paths/heatmap; 0.0 = the map's own (slow on big maps)
     heatmap_blur: 0.5             # Gaussian blur (sigma, metres) of the paths' density in the heat map

@@ -71,7 +71,7 @@ class PredictionSettings:
     route_join_distance: float = setting(0.5, 0.0, 100.0, "metres: a path that ends this close to where another "
                                          "starts (or ends), heading on, continues as one route; 0: no routes")
     max_route_length: float = setting(200.0, 0.0, 1e6, "metres a route grows to at most")
-    max_paths: int = setting(200, 1, 100_000, "paths published per prediction at most: the most representative "
+    max_paths: int = setting(100, 1, 100_000, "paths published per prediction at most: the most representative "
                              "(one per k-means cluster of the routes' shapes); the heat map counts them all")
 
     def __post_init__(self) -> None:

@@ -98,16 +98,6 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / n if n > 0 else v
 
 
-def _outward(p: np.ndarray) -> np.ndarray:
-    """Return the unit directions ``(2, 2)`` leaving a path at its start and at its end."""
-    def unit(v: np.ndarray) -> np.ndarray:
-        n = np.linalg.norm(v)
-        return v / n if n > 0 else v
-
-    k = max(1, min(3, len(p) - 1))  # over a few points: robust to a kink at the very end
-    return np.array([unit(p[0] - p[k]), unit(p[-1] - p[-1 - k])])
-
-
 def representative(paths: list[np.ndarray], k: int, seed: int = 0, points: int = 8) -> np.ndarray:
     """Return the indices of at most ``k`` paths standing for all of ``paths`` (see the module docstring)."""
     n = len(paths)

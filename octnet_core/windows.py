@@ -124,9 +124,11 @@ def tile(blocked: np.ndarray, size: int, stride: int, min_free_fraction: float =
          cell_size: float = 1.0) -> Windows:
     """Cover a blocked grid with model-sized windows.
 
-    Cover a blocked grid ``(h, w)`` with ``size``-cell windows every ``stride`` cells (the last
-    window is aligned with the far edge, so every cell is covered); pad a smaller grid as blocked;
-    keep the windows whose free fraction is at least ``min_free_fraction``.
+    Cover the free cells of a blocked grid ``(h, w)`` with ``size``-cell windows every ``stride``
+    cells, from the first row and column with a free cell (the last window is aligned with the
+    far edge of the free cells, so every free cell is covered; a free extent smaller than a window
+    gets one window centred on it); pad a smaller grid as blocked; keep the windows whose free
+    fraction is at least ``min_free_fraction``.
     """
     if size < 1 or stride < 1:
         raise ValueError("window size and stride must be >= 1")
@@ -135,13 +137,18 @@ def tile(blocked: np.ndarray, size: int, stride: int, min_free_fraction: float =
     grid = np.ones((ph, pw), dtype=bool)
     grid[:h, :w] = blocked
 
-    def starts(n: int) -> np.ndarray:
-        s = list(range(0, n - size + 1, stride))
-        if s[-1] != n - size:
-            s.append(n - size)
-        return np.array(s)
+    def starts(n: int, free: np.ndarray) -> np.ndarray:
+        """Window starts along one axis of n cells, covering the free cells' extent ``free`` (bool, (n,))."""
+        idx = np.flatnonzero(free)
+        lo, hi = (int(idx[0]), int(idx[-1]) + 1) if len(idx) else (0, n)
+        if hi - lo <= size:  # one window, centred on the free extent
+            return np.array([min(max(lo - (size - (hi - lo)) // 2, 0), n - size)])
+        s = list(range(lo, hi - size + 1, stride))
+        if s[-1] != hi - size:
+            s.append(hi - size)
+        return np.clip(np.array(s), 0, n - size)
 
-    rows, cols = starts(ph), starts(pw)
+    rows, cols = starts(ph, (~grid).any(axis=1)), starts(pw, (~grid).any(axis=0))
     rr, cc = np.meshgrid(rows, cols, indexing="ij")
     offsets = np.stack([cc.ravel(), rr.ravel()], axis=1)
     # (K, size, size) views gathered at once

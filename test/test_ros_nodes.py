@@ -69,12 +69,12 @@ def test_latched_map_is_predicted_on_and_paths_lie_in_free_space(ros_env, listen
         log = _stop(pred) if pred else ""
         _stop(pub)
     assert "prediction: map 40x40" in log
-    # the CLI gives the very same trajectories for this map, model and seed (one window at the
-    # map's own cell size: the same sampling loop)
+    # the CLI gives the very same paths for this map, model and seed (tiled as the node tiles it:
+    # one window at 0.5 m, so its 12 samples are the routes, longest first)
     seed = int(re.findall(r"prediction: map 40x40 .*? seed (\d+),", log)[-1])
     out = tmp_path / "cli.json"
-    assert cli_main(["generate", "--map", str(EXAMPLE), "--num", "12", "--points", "50", "--seed", str(seed),
-                     "--max-attempts", "2000", "--out", str(out)]) == 0
+    assert cli_main(["generate", "--map", str(EXAMPLE), "--cell-size", "0.5", "--per-window", "12", "--points", "50",
+                     "--seed", str(seed), "--out", str(out)]) == 0
     cli = np.array(json.loads(out.read_text())["maps"]["example_office.yaml"]["trajectories"])
     node_xy = np.array([[[q.pose.position.x, q.pose.position.y] for q in p.poses] for p in batch])
     assert cli.shape == node_xy.shape == (12, 50, 2)
@@ -292,6 +292,8 @@ def test_a_large_rotated_map_is_tiled_and_every_pose_is_free(ros_env, listener):
     node.create_subscription(Path, "predicted_paths", paths.append,
                              PATHS_QOS)
     node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, MARKERS_QOS)
+    shallow: list[Path] = []  # an ordinary subscription: reliable, volatile, depth 100
+    node.create_subscription(Path, "predicted_paths", shallow.append, 100)
     # 2000 x 2000 cells at 0.05 m: 2 m corridors every 6 m, an unknown strip, a rotated origin
     data = np.full((2000, 2000), 100, np.int8)
     for k in range(60, 2000, 120):
@@ -304,13 +306,16 @@ def test_a_large_rotated_map_is_tiled_and_every_pose_is_free(ros_env, listener):
         listener.wait_for_predictor("/predicted_paths")
         map_pub.publish(map_to_grid(big, "map", node.get_clock().now().to_msg()))
         assert listener.spin_until(lambda: complete_predictions(paths, markers), 90), "no prediction"
-        assert len(paths) > 50  # many windows, two paths each
+        # more routes than max_paths: the default 100 go out, and a subscriber of depth 100 gets them all
+        assert len(paths) == 100 and len(shallow) == 100
         xy = np.array([[q.pose.position.x, q.pose.position.y] for p in paths for q in p.poses])
         assert not big.cells_blocked(big.world_to_grid(xy)).any()  # metres, rotated frame, free cells
         assert all(p.header.frame_id == "map" for p in paths)
     finally:
         log = _stop(pred)
-    assert "map 2000x2000 at 0.05 m, 256 windows of 0.3 m cells" in log, log
+    found = re.search(r"map 2000x2000 at 0.05 m, (\d+) windows of 0.25 m cells, (\d+) valid samples joined into "
+                      r"(\d+) routes, 100 published", log)
+    assert found and int(found[3]) > 100, log
 
 
 def test_parameters_are_checked_by_their_descriptors_and_one_sigint_stops_the_node(ros_env, listener):

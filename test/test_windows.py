@@ -104,3 +104,18 @@ def test_blockwise_resampling_agrees_with_the_summed_area_table():
         b = rng.random(shape) < 0.03
         h, w = max(1, math.ceil(shape[0] / f - 1e-6)), max(1, math.ceil(shape[1] / f - 1e-6))
         assert np.array_equal(_blockwise_any(b, round(f), h, w), _summed_area_any(b, f, h, w)), (shape, f)
+
+
+def test_windows_start_where_the_free_space_starts():
+    from octnet_core.windows import tile
+
+    grid = np.ones((100, 120), bool)
+    grid[33:73, 51:91] = False  # a 40 x 40 building somewhere in a larger, blocked grid
+    w = tile(grid, 40, 20)
+    assert len(w.offsets) == 1 and tuple(w.offsets[0]) == (51, 33) and not w.blocked[0].any()
+    grid[33:73, 51:111] = False  # 60 cells wide: two windows, the last flush with the free space's far edge
+    w = tile(grid, 40, 20)
+    assert sorted(map(tuple, w.offsets)) == [(51, 33), (71, 33)]
+    small = np.ones((100, 100), bool)
+    small[50:60, 10:20] = False  # smaller than a window: one window centred on it, inside the grid
+    assert tuple(tile(small, 40, 20).offsets[0]) == (0, 35)
