@@ -96,7 +96,7 @@ SETTING_FLAGS = {"steps": "--steps", "per_map": "--nearest-per-map", "epochs": "
                  "bn_recalibrate": "--no-bn-recalibrate", "scale_floor": "--scale-floor",
                  "temperature": "--temperature", "seed": "--seed",
                  "exclude_self": "--exclude-self", "feature_floor_quantile": "--feature-floor-quantile",
-                 "map_pixels": "--map-pixels"}
+                 "map_pixels": "--map-pixels", "scene_symmetries": "--scene-symmetries"}
 
 
 def cmd_train(args) -> int:
@@ -483,6 +483,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="octnet: also train on the 8 symmetries of every map (rotations/flips of map and paths)")
     t.add_argument("--exclude-self", action="store_const", const=True,
                    help="octnet: train each map on its similarities to the other references only (as a new map)")
+    t.add_argument("--scene-symmetries", action="store_const", const=True,
+                   help="octnet: train on the --scene windows in all 8 symmetries (rotations by 90 degrees and "
+                        "mirrors; one drawn at random each time a window is in a batch), not as references")
     t.add_argument("--map-pixels", type=_nonneg_int,
                    help="octnet: also feed the map's blocked share on an N x N grid beside phi (0: phi only) "
                         "(default: the method's)")

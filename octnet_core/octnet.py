@@ -47,6 +47,7 @@ class OCTNetConfig:
     conditional: bool = True  # False: phi is a constant (the unconditional baseline)
     exclude_self: bool = False  # train on each map's similarities to the *other* references (measured worse)
     map_pixels: int = 0  # also feed the map's blocked share on a map_pixels x map_pixels grid (0: phi only)
+    scene_symmetries: bool = False  # each step sees a scene window (id '<scene>@..') in a random one of its 8 symmetries
     feature_floor_quantile: float = 0.0  # lift phi of maps unlike every reference (see OCTNet.features); 0: off
 
     def __post_init__(self) -> None:
@@ -241,7 +242,15 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
     rng = np.random.default_rng(config.seed)
     envs = augment(train_envs) if config.augment else list(train_envs)
     emb = RBFEmbedding(config.n_basis, config.basis_length_scale, config.ridge)
-    ref_occ = np.stack([e.map.occupied() for e in envs])
+    ref_occ = np.stack([e.map.occupied() for e in envs])  # the references: the training maps as given
+    # each training map's versions (rows of ``every``): itself, and for scene windows with
+    # scene_symmetries, its 7 other symmetries (seen by training, not references)
+    every, versions = list(envs), [[i] for i in range(len(envs))]
+    if config.scene_symmetries and not config.augment:
+        for i, e in enumerate(envs):
+            if "@" in e.id:
+                versions[i] += list(range(len(every), len(every) + 7))
+                every += augment([e])[1:]
     encoder = HausdorffEncoder(ref_occ, config.hausdorff_length_scale)
 
     def features(occ: np.ndarray) -> torch.Tensor:  # (K, N); a constant for the unconditional baseline
@@ -255,25 +264,28 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
     if config.feature_floor_quantile > 0 and config.conditional:
         phi_refs = phi[:, :len(ref_occ)].numpy()
         floor = float(np.quantile(nearest_other_similarity(phi_refs, source), config.feature_floor_quantile))
+    if len(every) > len(envs):  # the other symmetries of the scene windows, lifted like any new map
+        phi = torch.cat([phi, features(np.stack([e.map.occupied() for e in every[len(envs):]]))])
     if config.exclude_self and config.conditional:
         # a training map is one of the references, so its own entry is S_H = 1; no new map has
         # that. Zero it (and its symmetric copies'), so training sees the features a new map gets.
         same = np.zeros(tuple(phi.shape), bool)
-        same[:, :len(ref_occ)] = source[:, None] == source[None, :]
+        same[:len(envs), :len(ref_occ)] = source[:, None] == source[None, :]
         phi = phi.masked_fill(torch.from_numpy(same), 0.0)
-    w, owner = _weights(envs, emb)
+    w, owner = _weights(every, emb)
     w_mean, w_std = w.mean(axis=0), w.std(axis=0) + 1e-6
     z = torch.from_numpy(((w - w_mean) / w_std).astype(np.float32))
     if val_envs:
         val_phi = features(np.stack([e.map.occupied() for e in val_envs]))
         vw, vowner = _weights(val_envs, emb)
         val_z, val_owner = torch.from_numpy(((vw - w_mean) / w_std).astype(np.float32)), torch.from_numpy(vowner)
-    log(f"{len(envs)} training maps ({len(train_envs)} before symmetries), {len(w)} trajectories, "
+    log(f"{len(envs)} training maps ({len(train_envs)} before symmetries, {len(every)} with the scenes' "
+        f"symmetries), {len(w)} trajectories, "
         f"phi {phi.shape[1]}-d, w {w.shape[1]}-d; features and embedding in {time.perf_counter() - t0:.1f} s")
 
     net = MDN(config.mdn, phi.shape[1], w.shape[1])
     opt = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-    batches = MapBatches(owner, len(envs))
+    batches = MapBatches(owner, len(every))
     per_epoch = -(-len(envs) // config.maps_per_batch)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=config.epochs * per_epoch)
     perm = np.zeros(0, np.intp)
@@ -287,13 +299,14 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
         maps = perm[s * config.maps_per_batch:(s + 1) * config.maps_per_batch]
         if len(maps) < 2:  # BatchNorm needs two rows
             return None
+        maps = np.array([versions[k][rng.integers(len(versions[k]))] for k in maps])  # 32 maps: not a hot loop
         rows, local = batches.rows(rng, maps, config.trajectories_per_map)
         loss = net.nll(phi[torch.from_numpy(maps)], z[torch.from_numpy(rows)], torch.from_numpy(local))
         return {"train_nll": gradient_step(loss, opt, net.parameters(), sched)}
 
     def evaluate() -> dict[str, float]:  # end of an epoch
         if config.bn_recalibrate:
-            _recalibrate_batchnorm(net, phi)
+            _recalibrate_batchnorm(net, phi)  # over every version of every training map
         net.eval()
         if not val_envs:
             return {}

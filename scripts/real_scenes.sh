@@ -3,7 +3,8 @@
 # recipe on Occ-Traj120's training maps plus the *other* sites' scenes, then score the node's default
 # prediction on the held-out scene's test half with `octnet evaluate-tracks`. zara01 and zara02 are one
 # street seen by one camera, so each is scored with a model that has seen neither.
-#   bash scripts/real_scenes.sh [OUT_DIR]      (two trainings at a time, ~25 min on 2 cores)
+#   bash scripts/real_scenes.sh [OUT_DIR]      (two trainings at a time, ~30 min on 2 cores)
+#   EXTRA=--scene-symmetries bash scripts/real_scenes.sh runs/real_scenes_sym   (the shipped recipe)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-runs/real_scenes}
@@ -11,7 +12,7 @@ D=../shared/datasets/occtraj120
 R=../shared/datasets/realtracks-dev
 TR=config/splits/occtraj120_train.txt
 VA=config/splits/occtraj120_val.txt
-RECIPE=(--method octnet-normal --dropout 0 --temperature 0.5 --feature-floor-quantile 0.05)
+RECIPE=(--method octnet-normal --dropout 0 --temperature 0.5 --feature-floor-quantile 0.05 ${EXTRA:-})
 mkdir -p "$OUT"
 scene() { echo "--scene $R/$1/map.yaml $R/$1/tracks.csv"; }
 train() {  # name, scenes...

@@ -151,3 +151,19 @@ def test_the_feature_floor_lifts_maps_unlike_every_reference(synthetic_envs, tmp
     assert np.allclose(own.max(axis=1), 1.0)  # a training map is its own reference: unchanged
     model.save(tmp_path / "m")
     assert load_model(tmp_path / "m").feature_floor == model.feature_floor
+
+
+def test_scene_windows_train_in_all_symmetries_but_stay_one_reference_each(synthetic_envs):
+    from octnet_core.datasets import Environment
+    from octnet_core.maps import OccupancyMap
+    from octnet_core.mdn import MDNConfig
+    from octnet_core.octnet import OCTNetConfig, fit_octnet
+
+    scenes = [Environment(OccupancyMap(e.map.data, 0.25, (0.0, 0.0, 0.0), f"street@{k},0"), e.trajectories)
+              for k, e in enumerate(synthetic_envs[:3])]
+    cfg = OCTNetConfig(mdn=MDNConfig(n_components=2, width=16, depth=1), epochs=2, maps_per_batch=4,
+                       scene_symmetries=True, exclude_self=True)
+    lines = []
+    model = fit_octnet(synthetic_envs[3:6] + scenes, None, cfg, progress=False, log=lines.append)
+    assert len(model.reference_ids) == 6 and model.in_dim == 6
+    assert "27 with the scenes' symmetries" in lines[0]  # 3 maps + 3 scene windows x 8
