@@ -47,7 +47,7 @@ class OCTNetConfig:
     conditional: bool = True  # False: phi is a constant (the unconditional baseline)
     exclude_self: bool = False  # train on each map's similarities to the *other* references (measured worse)
     map_pixels: int = 0  # also feed the map's blocked share on a map_pixels x map_pixels grid (0: phi only)
-    scene_symmetries: bool = False  # each step sees a scene window (id '<scene>@..') in a random one of its 8 symmetries
+    scene_symmetries: bool = False  # each step sees a scene window (id '<scene>@..') in one of its 8 symmetries
     feature_floor_quantile: float = 0.0  # lift phi of maps unlike every reference (see OCTNet.features); 0: off
 
     def __post_init__(self) -> None:

@@ -118,21 +118,22 @@ def test_a_failing_plot_leaves_no_json(tmp_path, capsys, monkeypatch):
 
 def test_generate_returns_only_valid_trajectories_unless_asked(tmp_path, capsys):
     """The CVAE's paper fallback is opt-in: without --fallback a shortfall is a warning."""
-    m = np.full((40, 40), 100, np.int8)
+    m = np.ones((40, 40), int)
     m[18:21, 2:38] = 0  # a one-to-three-cell corridor: hard for every model
-    from octnet_core.maps import OccupancyMap, write_map_server_yaml
+    from octnet_core.maps import write_occtraj_map
 
-    write_map_server_yaml(OccupancyMap(m, 0.5), tmp_path / "narrow.yaml")
+    write_occtraj_map(m, tmp_path / "narrow.txt")  # an Occ-Traj120 map: one window, --num trajectories
     out = tmp_path / "n.json"
-    assert main(["generate", "--method", "cvae", "--map", str(tmp_path / "narrow.yaml"), "--num", "50",
+    assert main(["generate", "--method", "cvae", "--map", str(tmp_path / "narrow.txt"), "--num", "50",
                  "--max-attempts", "500", "--out", str(out)]) == 0
-    entry = json.loads(out.read_text())["maps"]["narrow.yaml"]
+    key = next(iter(json.loads(out.read_text())["maps"]))
+    entry = json.loads(out.read_text())["maps"][key]
     err = capsys.readouterr().err
     assert entry["fallback"] == 0 and len(entry["trajectories"]) < 50 and "were valid" in err
     with nullcontext():
-        assert main(["generate", "--method", "cvae", "--map", str(tmp_path / "narrow.yaml"), "--num", "50",
+        assert main(["generate", "--method", "cvae", "--map", str(tmp_path / "narrow.txt"), "--num", "50",
                      "--max-attempts", "500", "--fallback", "--out", str(out)]) == 0
-    entry = json.loads(out.read_text())["maps"]["narrow.yaml"]
+    entry = json.loads(out.read_text())["maps"][key]
     assert entry["fallback"] > 0 and len(entry["trajectories"]) == 50
 
 

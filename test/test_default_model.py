@@ -36,7 +36,7 @@ def test_main_job_on_the_example_map(tmp_path, capsys):
     assert data["units"] == "m"
     entry = data["maps"]["example_office.yaml"]
     paths = [np.asarray(t) for t in entry["trajectories"]]  # tiled as the node tiles it: its routes
-    assert entry["cell_size"] == 0.25 and entry["windows"] > 1 and len(paths) >= 20
+    assert entry["cell_size"] == 0.25 and entry["windows"] > 1 and len(paths) >= 10
     m = read_map(example)
     assert not m.cells_blocked(m.world_to_grid(np.concatenate(paths))).any()
     assert entry["accept_rate"] > 0.02

@@ -126,7 +126,7 @@ def test_the_registry_builds_every_method_from_flat_settings():
     assert laplace == OCTNetConfig(mdn=MDNConfig(n_components=7, distribution="laplace"), epochs=2)
     with pytest.raises(UnknownSettings, match="n_components"):
         method_named("gan").make_config(n_components=3)
-    assert method_named("octnet") is REGISTRY["cvae"]  # 'octnet' names the shipped default's method
+    assert method_named("octnet") is REGISTRY["octnet-normal"]  # "octnet" names the shipped default's method
     with pytest.raises(ValueError, match="unknown method"):
         method_named("teleport")
 
