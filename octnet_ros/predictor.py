@@ -202,6 +202,8 @@ class Predictor(Node):
             try:
                 self._predict(msg, force, received)
             except Exception:  # a bug, not a bad map (those are warnings): log it whole, keep serving
+                if not self.context.ok():  # SIGINT shut the context down under a running prediction: no bug
+                    return
                 self.get_logger().error(f"prediction failed with an unexpected error:\n{traceback.format_exc()}")
 
     def _predict(self, msg: OccupancyGrid, force: bool, received: float) -> None:

@@ -61,7 +61,7 @@ def test_origin_quaternions_of_any_length_are_normalised_and_zero_is_refused(ros
             map_pub.publish(msg)
             assert listener.spin_until(lambda: complete_predictions(paths, markers), 20), f"no prediction, k={k}"
             batch = max(complete_predictions(paths, markers).items())[1]
-            xy = np.array([[[q.pose.position.x, q.pose.position.y] for q in p.poses] for p in batch])
+            xy = np.array([[q.pose.position.x, q.pose.position.y] for p in batch for q in p.poses])
             assert len(batch) > 0 and not m.cells_blocked(m.world_to_grid(xy)).any(), f"poses off free cells, k={k}"
         msg = map_to_grid(OccupancyMap(_room(), 0.1), "map", node.get_clock().now().to_msg())
         msg.info.origin.orientation.w = 0.0

@@ -275,7 +275,7 @@ def test_a_hundred_malformed_maps_interleaved_with_good_ones(ros_env, listener):
     for text in ("data has", "resolution must be", "non-finite", "map size is 0x0", "no 40x40-cell window",
                  "is not a rotation", "outside -1..100"):
         assert text in log, text
-    assert "Traceback" not in log
+    assert "Traceback" not in log, log[log.find("Traceback") - 300:][:3000]
 
 
 def test_a_large_rotated_map_is_tiled_and_every_pose_is_free(ros_env, listener):
@@ -307,7 +307,8 @@ def test_a_large_rotated_map_is_tiled_and_every_pose_is_free(ros_env, listener):
         map_pub.publish(map_to_grid(big, "map", node.get_clock().now().to_msg()))
         assert listener.spin_until(lambda: complete_predictions(paths, markers), 90), "no prediction"
         # more routes than max_paths: the default 100 go out, and a subscriber of depth 100 gets them all
-        assert len(paths) == 100 and len(shallow) == 100
+        assert len(paths) == 100
+        assert listener.spin_until(lambda: len(shallow) >= 100, 10) and len(shallow) == 100
         xy = np.array([[q.pose.position.x, q.pose.position.y] for p in paths for q in p.poses])
         assert not big.cells_blocked(big.world_to_grid(xy)).any()  # metres, rotated frame, free cells
         assert all(p.header.frame_id == "map" for p in paths)
