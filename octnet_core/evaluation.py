@@ -103,7 +103,9 @@ def evaluate(method: Method | str, envs: list[Environment], n: int = 50, n_point
         rows.append(s)
         if progress:
             progress(env.id)
-    out = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]} if rows else {}
+    # diversity is NaN on a map with fewer than two trajectories: averaged over the maps that have it
+    out = {k: float(np.nanmean([r[k] for r in rows]) if k == "diversity_hausdorff" else np.mean([r[k] for r in rows]))
+           for k in rows[0]} if rows else {}
     out["maps"] = len(envs)
     out["failed_maps"] = failed
     out["seconds_per_map"] = float(np.mean(seconds)) if seconds else 0.0

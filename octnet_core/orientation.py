@@ -17,7 +17,7 @@ from scipy import ndimage
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
 
 MIN_TURN = math.radians(2.0)  # a map within this of its walls' direction is used as it is
-MAX_MEASURED_CELLS = 4_000_000  # larger maps are measured on every f-th row and column
+MAX_MEASURED_CELLS = 1_000_000  # larger maps are measured on every f-th row and column (a statistic)
 
 
 def wall_angle(m: OccupancyMap, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> float:

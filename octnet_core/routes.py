@@ -11,6 +11,8 @@ flows in proportion to how many paths follow them.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.cluster.vq import kmeans2
 from scipy.spatial import cKDTree
@@ -70,7 +72,8 @@ def join_routes(paths: list[np.ndarray], join_distance: float, max_length: float
                 near = np.array(tree.query_ball_point(tail[-1], join_distance), dtype=np.intp)
                 near = near[~used[owner[near]] & (window[owner[near]] != window[last])] if len(near) else near
                 best = None
-                for q in near[np.argsort(np.linalg.norm(pts[near] - tail[-1], axis=1))]:
+                d = pts[near] - tail[-1]
+                for q in near[np.argsort(d[:, 0] ** 2 + d[:, 1] ** 2)]:
                     o, i = owner[q], index[q]
                     a = arc[o]
                     for forward in (True, False):
@@ -80,6 +83,7 @@ def join_routes(paths: list[np.ndarray], join_distance: float, max_length: float
                             continue
                         if _unit(paths[o][j] - paths[o][i]) @ heading >= cos_max:
                             best = paths[o][i:] if forward else paths[o][:i + 1][::-1]
+                            rest_of_best = rest
                             used[o] = True
                             pieces.append((o, forward))
                             break
@@ -88,13 +92,13 @@ def join_routes(paths: list[np.ndarray], join_distance: float, max_length: float
                 if best is None:
                     break
                 route.append(best)
-                length += path_length(best) + float(np.linalg.norm(best[0] - tail[-1]))
+                length += rest_of_best + math.hypot(*(best[0] - tail[-1]))
         routes.append(np.concatenate(route))
     return sorted(routes, key=path_length, reverse=True)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v)
+    n = math.hypot(v[0], v[1])  # one 2-vector: math, not numpy's per-call overhead
     return v / n if n > 0 else v
 
 
@@ -103,14 +107,15 @@ def representative(paths: list[np.ndarray], k: int, seed: int = 0, points: int =
     n = len(paths)
     if n <= k:
         return np.arange(n)
-    shapes = np.array([resample_by_length(p, points) for p in paths])  # (N, points, 2)
+    pool = np.arange(n)
+    if n > 20 * k:  # 20 k routes drawn at random stand for all of them in the clustering
+        pool = np.sort(np.random.default_rng(seed).choice(n, 20 * k, replace=False))
+    shapes = np.array([resample_by_length(paths[i], points) for i in pool])  # (N, points, 2)
     flip = shapes[:, 0].sum(axis=1) > shapes[:, -1].sum(axis=1)
     shapes[flip] = shapes[flip, ::-1]
-    x = shapes.reshape(n, -1)
+    x = shapes.reshape(len(pool), -1)
     centres, label = kmeans2(x, k, iter=10, minit="++", seed=seed)
     d = np.linalg.norm(x - centres[label], axis=1)
-    chosen = []
-    for c in np.unique(label):  # the member nearest each non-empty centre
-        members = np.flatnonzero(label == c)
-        chosen.append(members[np.argmin(d[members])])
-    return np.sort(np.array(chosen))
+    order = np.lexsort((d, label))  # by cluster, nearest first
+    first = order[np.r_[True, label[order][1:] != label[order][:-1]]]  # the member nearest each centre
+    return np.sort(pool[first])
