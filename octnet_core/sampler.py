@@ -20,7 +20,7 @@ from .interface import Draws
 PREPASS_POINTS = 9  # a first, cheap check of every candidate at this many points
 MAX_SUBDIVISION = 64  # checked points per dense step at most (a curve moving faster is rejected)
 ROUND_CANDIDATES = 32768  # candidates drawn in one round over all windows at most (bounds memory)
-PROBE_RATE = 0.05  # acceptance assumed for sizing the first round
+PROBE_RATE = 0.25  # acceptance assumed for sizing the first round (a lower rate is learnt in the next)
 ROUND_MIN, ROUND_MAX = 32, 512  # candidates per window and round
 GIVE_UP_AFTER = 0.25  # a window with nothing valid after this share of its attempts stops
 OVERDRAW = 1.15  # a round draws this many times what the expected acceptance needs
