@@ -13,7 +13,10 @@ Data flows one way: map -> windows -> features -> model -> samples -> prior.
 - octnet: OCTNet (config, model, fit); conditional, gan, cvae, nearest: the baselines
 - methods: the registry of methods, loading any model, sampling one map
 - sampler: the one rejection loop and the one validity check
-- windows: a real map to model windows and back; prediction: a whole map's trajectories
+- windows: a real map to model windows and back; orientation: the map along its walls
+- routes: window samples joined into routes, and the representative ones
+- prediction: a whole map's trajectories and routes; heatmap: the prior's density per cell
+- tracks, scenes, track_eval: real tracks; real scenes as training windows; scores against people
 - metrics, evaluation: distances, MTD/coverage, the comparison protocol
 - plotting, cli: pictures and the ``octnet`` command
 """
