@@ -42,6 +42,7 @@ def main(argv: list[str] | None = None) -> int:
 
         from octnet_core.maps import read_map_server_yaml
         from octnet_core.plotting import plot_map
+        from octnet_core.tracks import path_length
 
         from .qos import MARKERS_QOS, PATHS_QOS
 
@@ -85,7 +86,8 @@ def main(argv: list[str] | None = None) -> int:
     m = read_map_server_yaml(args.map)
     plot_map(m, trajs, args.out, title=f"{FsPath(args.map).name}: {len(trajs)} paths from the predictor node")
     print(f"{len(trajs)} paths arrived on predicted_paths (frame '{batch[0][1].header.frame_id}', "
-          f"{len(batch[0][1].poses)} poses each), {len(markers[-1].markers) if markers else 0} markers")
+          f"{min(len(t) for t in trajs)}-{max(len(t) for t in trajs)} poses, routes up to "
+          f"{max(path_length(t) for t in trajs):.1f} m), {len(markers[-1].markers) if markers else 0} markers")
     if lines:
         print("predictor: " + lines[-1].split("prediction: ", 1)[1])
     print(f"predictor ready {t_map - t0:.1f} s after its start (loading the model); from starting map_publisher "
