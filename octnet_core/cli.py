@@ -518,9 +518,10 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--dataset", help="Occ-Traj120 folder (with --ids)")
     g.add_argument("--ids", help="file of map ids")
     g.add_argument("--num", type=_int_in(0, MAX_NUM), default=50,
-                   help="trajectories per map, for maps of the model's window shape (40 x 40 cells)")
+                   help="trajectories per map, for Occ-Traj120 maps (40 x 40 cells, one window)")
     g.add_argument("--per-window", type=_int_in(1, 1000), default=PredictionSettings().trajectories_per_window,
-                   help="other maps are tiled as the predictor node tiles them: trajectories per window")
+                   help="map_server maps are tiled as the predictor node tiles them: trajectories per window "
+                        "(the node's default)")
     g.add_argument("--cell-size", type=float, default=DEFAULT_CELL_SIZE,
                    help=f"tiled maps: metres per model cell (default {DEFAULT_CELL_SIZE}, the node's; 0: matched to "
                         "the map's clearance)")
