@@ -10,6 +10,7 @@ predictor:
     min_free_fraction: 0.05       # windows with less free space are skipped (0..1)
     occupied_threshold: 65        # OccupancyGrid value at or above which a cell is occupied (nav2's); -1 is never free
     trajectories_per_window: 20   # trajectories sampled in each window
+    samples_by_free_area: false   # true: per window in proportion to its share of the free area (20 on average)
     points_per_trajectory: 50     # poses per published nav_msgs/Path
     seed: 0                       # seed of the first prediction (-1: random); each later prediction adds 1
     max_attempts: 2000            # candidates drawn per window at most

@@ -21,7 +21,7 @@ from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
 from .orientation import MIN_TURN, aligned, wall_angle
 from .routes import join_routes, representative
 from .sampler import sample_windows
-from .windows import DEFAULT_CELL_SIZE, matched_cell_size, window_to_world, windows_for_map
+from .windows import DEFAULT_CELL_SIZE, free_shares, matched_cell_size, window_to_world, windows_for_map
 
 
 EDGE_CELLS = 3.0  # a path's end this close to its window's border (model cells) leaves the window there
@@ -60,7 +60,10 @@ class PredictionSettings:
         "training maps (breaks on free exteriors and open halls)")
     window_stride: int = setting(20, 1, 40, "step between overlapping model windows, in model cells")
     min_free_fraction: float = setting(0.05, 0.0, 1.0, "windows with a smaller free fraction are skipped")
-    trajectories_per_window: int = setting(20, 1, 1000, "trajectories sampled in each model window")
+    trajectories_per_window: int = setting(20, 1, 1000, "trajectories sampled in each model window (on average, "
+                                           "with samples_by_free_area)")
+    samples_by_free_area: bool = setting(False, description="give each window samples in proportion to its share "
+                                         "of the free area (measured worse on real scenes: off)")
     points_per_trajectory: int = setting(50, 2, 2000, "poses per published path")
     max_attempts: int = setting(2000, 1, 1_000_000, "candidates drawn per window at most")
     occupied_threshold: int = setting(DEFAULT_OCCUPIED_THRESHOLD, 1, 100, "a cell at or above this value is "
@@ -99,6 +102,19 @@ class Prediction:
     n_routes: int = 0
 
 
+def samples_per_window(win, mean: int) -> np.ndarray:
+    """Return ``(K,)`` samples per window: ``mean`` on average, in proportion to each window's free area.
+
+    A window's free area counts a cell shared with other windows once in all of them together
+    (:func:`~octnet_core.windows.free_shares`), so the prior spends the same number of samples on
+    every square metre of walkable space; every window gets at least one, none more than 4 x ``mean``.
+    """
+    share = free_shares(win)
+    if not share.sum() > 0:
+        return np.full(len(share), mean, np.intp)
+    return np.clip(np.round(mean * share / share.mean()), 1, 4 * mean).astype(np.intp)
+
+
 def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = PredictionSettings(),
             seed: int | None = 0, cancelled: Callable[[], bool] | None = None) -> Prediction:
     """Predict trajectories over a whole map.
@@ -127,7 +143,9 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
                                f"{100 * s.min_free_fraction:.0f} % free space")
     # unknown and padding count as occupied
     draws = model.draws(win.blocked, seed, s.temperature or None)
-    r = sample_windows(draws, model.embedding, win.blocked, s.trajectories_per_window, s.points_per_trajectory,
+    per_window = samples_per_window(win, s.trajectories_per_window) if s.samples_by_free_area \
+        else s.trajectories_per_window
+    r = sample_windows(draws, model.embedding, win.blocked, per_window, s.points_per_trajectory,
                        s.max_attempts, cancelled=cancelled)
     n = s.points_per_trajectory
     pts = model.embedding.evaluate(r.weights, n) if len(r.weights) else np.zeros((0, n, 2))

@@ -120,10 +120,12 @@ def _blocked_any(pts: np.ndarray, owner: np.ndarray, padded: np.ndarray) -> np.n
     return _blocked_points(pts, owner, padded).any(axis=1)
 
 
-def sample_windows(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, per_window: int,
+def sample_windows(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, per_window: int | np.ndarray,
                    n_points: int = 50, max_attempts: int = 2000, check_spacing: float = 0.1,
                    cancelled: Callable[[], bool] | None = None, give_up_after: float = GIVE_UP_AFTER) -> Samples:
     """Up to ``per_window`` valid candidates for each of K windows ``(K, H, W)`` bool blocked.
+
+    ``per_window``: one number for every window, or ``(K,)``, one per window.
 
     A window draws until it has ``per_window``, until it has drawn ``max_attempts`` (or all its
     ``draws.capacity``), or until ``give_up_after`` x ``max_attempts`` draws gave it nothing (its
@@ -132,9 +134,10 @@ def sample_windows(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, p
     many small ones. ``cancelled()`` is asked before each round; when true, the loop stops with
     what it has.
     """
-    if per_window < 0 or n_points < 2 or max_attempts < 1:
-        raise ValueError("need per_window >= 0, n_points >= 2, max_attempts >= 1")
     k = len(blocked)
+    per_window = np.broadcast_to(np.asarray(per_window, dtype=np.intp), (k,))
+    if (per_window < 0).any() or n_points < 2 or max_attempts < 1:
+        raise ValueError("need per_window >= 0, n_points >= 2, max_attempts >= 1")
     budget = np.full(k, max_attempts, dtype=np.intp)
     if draws.capacity is not None:
         budget = np.minimum(budget, draws.capacity)
@@ -152,7 +155,7 @@ def sample_windows(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, p
         # a window with nothing yet draws no further than its give-up point in this round
         until_give_up = np.ceil(give_up_after * max_attempts).astype(np.intp) - drawn[active]
         left = np.where(have[active] == 0, np.minimum(left, np.maximum(until_give_up, ROUND_MIN)), left)
-        for group, b in _round_sizes(active, per_window - have[active], drawn[active], valid[active], left,
+        for group, b in _round_sizes(active, per_window[active] - have[active], drawn[active], valid[active], left,
                                      max_attempts):
             w = draws(group, b)  # (A, b, 2M) cells
             left = np.minimum(budget[group] - drawn[group], b)  # a window near its budget uses only what it has left
@@ -162,7 +165,7 @@ def sample_windows(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, p
             valid[group] += ok.sum(axis=1)
             # keep, per window, as many as it still needs (in draw order)
             rank = np.cumsum(ok, axis=1) - 1
-            take = ok & (rank < (per_window - have[group])[:, None])
+            take = ok & (rank < (per_window[group] - have[group])[:, None])
             aa, bb = np.nonzero(take)
             kept_w.append(w[aa, bb])
             kept_k.append(group[aa])

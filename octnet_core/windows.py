@@ -160,6 +160,28 @@ def tile(blocked: np.ndarray, size: int, stride: int, min_free_fraction: float =
     return Windows(views[keep].copy(), offsets[keep], float(cell_size))
 
 
+def free_shares(windows: Windows) -> np.ndarray:
+    """Return ``(K,)``: each window's share of the free cells, a cell in n windows counting 1/n in each.
+
+    They sum to the number of free cells covered (``windows.blocked`` with its ``offsets``): the
+    windows' shares of the walkable area, overlaps counted once.
+    """
+    k, size = len(windows.offsets), windows.blocked.shape[-1]
+    if k == 0:
+        return np.zeros(0)
+    cols, rows = windows.offsets[:, 0], windows.offsets[:, 1]
+    h, w = int(rows.max()) + size, int(cols.max()) + size
+    cover = np.zeros((h + 1, w + 1), np.int32)  # windows over each cell, by a 2-D difference array
+    np.add.at(cover, (rows, cols), 1)
+    np.add.at(cover, (rows + size, cols), -1)
+    np.add.at(cover, (rows, cols + size), -1)
+    np.add.at(cover, (rows + size, cols + size), 1)
+    cover = cover.cumsum(axis=0).cumsum(axis=1)[:h, :w]
+    rr = rows[:, None, None] + np.arange(size)[None, :, None]
+    cc = cols[:, None, None] + np.arange(size)[None, None, :]
+    return ((~windows.blocked) / np.maximum(cover[rr, cc], 1)).sum(axis=(1, 2))
+
+
 def windows_for_map(m: OccupancyMap, cell_size: float, size: int, stride: int,
                     min_free_fraction: float = 0.05,
                     occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> Windows:

@@ -110,3 +110,19 @@ def test_default_parameters_give_paths_on_a_large_map_with_a_free_exterior():
     assert not m.cells_blocked(m.world_to_grid(np.concatenate(p.paths))).any()
     inside = [q for q in p.paths if ((q[:, 0] > 21) & (q[:, 0] < 119) & (q[:, 1] > 13) & (q[:, 1] < 47)).all()]
     assert inside  # the building's concourse and shops, not only the car park
+
+
+def test_samples_in_proportion_to_free_area_when_asked(tiny_model):
+    from octnet_core.prediction import samples_per_window
+    from octnet_core.windows import tile
+
+    grid = np.ones((40, 80), bool)
+    grid[5:35, 2:78] = False
+    grid[5:30, 45:78] = True  # the right half has far less free space
+    w = tile(grid, 40, 20, cell_size=0.25)
+    n = samples_per_window(w, 10)
+    assert n.mean() == pytest.approx(10, abs=1) and n[np.argmin(w.offsets[:, 0])] > n[np.argmax(w.offsets[:, 0])]
+    m = OccupancyMap(np.where(grid, 100, 0).astype(np.int8), 0.25)
+    s = PredictionSettings(model_cell_size=0.25, trajectories_per_window=4, max_attempts=500, samples_by_free_area=True)
+    p = predict(tiny_model, m, s, seed=0)
+    assert not m.cells_blocked(m.world_to_grid(p.trajectories)).any()

@@ -119,3 +119,16 @@ def test_windows_start_where_the_free_space_starts():
     small = np.ones((100, 100), bool)
     small[50:60, 10:20] = False  # smaller than a window: one window centred on it, inside the grid
     assert tuple(tile(small, 40, 20).offsets[0]) == (0, 35)
+
+
+def test_free_shares_count_every_free_cell_once():
+    from octnet_core.windows import free_shares, tile
+
+    grid = np.ones((60, 100), bool)
+    grid[10:50, 5:95] = False
+    grid[20:30, 60:95] = True  # less free space on the right
+    w = tile(grid, 40, 20)
+    share = free_shares(w)
+    assert len(share) == len(w.offsets) and share.sum() == pytest.approx((~grid).sum())
+    left, right = np.argmin(w.offsets[:, 0]), np.argmax(w.offsets[:, 0])
+    assert share[left] > share[right]
