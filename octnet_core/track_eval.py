@@ -63,13 +63,9 @@ def random_shortest_paths(m: OccupancyMap, lengths: np.ndarray, seed: int = 0, c
     Each runs from a random free point to a free point about that far along the shortest path
     (8-connected, on cells of ``cell`` metres, blocked where any part is blocked).
     """
-    from .windows import resample_blocked
-
     rng = np.random.default_rng(seed)
-    cell = max(cell, m.resolution)
-    blocked = resample_blocked(m, cell, occupied_threshold)
-    h, w = blocked.shape
-    free = np.flatnonzero(~blocked.ravel())
+    blocked, cell, free = _coarse(m, cell, occupied_threshold)
+    w = blocked.shape[1]
     if len(free) < 2 or len(lengths) == 0:
         return []
     graph = _grid_graph(blocked, cell)
@@ -82,12 +78,7 @@ def random_shortest_paths(m: OccupancyMap, lengths: np.ndarray, seed: int = 0, c
             continue
         near = reach[np.abs(dist[reach] - target) <= 0.1 * target + cell]
         end = int(rng.choice(near)) if len(near) else int(reach[np.argmax(dist[reach])])
-        nodes = [end]
-        while nodes[-1] != src:
-            nodes.append(int(pred[nodes[-1]]))
-        nodes = np.array(nodes[::-1])
-        g = np.stack([nodes % w + 0.5, nodes // w + 0.5], axis=1) * (cell / m.resolution)
-        out.append(m.grid_to_world(g))
+        out.append(_walk_back(m, pred, src, end, w, cell))
     return out
 
 
@@ -99,13 +90,9 @@ def clearance_paths(m: OccupancyMap, lengths: np.ndarray, seed: int = 0, cell: f
     line, along the path that is shortest when every metre costs ``1 / clearance`` (clearance in
     metres, at least one cell): the route that keeps to the middle of corridors and open space.
     """
-    from .windows import resample_blocked
-
     rng = np.random.default_rng(seed)
-    cell = max(cell, m.resolution)
-    blocked = resample_blocked(m, cell, occupied_threshold)
-    h, w = blocked.shape
-    free = np.flatnonzero(~blocked.ravel())
+    blocked, cell, free = _coarse(m, cell, occupied_threshold)
+    w = blocked.shape[1]
     if len(free) < 2 or len(lengths) == 0:
         return []
     clear = np.maximum(ndimage.distance_transform_edt(~blocked) * cell, cell).ravel()
@@ -121,13 +108,26 @@ def clearance_paths(m: OccupancyMap, lengths: np.ndarray, seed: int = 0, cell: f
         d = np.linalg.norm(xy[np.searchsorted(free, reach)] - xy[np.searchsorted(free, src)], axis=1)
         near = reach[np.abs(d - target) <= 0.1 * target + cell]
         end = int(rng.choice(near)) if len(near) else int(reach[np.argmax(d)])
-        nodes = [end]
-        while nodes[-1] != src:
-            nodes.append(int(pred[nodes[-1]]))
-        nodes = np.array(nodes[::-1])
-        g = np.stack([nodes % w + 0.5, nodes // w + 0.5], axis=1) * (cell / m.resolution)
-        out.append(m.grid_to_world(g))
+        out.append(_walk_back(m, pred, src, end, w, cell))
     return out
+
+
+def _coarse(m: OccupancyMap, cell: float, occupied_threshold: int) -> tuple[np.ndarray, float, np.ndarray]:
+    """Return ``m`` blocked at ``cell`` metres (never finer than its own), the cell size, its free cell indices."""
+    from .windows import resample_blocked
+
+    cell = max(cell, m.resolution)
+    blocked = resample_blocked(m, cell, occupied_threshold)
+    return blocked, cell, np.flatnonzero(~blocked.ravel())
+
+
+def _walk_back(m: OccupancyMap, pred: np.ndarray, src: int, end: int, w: int, cell: float) -> np.ndarray:
+    """Return the path ``(T, 2)`` metres from ``src`` to ``end`` along Dijkstra's predecessors (grid ``w`` wide)."""
+    nodes = [end]
+    while nodes[-1] != src:  # one step per cell of one path
+        nodes.append(int(pred[nodes[-1]]))
+    nodes = np.array(nodes[::-1])
+    return m.grid_to_world(np.stack([nodes % w + 0.5, nodes // w + 0.5], axis=1) * (cell / m.resolution))
 
 
 def _grid_graph(blocked: np.ndarray, cell: float, cost: np.ndarray | None = None) -> sparse.csr_matrix:
