@@ -16,7 +16,7 @@ predictor:
     max_attempts: 2000            # candidates drawn per window at most
     temperature: 0.0              # sampling temperature; 0 = the model's own default
     align_to_walls: true          # cut windows along the map's dominant wall direction (buildings at any angle)
-    route_join_distance: 0.5      # metres: a path ending this close to another's start (heading on) continues into it
+    route_join_distance: 0.5      # metres: where a path leaves its window, one of another window passing this close continues it
     max_route_length: 200.0       # metres a joined route grows to at most
     max_paths: 100                # Paths published per prediction at most: the most representative (heat map: all)
     max_cells: 25000000           # maps with more cells are rejected with a warning

@@ -96,7 +96,7 @@ SETTING_FLAGS = {"steps": "--steps", "per_map": "--nearest-per-map", "epochs": "
                  "bn_recalibrate": "--no-bn-recalibrate", "scale_floor": "--scale-floor",
                  "temperature": "--temperature", "seed": "--seed",
                  "exclude_self": "--exclude-self", "feature_floor_quantile": "--feature-floor-quantile",
-                 "map_pixels": "--map-pixels", "scene_symmetries": "--scene-symmetries"}
+                 "scene_symmetries": "--scene-symmetries"}
 
 
 def cmd_train(args) -> int:
@@ -486,9 +486,6 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--scene-symmetries", action="store_const", const=True,
                    help="octnet: train on the --scene windows in all 8 symmetries (rotations by 90 degrees and "
                         "mirrors; one drawn at random each time a window is in a batch), not as references")
-    t.add_argument("--map-pixels", type=_nonneg_int,
-                   help="octnet: also feed the map's blocked share on an N x N grid beside phi (0: phi only) "
-                        "(default: the method's)")
     t.add_argument("--feature-floor-quantile", type=float,
                    help="octnet: lift the features of maps unlike every reference to this quantile of the training "
                         "maps' similarity to their nearest other reference (0: off) (default: the method's)")

@@ -46,7 +46,6 @@ class OCTNetConfig:
     seed: int = 0
     conditional: bool = True  # False: phi is a constant (the unconditional baseline)
     exclude_self: bool = False  # train on each map's similarities to the *other* references (measured worse)
-    map_pixels: int = 0  # also feed the map's blocked share on a map_pixels x map_pixels grid (0: phi only)
     scene_symmetries: bool = False  # each step sees a scene window (id '<scene>@..') in one of its 8 symmetries
     feature_floor_quantile: float = 0.0  # lift phi of maps unlike every reference (see OCTNet.features); 0: off
 
@@ -54,8 +53,6 @@ class OCTNetConfig:
         for name in ("epochs", "maps_per_batch"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.map_pixels < 0:
-            raise ValueError(f"map_pixels must be >= 0, got {self.map_pixels}")
         if not 0.0 <= self.feature_floor_quantile <= 1.0:
             raise ValueError(f"feature_floor_quantile must be in [0, 1], got {self.feature_floor_quantile}")
         if self.trajectories_per_map < 0 or self.weight_decay < 0:
@@ -113,12 +110,12 @@ class OCTNet:
         occupied = check_windows(occupied, self.window_shape)
         if not self.config.conditional:
             return np.zeros((len(occupied), self.in_dim), np.float32)
-        return with_pixels(lifted(self.encoder.encode(occupied), self.feature_floor), occupied, self.config.map_pixels)
+        return lifted(self.encoder.encode(occupied), self.feature_floor)
 
     @property
     def in_dim(self) -> int:
-        """The network's input size: one S_H per reference, plus the map's pixels."""
-        return len(self.reference_ids) + self.config.map_pixels ** 2
+        """The network's input size: one S_H per reference."""
+        return len(self.reference_ids)
 
     def draws(self, blocked: np.ndarray, seed: int | None, temperature: float | None = None) -> Draws:
         """Return draws from p(w | phi) of each window.
@@ -154,7 +151,7 @@ class OCTNet:
         d = 2 * config.n_basis
         packed = f.array("reference_occupied", (len(ids), h, (w + 7) // 8))
         ref = np.unpackbits(packed, axis=-1)[..., :w].astype(bool)
-        net = MDN(config.mdn, len(ids) + config.map_pixels ** 2, d)
+        net = MDN(config.mdn, len(ids), d)
         f.load_state(net)
         floor = float(f.field("feature_floor", (int, float))) if "feature_floor" in f.meta else 0.0
         if not 0.0 <= floor <= 1.0:
@@ -173,21 +170,6 @@ def lifted(phi: np.ndarray, floor: float) -> np.ndarray:
     top = phi.max(axis=1, keepdims=True)
     scale = np.where((top > 0) & (top < floor), floor / np.where(top > 0, top, 1.0), 1.0)
     return (phi * scale).astype(phi.dtype)
-
-
-def pooled(occupied: np.ndarray, pixels: int) -> np.ndarray:
-    """Return ``(K, pixels**2)`` float32: the blocked share of each block of ``(K, H, W)`` grids."""
-    k, h, w = occupied.shape
-    rows = np.linspace(0, h, pixels + 1).astype(int)
-    cols = np.linspace(0, w, pixels + 1).astype(int)
-    sums = np.add.reduceat(np.add.reduceat(occupied.astype(np.float32), rows[:-1], axis=1), cols[:-1], axis=2)
-    area = np.outer(np.diff(rows), np.diff(cols)).astype(np.float32)
-    return (sums / area).reshape(k, -1)
-
-
-def with_pixels(phi: np.ndarray, occupied: np.ndarray, pixels: int) -> np.ndarray:
-    """Return phi ``(K, N)`` followed by the maps' pooled pixels (unchanged for 0 pixels)."""
-    return np.concatenate([phi, pooled(occupied, pixels)], axis=1) if pixels else phi
 
 
 def nearest_other_similarity(phi_refs: np.ndarray, source: np.ndarray) -> np.ndarray:
@@ -255,8 +237,8 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
 
     def features(occ: np.ndarray) -> torch.Tensor:  # (K, N); a constant for the unconditional baseline
         if not config.conditional:
-            return torch.zeros((len(occ), len(ref_occ) + config.map_pixels ** 2))
-        return torch.from_numpy(with_pixels(lifted(encoder.encode(occ), floor), occ, config.map_pixels))
+            return torch.zeros((len(occ), len(ref_occ)))
+        return torch.from_numpy(lifted(encoder.encode(occ), floor))
 
     floor = 0.0
     phi = features(ref_occ)  # a training map's own entry is 1: the floor never lifts it

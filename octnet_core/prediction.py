@@ -71,8 +71,8 @@ class PredictionSettings:
     temperature: float = setting(0.0, 0.0, 10.0, "sampling temperature; 0 uses the model's default")
     align_to_walls: bool = setting(True, description="cut windows along the map's dominant wall direction "
                                    "(a building at any angle to the map axes); false: along the map axes")
-    route_join_distance: float = setting(0.5, 0.0, 100.0, "metres: a path that ends this close to where another "
-                                         "starts (or ends), heading on, continues as one route; 0: no routes")
+    route_join_distance: float = setting(0.5, 0.0, 100.0, "metres: where a path leaves its window, a path of "
+                                         "another window passing this close, heading on, continues it; 0: no routes")
     max_route_length: float = setting(200.0, 0.0, 1e6, "metres a route grows to at most")
     max_paths: int = setting(100, 1, 100_000, "paths published per prediction at most: the most representative "
                              "(one per k-means cluster of the routes' shapes); the heat map counts them all")

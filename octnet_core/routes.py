@@ -26,10 +26,10 @@ def join_routes(paths: list[np.ndarray], join_distance: float, max_length: float
     """Chain paths ``(T_i, 2)`` metres into routes that run across windows.
 
     Longest paths first, each becomes a route's seed; the route is then extended at its end (and,
-    reversed, at its start) while it is shorter than ``max_length``: among the points of paths
-    not used yet that lie within ``join_distance`` of the route's end, the nearest where that
-    path, walked on from there in either direction, heads on within ``max_turn`` of the route and
-    still has at least ``min_piece`` metres to go; that rest of it is appended. Every path is used
+    reversed, at its start): among the points of paths not used yet that lie within
+    ``join_distance`` of the route's end, the nearest where that path, walked on from there in
+    either direction, heads on within ``max_turn`` of the route, still has at least ``min_piece``
+    metres to go and keeps the route within ``max_length``; that rest of it is appended. Every path is used
     once (the parts of a path before its joining point are dropped from the routes; callers
     that need every sample, such as the heat map, keep them). With ``window`` ``(N,)`` (each
     path's window) and ``open_ends`` ``(N, 2)`` bool (its start / end lies at its window's edge),
@@ -39,7 +39,7 @@ def join_routes(paths: list[np.ndarray], join_distance: float, max_length: float
     n = len(paths)
     if n < 2 or join_distance <= 0:
         return sorted(paths, key=path_length, reverse=True)
-    window = np.zeros(n, np.intp) - np.arange(n) if window is None else np.asarray(window)  # default: all differ
+    window = np.arange(n) if window is None else np.asarray(window)  # default: every path a window of its own
     open_ends = np.ones((n, 2), bool) if open_ends is None else np.asarray(open_ends, bool)
     sizes = np.array([len(p) for p in paths])
     pts = np.concatenate(paths)
@@ -71,30 +71,38 @@ def join_routes(paths: list[np.ndarray], join_distance: float, max_length: float
                 heading = _unit(tail[-1] - tail[max(0, len(tail) - 4)])
                 near = np.array(tree.query_ball_point(tail[-1], join_distance), dtype=np.intp)
                 near = near[~used[owner[near]] & (window[owner[near]] != window[last])] if len(near) else near
-                best = None
                 d = pts[near] - tail[-1]
-                for q in near[np.argsort(d[:, 0] ** 2 + d[:, 1] ** 2)]:
-                    o, i = owner[q], index[q]
-                    a = arc[o]
-                    for forward in (True, False):
-                        j = min(i + 3, len(a) - 1) if forward else max(i - 3, 0)
-                        rest = a[-1] - a[i] if forward else a[i]
-                        if rest < min_piece or j == i or length + rest > max_length:
-                            continue
-                        if _unit(paths[o][j] - paths[o][i]) @ heading >= cos_max:
-                            best = paths[o][i:] if forward else paths[o][:i + 1][::-1]
-                            rest_of_best = rest
-                            used[o] = True
-                            pieces.append((o, forward))
-                            break
-                    if best is not None:
+                found = None
+                for q in near[np.argsort(d[:, 0] ** 2 + d[:, 1] ** 2)]:  # nearest first; usually the first fits
+                    found = _continuation(paths[owner[q]], arc[owner[q]], index[q], heading, cos_max, min_piece,
+                                          max_length - length)
+                    if found is not None:
                         break
-                if best is None:
+                if found is None:
                     break
-                route.append(best)
-                length += rest_of_best + math.hypot(*(best[0] - tail[-1]))
+                piece, rest, forward = found
+                used[owner[q]] = True
+                pieces.append((owner[q], forward))
+                route.append(piece)
+                length += rest + math.hypot(*(piece[0] - tail[-1]))
         routes.append(np.concatenate(route))
     return sorted(routes, key=path_length, reverse=True)
+
+
+def _continuation(path: np.ndarray, arc: np.ndarray, i: int, heading: np.ndarray, cos_max: float,
+                  min_piece: float, room: float) -> tuple[np.ndarray, float, bool] | None:
+    """Return the rest of ``path`` from its point ``i`` that continues a route heading ``heading``.
+
+    Walked forward or backward from point ``i`` (arc lengths ``arc``, metres), the first way that
+    heads within ``arccos(cos_max)`` of ``heading``, is at least ``min_piece`` and at most ``room``
+    metres long: (its points, its length, forward), or None.
+    """
+    for forward in (True, False):
+        j = min(i + 3, len(arc) - 1) if forward else max(i - 3, 0)
+        rest = arc[-1] - arc[i] if forward else arc[i]
+        if j != i and min_piece <= rest <= room and _unit(path[j] - path[i]) @ heading >= cos_max:
+            return (path[i:] if forward else path[:i + 1][::-1]), rest, forward
+    return None
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
