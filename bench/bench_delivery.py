@@ -10,9 +10,7 @@ transient_local) count the Paths of each prediction against its MarkerArray's LI
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import tempfile
 import time
 from collections import Counter
 from pathlib import Path
@@ -26,14 +24,10 @@ def main() -> None:
     ap.add_argument("--max-paths", default="50,100,200,500,1000")
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
-    from domain_coordinator import domain_id
-
     from octnet_core.synthetic import mall_map
-    from octnet_ros.testing import ros_environment, start_node, stop_node
+    from octnet_ros.testing import ros_session, start_node, stop_node
 
-    with domain_id() as did, tempfile.TemporaryDirectory() as logs:
-        env = ros_environment(did, logs)
-        os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")})
+    with ros_session("bench_delivery") as (env, node):
         import rclpy
         from nav_msgs.msg import OccupancyGrid, Path as PathMsg
         from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -44,8 +38,6 @@ def main() -> None:
         from octnet_ros.conversions import map_to_grid
         from octnet_ros.qos import MAP_QOS, MARKERS_QOS
 
-        rclpy.init()
-        node = rclpy.create_node("bench_delivery")
         depths = (10, 100, 1000)
         got: dict[tuple[str, int], Counter] = {}
         for dur in ("volatile", "transient_local"):
@@ -102,8 +94,6 @@ def main() -> None:
                         flush=True)
         finally:
             stop_node(pred)
-            node.destroy_node()
-            rclpy.try_shutdown()
 
 
 if __name__ == "__main__":

@@ -16,11 +16,9 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import re
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -69,14 +67,10 @@ def main() -> None:
     ap.add_argument("--flood-s", type=float, default=60.0, help="seconds of the 100 Hz flood")
     ap.add_argument("--sigint", type=int, default=20, help="runs of the SIGINT loop")
     args = ap.parse_args()
-    from domain_coordinator import domain_id
-
     from octnet_core.maps import OccupancyMap, read_map_server_yaml
-    from octnet_ros.testing import peak_memory_mib, ros_environment, start_node, stop_node
+    from octnet_ros.testing import peak_memory_mib, ros_session, start_node, stop_node
 
-    with domain_id() as did, tempfile.TemporaryDirectory() as logs:
-        env = ros_environment(did, logs)
-        os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")})
+    with ros_session("bench_hardening") as (env, node):
         import rclpy
         from nav_msgs.msg import OccupancyGrid, Path as PathMsg
         from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -87,8 +81,6 @@ def main() -> None:
         from octnet_ros.conversions import map_to_grid
         from octnet_ros.qos import MAP_QOS, MARKERS_QOS, PATHS_QOS
 
-        rclpy.init()
-        node = rclpy.create_node("bench_hardening")
         markers: list[tuple[float, MarkerArray]] = []
         paths: list[PathMsg] = []
         node.create_subscription(MarkerArray, "predicted_paths/markers",
@@ -196,8 +188,6 @@ def main() -> None:
         print(f"SIGINT loop: {args.sigint} runs with ~/regenerate and SetParameters before the signal; "
               f"slowest stop {1000 * max(stops):.0f} ms, median {1000 * float(np.median(stops)):.0f} ms, "
               f"{sum(s < 2 for s in stops)}/{args.sigint} within 2 s, {failed} non-zero exit statuses")
-        node.destroy_node()
-        rclpy.try_shutdown()
 
 
 if __name__ == "__main__":

@@ -12,10 +12,8 @@ figure seen here (map published -> MarkerArray received, DDS both ways included)
 from __future__ import annotations
 
 import argparse
-import os
 import re
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -41,14 +39,10 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=10)
     ap.add_argument("--log", action="store_true", help="also print the predictor's prediction log lines")
     args = ap.parse_args()
-    from domain_coordinator import domain_id
-
     from octnet_core.maps import read_map_server_yaml
-    from octnet_ros.testing import peak_memory_mib, ros_environment, start_node, stop_node
+    from octnet_ros.testing import peak_memory_mib, ros_session, start_node, stop_node
 
-    with domain_id() as did, tempfile.TemporaryDirectory() as logs:
-        env = ros_environment(did, logs)
-        os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")})
+    with ros_session("bench_ros") as (env, node):
         import rclpy
         from nav_msgs.msg import OccupancyGrid
         from visualization_msgs.msg import MarkerArray
@@ -56,8 +50,6 @@ def main() -> None:
         from octnet_ros.conversions import map_to_grid
         from octnet_ros.qos import MAP_QOS
 
-        rclpy.init()
-        node = rclpy.create_node("bench_ros")
         got: list[tuple[float, MarkerArray]] = []
         node.create_subscription(MarkerArray, "predicted_paths/markers",
                                  lambda m: got.append((time.perf_counter(), m)), 10)
@@ -91,9 +83,8 @@ def main() -> None:
                     lat.append(got[0][0] - t)
             results[label] = np.array(lat)
             peaks[label] = peak_memory_mib(pred.pid)  # VmHWM so far, read while the process runs
+        time.sleep(1.0)  # the node logs a prediction after publishing it: let the last line be written
         log = stop_node(pred)
-        node.destroy_node()
-        rclpy.try_shutdown()
     print("| map | in the node: map received -> last path and markers published, p50 | p95 | of which "
           "prediction, p50 | end to end: published here -> markers received here, p50 | p95 |\n"
           "|---|---|---|---|---|---|")

@@ -9,15 +9,13 @@ prediction's paths here, write a PNG of the map with them, print how many arrive
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import tempfile
 import time
 from pathlib import Path as FsPath
 
 import numpy as np
 
-from .testing import ROOT, complete_predictions, ros_environment, start_node, stop_node
+from .testing import ROOT, complete_predictions, ros_session, start_node, stop_node
 
 EXAMPLE = ROOT / "octnet_core" / "data" / "example_office.yaml"
 
@@ -31,11 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--timeout", type=float, default=60.0)
     args = ap.parse_args(argv)
 
-    from domain_coordinator import domain_id
-
-    with domain_id() as did, tempfile.TemporaryDirectory() as logs:
-        env = ros_environment(did, logs)
-        os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")})
+    with ros_session("demo_collector") as (env, node):
         import rclpy
         from nav_msgs.msg import Path
         from visualization_msgs.msg import MarkerArray
@@ -46,8 +40,6 @@ def main(argv: list[str] | None = None) -> int:
 
         from .qos import MARKERS_QOS, PATHS_QOS
 
-        rclpy.init()
-        node = rclpy.create_node("demo_collector")
         paths, markers = [], []
         node.create_subscription(Path, "predicted_paths", lambda m: paths.append((time.perf_counter(), m)),
                                  PATHS_QOS)
@@ -73,8 +65,6 @@ def main(argv: list[str] | None = None) -> int:
             log = stop_node(pred)
             if pub is not None:
                 stop_node(pub)
-            node.destroy_node()
-            rclpy.try_shutdown()
     lines = [ln for ln in log.splitlines() if "prediction:" in ln]
     whole = complete_predictions([p for _, p in paths], markers)
     if not whole:

@@ -5,6 +5,7 @@ a ROS domain of their own, that never send traffic off the machine, stopped by P
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -21,6 +22,30 @@ def ros_environment(domain: int, log_dir: str) -> dict:
                 ROS_LOG_DIR=log_dir,
                 PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])),
                 PYTHONUNBUFFERED="1")
+
+
+@contextlib.contextmanager
+def ros_session(node_name: str):
+    """Give this process, and the nodes it starts, a ROS domain of their own on localhost.
+
+    Yields ``(env, node)``: the environment for :func:`start_node` and an rclpy node of this
+    process (rclpy initialised in this domain); afterwards the node is destroyed, rclpy shut down
+    and the domain given back.
+    """
+    from domain_coordinator import domain_id
+
+    with domain_id() as did, tempfile.TemporaryDirectory() as logs:
+        env = ros_environment(did, logs)
+        os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")})
+        import rclpy
+
+        rclpy.init()
+        node = rclpy.create_node(node_name)
+        try:
+            yield env, node
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
 
 
 def start_node(module: str, env: dict, *params: str, params_file: str | None = None) -> subprocess.Popen:
