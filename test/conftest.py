@@ -116,6 +116,22 @@ class Listener:
             client.remove_pending_request(fut)
         return None
 
+    def outputs(self) -> tuple[list, list]:
+        """Subscribe the predictor's ``predicted_paths`` and markers with its (latched) QoS.
+
+        Returns the two lists the messages are appended to: (paths, marker arrays).
+        """
+        from nav_msgs.msg import Path
+        from visualization_msgs.msg import MarkerArray
+
+        from octnet_ros.qos import MARKERS_QOS, PATHS_QOS
+
+        paths: list = []
+        markers: list = []
+        self.node.create_subscription(Path, "predicted_paths", paths.append, PATHS_QOS)
+        self.node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, MARKERS_QOS)
+        return paths, markers
+
     def wait_for_predictor(self, topic: str = "/predicted_paths/markers", timeout: float = 30.0) -> None:
         """Spin until the predictor subscribes ``/map`` and publishes ``topic`` (seen from here)."""
         assert self.spin_until(lambda: self.node.count_subscribers("/map") >= 1

@@ -41,10 +41,7 @@ def _batches(paths: list[Path]) -> dict:
 def test_origin_quaternions_of_any_length_are_normalised_and_zero_is_refused(ros_env, listener):
     node = listener.node
     map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
-    paths: list[Path] = []
-    markers: list[MarkerArray] = []
-    node.create_subscription(Path, "predicted_paths", paths.append, PATHS_QOS)
-    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, MARKERS_QOS)
+    paths, markers = listener.outputs()
     pred = start_node("octnet_ros.predictor", ros_env, "model_cell_size:=0.1", "trajectories_per_window:=5")
     try:
         listener.wait_for_predictor()
@@ -189,10 +186,7 @@ def test_startup_mistakes_give_one_line_and_exit_2(ros_env, args, text):
 def test_the_heat_map_is_latched_in_the_maps_frame_and_origin(ros_env, listener):
     node = listener.node
     map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
-    paths: list[Path] = []
-    markers: list[MarkerArray] = []
-    node.create_subscription(Path, "predicted_paths", paths.append, PATHS_QOS)
-    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, MARKERS_QOS)
+    paths, markers = listener.outputs()
     pred = start_node("octnet_ros.predictor", ros_env, "model_cell_size:=0.5", "heatmap_resolution:=1.0")
     try:
         listener.wait_for_predictor()

@@ -12,7 +12,7 @@ from conftest import ROOT, complete_predictions
 
 rclpy = pytest.importorskip("rclpy")
 from nav_msgs.msg import Path  # noqa: E402
-from octnet_ros.qos import MARKERS_QOS, PATHS_QOS  # noqa: E402
+from octnet_ros.qos import MARKERS_QOS  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
@@ -31,11 +31,7 @@ _start, _stop = start_node, stop_node
 
 def test_latched_map_is_predicted_on_and_paths_lie_in_free_space(ros_env, listener, tmp_path):
     node, executor = listener.node, listener.executor
-    paths: list[Path] = []
-    markers: list[MarkerArray] = []
-    node.create_subscription(Path, "predicted_paths", paths.append,
-                             PATHS_QOS)
-    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, MARKERS_QOS)
+    paths, markers = listener.outputs()
     pub = _start("octnet_ros.map_publisher", ros_env, f"yaml_filename:={EXAMPLE}")
     pred = None
     try:
@@ -156,11 +152,7 @@ def test_unchanged_republish_is_ignored_regenerate_resamples_and_growing_maps_ar
 
     node = listener.node
     map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
-    markers: list[MarkerArray] = []
-    paths: list[Path] = []
-    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, MARKERS_QOS)
-    node.create_subscription(Path, "predicted_paths", paths.append,
-                             PATHS_QOS)
+    paths, markers = listener.outputs()
     regen = node.create_client(Trigger, "/predictor/regenerate")
     pred = _start("octnet_ros.predictor", ros_env, "model_cell_size:=0.5")
     good = read_map_server_yaml(EXAMPLE)
@@ -287,11 +279,7 @@ def test_a_large_rotated_map_is_tiled_and_every_pose_is_free(ros_env, listener):
 
     node = listener.node
     map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
-    paths: list[Path] = []
-    markers: list[MarkerArray] = []
-    node.create_subscription(Path, "predicted_paths", paths.append,
-                             PATHS_QOS)
-    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, MARKERS_QOS)
+    paths, markers = listener.outputs()
     shallow: list[Path] = []  # an ordinary subscription: reliable, volatile, depth 100
     node.create_subscription(Path, "predicted_paths", shallow.append, 100)
     # 2000 x 2000 cells at 0.05 m: 2 m corridors every 6 m, an unknown strip, a rotated origin
