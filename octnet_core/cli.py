@@ -347,15 +347,18 @@ def cmd_evaluate_tracks(args) -> int:
     other = {"test": "reference", "reference": "test"}.get(args.split)
     reference = [t.xy for t in read_tracks(args.tracks, other)] if other else None
     model, method = _model_for(args.method, args.model)
+    observed = _observed_tracks(args)
     try:
-        p = predict(model, m, PredictionSettings(), args.seed)
+        p = predict(model, m, PredictionSettings(), args.seed, observed=observed)
         # as the node: the published paths (routes) and the heat map of every valid sample
-        paths, samples = p.paths, list(p.trajectories)
+        paths, samples, weights = p.paths, list(p.trajectories), p.weights
         note = f"{p.n_windows} windows of {p.cell_size:g} m cells, {len(samples)} samples, {p.n_routes} routes"
+        if observed:
+            note += f", {len(observed)} observed tracks ({p.n_observed} runs through windows)"
     except NoFreeSpaceError as e:
-        paths, samples, note = [], [], f"no prediction: {e}"
+        paths, samples, weights, note = [], [], None, f"no prediction: {e}"
     length = float(np.median([path_length(q) for q in paths])) if paths else 10.0
-    priors = [Prior(f"{method} (the node's defaults)", paths, heat_map(m, samples, args.blur))]
+    priors = [Prior(f"{method} (the node's defaults)", paths, heat_map(m, samples, args.blur, weights))]
     priors += baselines(m, paths, reference, args.seed)
     rows = {pr.name: score_prior(m, pr, [t.xy for t in held], length, args.blur, args.seed) for pr in priors}
     print(f"{Path(args.map).name}: {len(held)} held-out people ({args.split or 'all'}), {len(paths)} predicted paths "
@@ -368,7 +371,134 @@ def cmd_evaluate_tracks(args) -> int:
         with Staged() as staged:
             staged.path(json_path).write_text(json.dumps({"map": str(args.map), "tracks": str(args.tracks),
                                                           "split": args.split, "segment_length_m": length,
-                                                          "blur_m": args.blur, "rows": rows}, indent=1))
+                                                          "blur_m": args.blur, "observed": args.observed,
+                                                          "observed_split": args.observed_split,
+                                                          "observed_fraction": args.observed_fraction,
+                                                          "observed_tracks": len(observed), "rows": rows}, indent=1))
+    return 0
+
+
+def _observed_tracks(args) -> list:
+    """The ``--observed`` tracks (``(T, 2)`` metres): a ``--observed-fraction`` of the people of ``--observed-split``."""
+    from .tracks import read_tracks
+
+    if not args.observed:
+        if args.observed_split or args.observed_fraction != 1.0:
+            raise OctnetError("--observed-split and --observed-fraction need --observed")
+        return []
+    tracks = read_tracks(args.observed, args.observed_split)
+    if not 0.0 <= args.observed_fraction <= 1.0:
+        raise OctnetError(f"--observed-fraction must be in [0, 1], got {args.observed_fraction}")
+    n = int(round(args.observed_fraction * len(tracks)))
+    pick = np.sort(np.random.default_rng(args.seed).permutation(len(tracks))[:n])
+    return [tracks[i].xy for i in pick]
+
+
+# --- complete / evaluate-completions ------------------------------------------------------------
+def _completion_settings(args):
+    from .completion import CompletionSettings
+
+    kw = {k: getattr(args, k) for k in ("conditioned_per_track", "conditioned_horizon_s", "conditioned_step_s",
+                                         "kinematic_share", "heading_sd", "log_speed_sd")
+          if getattr(args, k, None) is not None}
+    return CompletionSettings(**kw)
+
+
+def cmd_complete(args) -> int:
+    from .completion import MapFrame, Observation, complete
+    from .maps import read_map_server_yaml
+    from .tracks import read_tracks
+
+    out_path = check_output(args.out, "--out")
+    m = read_map_server_yaml(args.map)
+    tracks = read_tracks(args.track)
+    if args.person is not None:
+        tracks = [t for t in tracks if t.person == args.person]
+        if not tracks:
+            raise OctnetError(f"{args.track}: no person '{args.person}'")
+    model, method = _model_for(args.method, args.model)
+    s = _completion_settings(args)
+    frame = MapFrame.build(m)
+    t0 = time.perf_counter()
+    obs = [Observation(t.t, t.xy) for t in tracks]
+    done = complete(model, frame, obs, s, args.seed)
+    ms = 1000 * (time.perf_counter() - t0)
+    result = {"map": str(args.map), "method": method, "times_s": s.times.tolist(),
+              "people": {t.person: {"paths": np.round(c.paths, 4).tolist(), "cut": c.cut.tolist(),
+                                    "speed_m_s": round(c.speed, 4)} for t, c in zip(tracks, done)}}
+    with Staged() as staged:
+        staged.path(out_path).write_text(json.dumps(result))
+        if args.plot:
+            from .plotting import plot_map
+
+            paths = [p for c in done for p in c.paths]
+            plot_map(m, paths, staged.path(check_output(args.plot, "--plot")),
+                     title=f"{len(tracks)} observed tracks, {len(paths)} completions ({method})",
+                     truth=[t.xy for t in tracks])
+    cut = sum(int(c.cut.sum()) for c in done)
+    print(f"{len(tracks)} tracks completed with {s.conditioned_per_track} futures each ({cut} cut at an obstacle) "
+          f"in {ms:.0f} ms -> {out_path}")
+    return 0
+
+
+def cmd_evaluate_completions(args) -> int:
+    from .completion import MapFrame, complete, prior_completions
+    from .completion_eval import (at_times, constant_velocity, fit_velocity_noise, min_ade_fde, noisy_velocity,
+                                  track_cases)
+    from .maps import read_map_server_yaml
+    from .tracks import read_tracks
+
+    json_path = check_output(args.json, "--json") if args.json is not None else None
+    m = read_map_server_yaml(args.map)
+    cases = track_cases(read_tracks(args.tracks, args.split), stride=args.stride)
+    if not cases.observations:
+        raise OctnetError(f"{args.tracks}: no run of 20 evenly spaced points to score")
+    if args.noise_from:
+        heading_sd, log_speed_sd = fit_velocity_noise(track_cases([t for f in args.noise_from for t in read_tracks(f)]))
+    else:
+        heading_sd, log_speed_sd = args.heading_sd or 0.25, args.log_speed_sd or 0.25
+    args.heading_sd = args.heading_sd if args.heading_sd is not None else heading_sd
+    args.log_speed_sd = args.log_speed_sd if args.log_speed_sd is not None else log_speed_sd
+    model, method = _model_for(args.method, args.model)
+    s = _completion_settings(args)
+    frame = MapFrame.build(m)
+    k = s.conditioned_per_track
+
+    def scored(done) -> np.ndarray:
+        return np.stack([at_times(c.paths, c.times, ft) for c, ft in zip(done, cases.future_t)])
+
+    t0 = time.perf_counter()
+    ours = complete(model, frame, cases.observations, s, args.seed)
+    ms = 1000 * (time.perf_counter() - t0) / len(cases.observations)
+    import dataclasses
+
+    rows = {f"{method} completions (K = {k})": scored(ours),
+            f"{method} posterior alone (kinematic_share 0, K = {k})":
+                scored(complete(model, frame, cases.observations, dataclasses.replace(s, kinematic_share=0.0),
+                                args.seed)),
+            f"{method} prior without conditioning (its {k} samples nearest the last position)":
+                scored(prior_completions(model, frame, cases.observations, s, args.seed)),
+            "constant velocity (K = 1)": constant_velocity(cases),
+            f"constant velocity + heading/speed noise (K = {k})": noisy_velocity(cases, heading_sd, log_speed_sd, k,
+                                                                                 args.seed)}
+    table = {}
+    for name, pred in rows.items():
+        ade, fde = min_ade_fde(pred, cases.future)
+        table[name] = {"min_ade_m": float(ade.mean()), "min_fde_m": float(fde.mean())}
+    cut = float(np.mean([c.cut.mean() for c in ours]))
+    print(f"{Path(args.map).name}: {len(cases.observations)} cases (8 observed + 12 future points) of "
+          f"{len(set(cases.person))} people ({args.split or 'all'}); heading/speed noise {heading_sd:.3f} rad / "
+          f"{log_speed_sd:.3f}" + (" (fitted on --noise-from)" if args.noise_from else "") +
+          f"; {ms:.1f} ms per completion; {100 * cut:.1f} % of completions cut at an obstacle\n")
+    print("| predictor | minADE (m) | minFDE (m) |\n|---|---|---|")
+    for name, r in table.items():
+        print(f"| {name} | {r['min_ade_m']:.3f} | {r['min_fde_m']:.3f} |")
+    if json_path is not None:
+        with Staged() as staged:
+            staged.path(json_path).write_text(json.dumps({
+                "map": str(args.map), "tracks": str(args.tracks), "split": args.split, "cases": len(cases.observations),
+                "people": len(set(cases.person)), "heading_sd": heading_sd, "log_speed_sd": log_speed_sd,
+                "noise_from": args.noise_from, "ms_per_completion": ms, "cut_share": cut, "rows": table}, indent=1))
     return 0
 
 
@@ -569,7 +699,52 @@ def build_parser() -> argparse.ArgumentParser:
     et.add_argument("--blur", type=_positive_float, default=0.5, help="heat maps' Gaussian blur, metres")
     et.add_argument("--seed", type=int, default=0, help="random seed (prediction, baselines, ties)")
     et.add_argument("--json", help="also write the figures as JSON")
+    et.add_argument("--observed", help="CSV of finished tracks of people seen in this building (t,person,x,y[,split]):"
+                                       " the prediction learns from them, as the node from observed_tracks/complete")
+    et.add_argument("--observed-split", help="with --observed: only the people of this split")
+    et.add_argument("--observed-fraction", type=float, default=1.0,
+                    help="with --observed: this share of its people, drawn with --seed (default 1)")
     et.set_defaults(func=cmd_evaluate_tracks)
+
+    def completion_flags(c) -> None:
+        c.add_argument("--method", choices=TRAINABLE, help="which method's shipped model (default: the default model)")
+        c.add_argument("--model", help="model path (default: the shipped model of --method)")
+        c.add_argument("--conditioned-per-track", type=_int_in(1, 1000), help="completions per track (default 20)")
+        c.add_argument("--conditioned-horizon-s", type=_positive_float, help="seconds ahead (default 4.8)")
+        c.add_argument("--conditioned-step-s", type=_positive_float, help="seconds between poses (default 0.4)")
+        c.add_argument("--kinematic-share", type=float, help="share of candidates from the person's own motion "
+                                                             "(default 0.9)")
+        c.add_argument("--heading-sd", type=float, help="radians of heading spread of those (default 0.25)")
+        c.add_argument("--log-speed-sd", type=float, help="spread of the log speed (default 0.25)")
+        c.add_argument("--seed", type=int, default=0, help="random seed")
+
+    cp = sub.add_parser("complete", formatter_class=fmt, help="complete observed tracks of people on a map",
+                        description="Where will this person go: futures of each observed track in a CSV "
+                                    "(t,person,x,y, metres in the map's frame), as the node publishes on "
+                                    "predicted_paths/conditioned.")
+    cp.add_argument("--map", required=True, help="map_server YAML")
+    cp.add_argument("--track", required=True, help="CSV t,person,x,y[,split]: each person's track so far")
+    cp.add_argument("--person", help="only this person of the CSV")
+    cp.add_argument("--out", required=True, help="output JSON: times and completions per person")
+    cp.add_argument("--plot", help="also write a PNG of the map, the tracks and their completions")
+    completion_flags(cp)
+    cp.set_defaults(func=cmd_complete)
+
+    ec = sub.add_parser("evaluate-completions", formatter_class=fmt,
+                        help="score completions against where real people went (minADE/minFDE), beside baselines",
+                        description="Every 8 observed + 12 future points of each person in the tracks CSV: the "
+                                    "completions' minADE and minFDE over K, beside constant velocity, constant "
+                                    "velocity with heading and speed noise, and the prior without conditioning.")
+    ec.add_argument("--map", required=True, help="map_server YAML")
+    ec.add_argument("--tracks", required=True, help="CSV t,person,x,y[,split]")
+    ec.add_argument("--split", help="score only the people of this split")
+    ec.add_argument("--noise-from", action="append", metavar="TRACKS_CSV",
+                    help="fit the heading and speed noise (of the noisy baseline and the completions' own motion) "
+                         "on these tracks (repeatable: other scenes' tracks)")
+    ec.add_argument("--stride", type=_positive_int, default=1, help="step between scored cases of a person")
+    ec.add_argument("--json", help="also write the figures as JSON")
+    completion_flags(ec)
+    ec.set_defaults(func=cmd_evaluate_completions)
 
     pl = sub.add_parser("plot", help="draw generated trajectories on their map", formatter_class=fmt,
                         description="Draw trajectories from an 'octnet generate' JSON on a map.")

@@ -15,12 +15,15 @@ from scipy import ndimage
 from .maps import OccupancyMap
 
 
-def visits(m: OccupancyMap, polylines: list[np.ndarray]) -> np.ndarray:
+def visits(m: OccupancyMap, polylines: list[np.ndarray], weights: np.ndarray | None = None) -> np.ndarray:
     """Return ``(H, W)`` counts: how many polylines (metres) pass through each cell, each once.
 
-    Every segment is sampled every half cell; all polylines are handled in one batch.
+    With ``weights`` ``(len(polylines),)``, a polyline counts its weight instead of 1. Every
+    segment is sampled every half cell; all polylines are handled in one batch.
     """
     h, w = m.shape
+    if weights is not None:
+        weights = np.asarray(weights, float)[[i for i, p in enumerate(polylines) if len(p)]]
     polylines = [np.asarray(p, float).reshape(-1, 2) for p in polylines if len(p)]
     if not polylines:
         return np.zeros((h, w))
@@ -37,16 +40,19 @@ def visits(m: OccupancyMap, polylines: list[np.ndarray]) -> np.ndarray:
     c, r = np.floor(pts[:, 0]).astype(np.int64), np.floor(pts[:, 1]).astype(np.int64)
     ok = (c >= 0) & (c < w) & (r >= 0) & (r < h)
     keys = np.unique(owner[ok] * (h * w) + r[ok] * w + c[ok])  # each polyline counts a cell once
-    return np.bincount(keys % (h * w), minlength=h * w).astype(float).reshape(h, w)
+    wk = None if weights is None else weights[keys // (h * w)]
+    return np.bincount(keys % (h * w), weights=wk, minlength=h * w).astype(float).reshape(h, w)
 
 
-def heat_map(m: OccupancyMap, polylines: list[np.ndarray], blur: float = 0.5) -> np.ndarray:
-    """Return the blurred visit counts of ``polylines`` on ``m`` ``(H, W)`` (``blur`` metres, sigma)."""
-    return ndimage.gaussian_filter(visits(m, polylines), sigma=max(blur / m.resolution, 1e-6), mode="constant")
+def heat_map(m: OccupancyMap, polylines: list[np.ndarray], blur: float = 0.5,
+             weights: np.ndarray | None = None) -> np.ndarray:
+    """Return the blurred (weighted) visit counts of ``polylines`` on ``m`` ``(H, W)`` (``blur`` metres, sigma)."""
+    return ndimage.gaussian_filter(visits(m, polylines, weights), sigma=max(blur / m.resolution, 1e-6),
+                                   mode="constant")
 
 
-def density_grid(m: OccupancyMap, polylines: list[np.ndarray], resolution: float = 0.0, blur: float = 0.5
-                 ) -> tuple[np.ndarray, float]:
+def density_grid(m: OccupancyMap, polylines: list[np.ndarray], resolution: float = 0.0, blur: float = 0.5,
+                 weights: np.ndarray | None = None) -> tuple[np.ndarray, float]:
     """Return a prior's density of people as OccupancyGrid values, and the grid's resolution.
 
     The grid has ``m``'s origin and axes and cells of ``resolution`` metres (0: ``m``'s own);
@@ -59,7 +65,7 @@ def density_grid(m: OccupancyMap, polylines: list[np.ndarray], resolution: float
     hs, ws = m.shape
     h, w = max(1, math.ceil(hs * m.resolution / res - 1e-9)), max(1, math.ceil(ws * m.resolution / res - 1e-9))
     grid = OccupancyMap(np.zeros((h, w), np.int8), res, m.origin, m.name)
-    heat = heat_map(grid, polylines, blur)
+    heat = heat_map(grid, polylines, blur, weights)
     peak = heat.max()
     data = np.rint(100.0 * heat / peak).astype(np.int8) if peak > 0 else np.zeros((h, w), np.int8)
     # the source cell under each heat cell's centre decides what is unknown

@@ -136,6 +136,26 @@ class OCTNet:
 
         return Draws(draw)
 
+    def mixture(self, blocked: np.ndarray, temperature: float | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return p(w | phi) of each window as a mixture of diagonal Gaussians in window cells.
+
+        Windows ``(K, H, W)`` bool -> (log mixture weights ``(K, Q)``, means ``(K, Q, 2M)`` cells,
+        standard deviations ``(K, Q, 2M)`` cells), at the model's default temperatures unless
+        ``temperature`` is given. Normal components are exact; a Laplace component of scale b is
+        replaced by the Normal of the same mean and variance (sd = sqrt(2) b): the completions'
+        closed-form conditioning (:mod:`octnet_core.completion`) needs Gaussians, and rejection
+        against the map still decides what is valid.
+        """
+        with torch.no_grad():
+            logits, mu, scale = self.network(torch.from_numpy(self.features(blocked)))
+        temp = self.config.temperature if temperature is None else float(temperature)
+        logp = torch.log_softmax(logits / self.config.mixture_temperature, -1).double().numpy()
+        sd = scale.double().numpy() * temp * self.w_std
+        if self.config.mdn.distribution == "laplace":
+            sd = sd * np.sqrt(2.0)
+        return logp, mu.double().numpy() * self.w_std + self.w_mean, sd
+
     def save(self, path: str | Path) -> tuple[Path, Path]:
         """Write ``path.safetensors`` and ``path.json``."""
         arrays = {**module_arrays(self.network), "reference_occupied": np.packbits(self.reference_occupied, axis=-1),

@@ -24,6 +24,7 @@ from .sampler import sample_windows
 from .windows import DEFAULT_CELL_SIZE, free_shares, matched_cell_size, window_to_world, windows_for_map
 
 
+OBSERVED_MIN_CELLS = 4.0  # an observed track's run through a window counts if at least this long (model cells)
 EDGE_CELLS = 3.0  # a path's end this close to its window's border (model cells) leaves the window there
 
 
@@ -76,6 +77,9 @@ class PredictionSettings:
     max_route_length: float = setting(200.0, 0.0, 1e6, "metres a route grows to at most")
     max_paths: int = setting(100, 1, 100_000, "paths published per prediction at most: the most representative "
                              "(one per k-means cluster of the routes' shapes); the heat map counts them all")
+    observed_weight: float = setting(10.0, 0.0, 1e6, "how many observed people the model's prior is worth in a "
+                                     "window: a window crossed by n observed tracks takes n / (observed_weight + n) "
+                                     "of its density from them (a Dirichlet-process posterior)")
 
     def __post_init__(self) -> None:
         check_ranges(self)
@@ -100,6 +104,8 @@ class Prediction:
     cell_size: float
     paths: list = dataclasses.field(default_factory=list)
     n_routes: int = 0
+    weights: np.ndarray | None = None  # (K,) each trajectory's weight in the heat map (None: all 1)
+    n_observed: int = 0  # of the trajectories, runs of observed tracks (the last ones)
 
 
 def samples_per_window(win, mean: int) -> np.ndarray:
@@ -116,11 +122,18 @@ def samples_per_window(win, mean: int) -> np.ndarray:
 
 
 def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = PredictionSettings(),
-            seed: int | None = 0, cancelled: Callable[[], bool] | None = None) -> Prediction:
+            seed: int | None = 0, cancelled: Callable[[], bool] | None = None,
+            observed: list[np.ndarray] | None = None) -> Prediction:
     """Predict trajectories over a whole map.
 
     Sample trajectories over the whole of ``m`` (any size, resolution and origin).
     ``cancelled()`` true stops the sampling early (see :func:`~octnet_core.sampler.sample_windows`).
+
+    ``observed``: finished tracks of people seen in this map (``(T_i, 2)`` metres, its frame), past
+    experience of *this* building. Each window's prior becomes the Dirichlet-process posterior
+    with the model as base measure: with n runs of observed tracks through a window, the model's
+    samples there weigh ``a / (a + n)`` and the runs (at most ``4 x trajectories_per_window`` of
+    them, drawn at random) the rest, ``a = observed_weight``; the runs join the routes like samples.
     """
     t0 = time.perf_counter()
     size = model.window_shape[0]
@@ -149,11 +162,42 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
                        s.max_attempts, cancelled=cancelled)
     n = s.points_per_trajectory
     pts = model.embedding.evaluate(r.weights, n) if len(r.weights) else np.zeros((0, n, 2))
-    world = window_to_world(m, win, r.window, pts) if len(pts) else pts
+    which, weights, n_obs = r.window, None, 0
+    if observed:
+        pts, which, weights, n_obs = _with_observed(pts, which, win, m, observed, s, seed)
+    world = window_to_world(m, win, which, pts) if len(pts) else pts
     edge = np.minimum(pts, size - pts).min(axis=-1) if len(pts) else np.zeros((0, n))  # (K, P) cells to the border
     open_ends = edge[:, [0, -1]] < EDGE_CELLS  # a path leaves its window there
-    routes = join_routes(list(world), s.route_join_distance, s.max_route_length, window=r.window,
+    routes = join_routes(list(world), s.route_join_distance, s.max_route_length, window=which,
                          open_ends=open_ends)
     keep = representative(routes, s.max_paths, seed=0 if seed is None else seed)
-    return Prediction(world, r.window, r.attempts, r.n_valid, len(win.offsets), 1000 * (time.perf_counter() - t0),
-                      cell, [routes[i] for i in keep], len(routes))
+    return Prediction(world, which, r.attempts, r.n_valid, len(win.offsets), 1000 * (time.perf_counter() - t0),
+                      cell, [routes[i] for i in keep], len(routes), weights, n_obs)
+
+
+def _with_observed(pts: np.ndarray, which: np.ndarray, win, m: OccupancyMap, observed: list[np.ndarray],
+                   s: PredictionSettings, seed: int | None):
+    """Add the observed tracks' runs to a window's samples (cells), with the posterior's weights.
+
+    -> (points ``(K', P, 2)`` window cells, window of each ``(K',)``, weights ``(K',)``, runs added).
+    """
+    from .scenes import window_runs
+    from .tracks import resample_by_length
+
+    k = len(win.offsets)
+    runs = window_runs(m, win, observed, min_length=OBSERVED_MIN_CELLS, min_points=2)
+    n_runs = np.array([len(x) for x in runs], float)
+    a = s.observed_weight
+    rng = np.random.default_rng(seed)
+    cap = 4 * s.trajectories_per_window
+    used = [rng.permutation(len(x))[:cap] for x in runs]  # a handful of windows x runs
+    run_pts = [resample_by_length(runs[i][j], pts.shape[1]) for i in range(k) for j in used[i]]
+    run_win = np.concatenate([np.full(len(u), i) for i, u in enumerate(used)]).astype(np.intp)
+    n_used = np.array([len(u) for u in used], float)
+    prior_share = np.where(n_runs > 0, a / np.maximum(a + n_runs, 1e-12), 1.0)  # a = 0: the runs alone
+    w_model = prior_share[which]
+    w_runs = (s.trajectories_per_window * (1.0 - prior_share) / np.maximum(n_used, 1.0))[run_win]
+    if not run_pts:
+        return pts, which, np.ones(len(pts)), 0
+    return (np.concatenate([pts, np.array(run_pts)]), np.concatenate([which, run_win]),
+            np.concatenate([w_model, w_runs]), len(run_pts))

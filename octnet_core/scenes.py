@@ -20,7 +20,7 @@ from .datasets import Environment
 from .errors import DatasetError
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap, read_map
 from .tracks import Track, read_tracks
-from .windows import windows_for_map
+from .windows import Windows, windows_for_map
 
 
 @dataclass(frozen=True)
@@ -51,10 +51,28 @@ def scene_environments(scene: Scene, cell_size: float, size: int = 40, stride: i
         raise DatasetError(f"scene {scene.name}: no tracks")
     m = scene.map
     win = windows_for_map(m, cell_size, size, stride, 0.0, occupied_threshold)
-    scale = m.resolution / cell_size
-    cells = [m.world_to_grid(t.xy) * scale for t in scene.tracks]  # model cells of the whole grid
     out = []
-    for blocked, off in zip(win.blocked, win.offsets):
+    runs = window_runs(m, win, [t.xy for t in scene.tracks], min_length, min_points)
+    for blocked, off, trajs in zip(win.blocked, win.offsets, runs):
+        if len(trajs) >= min_trajectories:
+            data = np.where(blocked, 100, 0).astype(np.int8)
+            out.append(Environment(OccupancyMap(data, cell_size, (0.0, 0.0, 0.0), f"{scene.name}@{off[0]},{off[1]}"),
+                                   trajs))
+    return out
+
+
+def window_runs(m: OccupancyMap, win: Windows, tracks: list[np.ndarray], min_length: float = 8.0,
+                min_points: int = 4) -> list[list[np.ndarray]]:
+    """Cut tracks ``(T_i, 2)`` metres (``m``'s frame) into the runs inside each window of ``win``.
+
+    Per window: the maximal runs of consecutive points inside it and on its free cells with at
+    least ``min_points`` points and ``min_length`` cells of length, each ``(T, 2)`` window cells.
+    """
+    scale = m.resolution / win.cell_size
+    size = win.blocked.shape[-1]
+    cells = [m.world_to_grid(np.asarray(t, float)) * scale for t in tracks]  # model cells of the whole grid
+    out = []
+    for blocked, off in zip(win.blocked, win.offsets):  # windows x tracks: each a few array ops
         trajs = []
         for c in cells:
             local = c - off  # (T, 2) window cells
@@ -63,10 +81,7 @@ def scene_environments(scene: Scene, cell_size: float, size: int = 40, stride: i
             ok = np.zeros(len(local), bool)
             ok[inside] = ~blocked[row[inside], col[inside]]
             trajs += [r for r in _runs(local, ok) if len(r) >= min_points and _length(r) >= min_length]
-        if len(trajs) >= min_trajectories:
-            data = np.where(blocked, 100, 0).astype(np.int8)
-            out.append(Environment(OccupancyMap(data, cell_size, (0.0, 0.0, 0.0), f"{scene.name}@{off[0]},{off[1]}"),
-                                   trajs))
+        out.append(trajs)
     return out
 
 

@@ -1,0 +1,439 @@
+"""Completing observed tracks: where will *this* person go?
+
+OCTNet's p(w | phi) is a mixture of diagonal Gaussians over RBF weights (a Laplace component is
+replaced by the Gaussian of its mean and variance, see :meth:`~octnet_core.octnet.OCTNet.mixture`).
+A person's recent positions are linear observations of those weights, ``y_i = Phi(tau_i) w + e``
+with ``e ~ N(0, sigma^2)``, so conditioning is closed-form: each component's Gaussian is
+conditioned on the points and the components are reweighted by their marginal likelihood
+``N(y; Phi mu_q, Phi S_q Phi^T + sigma^2 I)``. The unknown tau of the observed points is searched:
+hypotheses (tau of the last point) x (tau per cell of arc length, i.e. how long the person's
+trajectory is in the window) put each point at ``tau_last - rate x (arc length to the last
+point)``, and the hypotheses are mixed like components, by marginal likelihood (uniform prior).
+
+Per observed track: one model window is cut from the map (on the same grid along the walls as
+:func:`~octnet_core.prediction.predict` uses) around the span of the track and its likely
+future; posterior weights are drawn with Matheron's rule (a prior draw corrected by the
+observation residual: no posterior covariance to factorise); each curve is followed from the
+hypothesised tau of the last point, moved to start exactly at the last observed position, and
+walked at the person's speed (path length over time of the conditioned points), straight on past
+the curve's end if it is shorter than the horizon. Completions are checked against the map at
+its own resolution; if too few are wholly free after ``completion_rounds`` rounds, the rest are
+the candidates with the longest free beginning, stopping (holding their last free pose) where
+they would meet an obstacle or unknown space. Every returned completion lies in free space, or,
+for a person observed inside what the map calls blocked (a head annotated over a shop facade),
+no deeper in blocked cells than the person already was (at most ``MAX_TOLERANCE``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import OctnetError
+from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
+from .orientation import MIN_TURN, aligned, wall_angle
+from .prediction import check_ranges, setting
+from scipy import ndimage
+
+from .windows import DEFAULT_CELL_SIZE, resample_blocked
+
+HISTORY_POINTS = 8  # observed points conditioned on at most (the latest, spread over the history)
+TAU_LAST = np.linspace(0.1, 0.9, 9)  # hypotheses: tau of the last observed point
+PATH_CELLS = np.geomspace(16.0, 96.0, 4)  # hypotheses: the person's path length in the window (cells)
+TOP_COMPONENTS = 24  # the most probable mixture components of a window are conditioned (prior weight)
+MIN_TAU = -0.05  # an observed point may sit this far before the curve's start
+CURVE_POINTS = 64  # the followed part of a curve is evaluated at this many tau
+CHUNK = 8  # observations conditioned in one batch (bounds memory: ~60 MB)
+DRAWS_PER_ROUND = 4  # candidates per wanted completion and round
+MAX_TOLERANCE = 1.0  # metres: completions never go deeper into an obstacle than this
+MASKED_SD = 1e4  # cells: the noise of a padded (absent) observation, which then carries no information
+
+
+@dataclass(frozen=True)
+class CompletionSettings:
+    """How observed tracks are completed (the node's parameters of the same names)."""
+
+    conditioned_per_track: int = setting(20, 1, 1000, "completions published per observed track")
+    conditioned_horizon_s: float = setting(4.8, 0.1, 600.0, "seconds a completion reaches beyond the last "
+                                           "observed pose")
+    conditioned_step_s: float = setting(0.4, 0.01, 60.0, "seconds between a completion's poses")
+    conditioned_history_s: float = setting(3.2, 0.1, 600.0, "seconds of the observed track conditioned on "
+                                           "(its latest; at most 8 points of them)")
+    observation_noise: float = setting(0.25, 0.01, 10.0, "metres: standard deviation of an observed position "
+                                       "about the person's smooth path")
+    kinematic_share: float = setting(0.9, 0.0, 1.0, "share of candidates drawn from the person's own motion "
+                                     "(straight on at the observed heading and speed, with heading_sd and "
+                                     "log_speed_sd) instead of the map model's posterior")
+    heading_sd: float = setting(0.25, 0.0, 3.2, "radians: spread of the heading of the person's-own-motion "
+                                "candidates about the last observed step's")
+    log_speed_sd: float = setting(0.25, 0.0, 3.0, "spread of every candidate's speed about the observed speed "
+                                  "(standard deviation of its logarithm)")
+    speed_steps: int = setting(1, 1, 100, "the observed speed is the mean over the track's last this many steps")
+    completion_rounds: int = setting(4, 1, 100, "rounds of candidates (4 x conditioned_per_track each) before "
+                                     "completions that meet an obstacle are cut there instead")
+
+    def __post_init__(self) -> None:
+        check_ranges(self)
+
+    @property
+    def times(self) -> np.ndarray:
+        """``(P + 1,)`` seconds after the last observation of a completion's poses (0 first)."""
+        n = max(1, int(math.floor(self.conditioned_horizon_s / self.conditioned_step_s + 1e-9)))
+        return np.arange(n + 1) * self.conditioned_step_s
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One person's track so far: times ``(n,)`` seconds, strictly increasing; points ``(n, 2)`` metres."""
+
+    t: np.ndarray
+    xy: np.ndarray
+
+    def __post_init__(self) -> None:
+        t, xy = np.asarray(self.t, float).reshape(-1), np.asarray(self.xy, float)
+        if xy.shape != (len(t), 2):
+            raise ValueError(f"an observed track needs (n, 2) points for its n times, got {xy.shape} for {len(t)}")
+        if len(t) < 2:
+            raise ValueError(f"an observed track needs at least 2 poses, got {len(t)}")
+        if not (np.isfinite(t).all() and np.isfinite(xy).all()):
+            raise ValueError("an observed track's times and positions must be finite")
+        if not (np.diff(t) > 0).all():
+            raise ValueError("an observed track's time stamps must increase strictly")
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "xy", xy)
+
+
+@dataclass(frozen=True)
+class Completion:
+    """Completions of one observed track.
+
+    ``paths`` ``(K, P + 1, 2)`` metres, map frame, pose 0 the last observed position, pose j at
+    ``times[j]`` seconds after it; ``cut`` ``(K,)``: the completion stops where it would have met an
+    obstacle (the fallback); ``speed`` m/s used; ``conditioned``: the model's posterior was used
+    (False: none of the model's candidates, only cut ones).
+    """
+
+    paths: np.ndarray
+    times: np.ndarray
+    cut: np.ndarray
+    speed: float
+
+
+@dataclass(frozen=True)
+class MapFrame:
+    """A map prepared for completions (built once per map): its blocked cells and the model's grid."""
+
+    map: OccupancyMap
+    blocked: np.ndarray  # (H, W) bool, the map's own cells
+    grid_map: OccupancyMap  # the map on a grid along its walls (same map frame), or the map itself
+    model_blocked: np.ndarray  # (h, w) bool, grid_map at cell_size
+    cell_size: float
+    depth: np.ndarray  # (H, W) metres from each blocked cell to the nearest free cell (0 on free cells)
+
+    @classmethod
+    def build(cls, m: OccupancyMap, cell_size: float = DEFAULT_CELL_SIZE, align_to_walls: bool = True,
+              occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> "MapFrame":
+        if not cell_size > 0:
+            raise OctnetError("completions need a model cell size > 0 (the matched size, 0, is not supported)")
+        g = m
+        if align_to_walls:
+            turn = wall_angle(m, occupied_threshold)
+            if abs(turn) >= MIN_TURN:
+                g = aligned(m, turn)
+        blocked = m.blocked(occupied_threshold)
+        depth = ndimage.distance_transform_edt(blocked) * m.resolution if (~blocked).any() \
+            else np.full(blocked.shape, np.inf)
+        return cls(m, blocked, g, resample_blocked(g, cell_size, occupied_threshold), float(cell_size), depth)
+
+    def depth_at(self, xy: np.ndarray) -> np.ndarray:
+        """Metres ``(...)`` from free space of the cells under map-frame points ``(..., 2)`` (inf off the map)."""
+        g = self.map.world_to_grid(xy)
+        col, row = np.floor(g[..., 0]), np.floor(g[..., 1])
+        h, w = self.blocked.shape
+        inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+        out = np.full(col.shape, np.inf)
+        out[inside] = self.depth[row[inside].astype(np.intp), col[inside].astype(np.intp)]
+        return out
+
+    def to_cells(self, xy: np.ndarray) -> np.ndarray:
+        """Map-frame metres ``(..., 2)`` -> model grid cells ``(..., 2)`` (x along columns)."""
+        return self.grid_map.world_to_grid(xy) * (self.grid_map.resolution / self.cell_size)
+
+    def to_world(self, cells: np.ndarray) -> np.ndarray:
+        """Model grid cells ``(..., 2)`` -> map-frame metres ``(..., 2)``."""
+        return self.grid_map.grid_to_world(cells * (self.cell_size / self.grid_map.resolution))
+
+    def first_blocked(self, poses: np.ndarray, tolerance: np.ndarray | float = 0.0) -> np.ndarray:
+        """Return ``(D,)``: the first segment of each pose sequence ``(D, P + 1, 2)`` metres touching a blocked cell.
+
+        Segments are checked every half map cell; ``P`` where none does. A blocked cell within
+        ``tolerance`` ``(D,)`` metres of free space counts as free (see :func:`complete`).
+        """
+        res = self.map.resolution
+        tolerance = np.broadcast_to(np.asarray(tolerance, float), poses.shape[:1])
+        d, n = poses.shape[0], poses.shape[1] - 1
+        if d == 0:
+            return np.zeros(0, np.intp)
+        seg = np.diff(poses, axis=1)  # (D, P, 2)
+        sub = int(min(64, max(1, math.ceil(np.linalg.norm(seg, axis=-1).max() / (0.5 * res)))))
+        f = (np.arange(sub) + 1.0) / sub
+        pts = poses[:, :-1, None, :] + seg[:, :, None, :] * f[None, None, :, None]  # (D, P, sub, 2)
+        bad = self.depth_at(pts) > tolerance[:, None, None]
+        hit = bad.any(axis=2)  # (D, P)
+        return np.where(hit.any(axis=1), hit.argmax(axis=1), n)
+
+
+def complete(model, frame: MapFrame, observations: list[Observation],
+             s: CompletionSettings = CompletionSettings(), seed: int | None = 0) -> list[Completion]:
+    """Complete each observed track (map-frame metres) with ``s.conditioned_per_track`` futures.
+
+    ``model`` needs :meth:`mixture` (OCTNet, Normal or Laplace, and the unconditional baseline);
+    other models raise :class:`OctnetError`.
+    """
+    if not hasattr(model, "mixture"):
+        raise OctnetError(f"completions condition a Gaussian mixture; the {model.method} model has none "
+                          "(use an OCTNet model)")
+    rng = np.random.default_rng(seed)
+    out: list[Completion] = []
+    for i in range(0, len(observations), CHUNK):  # chunks of observations, each one batch
+        out += _complete_chunk(model, frame, observations[i:i + CHUNK], s, rng)
+    return out
+
+
+@dataclass(frozen=True)
+class _Prepared:
+    """Observations of one chunk, padded: window offsets ``(B, 2)``, window grids ``(B, S, S)``,
+    conditioned points in window cells ``(B, n, 2)`` with mask ``(B, n)``, arc length of each to the
+    last point ``(B, n)`` cells, last positions ``(B, 2)`` metres, speeds ``(B,)`` m/s, headings ``(B,)`` radians, tolerance ``(B,)`` metres: how far
+    into blocked cells the person's conditioned positions are (a person observed inside an
+    obstacle shows that the map is that wrong there: completions may go as deep)."""
+
+    offsets: np.ndarray
+    windows: np.ndarray
+    local: np.ndarray
+    mask: np.ndarray
+    back: np.ndarray
+    last: np.ndarray
+    speed: np.ndarray
+    heading: np.ndarray
+    tolerance: np.ndarray
+
+
+def _prepare(frame: MapFrame, observations: list[Observation], size: int, s: CompletionSettings,
+             offsets: np.ndarray | None = None) -> _Prepared:
+    b = len(observations)
+    local = np.zeros((b, HISTORY_POINTS, 2))
+    mask = np.zeros((b, HISTORY_POINTS), bool)
+    speed = np.zeros(b)
+    last = np.zeros((b, 2))
+    heading = np.zeros(b)  # radians, map frame: the last observed step's
+    hist = []
+    for k, o in enumerate(observations):  # per track: pick its conditioned points (a handful of array ops)
+        idx = np.flatnonzero(o.t >= o.t[-1] - s.conditioned_history_s - 1e-9)
+        if len(idx) < 2:
+            idx = np.arange(len(o.t) - 2, len(o.t))
+        idx = idx[np.unique(np.round(np.linspace(0, len(idx) - 1, min(len(idx), HISTORY_POINTS))).astype(int))]
+        xy = o.xy[idx]
+        j = max(0, len(o.t) - 1 - s.speed_steps)
+        speed[k] = np.linalg.norm(np.diff(o.xy[j:], axis=0), axis=1).sum() / (o.t[-1] - o.t[j])
+        step = o.xy[-1] - o.xy[-2]
+        heading[k] = math.atan2(step[1], step[0])
+        last[k] = o.xy[-1]
+        hist.append(xy)
+    n = np.array([len(x) for x in hist])
+    cells = np.zeros((b, HISTORY_POINTS, 2))
+    for k, x in enumerate(hist):
+        cells[k, HISTORY_POINTS - len(x):] = frame.to_cells(x)  # right-aligned: the last point is column -1
+        mask[k, HISTORY_POINTS - len(x):] = True
+    first = cells[np.arange(b), HISTORY_POINTS - n]
+    end = cells[:, -1]
+    move = end - first
+    norm = np.linalg.norm(move, axis=1, keepdims=True)
+    towards = np.where(norm > 1e-9, move / np.maximum(norm, 1e-9), 0.0)
+    ahead = speed * s.conditioned_horizon_s / frame.cell_size  # cells
+    centre = 0.5 * (first + end + towards * ahead[:, None])
+    # the last point must be in the window, well inside it: otherwise centre the window on it
+    far = np.abs(centre - end).max(axis=1) > 0.4 * size
+    centre[far] = end[far]
+    off = np.floor(centre - size / 2).astype(np.intp) if offsets is None else np.asarray(offsets, np.intp)
+    padded = np.pad(frame.model_blocked, size, constant_values=True)
+    rows = off[:, 1, None] + size + np.arange(size)[None]
+    cols = off[:, 0, None] + size + np.arange(size)[None]
+    windows = padded[rows[:, :, None], cols[:, None, :]]  # (B, S, S)
+    local = cells - off[:, None, :]
+    mask &= ((local >= 0) & (local < size)).all(axis=-1)
+    step = np.where(mask[:, 1:] & mask[:, :-1], np.linalg.norm(np.diff(local, axis=1), axis=-1), 0.0)
+    back = np.concatenate([np.cumsum(step[:, ::-1], axis=1)[:, ::-1], np.zeros((b, 1))], axis=1)
+    # the map is at least as wrong near a person as the person's own observed positions show
+    depth = np.array([frame.depth_at(x).max() for x in hist])
+    tolerance = np.minimum(np.where(depth > 0, depth + frame.map.resolution, 0.0), MAX_TOLERANCE)
+    return _Prepared(off, windows, local, mask, back, last, speed, heading, tolerance)
+
+
+def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: CompletionSettings,
+                    rng: np.random.Generator, offsets: np.ndarray | None = None) -> list[Completion]:
+    size = model.window_shape[0]
+    emb = model.embedding
+    m_basis = emb.n_basis
+    p = _prepare(frame, observations, size, s, offsets)
+    b = len(observations)
+    logp, mu, sd = model.mixture(p.windows)  # (B, Q), (B, Q, 2M), (B, Q, 2M) cells
+    if logp.shape[1] > TOP_COMPONENTS:  # the rest carry little prior mass: not worth conditioning
+        top = np.argsort(-logp, axis=1)[:, :TOP_COMPONENTS]
+        logp = np.take_along_axis(logp, top, 1)
+        mu, sd = np.take_along_axis(mu, top[..., None], 1), np.take_along_axis(sd, top[..., None], 1)
+    q = logp.shape[1]
+    t_last, rate = np.meshgrid(TAU_LAST, 1.0 / PATH_CELLS, indexing="ij")
+    t_last, rate = t_last.ravel(), rate.ravel()  # (H,)
+    tau = t_last[None, :, None] - rate[None, :, None] * p.back[:, None, :]  # (B, H, n)
+    ok_h = np.where(p.mask[:, None, :], tau >= MIN_TAU, True).all(axis=2)  # (B, H)
+    phi = emb.basis(tau.reshape(-1)).reshape(*tau.shape, m_basis)  # (B, H, n, M)
+    noise = np.where(p.mask, s.observation_noise / frame.cell_size, MASKED_SD) ** 2  # (B, n) cells^2
+    var = sd ** 2
+    loglik = np.zeros((b, len(t_last), q))
+    solved = []
+    for d in range(2):  # x, then y: independent given the component
+        md, vd = mu[..., d * m_basis:(d + 1) * m_basis], var[..., d * m_basis:(d + 1) * m_basis]  # (B, Q, M)
+        pred = np.einsum("bhnm,bqm->bhqn", phi, md)  # (B, H, Q, n)
+        cov = (phi[:, :, None] * vd[:, None, :, None, :]) @ np.swapaxes(phi, -1, -2)[:, :, None]  # (B, H, Q, n, n)
+        cov += noise[:, None, None, :, None] * np.eye(HISTORY_POINTS)
+        resid = np.where(p.mask[:, None, None, :], p.local[:, None, None, :, d] - pred, 0.0)
+        alpha = np.linalg.solve(cov, resid[..., None])[..., 0]
+        _, logdet = np.linalg.slogdet(cov)
+        loglik += -0.5 * ((resid * alpha).sum(-1) + logdet)
+        solved.append(cov)
+    score = np.where(ok_h[:, :, None], loglik + logp[:, None, :], -np.inf).reshape(b, -1)  # (B, H*Q)
+    score -= score.max(axis=1, keepdims=True)
+    prob = np.exp(score)
+    prob /= prob.sum(axis=1, keepdims=True)
+    want = s.conditioned_per_track
+    times = s.times
+    kept: list[list[np.ndarray]] = [[] for _ in range(b)]
+    spare: list[list[tuple[int, np.ndarray]]] = [[] for _ in range(b)]  # (free segments, poses) of cut ones
+    for _ in range(s.completion_rounds):
+        need = np.array([want - sum(len(x) for x in kept[k]) for k in range(b)])
+        if (need <= 0).all():
+            break
+        nd = DRAWS_PER_ROUND * want
+        pick = np.stack([rng.choice(prob.shape[1], nd, p=prob[k]) for k in range(b)])  # (B, nd)
+        h_i, q_i = pick // q, pick % q
+        bb = np.repeat(np.arange(b), nd)
+        h_f, q_f = h_i.ravel(), q_i.ravel()
+        # Matheron's rule: a prior draw, corrected by the residual of a simulated observation
+        w = mu[bb, q_f] + sd[bb, q_f] * rng.standard_normal((len(bb), 2 * m_basis))
+        ph = phi[bb, h_f]  # (D, n, M)
+        for d in range(2):
+            sl = slice(d * m_basis, (d + 1) * m_basis)
+            y_sim = np.einsum("dnm,dm->dn", ph, w[:, sl]) + np.sqrt(noise[bb]) * rng.standard_normal(ph.shape[:2])
+            r = np.where(p.mask[bb], p.local[bb, :, d] - y_sim, 0.0)
+            gain = np.linalg.solve(solved[d][bb, h_f, q_f], r[..., None])[..., 0]  # (D, n)
+            w[:, sl] += var[bb, q_f][:, sl] * np.einsum("dnm,dn->dm", ph, gain)
+        taus = t_last[h_f, None] + (1.0 - t_last[h_f, None]) * np.linspace(0.0, 1.0, CURVE_POINTS)[None]
+        curves = _evaluate_at(emb, w, taus) + p.offsets[bb, None, :]  # (D, C, 2) model grid cells
+        world = frame.to_world(curves)
+        # the person's own motion: straight on, the heading drawn about the last step's
+        kin = rng.random(len(bb)) < s.kinematic_share
+        a = p.heading[bb] + s.heading_sd * rng.standard_normal(len(bb))
+        line = np.stack([np.cos(a), np.sin(a)], axis=-1)[:, None] * np.linspace(0.0, 1.0, CURVE_POINTS)[None, :, None]
+        world = np.where(kin[:, None, None], p.last[bb, None] + line, world)
+        speed = p.speed[bb] * np.exp(s.log_speed_sd * rng.standard_normal(len(bb)))
+        poses = walk(world, p.last[bb], speed, times)
+        first_bad = frame.first_blocked(poses, p.tolerance[bb])
+        for k in range(b):  # sort this round's candidates to their tracks (B <= CHUNK)
+            rows = np.flatnonzero(bb == k)
+            good = rows[first_bad[rows] == len(times) - 1]
+            if need[k] > 0:
+                kept[k].append(poses[good[:need[k]]])
+            bad = rows[first_bad[rows] < len(times) - 1]
+            spare[k] += [(int(first_bad[j]), poses[j]) for j in bad[:want]]
+    out = []
+    for k in range(b):
+        good = np.concatenate(kept[k]) if kept[k] else np.zeros((0, len(times), 2))
+        n_cut = want - len(good)
+        cut_paths = [hold_from(pz, j + 1) for j, pz in sorted(spare[k], key=lambda x: -x[0])[:n_cut]]
+        paths = np.concatenate([good, np.array(cut_paths).reshape(-1, len(times), 2)])
+        cut = np.arange(len(paths)) >= len(good)
+        out.append(Completion(paths, times, cut, float(p.speed[k])))
+    return out
+
+
+def _evaluate_at(emb, w: np.ndarray, taus: np.ndarray) -> np.ndarray:
+    """Curves of weights ``(D, 2M)`` at their own tau ``(D, C)`` -> ``(D, C, 2)`` cells."""
+    m = emb.n_basis
+    k = emb.basis(taus.reshape(-1)).reshape(*taus.shape, m)  # (D, C, M)
+    return np.stack([np.einsum("dcm,dm->dc", k, w[:, :m]), np.einsum("dcm,dm->dc", k, w[:, m:])], axis=-1)
+
+
+def walk(curves: np.ndarray, start: np.ndarray, speed: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Walk curves at given speeds from a given start.
+
+    Curves ``(D, C, 2)`` metres (in the direction of travel), each moved to begin at ``start``
+    ``(D, 2)`` and followed at ``speed`` ``(D,)`` m/s -> poses ``(D, P + 1, 2)`` at ``times``
+    ``(P + 1,)`` s; past its end a curve goes straight on along its last direction.
+    """
+    c = curves - curves[:, :1] + start[:, None]
+    step = np.linalg.norm(np.diff(c, axis=1), axis=-1)  # (D, C-1)
+    arc = np.concatenate([np.zeros((len(c), 1)), np.cumsum(step, axis=1)], axis=1)  # (D, C)
+    target = speed[:, None] * times[None]  # (D, P+1)
+    tail = c[:, -1] - c[:, -2]
+    tn = np.linalg.norm(tail, axis=1, keepdims=True)
+    tail = np.where(tn > 1e-9, tail / np.maximum(tn, 1e-9), 0.0)
+    # batched interpolation of arc length -> position
+    j = np.clip((arc[:, None, :] <= target[:, :, None]).sum(axis=2) - 1, 0, c.shape[1] - 2)  # (D, P+1)
+    rows = np.arange(len(c))[:, None]
+    a0, a1 = arc[rows, j], arc[rows, j + 1]
+    f = np.clip((target - a0) / np.maximum(a1 - a0, 1e-12), 0.0, 1.0)[..., None]
+    pos = (1 - f) * c[rows, j] + f * c[rows, j + 1]
+    beyond = np.maximum(target - arc[:, -1:], 0.0)[..., None]  # metres past the curve's end
+    return np.where(beyond > 0, c[:, -1:, :] + tail[:, None, :] * beyond, pos)
+
+
+def hold_from(poses: np.ndarray, j: int) -> np.ndarray:
+    """Return ``poses`` ``(P + 1, 2)`` with pose ``j - 1`` held from pose ``j`` on (the person stops)."""
+    out = poses.copy()
+    if j < len(out):
+        out[j:] = out[j - 1]
+    return out
+
+
+def prior_completions(model, frame: MapFrame, observations: list[Observation],
+                      s: CompletionSettings = CompletionSettings(), seed: int | None = 0,
+                      pool: int = 200) -> list[Completion]:
+    """The prior without conditioning, for comparison: completions from unconditioned samples.
+
+    In the window :func:`complete` would use, ``pool`` valid samples of the model (any model: its
+    ``draws``) are followed from their point nearest the last observed position, moved to start
+    there and walked at the person's speed; the ``conditioned_per_track`` samples passing nearest
+    it are returned (cut where they meet an obstacle, as the fallback of :func:`complete`).
+    """
+    from .sampler import sample_windows
+
+    size = model.window_shape[0]
+    times = s.times
+    out = []
+    for i in range(0, len(observations), CHUNK):
+        chunk = observations[i:i + CHUNK]
+        p = _prepare(frame, chunk, size, s)
+        r = sample_windows(model.draws(p.windows, seed), model.embedding, p.windows, pool, max_attempts=20 * pool)
+        dense = model.embedding.evaluate(r.weights, 100) + p.offsets[r.window, None, :]
+        world = frame.to_world(dense)  # (S, 100, 2)
+        for k in range(len(chunk)):
+            rows = np.flatnonzero(r.window == k)
+            if len(rows) == 0:
+                still = np.repeat(p.last[k][None, None], len(times), axis=1)
+                out.append(Completion(np.repeat(still, s.conditioned_per_track, 0), times,
+                                      np.ones(s.conditioned_per_track, bool), float(p.speed[k])))
+                continue
+            dist = np.linalg.norm(world[rows] - p.last[k], axis=-1)  # (S_k, 100)
+            near = dist.argmin(axis=1)
+            order = np.argsort(dist[np.arange(len(rows)), near])[:s.conditioned_per_track]
+            start = near[order, None] / 99.0  # the tau of the nearest point, followed to the curve's end
+            taus = start + (1.0 - start) * np.linspace(0.0, 1.0, CURVE_POINTS)[None]
+            curves = frame.to_world(_evaluate_at(model.embedding, r.weights[rows[order]], taus)
+                                    + p.offsets[k][None, None, :])
+            poses = walk(curves, np.repeat(p.last[k][None], len(order), 0), np.full(len(order), p.speed[k]), times)
+            bad = frame.first_blocked(poses, p.tolerance[k])
+            poses = np.array([hold_from(z, j + 1) for z, j in zip(poses, bad)])
+            out.append(Completion(poses, times, bad < len(times) - 1, float(p.speed[k])))
+    return out
