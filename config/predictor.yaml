@@ -19,9 +19,24 @@ predictor:
     route_join_distance: 0.5      # metres: where a path leaves its window, one of another window passing this close continues it
     max_route_length: 200.0       # metres a joined route grows to at most
     max_paths: 100                # Paths published per prediction at most: the most representative (heat map: all)
+    observed_weight: 10.0         # finished tracks: the model's prior counts as this many observed people per window
     max_cells: 25000000           # maps with more cells are rejected with a warning
     heatmap_resolution: 0.25      # metres per cell of predicted_paths/heatmap; 0.0 = the map's own (slow on big maps)
     heatmap_blur: 0.5             # Gaussian blur (sigma, metres) of the paths' density in the heat map
     filter_type: 1                # CostmapFilterInfo for the heat map, when nav2_msgs is importable: 1 = speed limit (%)
     filter_base: 100.0            # ... speed limit = base + multiplier x heat value (0..100)
     filter_multiplier: -0.5       # ... -0.5: half speed where the prior is densest
+    max_observed_tracks: 1000     # finished tracks (observed_tracks/complete) kept for the current building at most
+    relearn_every: 10             # predict again after this many new finished tracks
+    # completions of observed_tracks (one person's track so far) on predicted_paths/conditioned
+    conditioned_per_track: 20     # completions per observed track
+    conditioned_horizon_s: 4.8    # seconds a completion reaches beyond the last observed pose
+    conditioned_step_s: 0.4       # seconds between a completion's poses
+    conditioned_history_s: 3.2    # seconds of the observed track conditioned on (its latest, at most 8 points)
+    observation_noise: 0.25       # metres: spread of observed positions about the person's smooth path
+    kinematic_share: 0.9          # share of candidates from the person's own motion (straight on), the rest OCTNet's posterior
+    heading_sd: 0.25              # radians: heading spread of those, about the last observed step's
+    log_speed_sd: 0.25            # spread of every candidate's speed (sd of its log) about the observed speed
+    speed_steps: 1                # the observed speed: mean over the track's last this many steps
+    obstacle_tolerance: 0.0       # metres a completion may reach into blocked cells (imprecise maps); 0 = free space only
+    completion_rounds: 4          # rounds of candidates before completions meeting an obstacle are cut there

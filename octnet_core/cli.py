@@ -379,7 +379,7 @@ def cmd_evaluate_tracks(args) -> int:
 
 
 def _observed_tracks(args) -> list:
-    """The ``--observed`` tracks (``(T, 2)`` metres): a ``--observed-fraction`` of the people of ``--observed-split``."""
+    """Return the ``--observed`` tracks ``(T, 2)`` metres: ``--observed-fraction`` of ``--observed-split``'s people."""
     from .tracks import read_tracks
 
     if not args.observed:
@@ -399,7 +399,7 @@ def _completion_settings(args):
     from .completion import CompletionSettings
 
     kw = {k: getattr(args, k) for k in ("conditioned_per_track", "conditioned_horizon_s", "conditioned_step_s",
-                                         "kinematic_share", "heading_sd", "log_speed_sd")
+                                         "kinematic_share", "heading_sd", "log_speed_sd", "obstacle_tolerance")
           if getattr(args, k, None) is not None}
     return CompletionSettings(**kw)
 
@@ -464,8 +464,9 @@ def cmd_evaluate_completions(args) -> int:
     frame = MapFrame.build(m)
     k = s.conditioned_per_track
 
-    def scored(done) -> np.ndarray:
-        return np.stack([at_times(c.paths, c.times, ft) for c, ft in zip(done, cases.future_t)])
+    def scored(done) -> np.ndarray:  # (N, K, F, 2); a case with fewer than K repeats its own (min unchanged)
+        return np.stack([np.resize(at_times(c.paths, c.times, ft), (k, len(ft), 2)) if len(c.paths)
+                         else np.full((k, len(ft), 2), np.nan) for c, ft in zip(done, cases.future_t)])
 
     t0 = time.perf_counter()
     ours = complete(model, frame, cases.observations, s, args.seed)
@@ -716,6 +717,8 @@ def build_parser() -> argparse.ArgumentParser:
                                                              "(default 0.9)")
         c.add_argument("--heading-sd", type=float, help="radians of heading spread of those (default 0.25)")
         c.add_argument("--log-speed-sd", type=float, help="spread of the log speed (default 0.25)")
+        c.add_argument("--obstacle-tolerance", type=float, help="metres a completion may reach into blocked cells "
+                                                                "(imprecise maps; default 0: free space only)")
         c.add_argument("--seed", type=int, default=0, help="random seed")
 
     cp = sub.add_parser("complete", formatter_class=fmt, help="complete observed tracks of people on a map",

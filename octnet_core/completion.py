@@ -1,4 +1,4 @@
-"""Completing observed tracks: where will *this* person go?
+"""Completing observed tracks: where will *this* person go.
 
 OCTNet's p(w | phi) is a mixture of diagonal Gaussians over RBF weights (a Laplace component is
 replaced by the Gaussian of its mean and variance, see :meth:`~octnet_core.octnet.OCTNet.mixture`).
@@ -15,8 +15,16 @@ Per observed track: one model window is cut from the map (on the same grid along
 future; posterior weights are drawn with Matheron's rule (a prior draw corrected by the
 observation residual: no posterior covariance to factorise); each curve is followed from the
 hypothesised tau of the last point, moved to start exactly at the last observed position, and
-walked at the person's speed (path length over time of the conditioned points), straight on past
-the curve's end if it is shorter than the horizon. Completions are checked against the map at
+walked at the person's speed (over the last ``speed_steps`` steps), straight on past the curve's
+end if it is shorter than the horizon.
+
+The map model's candidates are mixed with the person's own motion, ``kinematic_share`` of the
+candidates going straight on at the last step's heading (spread ``heading_sd``) -- the
+constant-velocity predictor with noise, as a mixture component -- and every candidate's speed is
+drawn about the person's (``log_speed_sd``). The map's candidates are also weighed by the person's
+motion: one is kept with probability ``exp(-turn^2 / (2 heading_sd^2))``, turn = its overall
+direction against the last step's (the components' diagonal covariances carry no momentum, so a
+curve conditioned on the points can still turn back right after them; measured on ETH). Completions are checked against the map at
 its own resolution; if too few are wholly free after ``completion_rounds`` rounds, the rest are
 the candidates with the longest free beginning, stopping (holding their last free pose) where
 they would meet an obstacle or unknown space. Every returned completion lies in free space, or,
@@ -44,7 +52,8 @@ PATH_CELLS = np.geomspace(16.0, 96.0, 4)  # hypotheses: the person's path length
 TOP_COMPONENTS = 24  # the most probable mixture components of a window are conditioned (prior weight)
 MIN_TAU = -0.05  # an observed point may sit this far before the curve's start
 CURVE_POINTS = 64  # the followed part of a curve is evaluated at this many tau
-CHUNK = 8  # observations conditioned in one batch (bounds memory: ~60 MB)
+CHUNK = 1  # observations conditioned in one batch: larger batches measured no faster per track (they are
+#           already batches of 80 candidates), and one at a time lets a caller stream them
 DRAWS_PER_ROUND = 4  # candidates per wanted completion and round
 MAX_TOLERANCE = 1.0  # metres: completions never go deeper into an obstacle than this
 MASKED_SD = 1e4  # cells: the noise of a padded (absent) observation, which then carries no information
@@ -70,6 +79,9 @@ class CompletionSettings:
     log_speed_sd: float = setting(0.25, 0.0, 3.0, "spread of every candidate's speed about the observed speed "
                                   "(standard deviation of its logarithm)")
     speed_steps: int = setting(1, 1, 100, "the observed speed is the mean over the track's last this many steps")
+    obstacle_tolerance: float = setting(0.0, 0.0, 1.0, "metres a completion may reach into blocked cells (for "
+                                        "maps known to be imprecise); 0: free space only, except as deep as the "
+                                        "person's own observed positions already are")
     completion_rounds: int = setting(4, 1, 100, "rounds of candidates (4 x conditioned_per_track each) before "
                                      "completions that meet an obstacle are cut there instead")
 
@@ -203,11 +215,15 @@ def complete(model, frame: MapFrame, observations: list[Observation],
 
 @dataclass(frozen=True)
 class _Prepared:
-    """Observations of one chunk, padded: window offsets ``(B, 2)``, window grids ``(B, S, S)``,
-    conditioned points in window cells ``(B, n, 2)`` with mask ``(B, n)``, arc length of each to the
-    last point ``(B, n)`` cells, last positions ``(B, 2)`` metres, speeds ``(B,)`` m/s, headings ``(B,)`` radians, tolerance ``(B,)`` metres: how far
-    into blocked cells the person's conditioned positions are (a person observed inside an
-    obstacle shows that the map is that wrong there: completions may go as deep)."""
+    """Observations of one chunk, padded.
+
+    Window offsets ``(B, 2)``, window grids ``(B, S, S)``, conditioned points in window cells
+    ``(B, n, 2)`` with mask ``(B, n)``, arc length of each to the last point ``(B, n)`` cells,
+    last positions ``(B, 2)`` metres, speeds ``(B,)`` m/s, headings ``(B,)`` radians; tolerance
+    ``(B,)`` metres: how far into blocked cells the person's conditioned positions are (a person
+    observed inside an obstacle shows that the map is that wrong there: completions may go as
+    deep).
+    """
 
     offsets: np.ndarray
     windows: np.ndarray
@@ -267,7 +283,8 @@ def _prepare(frame: MapFrame, observations: list[Observation], size: int, s: Com
     back = np.concatenate([np.cumsum(step[:, ::-1], axis=1)[:, ::-1], np.zeros((b, 1))], axis=1)
     # the map is at least as wrong near a person as the person's own observed positions show
     depth = np.array([frame.depth_at(x).max() for x in hist])
-    tolerance = np.minimum(np.where(depth > 0, depth + frame.map.resolution, 0.0), MAX_TOLERANCE)
+    tolerance = np.maximum(np.minimum(np.where(depth > 0, depth + frame.map.resolution, 0.0), MAX_TOLERANCE),
+                           s.obstacle_tolerance)
     return _Prepared(off, windows, local, mask, back, last, speed, heading, tolerance)
 
 
@@ -299,10 +316,11 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
         cov = (phi[:, :, None] * vd[:, None, :, None, :]) @ np.swapaxes(phi, -1, -2)[:, :, None]  # (B, H, Q, n, n)
         cov += noise[:, None, None, :, None] * np.eye(HISTORY_POINTS)
         resid = np.where(p.mask[:, None, None, :], p.local[:, None, None, :, d] - pred, 0.0)
-        alpha = np.linalg.solve(cov, resid[..., None])[..., 0]
-        _, logdet = np.linalg.slogdet(cov)
-        loglik += -0.5 * ((resid * alpha).sum(-1) + logdet)
-        solved.append(cov)
+        chol = cholesky(cov)
+        z = forward(chol, resid)  # L^-1 r: the quadratic form is |z|^2
+        logdet = 2.0 * np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(-1)
+        loglik += -0.5 * ((z * z).sum(-1) + logdet)
+        solved.append(chol)
     score = np.where(ok_h[:, :, None], loglik + logp[:, None, :], -np.inf).reshape(b, -1)  # (B, H*Q)
     score -= score.max(axis=1, keepdims=True)
     prob = np.exp(score)
@@ -327,7 +345,8 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
             sl = slice(d * m_basis, (d + 1) * m_basis)
             y_sim = np.einsum("dnm,dm->dn", ph, w[:, sl]) + np.sqrt(noise[bb]) * rng.standard_normal(ph.shape[:2])
             r = np.where(p.mask[bb], p.local[bb, :, d] - y_sim, 0.0)
-            gain = np.linalg.solve(solved[d][bb, h_f, q_f], r[..., None])[..., 0]  # (D, n)
+            chol = solved[d][bb, h_f, q_f]
+            gain = backward(chol, forward(chol, r))  # C^-1 r, (D, n)
             w[:, sl] += var[bb, q_f][:, sl] * np.einsum("dnm,dn->dm", ph, gain)
         taus = t_last[h_f, None] + (1.0 - t_last[h_f, None]) * np.linspace(0.0, 1.0, CURVE_POINTS)[None]
         curves = _evaluate_at(emb, w, taus) + p.offsets[bb, None, :]  # (D, C, 2) model grid cells
@@ -340,22 +359,65 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
         speed = p.speed[bb] * np.exp(s.log_speed_sd * rng.standard_normal(len(bb)))
         poses = walk(world, p.last[bb], speed, times)
         first_bad = frame.first_blocked(poses, p.tolerance[bb])
+        # the map's candidates are weighed by the person's own motion (a product of the two): a
+        # candidate's overall direction against the last observed step's, with the spread
+        # heading_sd of the person's own candidates; accepted with that likelihood
+        go = poses[:, -1] - poses[:, 0]
+        turn = np.angle(np.exp(1j * (np.arctan2(go[:, 1], go[:, 0]) - p.heading[bb])))
+        still = np.linalg.norm(go, axis=1) < 0.2  # metres: standing people have no heading to keep
+        plausible = kin | still | (rng.random(len(bb)) < np.exp(-0.5 * (turn / max(s.heading_sd, 1e-3)) ** 2))
         for k in range(b):  # sort this round's candidates to their tracks (B <= CHUNK)
             rows = np.flatnonzero(bb == k)
-            good = rows[first_bad[rows] == len(times) - 1]
+            good = rows[(first_bad[rows] == len(times) - 1) & plausible[rows]]
             if need[k] > 0:
                 kept[k].append(poses[good[:need[k]]])
-            bad = rows[first_bad[rows] < len(times) - 1]
-            spare[k] += [(int(first_bad[j]), poses[j]) for j in bad[:want]]
+            rest = rows[(first_bad[rows] < len(times) - 1) | ~plausible[rows]]
+            spare[k] += [(bool(plausible[j]), int(first_bad[j]), poses[j]) for j in rest[:want]]
     out = []
     for k in range(b):
         good = np.concatenate(kept[k]) if kept[k] else np.zeros((0, len(times), 2))
         n_cut = want - len(good)
-        cut_paths = [hold_from(pz, j + 1) for j, pz in sorted(spare[k], key=lambda x: -x[0])[:n_cut]]
+        # the fallback: plausible ones first, the longest free beginning first, cut where they meet an obstacle
+        order = sorted(spare[k], key=lambda x: (not x[0], -x[1]))[:n_cut]
+        cut_paths = [hold_from(pz, j + 1) for _, j, pz in order]
         paths = np.concatenate([good, np.array(cut_paths).reshape(-1, len(times), 2)])
         cut = np.arange(len(paths)) >= len(good)
         out.append(Completion(paths, times, cut, float(p.speed[k])))
     return out
+
+
+def cholesky(a: np.ndarray) -> np.ndarray:
+    """Return the lower Cholesky factor of each of a batch of small SPD matrices ``(..., n, n)``.
+
+    Column by column, vectorised over the batch: for the many 8 x 8 covariances of the
+    conditioning this is several times faster than ``np.linalg.cholesky``'s one LAPACK call per matrix.
+    """
+    n = a.shape[-1]
+    low = np.zeros_like(a)
+    for j in range(n):  # n = 8 steps, each over the whole batch
+        d = a[..., j, j] - np.einsum("...k,...k->...", low[..., j, :j], low[..., j, :j])
+        low[..., j, j] = np.sqrt(np.maximum(d, 1e-300))
+        if j + 1 < n:
+            off = a[..., j + 1:, j] - np.einsum("...ik,...k->...i", low[..., j + 1:, :j], low[..., j, :j])
+            low[..., j + 1:, j] = off / low[..., j, j][..., None]
+    return low
+
+
+def forward(low: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Solve ``L x = b`` for lower-triangular ``L`` ``(..., n, n)`` and ``b`` ``(..., n)``, vectorised over the batch."""
+    x = np.zeros(np.broadcast_shapes(low.shape[:-1], b.shape))
+    for i in range(low.shape[-1]):
+        x[..., i] = (b[..., i] - np.einsum("...k,...k->...", low[..., i, :i], x[..., :i])) / low[..., i, i]
+    return x
+
+
+def backward(low: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Solve ``L^T x = b`` for lower-triangular ``L`` ``(..., n, n)`` and ``b`` ``(..., n)``."""
+    n = low.shape[-1]
+    x = np.zeros(np.broadcast_shapes(low.shape[:-1], b.shape))
+    for i in range(n - 1, -1, -1):
+        x[..., i] = (b[..., i] - np.einsum("...k,...k->...", low[..., i + 1:, i], x[..., i + 1:])) / low[..., i, i]
+    return x
 
 
 def _evaluate_at(emb, w: np.ndarray, taus: np.ndarray) -> np.ndarray:
@@ -400,7 +462,7 @@ def hold_from(poses: np.ndarray, j: int) -> np.ndarray:
 def prior_completions(model, frame: MapFrame, observations: list[Observation],
                       s: CompletionSettings = CompletionSettings(), seed: int | None = 0,
                       pool: int = 200) -> list[Completion]:
-    """The prior without conditioning, for comparison: completions from unconditioned samples.
+    """Complete tracks from the prior without conditioning (for comparison): unconditioned samples.
 
     In the window :func:`complete` would use, ``pool`` valid samples of the model (any model: its
     ``draws``) are followed from their point nearest the last observed position, moved to start

@@ -24,8 +24,11 @@ N_OBS, N_FUTURE = 8, 12
 
 @dataclass(frozen=True)
 class Cases:
-    """Observed runs and their futures: ``observations`` (list), ``future`` ``(N, F, 2)`` metres,
-    ``future_t`` ``(N, F)`` seconds after the last observation, ``person`` ``(N,)``."""
+    """Observed runs and their futures.
+
+    ``observations`` (list), ``future`` ``(N, F, 2)`` metres, ``future_t`` ``(N, F)`` seconds
+    after the last observation, ``person`` ``(N,)``.
+    """
 
     observations: list
     future: np.ndarray

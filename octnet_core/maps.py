@@ -112,6 +112,37 @@ class OccupancyMap:
         return out
 
 
+def same_building(old: OccupancyMap, new: OccupancyMap, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD,
+                  agreement: float = 0.9, max_checked: int = 200_000) -> bool:
+    """Tell whether ``new`` is the building ``old`` is a map of, possibly grown or refined (a SLAM map).
+
+    Same resolution and axes; ``new`` still knows (free or occupied) at least half of ``old``'s
+    known cells, and at least ``agreement`` of the cells known in both say the same (occupied or
+    not). Checked at the centres of up to ``max_checked`` of ``old``'s known cells.
+    """
+    if abs(old.resolution - new.resolution) > 1e-6 * old.resolution:
+        return False
+    if abs(math.remainder(old.origin[2] - new.origin[2], 2 * math.pi)) > 1e-6:
+        return False
+    idx = np.flatnonzero(old.data.ravel() >= 0)
+    if len(idx) == 0:
+        return True  # nothing known yet: nothing contradicts
+    idx = idx[:: max(1, len(idx) // max_checked)]
+    w = old.shape[1]
+    centres = old.grid_to_world(np.stack([idx % w + 0.5, idx // w + 0.5], axis=1))
+    g = new.world_to_grid(centres)
+    col, row = np.floor(g[:, 0]).astype(np.int64), np.floor(g[:, 1]).astype(np.int64)
+    h2, w2 = new.shape
+    inside = (col >= 0) & (col < w2) & (row >= 0) & (row < h2)
+    val = np.full(len(idx), -1, np.int16)
+    val[inside] = new.data[row[inside], col[inside]]
+    both = val >= 0
+    if both.mean() < 0.5:
+        return False
+    same = (old.data.ravel()[idx][both] >= occupied_threshold) == (val[both] >= occupied_threshold)
+    return bool(same.mean() >= agreement)
+
+
 def from_binary(grid: np.ndarray, name: str = "map", resolution: float = 1.0,
                 origin: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> OccupancyMap:
     """Build a map from a binary grid ``(H, W)`` (1/True occupied, 0 free), rows as given."""

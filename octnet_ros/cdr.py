@@ -133,11 +133,13 @@ def _align(pos: int, n: int) -> int:
     return (pos + n - 1) // n * n
 
 
-def path_cdr(xy: np.ndarray, qz: np.ndarray, qw: np.ndarray, frame_id: str, sec: int, nanosec: int) -> bytes:
+def path_cdr(xy: np.ndarray, qz: np.ndarray, qw: np.ndarray, frame_id: str, sec: int, nanosec: int,
+             pose_stamps: np.ndarray | None = None) -> bytes:
     """Encode one nav_msgs/Path.
 
     One nav_msgs/Path: positions ``xy`` ``(P, 2)`` metres, orientations ``(0, 0, qz, qw)``
-    ``(P,)``, every pose and the path stamped ``(sec, nanosec)`` in ``frame_id``.
+    ``(P,)``, the path stamped ``(sec, nanosec)`` in ``frame_id``, and every pose too, or pose i
+    ``pose_stamps[i]`` = (sec, nanosec) ``(P, 2)`` int.
     """
     frame = frame_id.encode() + b"\x00"
     header = struct.pack("<iII", sec, nanosec, len(frame)) + frame  # stamp, frame_id
@@ -159,6 +161,12 @@ def path_cdr(xy: np.ndarray, qz: np.ndarray, qw: np.ndarray, frame_id: str, sec:
     rest = np.zeros((n_poses - 1, size), np.uint8)
     rest[:, :len(header)] = np.frombuffer(header, np.uint8)
     rest[:, len(header) + pad:] = doubles[1:].view(np.uint8).reshape(n_poses - 1, 56)
+    if pose_stamps is not None:  # each pose's header starts with its stamp: int32 sec, uint32 nanosec
+        st = np.empty((n_poses, 2), "<u4")
+        st[:, 0] = np.asarray(pose_stamps[:, 0], np.int64).astype("<i4").view("<u4")
+        st[:, 1] = np.asarray(pose_stamps[:, 1], np.int64)
+        first = st[0].tobytes() + first[8:]
+        rest[:, :8] = st[1:].view(np.uint8).reshape(n_poses - 1, 8)
     return _CDR_LE + head + first + rest.tobytes()
 
 

@@ -172,3 +172,75 @@ def trajectories_to_markers(trajs, frame_id: str, stamp, width: float) -> Marker
 
 def clear_markers(frame_id: str, stamp) -> MarkerArray:
     return trajectories_to_markers(np.zeros((0, 2, 2)), frame_id, stamp, 0.05)
+
+
+def path_to_observation(msg: Path, map_frame: str):
+    """Validate an observed track (nav_msgs/Path, one person, each pose stamped) -> core Observation.
+
+    Raises ValueError naming what is wrong: another frame than the map's, fewer than 2 poses, a
+    pose in another frame, non-finite positions or stamps, stamps that do not increase strictly.
+    """
+    from octnet_core.completion import Observation
+
+    frame = msg.header.frame_id
+    if frame != map_frame:
+        raise ValueError(f"it is in frame '{frame}', not the map's '{map_frame}'")
+    n = len(msg.poses)
+    if n < 2:
+        raise ValueError(f"it has {n} pose{'s' if n != 1 else ''}; a track needs at least 2")
+    others = {p.header.frame_id for p in msg.poses} - {"", map_frame}
+    if others:
+        raise ValueError(f"poses in frame(s) {', '.join(sorted(others))}, not the map's '{map_frame}'")
+    t = np.array([p.header.stamp.sec + 1e-9 * p.header.stamp.nanosec for p in msg.poses])
+    xy = np.array([(p.pose.position.x, p.pose.position.y) for p in msg.poses], dtype=np.float64)
+    if not np.isfinite(xy).all():
+        raise ValueError("it has non-finite positions")
+    if not (np.diff(t) > 0).all():
+        raise ValueError("its pose stamps do not increase strictly (each pose needs its own time stamp)")
+    return Observation(t, xy)
+
+
+def path_points(msg: Path, map_frame: str) -> np.ndarray:
+    """Validate a finished track (nav_msgs/Path) -> ``(T, 2)`` metres; ValueError naming what is wrong."""
+    frame = msg.header.frame_id
+    if frame != map_frame:
+        raise ValueError(f"it is in frame '{frame}', not the map's '{map_frame}'")
+    if len(msg.poses) < 2:
+        raise ValueError(f"it has {len(msg.poses)} poses; a track needs at least 2")
+    xy = np.array([(p.pose.position.x, p.pose.position.y) for p in msg.poses], dtype=np.float64)
+    if not np.isfinite(xy).all():
+        raise ValueError("it has non-finite positions")
+    return xy
+
+
+def timed_path(traj: np.ndarray, times: np.ndarray, frame_id: str, stamp) -> Path:
+    """Convert a completion ``(P, 2)`` metres to a Path: header ``stamp``, pose j stamped ``stamp + times[j]`` s."""
+    path = trajectory_to_path(traj, frame_id, stamp)
+    base = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    for ps, dt in zip(path.poses, times.tolist()):
+        t = base + int(round(dt * 1e9))
+        ps.header = type(path.header)()
+        ps.header.frame_id = frame_id
+        ps.header.stamp.sec, ps.header.stamp.nanosec = t // 1_000_000_000, t % 1_000_000_000
+    return path
+
+
+def completion_markers(paths: np.ndarray, frame_id: str, stamp, width: float, first_id: int,
+                       lifetime_s: float) -> MarkerArray:
+    """One observed track's completions ``(K, P, 2)`` as LINE_STRIPs (ns ``conditioned``, ids from ``first_id``).
+
+    No DELETEALL (other people's completions stay); each marker expires after ``lifetime_s``.
+    """
+    out = MarkerArray()
+    life_ns = int(lifetime_s * 1e9)
+    for i, t in enumerate(np.asarray(paths, dtype=np.float64)):
+        mk = Marker()
+        mk.header.frame_id, mk.header.stamp = frame_id, stamp
+        mk.ns, mk.id, mk.type, mk.action = "conditioned", int(first_id + i), Marker.LINE_STRIP, Marker.ADD
+        mk.pose.orientation.w = 1.0
+        mk.scale.x = width
+        mk.color.r, mk.color.g, mk.color.b, mk.color.a = 0.1, 0.4, 0.9, 0.8
+        mk.lifetime.sec, mk.lifetime.nanosec = life_ns // 1_000_000_000, life_ns % 1_000_000_000
+        mk.points = [Point(x=x, y=y, z=0.0) for x, y in t.tolist()]
+        out.markers.append(mk)
+    return out

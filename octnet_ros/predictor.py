@@ -4,8 +4,15 @@ The ``predictor`` node: OccupancyGrid on ``map`` -> predicted trajectories on
 ``predicted_paths`` (nav_msgs/Path, one message per trajectory, all of one prediction sharing
 one stamp) and ``predicted_paths/markers`` (visualization_msgs/MarkerArray).
 
-The subscription callback only stores the latest map; a worker thread predicts on it, so the node
-stays responsive and a newer map replaces a pending one. ``~/regenerate`` (std_srvs/Trigger)
+People it is told about: each ``observed_tracks`` message (nav_msgs/Path, one person's track so
+far) gets ``conditioned_per_track`` completions on ``predicted_paths/conditioned`` (stamped with
+the observation's stamp) and one MarkerArray on ``predicted_paths/conditioned/markers``; finished
+tracks on ``observed_tracks/complete`` are kept while the map stays the same building and make the
+next predictions learn from them (re-predicted every ``relearn_every`` tracks).
+
+The subscription callbacks only validate and store; a prediction worker thread predicts on the
+latest map (a newer map replaces a pending one) and a completion worker thread completes observed
+tracks, so a long prediction never holds up a completion. ``~/regenerate`` (std_srvs/Trigger)
 asks for a fresh sample set on the current map.
 """
 from __future__ import annotations
@@ -27,15 +34,18 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
+from octnet_core.completion import CompletionSettings, MapFrame, complete
 from octnet_core.errors import OctnetError
 from octnet_core.heatmap import density_grid
+from octnet_core.maps import same_building
 from octnet_core.methods import default_model_path, load_model
 from octnet_core.prediction import PredictionSettings, predict, setting
 
 from .cdr import encoding_matches, markers_cdr, path_cdr
-from .conversions import (clear_markers, density_to_grid, grid_to_map, headings, marker_parts,
-                          trajectories_to_markers, trajectory_to_path)
-from .qos import HEATMAP_QOS, MARKERS_QOS, PATHS_QOS, map_qos
+from .conversions import (clear_markers, completion_markers, density_to_grid, grid_to_map, headings, marker_parts,
+                          path_points, path_to_observation, timed_path, trajectories_to_markers, trajectory_to_path)
+from .qos import (CONDITIONED_MARKERS_QOS, CONDITIONED_QOS, HEATMAP_QOS, MARKERS_QOS, OBSERVED_QOS, PATHS_QOS,
+                  map_qos)
 from .runner import run
 
 
@@ -60,10 +70,13 @@ class NodeSettings:
                                  "multiplier x heat value)", read_only=True)
     filter_multiplier: float = setting(-0.5, -1e6, 1e6, "CostmapFilterInfo.multiplier (-0.5: half speed where "
                                        "the prior is densest)", read_only=True)
+    max_observed_tracks: int = setting(1000, 0, 1_000_000, "finished tracks (observed_tracks/complete) kept for "
+                                       "the current building at most (the oldest go first)")
+    relearn_every: int = setting(10, 1, 1_000_000, "predict again after this many new finished tracks")
 
 
 #: every parameter of the node, in declaration order
-PARAMETER_SETTINGS = (NodeSettings, PredictionSettings)
+PARAMETER_SETTINGS = (NodeSettings, PredictionSettings, CompletionSettings)
 #: parameters whose change makes the node predict again on the current map
 _REPREDICT = {f.name for f in dataclasses.fields(PredictionSettings)} | {"seed", "heatmap_resolution", "heatmap_blur"}
 
@@ -107,6 +120,11 @@ class Predictor(Node):
         self.markers_pub = self.create_publisher(MarkerArray, "predicted_paths/markers", MARKERS_QOS)
         self.heatmap_pub = self.create_publisher(OccupancyGrid, "predicted_paths/heatmap", HEATMAP_QOS)
         self.create_subscription(OccupancyGrid, "map", self._on_map, qos)
+        self.conditioned_pub = self.create_publisher(Path, "predicted_paths/conditioned", CONDITIONED_QOS)
+        self.conditioned_markers_pub = self.create_publisher(MarkerArray, "predicted_paths/conditioned/markers",
+                                                             CONDITIONED_MARKERS_QOS)
+        self.create_subscription(Path, "observed_tracks", self._on_observed, OBSERVED_QOS)
+        self.create_subscription(Path, "observed_tracks/complete", self._on_finished, OBSERVED_QOS)
         self.create_service(Trigger, "~/regenerate", self._on_regenerate)
         self.add_post_set_parameters_callback(self._on_parameters_set)
 
@@ -119,10 +137,21 @@ class Predictor(Node):
         self._superseded = False  # a newer map or changed parameters: the running prediction is stale
         self._count = 0
         self._stop = False
+        # completions: observed tracks queue here for their own worker; finished tracks are kept
+        self._obs_cond = threading.Condition()
+        self._obs_queue: list = []  # (header stamp, Observation, perf_counter at arrival)
+        self._obs_map: OccupancyGrid | None = None  # the latest map, for the completion worker
+        self._frame: tuple | None = None  # (map message, frame id, MapFrame) completions use
+        self._marker_id = 0
+        self._finished: list[np.ndarray] = []  # finished tracks of this building, (T, 2) metres
+        self._finished_new = 0
+        self._building = None  # the OccupancyMap the finished tracks belong to
         # paths and markers go out as CDR bytes built with numpy when that encoding is right for this RMW
         self._raw_paths = encoding_matches()
         self._worker = threading.Thread(target=self._work, name="predictor-worker")
         self._worker.start()
+        self._completer = threading.Thread(target=self._complete_work, name="completion-worker")
+        self._completer.start()
         self._filter_info_pub = self._publish_filter_info()
         encoding = "from numpy" if self._raw_paths else "by rclpy (numpy encoding does not match this RMW)"
         self.get_logger().info(f"predictor ready: model {path} ({self.model.method}), "
@@ -156,6 +185,10 @@ class Predictor(Node):
         return PredictionSettings(**{f.name: self.get_parameter(f.name).value
                                      for f in dataclasses.fields(PredictionSettings)})
 
+    def _completion_settings(self) -> CompletionSettings:
+        return CompletionSettings(**{f.name: self.get_parameter(f.name).value
+                                     for f in dataclasses.fields(CompletionSettings)})
+
     # --- callbacks: store and notify only ---------------------------------------------------
     def _on_map(self, msg: OccupancyGrid) -> None:
         with self._cond:
@@ -163,6 +196,50 @@ class Predictor(Node):
             self._superseded = True  # ...and cuts short the prediction of an older one
             self._received = time.perf_counter()
             self._cond.notify()
+        with self._obs_cond:
+            self._obs_map = msg
+            self._obs_cond.notify()
+
+    def _map_frame_id(self) -> str | None:
+        """Return the frame of the latest map, or None before any map."""
+        with self._obs_cond:
+            return None if self._obs_map is None else (self._obs_map.header.frame_id or "map")
+
+    def _on_observed(self, msg: Path) -> None:
+        """Validate one person's track so far and queue it for the completion worker."""
+        frame = self._map_frame_id()
+        if frame is None:
+            self.get_logger().warning("ignoring an observed track: no map has been received yet")
+            return
+        try:
+            obs = path_to_observation(msg, frame)
+        except ValueError as e:
+            self.get_logger().warning(f"ignoring an observed track: {e}")
+            return
+        with self._obs_cond:
+            self._obs_queue.append((msg.header.stamp, obs, time.perf_counter()))
+            self._obs_cond.notify()
+
+    def _on_finished(self, msg: Path) -> None:
+        """Keep a finished track of this building; predict again every ``relearn_every`` of them."""
+        frame = self._map_frame_id()
+        if frame is None:
+            self.get_logger().warning("ignoring a finished track: no map has been received yet")
+            return
+        try:
+            xy = path_points(msg, frame)
+        except ValueError as e:
+            self.get_logger().warning(f"ignoring a finished track: {e}")
+            return
+        keep = self.get_parameter("max_observed_tracks").value
+        with self._cond:
+            self._finished = (self._finished + [xy])[-keep:] if keep else []
+            self._finished_new += 1
+            relearn = self._finished_new >= self.get_parameter("relearn_every").value
+            if relearn:
+                self._finished_new = 0
+        if relearn:
+            self._repredict(supersede=False)
 
     def _on_regenerate(self, request, response):
         if not self._repredict(supersede=False):
@@ -223,11 +300,18 @@ class Predictor(Node):
             return  # republished map with unchanged content
         self._current = msg
         self._last_digest = None  # set once this map's prediction is out
+        with self._cond:  # finished tracks belong to a building: another building drops them
+            if self._building is not None and self._finished and not same_building(self._building, m):
+                self.get_logger().info(f"the map is another building: {len(self._finished)} finished tracks dropped")
+                self._finished, self._finished_new = [], 0
+            self._building = m
+            observed = list(self._finished)
         seed = self.get_parameter("seed").value
         seed = None if seed < 0 else seed + self._count
         self._count += 1
         try:
-            p = predict(self.model, m, self._settings(), seed, cancelled=lambda: self._stop or self._superseded)
+            p = predict(self.model, m, self._settings(), seed, cancelled=lambda: self._stop or self._superseded,
+                        observed=observed)
         except OctnetError as e:
             self.get_logger().warning(f"no prediction for the {i.width}x{i.height} map: {e}")
             self.markers_pub.publish(clear_markers(frame, stamp))
@@ -243,14 +327,15 @@ class Predictor(Node):
         else:
             self.markers_pub.publish(trajectories_to_markers(p.paths, frame, stamp, width))
         data, res = density_grid(m, list(p.trajectories), self.get_parameter("heatmap_resolution").value,
-                                 self.get_parameter("heatmap_blur").value)
+                                 self.get_parameter("heatmap_blur").value, p.weights)
         self.heatmap_pub.publish(density_to_grid(data, res, m.origin, frame, stamp))
         self._last_digest = digest
         self.get_logger().info(
             f"prediction: map {i.width}x{i.height} at {i.resolution:g} m, {p.n_windows} windows of "
             f"{p.cell_size:g} m cells, "
             f"{len(p.trajectories)} valid samples joined into {p.n_routes} routes, {len(p.paths)} published, "
-            f"{p.valid}/{p.attempts} accepted/attempted, seed {seed}, {p.ms:.0f} ms "
+            f"{p.valid}/{p.attempts} accepted/attempted, {len(observed)} finished tracks learnt from, seed {seed}, "
+            f"{p.ms:.0f} ms "
             f"(received -> published {1000 * (time.perf_counter() - received):.0f} ms)")
 
     def _publish_paths(self, trajs: list[np.ndarray], frame: str, stamp) -> None:
@@ -263,12 +348,68 @@ class Predictor(Node):
             half = headings(t) / 2
             self.paths_pub.publish(path_cdr(t, np.sin(half), np.cos(half), frame, stamp.sec, stamp.nanosec))
 
+    # --- completion worker ------------------------------------------------------------------
+    def _complete_work(self) -> None:
+        while True:
+            with self._obs_cond:
+                while not self._obs_queue and not self._stop:
+                    self._obs_cond.wait()
+                if self._stop:
+                    return
+                batch, self._obs_queue = self._obs_queue, []
+                map_msg = self._obs_map
+            try:
+                self._complete(batch, map_msg)
+            except Exception:  # a bug, not a bad track (those are warnings): log it whole, keep serving
+                if not self.context.ok():
+                    return
+                self.get_logger().error(f"completion failed with an unexpected error:\n{traceback.format_exc()}")
+
+    def _complete(self, batch: list, map_msg: OccupancyGrid) -> None:
+        """Complete a batch of observed tracks on the latest map and publish each one's completions."""
+        s, ps = self._completion_settings(), self._settings()
+        if self._frame is None or self._frame[0] is not map_msg:
+            try:
+                m = grid_to_map(map_msg, self.get_parameter("max_cells").value)
+                frame = MapFrame.build(m, ps.model_cell_size or 0.25, ps.align_to_walls, ps.occupied_threshold)
+            except OctnetError as e:
+                self.get_logger().warning(f"cannot complete {len(batch)} observed track(s) on this map: {e}")
+                return
+            self._frame = (map_msg, map_msg.header.frame_id or "map", frame)
+        _, frame_id, frame = self._frame
+        seed = self.get_parameter("seed").value
+        width = max(2 * float(map_msg.info.resolution), 0.02)
+        for stamp, obs, _ in batch:  # one at a time: each person's completions go out as soon as they are ready
+            c = complete(self.model, frame, [obs], s, None if seed < 0 else seed + self._marker_id)[0]
+            self._publish_completions(c, frame_id, stamp)
+            self.conditioned_markers_pub.publish(completion_markers(c.paths, frame_id, stamp, width, self._marker_id,
+                                                                    float(c.times[-1])))
+            self._marker_id = (self._marker_id + len(c.paths)) % 1_000_000
+        self.get_logger().debug(f"{len(batch)} observed track(s) completed; the first arrived "
+                                f"{1000 * (time.perf_counter() - batch[0][2]):.1f} ms ago")
+
+    def _publish_completions(self, c, frame_id: str, stamp) -> None:
+        """One nav_msgs/Path per completion, header ``stamp``, pose j stamped ``stamp + c.times[j]``."""
+        if not self._raw_paths:
+            for traj in c.paths:
+                self.conditioned_pub.publish(timed_path(traj, c.times, frame_id, stamp))
+            return
+        ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec) + np.round(c.times * 1e9).astype(np.int64)
+        stamps = np.stack([ns // 1_000_000_000, ns % 1_000_000_000], axis=1)
+        half = headings(c.paths) / 2  # (K, P)
+        qz, qw = np.sin(half), np.cos(half)
+        for traj, z, w in zip(c.paths, qz, qw):
+            self.conditioned_pub.publish(path_cdr(traj, z, w, frame_id, stamp.sec, stamp.nanosec, stamps))
+
     def destroy_node(self) -> None:
-        """Stop the worker (a prediction in progress stops at its next round) and join it."""
+        """Stop the workers (a prediction in progress stops at its next round) and join them."""
         with self._cond:
             self._stop = True
             self._cond.notify()
+        with self._obs_cond:
+            self._obs_cond.notify()
         self._worker.join(timeout=10.0)
+        self._completer.join(timeout=10.0)
         super().destroy_node()
 
 

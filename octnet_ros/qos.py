@@ -34,3 +34,17 @@ def map_qos(durability: str) -> QoSProfile:
     if durability not in profiles:
         raise ValueError(f"map_durability must be transient_local or volatile, got '{durability}'")
     return profiles[durability]
+
+
+#: ``observed_tracks`` and ``observed_tracks/complete``: reliable, depth 100 (a tracker's burst of people)
+OBSERVED_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+
+#: ``predicted_paths/conditioned``: reliable, volatile (completions are for now, not for late joiners);
+#: deep enough for 50 people's 20 completions at once
+CONDITIONED_QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
+
+#: ``predicted_paths/conditioned/markers``: one MarkerArray per observed track
+CONDITIONED_MARKERS_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
+                                     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)

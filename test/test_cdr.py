@@ -47,3 +47,19 @@ def test_marker_bytes_deserialize_to_what_rclpy_round_trips(n_paths, frame):
     assert len(ours) == len(ref)
     got, want = deserialize_message(ours, MarkerArray), deserialize_message(ref, MarkerArray)
     assert got == want and len(got.markers) == (n_paths + 3 if n_paths else 1)
+
+
+@pytest.mark.parametrize("frame", ["map", "a_longer_frame_id"])
+def test_timed_path_bytes_carry_each_pose_stamp(frame):
+    from octnet_ros.conversions import timed_path
+
+    xy = np.random.default_rng(3).normal(0, 5, (13, 2))
+    times = 0.4 * np.arange(13)
+    stamp = Time(sec=1765432100, nanosec=900_000_000)
+    ref = timed_path(xy, times, frame, stamp)
+    ns = 1765432100 * 1_000_000_000 + 900_000_000 + np.round(times * 1e9).astype(np.int64)
+    half = headings(xy) / 2
+    ours = path_cdr(xy, np.sin(half), np.cos(half), frame, stamp.sec, stamp.nanosec,
+                    np.stack([ns // 1_000_000_000, ns % 1_000_000_000], axis=1))
+    assert deserialize_message(ours, Path) == ref
+    assert ref.poses[3].header.stamp.sec == 1765432102 and ref.poses[3].header.stamp.nanosec == 100_000_000

@@ -1,0 +1,261 @@
+"""Completing observed tracks, learning from finished ones, and scoring both (core and CLI, no ROS)."""
+import json
+
+import numpy as np
+import pytest
+
+from octnet_core.cli import main
+from octnet_core.completion import (CompletionSettings, MapFrame, Observation, _complete_chunk, complete,
+                                    prior_completions, walk)
+from octnet_core.completion_eval import (constant_velocity, fit_velocity_noise, min_ade_fde, noisy_velocity,
+                                         track_cases)
+from octnet_core.heatmap import heat_map, visits
+from octnet_core.maps import OccupancyMap, same_building, write_map_server_yaml
+from octnet_core.methods import default_model_path, load_model
+from octnet_core.prediction import PredictionSettings, predict
+from octnet_core.sampler import sample_windows
+from octnet_core.tracks import Track
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_model(default_model_path())
+
+
+def _hall():
+    """Build a 30 x 12 m hall at 0.1 m: a 4 m corridor along y = 6 m, across it a wall at x = 20 m with a door."""
+    data = np.full((120, 300), 100, np.int8)
+    data[40:80, 5:295] = 0
+    data[40:80, 199:202] = 100
+    data[56:64, 199:202] = 0  # the door, y 5.6..6.4 m
+    return OccupancyMap(data, 0.1)
+
+
+def _walker(x0=4.0, y=6.0, v=1.2, n=8, heading=0.0):
+    t = 10.0 + 0.4 * np.arange(n)
+    d = np.array([np.cos(heading), np.sin(heading)])
+    return Observation(t, np.array([x0, y]) + v * (t - t[0])[:, None] * d)
+
+
+def test_observations_are_validated():
+    with pytest.raises(ValueError, match="at least 2"):
+        Observation([0.0], [[0.0, 0.0]])
+    with pytest.raises(ValueError, match="increase strictly"):
+        Observation([0.0, 0.0], [[0.0, 0.0], [1.0, 0.0]])
+    with pytest.raises(ValueError, match="finite"):
+        Observation([0.0, 1.0], [[0.0, np.nan], [1.0, 0.0]])
+    with pytest.raises(ValueError, match=r"\(n, 2\)"):
+        Observation([0.0, 1.0], [0.0, 1.0])
+
+
+def test_completions_start_at_the_person_walk_at_their_speed_and_stay_free(model):
+    m = _hall()
+    frame = MapFrame.build(m)
+    s = CompletionSettings()
+    obs = [_walker(), _walker(x0=15.0), _walker(x0=25.0, heading=np.pi)]
+    out = complete(model, frame, obs, s, seed=0)
+    assert len(out) == 3
+    for o, c in zip(obs, out):
+        assert c.paths.shape == (20, 13, 2) and np.allclose(c.times, 0.4 * np.arange(13))
+        assert np.allclose(c.paths[:, 0], o.xy[-1])
+        assert not m.cells_blocked(m.world_to_grid(c.paths)).any()
+        assert frame.first_blocked(c.paths).min() == 12  # whole segments free too, not only the poses
+        assert c.speed == pytest.approx(1.2)
+        walked = np.linalg.norm(np.diff(c.paths, axis=1), axis=-1).sum(axis=1) / 4.8
+        assert 0.8 < np.median(walked) < 1.6
+    # the walker heading at the wall (door at y 5.6..6.4 m, 5 m ahead) goes through the door or
+    # stops short: none crosses the wall beside it
+    ahead = out[1].paths
+    a, b = ahead[:, :-1], ahead[:, 1:]
+    crossing = (a[..., 0] < 19.9) & (b[..., 0] > 20.2)
+    y_at_wall = a[..., 1] + (b[..., 1] - a[..., 1]) * (20.0 - a[..., 0]) / np.where(crossing, b[..., 0] - a[..., 0], 1)
+    assert (np.abs(y_at_wall[crossing] - 6.0) < 0.4).all()
+    # reproducible from the seed
+    again = complete(model, frame, obs, s, seed=0)
+    assert all(np.array_equal(a.paths, b.paths) for a, b in zip(out, again))
+
+
+def test_conditioning_recovers_a_curve_of_the_model_from_its_first_part(model):
+    """Condition on the first 8 points of one of the model's own curves (in the same window).
+
+    The posterior follows that curve much more closely than the prior's samples do.
+    """
+    m = _hall()
+    frame = MapFrame.build(m, align_to_walls=False)
+    off = np.array([[0, 4]])  # a window over the corridor
+    padded = np.pad(frame.model_blocked, 40, constant_values=True)
+    win = padded[44:84, 40:80][None]
+    r = sample_windows(model.draws(win, 3), model.embedding, win, 12, max_attempts=5000)
+    assert len(r.weights) >= 6
+    s = CompletionSettings(kinematic_share=0.0, log_speed_sd=0.0)
+    post_err, prior_err = [], []
+    rng = np.random.default_rng(0)
+    for w in r.weights:
+        world = frame.to_world(model.embedding.evaluate(w[None], np.linspace(0, 1, 400))[0] + off[0])
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(world, axis=0), axis=1))])
+        a = 0.4 * arc[-1] + 0.4 * 0.8 * np.arange(-7, 13)  # 8 observed and 12 future points at 0.8 m/s
+        if a[0] < 0 or a[-1] > arc[-1]:
+            continue
+        pts = np.stack([np.interp(a, arc, world[:, 0]), np.interp(a, arc, world[:, 1])], axis=1)
+        obs = Observation(0.4 * np.arange(8), pts[:8])
+        c = _complete_chunk(model, frame, [obs], s, rng, off)[0]
+        post_err.append(np.linalg.norm(c.paths[:, 1:] - pts[8:], axis=-1).mean())
+        p = prior_completions(model, frame, [obs], s, seed=1)[0]
+        prior_err.append(np.linalg.norm(p.paths[:, 1:] - pts[8:], axis=-1).mean())
+    assert len(post_err) >= 3
+    assert np.mean(post_err) < 0.6 * np.mean(prior_err), (np.mean(post_err), np.mean(prior_err))
+
+
+def test_walk_follows_a_curve_at_a_speed_and_goes_straight_on_past_its_end():
+    curve = np.stack([np.linspace(0, 2, 21), np.zeros(21)], axis=1)[None]
+    poses = walk(curve, np.array([[5.0, 1.0]]), np.array([1.0]), np.arange(5.0))
+    assert np.allclose(poses[0], [[5, 1], [6, 1], [7, 1], [8, 1], [9, 1]])
+
+
+def test_a_person_inside_an_obstacle_may_walk_out_of_it():
+    """Annotated heads over a shop facade: a track inside blocked cells still gets completions."""
+    m = _hall()
+    data = m.data.copy()
+    data[58:62, 50:150] = 100  # a thin "facade" the track runs along, inside it
+    m2 = OccupancyMap(data, 0.1)
+    frame = MapFrame.build(m2)
+    obs = Observation(0.4 * np.arange(8), np.stack([6.0 + 0.5 * np.arange(8), np.full(8, 6.0)], axis=1))
+    tol = frame.depth_at(obs.xy).max()
+    assert 0 < tol < 0.3
+    out = complete(load_model(default_model_path()), frame, [obs], seed=0)[0]
+    walked = np.linalg.norm(out.paths[:, -1] - out.paths[:, 0], axis=1)
+    assert np.median(walked) > 2.0  # not all stopped where they stand
+    assert (frame.depth_at(out.paths) <= tol + 0.1 + 1e-9).all()
+
+
+def test_other_models_say_completions_need_a_mixture():
+    from octnet_core.errors import OctnetError
+    from octnet_core.methods import shipped_model_path
+
+    cvae = load_model(shipped_model_path("cvae"))
+    with pytest.raises(OctnetError, match="Gaussian mixture"):
+        complete(cvae, MapFrame.build(_hall()), [_walker()])
+
+
+def test_constant_velocity_baselines_and_min_ade_fde():
+    t = 0.4 * np.arange(30)
+    tracks = [Track("a", t, np.stack([1.0 * t, 0 * t], 1)), Track("b", t, np.stack([0 * t, 0.5 * t], 1))]
+    cases = track_cases(tracks)
+    assert len(cases.observations) == 2 * 11 and cases.future.shape == (22, 12, 2)
+    ade, fde = min_ade_fde(constant_velocity(cases), cases.future)
+    assert np.allclose(ade, 0) and np.allclose(fde, 0)  # straight lines: exact
+    heading_sd, speed_sd = fit_velocity_noise(cases)
+    assert heading_sd < 1e-6 and speed_sd < 1e-6
+    noisy = noisy_velocity(cases, 0.3, 0.2, k=20, seed=0)
+    assert noisy.shape == (22, 20, 12, 2)
+    ade_n, _ = min_ade_fde(noisy, cases.future)
+    assert (ade_n > 0).all() and ade_n.mean() < 0.5
+
+
+def test_finished_tracks_move_the_prediction_towards_them(model):
+    m = _hall()
+    s = PredictionSettings(trajectories_per_window=10)
+    lane = [np.stack([np.linspace(1.0, 19.0, 60), np.full(60, 4.5) + 0.05 * np.sin(np.arange(60) + k)], 1)
+            for k in range(30)]
+    base = predict(model, m, s, seed=0)
+    learnt = predict(model, m, s, seed=0, observed=lane)
+    assert base.weights is None or np.allclose(base.weights, 1)
+    assert learnt.n_observed > 0 and len(learnt.weights) == len(learnt.trajectories)
+    runs = learnt.trajectories[-learnt.n_observed:]
+    assert np.abs(runs[..., 1] - 4.5).max() < 0.3  # the runs are the observed lane, in metres
+    on_lane = (np.abs(np.arange(m.shape[0]) * 0.1 + 0.05 - 4.5) < 0.3)[:, None] & (np.arange(m.shape[1]) < 190)[None]
+    free = ~m.blocked()
+
+    def share(p):
+        h = heat_map(m, list(p.trajectories), 0.5, p.weights)
+        return h[on_lane & free].sum() / h[free].sum()
+
+    assert share(learnt) > 2 * share(base)
+    # observed_weight 0: windows the lane crosses take their density from it alone
+    alone = predict(model, m, PredictionSettings(trajectories_per_window=10, observed_weight=0.0), seed=0,
+                    observed=lane)
+    assert share(alone) > share(learnt)
+
+
+def test_weighted_visits():
+    m = OccupancyMap(np.zeros((10, 10), np.int8), 1.0)
+    lines = [np.array([[0.5, 0.5], [0.5, 5.5]]), np.array([[0.5, 0.5], [5.5, 0.5]])]
+    v = visits(m, lines, np.array([2.0, 0.5]))
+    assert v[0, 0] == 2.5 and v[3, 0] == 2.0 and v[0, 3] == 0.5
+
+
+def test_same_building_keeps_a_growing_map_and_drops_another():
+    m = _hall()
+    grown = OccupancyMap(np.pad(m.data, ((0, 30), (0, 50)), constant_values=-1), 0.1)  # more unknown around
+    assert same_building(m, grown)
+    refined = m.data.copy()
+    refined[45:50, 100:110] = 100  # a new obstacle seen
+    assert same_building(m, OccupancyMap(refined, 0.1))
+    other = OccupancyMap(np.where(m.data == 0, 100, 0).astype(np.int8), 0.1)
+    assert not same_building(m, other)
+    assert not same_building(m, OccupancyMap(m.data, 0.05))
+    assert not same_building(m, OccupancyMap(m.data, 0.1, (40.0, 0.0, 0.0)))  # somewhere else entirely
+
+
+def _scene(tmp_path):
+    m = _hall()
+    write_map_server_yaml(m, tmp_path / "hall.yaml")
+    rows = ["t,person,x,y,split"]
+    rng = np.random.default_rng(0)
+    for k in range(12):
+        y = (5.0 if k % 4 < 2 else 7.0) + 0.1 * rng.random()  # two lanes, both in both halves
+        x = np.arange(3.0, 18.0, 0.5)
+        rows += [f"{0.4 * i:.1f},{k},{xx:.3f},{y:.3f},{'reference' if k % 2 else 'test'}" for i, xx in enumerate(x)]
+    (tmp_path / "tracks.csv").write_text("\n".join(rows) + "\n")
+    return tmp_path / "hall.yaml", tmp_path / "tracks.csv"
+
+
+def test_complete_and_evaluate_completions_commands(tmp_path, capsys):
+    yaml, csv = _scene(tmp_path)
+    out = tmp_path / "c.json"
+    assert main(["complete", "--map", str(yaml), "--track", str(csv), "--person", "3", "--out", str(out),
+                 "--plot", str(tmp_path / "c.png")]) == 0
+    data = json.loads(out.read_text())
+    assert list(data["people"]) == ["3"] and np.array(data["people"]["3"]["paths"]).shape == (20, 13, 2)
+    assert (tmp_path / "c.png").stat().st_size > 1000
+    assert main(["complete", "--map", str(yaml), "--track", str(csv), "--person", "99", "--out", str(out)]) == 2
+    assert "no person '99'" in capsys.readouterr().err
+    js = tmp_path / "e.json"
+    assert main(["evaluate-completions", "--map", str(yaml), "--tracks", str(csv), "--split", "test",
+                 "--noise-from", str(csv), "--stride", "5", "--json", str(js)]) == 0
+    table = capsys.readouterr().out
+    for name in ("completions (K = 20)", "posterior alone", "prior without conditioning", "constant velocity (K = 1)",
+                 "heading/speed noise"):
+        assert name in table
+    rows = json.loads(js.read_text())["rows"]
+    cv = rows["constant velocity (K = 1)"]
+    assert cv["min_ade_m"] < 1e-6  # these people walk straight: constant velocity is exact
+    ours = rows["octnet-normal completions (K = 20)"]
+    assert ours["min_ade_m"] < 0.3
+
+
+def test_evaluate_tracks_learns_from_observed_tracks(tmp_path, capsys):
+    yaml, csv = _scene(tmp_path)
+    js0, js1 = tmp_path / "0.json", tmp_path / "1.json"
+    base = ["evaluate-tracks", "--map", str(yaml), "--tracks", str(csv), "--split", "test"]
+    assert main(base + ["--json", str(js0)]) == 0
+    assert main(base + ["--observed", str(csv), "--observed-split", "reference", "--json", str(js1)]) == 0
+    name = "octnet-normal (the node's defaults)"
+    r0, r1 = (json.loads(p.read_text()) for p in (js0, js1))
+    assert r1["observed_tracks"] == 6
+    assert r1["rows"][name]["auc_tracked"] > r0["rows"][name]["auc_tracked"] + 0.05
+    assert r1["rows"][name]["recall_m"] < r0["rows"][name]["recall_m"]
+    assert main(base + ["--observed-fraction", "0.5"]) == 2
+    assert "need --observed" in capsys.readouterr().err
+
+
+def test_batched_cholesky_and_solves_match_numpy():
+    from octnet_core.completion import backward, cholesky, forward
+
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(5, 3, 8, 8))
+    spd = a @ np.swapaxes(a, -1, -2) + 0.5 * np.eye(8)
+    b = rng.normal(size=(5, 3, 8))
+    low = cholesky(spd)
+    assert np.allclose(low, np.linalg.cholesky(spd))
+    assert np.allclose(backward(low, forward(low, b)), np.linalg.solve(spd, b[..., None])[..., 0])
