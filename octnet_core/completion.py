@@ -24,12 +24,15 @@ constant-velocity predictor with noise, as a mixture component -- and every cand
 drawn about the person's (``log_speed_sd``). The map's candidates are also weighed by the person's
 motion: one is kept with probability ``exp(-turn^2 / (2 heading_sd^2))``, turn = its overall
 direction against the last step's (the components' diagonal covariances carry no momentum, so a
-curve conditioned on the points can still turn back right after them; measured on ETH). Completions are checked against the map at
-its own resolution; if too few are wholly free after ``completion_rounds`` rounds, the rest are
-the candidates with the longest free beginning, stopping (holding their last free pose) where
-they would meet an obstacle or unknown space. Every returned completion lies in free space, or,
-for a person observed inside what the map calls blocked (a head annotated over a shop facade),
-no deeper in blocked cells than the person already was (at most ``MAX_TOLERANCE``).
+curve conditioned on the points can still turn back right after them; measured on ETH).
+
+Completions are checked against the map at its own resolution, whole segments included; if too
+few are wholly free after ``completion_rounds`` rounds, the rest are the candidates with the
+longest free beginning, stopping (holding their last free pose) where they would meet an
+obstacle or unknown space. Every returned completion lies in free space, or, for a person
+observed inside what the map calls blocked (a head annotated over a shop facade), no deeper in
+blocked cells than the person already was (at most ``MAX_TOLERANCE``), or than
+``obstacle_tolerance`` (default 0).
 """
 from __future__ import annotations
 
@@ -404,7 +407,7 @@ def cholesky(a: np.ndarray) -> np.ndarray:
 
 
 def forward(low: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Solve ``L x = b`` for lower-triangular ``L`` ``(..., n, n)`` and ``b`` ``(..., n)``, vectorised over the batch."""
+    """Solve ``L x = b`` for lower-triangular ``L`` ``(..., n, n)`` and ``b`` ``(..., n)`` (batched)."""
     x = np.zeros(np.broadcast_shapes(low.shape[:-1], b.shape))
     for i in range(low.shape[-1]):
         x[..., i] = (b[..., i] - np.einsum("...k,...k->...", low[..., i, :i], x[..., :i])) / low[..., i, i]

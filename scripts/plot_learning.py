@@ -1,6 +1,6 @@
 """Table and plot of the prior learning from observed tracks (the JSONs of scripts/people.sh).
 
-    python scripts/plot_learning.py OUT_DIR [--png docs/learning.png]
+Usage: python scripts/plot_learning.py OUT_DIR [--png docs/learning.png]
 """
 from __future__ import annotations
 
