@@ -17,6 +17,8 @@ Data flows one way: map -> windows -> features -> model -> samples -> prior.
 - routes: window samples joined into routes, and the representative ones
 - prediction: a whole map's trajectories and routes; heatmap: the prior's density per cell
 - tracks, scenes, track_eval: real tracks; real scenes as training windows; scores against people
+- completion, completion_eval: observed tracks completed (the mixture conditioned on them);
+  minADE/minFDE and the constant-velocity baselines
 - metrics, evaluation: distances, MTD/coverage, the comparison protocol
 - plotting, cli: pictures and the ``octnet`` command
 """
