@@ -14,6 +14,7 @@ while finished tracks keep the node re-predicting (learning must not block compl
 from __future__ import annotations
 
 import argparse
+import struct
 import sys
 import time
 from pathlib import Path
@@ -94,11 +95,11 @@ def over_dds(yaml: Path, repeats: int) -> None:
 
         arrived: dict[int, list[float]] = {}
 
-        def on_path(p) -> None:
-            arrived.setdefault(p.header.stamp.sec * 1_000_000_000 + p.header.stamp.nanosec, []).append(
-                time.perf_counter())
+        def on_path(raw: bytes) -> None:  # serialized: this process's own deserializing is not timed
+            sec, nanosec = struct.unpack_from("<iI", raw, 4)  # after the CDR encapsulation: header.stamp
+            arrived.setdefault(sec * 1_000_000_000 + nanosec, []).append(time.perf_counter())
 
-        node.create_subscription(PathMsg, "predicted_paths/conditioned", on_path, CONDITIONED_QOS)
+        node.create_subscription(PathMsg, "predicted_paths/conditioned", on_path, CONDITIONED_QOS, raw=True)
         obs_pub = node.create_publisher(PathMsg, "observed_tracks", OBSERVED_QOS)
         done_pub = node.create_publisher(PathMsg, "observed_tracks/complete", OBSERVED_QOS)
         pub = start_node("octnet_ros.map_publisher", env, f"yaml_filename:={yaml}")

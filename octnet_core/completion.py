@@ -6,9 +6,13 @@ A person's recent positions are linear observations of those weights, ``y_i = Ph
 with ``e ~ N(0, sigma^2)``, so conditioning is closed-form: each component's Gaussian is
 conditioned on the points and the components are reweighted by their marginal likelihood
 ``N(y; Phi mu_q, Phi S_q Phi^T + sigma^2 I)``. The unknown tau of the observed points is searched:
-hypotheses (tau of the last point) x (tau per cell of arc length, i.e. how long the person's
-trajectory is in the window) put each point at ``tau_last - rate x (arc length to the last
-point)``, and the hypotheses are mixed like components, by marginal likelihood (uniform prior).
+for each component, the last point is put at the tau of the component's mean curve nearest to
+it (and 2 cells of arc length before and after), and every other point at the tau where that
+mean curve is as much arc length earlier as the point is back along the track
+(:func:`_aligned_taus`); the hypotheses are mixed like components, by marginal likelihood
+(uniform prior). A component whose mean curve runs the other way, or passes far away, explains
+the points badly and gets little weight. (``ALIGN = False``: a grid of hypotheses shared by all
+components, tau of the last point x tau per cell; measured worse.)
 
 Per observed track: one model window is cut from the map (on the same grid along the walls as
 :func:`~octnet_core.prediction.predict` uses) around the span of the track and its likely
@@ -52,8 +56,12 @@ from .windows import DEFAULT_CELL_SIZE, resample_blocked
 HISTORY_POINTS = 8  # observed points conditioned on at most (the latest, spread over the history)
 TAU_LAST = np.linspace(0.1, 0.9, 9)  # hypotheses: tau of the last observed point
 PATH_CELLS = np.geomspace(16.0, 96.0, 4)  # hypotheses: the person's path length in the window (cells)
-TOP_COMPONENTS = 24  # the most probable mixture components of a window are conditioned (prior weight)
-MIN_TAU = -0.05  # an observed point may sit this far before the curve's start
+TOP_COMPONENTS = 64  # at most this many of a window's components (by prior weight) are conditioned: all of the
+#                     shipped models' 60 (24 was faster and worse for the posterior alone: docs/RESULTS.md)
+MIN_TAU = -0.05
+ALIGN = True  # tau hypotheses aligned to each component's mean curve (False: the grid)
+ALIGN_POINTS = 101  # the mean curves are searched at this many tau
+ALIGN_SHIFTS = np.array([-2.0, 0.0, 2.0])  # cells of arc length: the last point at, before, after the nearest  # an observed point may sit this far before the curve's start
 CURVE_POINTS = 64  # the followed part of a curve is evaluated at this many tau
 CHUNK = 1  # observations conditioned in one batch: larger batches measured no faster per track (they are
 #           already batches of 80 candidates), and one at a time lets a caller stream them
@@ -304,19 +312,16 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
         logp = np.take_along_axis(logp, top, 1)
         mu, sd = np.take_along_axis(mu, top[..., None], 1), np.take_along_axis(sd, top[..., None], 1)
     q = logp.shape[1]
-    t_last, rate = np.meshgrid(TAU_LAST, 1.0 / PATH_CELLS, indexing="ij")
-    t_last, rate = t_last.ravel(), rate.ravel()  # (H,)
-    tau = t_last[None, :, None] - rate[None, :, None] * p.back[:, None, :]  # (B, H, n)
-    ok_h = np.where(p.mask[:, None, :], tau >= MIN_TAU, True).all(axis=2)  # (B, H)
-    phi = emb.basis(tau.reshape(-1)).reshape(*tau.shape, m_basis)  # (B, H, n, M)
+    tau, t_last, ok_h = _aligned_taus(emb, mu, p) if ALIGN else _grid_taus(p, q)  # (B, H, Q, n), (B, H, Q) x 2
+    phi = emb.basis(tau.reshape(-1)).reshape(*tau.shape, m_basis)  # (B, H, Q, n, M)
     noise = np.where(p.mask, s.observation_noise / frame.cell_size, MASKED_SD) ** 2  # (B, n) cells^2
     var = sd ** 2
-    loglik = np.zeros((b, len(t_last), q))
+    loglik = np.zeros(t_last.shape)
     solved = []
     for d in range(2):  # x, then y: independent given the component
         md, vd = mu[..., d * m_basis:(d + 1) * m_basis], var[..., d * m_basis:(d + 1) * m_basis]  # (B, Q, M)
-        pred = np.einsum("bhnm,bqm->bhqn", phi, md)  # (B, H, Q, n)
-        cov = (phi[:, :, None] * vd[:, None, :, None, :]) @ np.swapaxes(phi, -1, -2)[:, :, None]  # (B, H, Q, n, n)
+        pred = np.einsum("bhqnm,bqm->bhqn", phi, md)  # (B, H, Q, n)
+        cov = (phi * vd[:, None, :, None, :]) @ np.swapaxes(phi, -1, -2)  # (B, H, Q, n, n)
         cov += noise[:, None, None, :, None] * np.eye(HISTORY_POINTS)
         resid = np.where(p.mask[:, None, None, :], p.local[:, None, None, :, d] - pred, 0.0)
         chol = cholesky(cov)
@@ -324,7 +329,8 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
         logdet = 2.0 * np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(-1)
         loglik += -0.5 * ((z * z).sum(-1) + logdet)
         solved.append(chol)
-    score = np.where(ok_h[:, :, None], loglik + logp[:, None, :], -np.inf).reshape(b, -1)  # (B, H*Q)
+    ok_h = ok_h | ~ok_h.any(axis=(1, 2), keepdims=True)  # no hypothesis fits a track: all of them compete
+    score = np.where(ok_h, loglik + logp[:, None, :], -np.inf).reshape(b, -1)  # (B, H*Q)
     score -= score.max(axis=1, keepdims=True)
     prob = np.exp(score)
     prob /= prob.sum(axis=1, keepdims=True)
@@ -343,7 +349,7 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
         h_f, q_f = h_i.ravel(), q_i.ravel()
         # Matheron's rule: a prior draw, corrected by the residual of a simulated observation
         w = mu[bb, q_f] + sd[bb, q_f] * rng.standard_normal((len(bb), 2 * m_basis))
-        ph = phi[bb, h_f]  # (D, n, M)
+        ph = phi[bb, h_f, q_f]  # (D, n, M)
         for d in range(2):
             sl = slice(d * m_basis, (d + 1) * m_basis)
             y_sim = np.einsum("dnm,dm->dn", ph, w[:, sl]) + np.sqrt(noise[bb]) * rng.standard_normal(ph.shape[:2])
@@ -351,7 +357,8 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
             chol = solved[d][bb, h_f, q_f]
             gain = backward(chol, forward(chol, r))  # C^-1 r, (D, n)
             w[:, sl] += var[bb, q_f][:, sl] * np.einsum("dnm,dn->dm", ph, gain)
-        taus = t_last[h_f, None] + (1.0 - t_last[h_f, None]) * np.linspace(0.0, 1.0, CURVE_POINTS)[None]
+        start = t_last[bb, h_f, q_f][:, None]
+        taus = start + (1.0 - start) * np.linspace(0.0, 1.0, CURVE_POINTS)[None]
         curves = _evaluate_at(emb, w, taus) + p.offsets[bb, None, :]  # (D, C, 2) model grid cells
         world = frame.to_world(curves)
         # the person's own motion: straight on, the heading drawn about the last step's
@@ -387,6 +394,44 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
         cut = np.arange(len(paths)) >= len(good)
         out.append(Completion(paths, times, cut, float(p.speed[k])))
     return out
+
+
+def _grid_taus(p: "_Prepared", q: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Tau hypotheses on a grid: (tau of the last point) x (tau per cell), the same for every component."""
+    t_last, rate = np.meshgrid(TAU_LAST, 1.0 / PATH_CELLS, indexing="ij")
+    t_last, rate = t_last.ravel(), rate.ravel()  # (H,)
+    tau = t_last[None, :, None] - rate[None, :, None] * p.back[:, None, :]  # (B, H, n)
+    ok = np.where(p.mask[:, None, :], tau >= MIN_TAU, True).all(axis=2)  # (B, H)
+    b, h = ok.shape
+    return (np.broadcast_to(tau[:, :, None], (b, h, q, tau.shape[-1])),
+            np.broadcast_to(t_last[None, :, None], (b, h, q)), np.broadcast_to(ok[:, :, None], (b, h, q)))
+
+
+def _aligned_taus(emb, mu: np.ndarray, p: "_Prepared") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Tau hypotheses aligned to each component's mean curve.
+
+    The last observed point sits at the tau of the mean curve's nearest point (and ``ALIGN_SHIFTS``
+    cells of arc length either side of it); every other point at the tau where the mean curve is
+    that point's arc length (back along the track) earlier. -> taus ``(B, H, Q, n)``, tau of the
+    last point ``(B, H, Q)``, valid ``(B, H, Q)`` (no point before the curve's start).
+    """
+    m = emb.n_basis
+    t = np.linspace(0.0, 1.0, ALIGN_POINTS)
+    k = emb.basis(t)  # (T, M)
+    curve = np.stack([mu[..., :m] @ k.T, mu[..., m:] @ k.T], axis=-1)  # (B, Q, T, 2) cells
+    arc = np.concatenate([np.zeros(curve.shape[:2] + (1,)),
+                          np.cumsum(np.linalg.norm(np.diff(curve, axis=2), axis=-1), axis=2)], axis=2)  # (B, Q, T)
+    near = np.linalg.norm(curve - p.local[:, None, None, -1, :], axis=-1).argmin(axis=2)  # (B, Q)
+    at = np.take_along_axis(arc, near[..., None], 2)[..., 0]  # (B, Q) arc length of the last point
+    target = at[:, None, :, None] + ALIGN_SHIFTS[None, :, None, None] - p.back[:, None, None, :]  # (B, H, Q, n)
+    idx = (arc[:, None, :, None, :] <= target[..., None]).sum(-1) - 1  # (B, H, Q, n)
+    idx = np.clip(idx, 0, ALIGN_POINTS - 2)
+    bq = arc[:, None, :, None, :]
+    a0 = np.take_along_axis(bq, idx[..., None], -1)[..., 0]
+    a1 = np.take_along_axis(bq, idx[..., None] + 1, -1)[..., 0]
+    tau = t[idx] + (t[1] - t[0]) * np.clip((target - a0) / np.maximum(a1 - a0, 1e-9), 0.0, 1.0)
+    ok = np.where(p.mask[:, None, None, :], target >= 0, True).all(axis=-1) & (target[..., -1] <= arc[:, None, :, -1])
+    return tau, tau[..., -1], ok
 
 
 def cholesky(a: np.ndarray) -> np.ndarray:

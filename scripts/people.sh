@@ -24,3 +24,4 @@ for s in eth hotel zara01 zara02; do
   done
 done
 .venv/bin/python scripts/plot_learning.py "$OUT"
+.venv/bin/python scripts/plot_learning.py "$OUT" --png /dev/null --heat $R/hotel "$MODELS/without_hotel" --heat-png docs/learning_heat.png > /dev/null

@@ -1,6 +1,7 @@
 """Table and plot of the prior learning from observed tracks (the JSONs of scripts/people.sh).
 
 Usage: python scripts/plot_learning.py OUT_DIR [--png docs/learning.png]
+       [--heat SCENE_DIR MODEL --heat-png docs/learning_heat.png]   (the prior's heat map as it learns)
 """
 from __future__ import annotations
 
@@ -16,7 +17,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("out", type=Path)
     ap.add_argument("--png", type=Path, default=Path("docs/learning.png"))
+    ap.add_argument("--heat", nargs=2, metavar=("SCENE_DIR", "MODEL"))
+    ap.add_argument("--heat-png", type=Path, default=Path("docs/learning_heat.png"))
     args = ap.parse_args()
+    if args.heat:
+        heat_figure(Path(args.heat[0]), args.heat[1], args.heat_png)
     rows = {}
     for s in SCENES:
         for f in FRACTIONS:
@@ -55,6 +60,49 @@ def main() -> None:
     args.png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.png)
     print(f"\nwrote {args.png}")
+
+
+def heat_figure(scene: Path, model_path: str, png: Path) -> None:
+    """Draw the default prediction's heat map with 0, 10, 30 and 100 % of the reference half observed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from octnet_core.heatmap import heat_map
+    from octnet_core.maps import read_map_server_yaml
+    from octnet_core.methods import load_model
+    from octnet_core.prediction import PredictionSettings, predict
+    from octnet_core.tracks import read_tracks
+
+    m = read_map_server_yaml(scene / "map.yaml")
+    ref = read_tracks(scene / "tracks.csv", "reference")
+    test = read_tracks(scene / "tracks.csv", "test")
+    model = load_model(model_path)
+    order = np.random.default_rng(0).permutation(len(ref))  # as evaluate-tracks --observed-fraction, --seed 0
+    fig, axes = plt.subplots(1, len(FRACTIONS), figsize=(3.2 * len(FRACTIONS), 3.6), dpi=110)
+    h, w = m.shape
+    for ax, f in zip(axes, FRACTIONS):
+        pick = np.sort(order[:int(round(float(f) * len(ref)))])
+        p = predict(model, m, PredictionSettings(), 0, observed=[ref[i].xy for i in pick])
+        heat = heat_map(m, list(p.trajectories), 0.5, p.weights)
+        heat = np.where(m.blocked(), np.nan, heat)
+        ax.imshow(heat, origin="lower", cmap="magma", interpolation="nearest")
+        for t in test:
+            g = m.world_to_grid(t.xy)
+            ax.plot(g[:, 0], g[:, 1], color="cyan", lw=0.3, alpha=0.4)
+        ax.set_title(f"{float(f) * 100:.0f} % observed", fontsize=9)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.set_xlim(0, w)
+        ax.set_ylim(0, h)
+    fig.suptitle(f"{scene.name}: the prior's heat map as it learns (cyan: test-half people, never observed)",
+                 fontsize=9)
+    fig.tight_layout()
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png)
+    print(f"wrote {png}")
 
 
 if __name__ == "__main__":
