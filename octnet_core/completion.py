@@ -58,10 +58,10 @@ TAU_LAST = np.linspace(0.1, 0.9, 9)  # hypotheses: tau of the last observed poin
 PATH_CELLS = np.geomspace(16.0, 96.0, 4)  # hypotheses: the person's path length in the window (cells)
 TOP_COMPONENTS = 64  # at most this many of a window's components (by prior weight) are conditioned: all of the
 #                     shipped models' 60 (24 was faster and worse for the posterior alone: docs/RESULTS.md)
-MIN_TAU = -0.05
+MIN_TAU = -0.05  # grid hypotheses: an observed point may sit this far before the curve's start
 ALIGN = True  # tau hypotheses aligned to each component's mean curve (False: the grid)
 ALIGN_POINTS = 101  # the mean curves are searched at this many tau
-ALIGN_SHIFTS = np.array([-2.0, 0.0, 2.0])  # cells of arc length: the last point at, before, after the nearest  # an observed point may sit this far before the curve's start
+ALIGN_SHIFTS = np.array([-2.0, 0.0, 2.0])  # cells of arc length: the last point at, before, after the nearest
 CURVE_POINTS = 64  # the followed part of a curve is evaluated at this many tau
 CHUNK = 1  # observations conditioned in one batch: larger batches measured no faster per track (they are
 #           already batches of 80 candidates), and one at a time lets a caller stream them
