@@ -182,6 +182,18 @@ def path_to_observation(msg: Path, map_frame: str):
     """
     from octnet_core.completion import Observation
 
+    xy = path_points(msg, map_frame)
+    t = np.array([p.header.stamp.sec + 1e-9 * p.header.stamp.nanosec for p in msg.poses])
+    if not (np.diff(t) > 0).all():
+        raise ValueError("its pose stamps do not increase strictly (each pose needs its own time stamp)")
+    return Observation(t, xy)
+
+
+def path_points(msg: Path, map_frame: str) -> np.ndarray:
+    """Validate a track (nav_msgs/Path) -> ``(T, 2)`` metres; ValueError naming what is wrong.
+
+    Wrong: another frame than the map's (the path's or a pose's), fewer than 2 poses, non-finite positions.
+    """
     frame = msg.header.frame_id
     if frame != map_frame:
         raise ValueError(f"it is in frame '{frame}', not the map's '{map_frame}'")
@@ -191,22 +203,6 @@ def path_to_observation(msg: Path, map_frame: str):
     others = {p.header.frame_id for p in msg.poses} - {"", map_frame}
     if others:
         raise ValueError(f"poses in frame(s) {', '.join(sorted(others))}, not the map's '{map_frame}'")
-    t = np.array([p.header.stamp.sec + 1e-9 * p.header.stamp.nanosec for p in msg.poses])
-    xy = np.array([(p.pose.position.x, p.pose.position.y) for p in msg.poses], dtype=np.float64)
-    if not np.isfinite(xy).all():
-        raise ValueError("it has non-finite positions")
-    if not (np.diff(t) > 0).all():
-        raise ValueError("its pose stamps do not increase strictly (each pose needs its own time stamp)")
-    return Observation(t, xy)
-
-
-def path_points(msg: Path, map_frame: str) -> np.ndarray:
-    """Validate a finished track (nav_msgs/Path) -> ``(T, 2)`` metres; ValueError naming what is wrong."""
-    frame = msg.header.frame_id
-    if frame != map_frame:
-        raise ValueError(f"it is in frame '{frame}', not the map's '{map_frame}'")
-    if len(msg.poses) < 2:
-        raise ValueError(f"it has {len(msg.poses)} poses; a track needs at least 2")
     xy = np.array([(p.pose.position.x, p.pose.position.y) for p in msg.poses], dtype=np.float64)
     if not np.isfinite(xy).all():
         raise ValueError("it has non-finite positions")

@@ -205,16 +205,22 @@ class Predictor(Node):
         with self._obs_cond:
             return None if self._obs_map is None else (self._obs_map.header.frame_id or "map")
 
-    def _on_observed(self, msg: Path) -> None:
-        """Validate one person's track so far and queue it for the completion worker."""
+    def _validated(self, msg: Path, convert, what: str):
+        """Convert a track message against the latest map's frame; None, and one warning, if it is bad."""
         frame = self._map_frame_id()
         if frame is None:
-            self.get_logger().warning("ignoring an observed track: no map has been received yet")
-            return
+            self.get_logger().warning(f"ignoring {what}: no map has been received yet")
+            return None
         try:
-            obs = path_to_observation(msg, frame)
+            return convert(msg, frame)
         except ValueError as e:
-            self.get_logger().warning(f"ignoring an observed track: {e}")
+            self.get_logger().warning(f"ignoring {what}: {e}")
+            return None
+
+    def _on_observed(self, msg: Path) -> None:
+        """Validate one person's track so far and queue it for the completion worker."""
+        obs = self._validated(msg, path_to_observation, "an observed track")
+        if obs is None:
             return
         with self._obs_cond:
             self._obs_queue.append((msg.header.stamp, obs, time.perf_counter()))
@@ -222,14 +228,8 @@ class Predictor(Node):
 
     def _on_finished(self, msg: Path) -> None:
         """Keep a finished track of this building; predict again every ``relearn_every`` of them."""
-        frame = self._map_frame_id()
-        if frame is None:
-            self.get_logger().warning("ignoring a finished track: no map has been received yet")
-            return
-        try:
-            xy = path_points(msg, frame)
-        except ValueError as e:
-            self.get_logger().warning(f"ignoring a finished track: {e}")
+        xy = self._validated(msg, path_points, "a finished track")
+        if xy is None:
             return
         keep = self.get_parameter("max_observed_tracks").value
         with self._cond:

@@ -168,9 +168,26 @@ def test_finished_tracks_move_the_next_prediction_towards_them(ros_env, listener
             done_pub.publish(track_msg(xy, t))
         assert listener.spin_until(lambda: len(heat) >= 2, 60), "no prediction after 5 finished tracks"
         after = _heat_on_corridor(heat[-1], m)
+        # the same building, grown (unknown all round it, as a SLAM map grows): the tracks are kept;
+        # then another building (the map somewhere else): they are dropped
+        from octnet_core.maps import OccupancyMap
+        from octnet_ros.conversions import map_to_grid
+        from octnet_ros.qos import MAP_QOS
+
+        map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
+        grown = OccupancyMap(np.pad(m.data, 10, constant_values=-1), m.resolution,
+                             (m.origin[0] - 10 * m.resolution, m.origin[1] - 10 * m.resolution, 0.0))
+        elsewhere = OccupancyMap(m.data, m.resolution, (m.origin[0] + 100.0, m.origin[1], 0.0))
+        for other in (grown, elsewhere):
+            n = len(heat)
+            map_pub.publish(map_to_grid(other, "map", node.get_clock().now().to_msg()))
+            assert listener.spin_until(lambda: len(heat) > n, 60), "no prediction on the new map"
         assert pred.poll() is None
     finally:
         log = stop_node(pred)
         stop_node(pub)
-    assert "5 finished tracks learnt from" in log
+    lines = [ln for ln in log.splitlines() if "prediction: map" in ln]
+    assert "5 finished tracks learnt from" in lines[1] and "5 finished tracks learnt from" in lines[2]  # grown: kept
+    assert "another building: 5 finished tracks dropped" in log
+    assert "0 finished tracks learnt from" in lines[3]
     assert after > 1.2 * before, (before, after)
