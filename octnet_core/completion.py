@@ -40,13 +40,14 @@ blocked cells than the person already was (at most ``MAX_TOLERANCE``), or than
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .errors import OctnetError
-from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
+from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap, blocked_at
 from .orientation import MIN_TURN, aligned, wall_angle
 from .prediction import check_ranges, setting
 from scipy import ndimage
@@ -152,7 +153,7 @@ class MapFrame:
     grid_map: OccupancyMap  # the map on a grid along its walls (same map frame), or the map itself
     model_blocked: np.ndarray  # (h, w) bool, grid_map at cell_size
     cell_size: float
-    depth: np.ndarray  # (H, W) metres from each blocked cell to the nearest free cell (0 on free cells)
+    _depth: list = dataclasses.field(default_factory=list, repr=False)  # the depth grid, once it is needed
 
     @classmethod
     def build(cls, m: OccupancyMap, cell_size: float = DEFAULT_CELL_SIZE, align_to_walls: bool = True,
@@ -165,9 +166,20 @@ class MapFrame:
             if abs(turn) >= MIN_TURN:
                 g = aligned(m, turn)
         blocked = m.blocked(occupied_threshold)
-        depth = ndimage.distance_transform_edt(blocked) * m.resolution if (~blocked).any() \
-            else np.full(blocked.shape, np.inf)
-        return cls(m, blocked, g, resample_blocked(g, cell_size, occupied_threshold), float(cell_size), depth)
+        return cls(m, blocked, g, resample_blocked(g, cell_size, occupied_threshold), float(cell_size))
+
+    @property
+    def depth(self) -> np.ndarray:
+        """``(H, W)`` uint8: cells from each blocked cell to the nearest free one (0 on free cells, 255 at most).
+
+        Computed on first use (only tracks inside blocked cells, or a tolerance, need it) and kept:
+        a byte per cell, so a 25-million-cell map costs 25 MB, not 200.
+        """
+        if not self._depth:
+            d = ndimage.distance_transform_edt(self.blocked) if (~self.blocked).any() \
+                else np.full(self.blocked.shape, 255.0)
+            self._depth.append(np.minimum(np.ceil(d), 255).astype(np.uint8))
+        return self._depth[0]
 
     def depth_at(self, xy: np.ndarray) -> np.ndarray:
         """Metres ``(...)`` from free space of the cells under map-frame points ``(..., 2)`` (inf off the map)."""
@@ -176,7 +188,12 @@ class MapFrame:
         h, w = self.blocked.shape
         inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
         out = np.full(col.shape, np.inf)
-        out[inside] = self.depth[row[inside].astype(np.intp), col[inside].astype(np.intp)]
+        rr, cc = row[inside].astype(np.intp), col[inside].astype(np.intp)
+        if self.blocked[rr, cc].any():
+            cells = self.depth[rr, cc].astype(float)
+            out[inside] = np.where(cells >= 255, np.inf, cells * self.map.resolution)
+        else:
+            out[inside] = 0.0
         return out
 
     def to_cells(self, xy: np.ndarray) -> np.ndarray:
@@ -202,7 +219,10 @@ class MapFrame:
         sub = int(min(64, max(1, math.ceil(np.linalg.norm(seg, axis=-1).max() / (0.5 * res)))))
         f = (np.arange(sub) + 1.0) / sub
         pts = poses[:, :-1, None, :] + seg[:, :, None, :] * f[None, None, :, None]  # (D, P, sub, 2)
-        bad = self.depth_at(pts) > tolerance[:, None, None]
+        if (tolerance > 0).any():
+            bad = self.depth_at(pts) > tolerance[:, None, None]
+        else:  # free space only: the blocked grid itself
+            bad = blocked_at(self.blocked, self.map.world_to_grid(pts))
         hit = bad.any(axis=2)  # (D, P)
         return np.where(hit.any(axis=1), hit.argmax(axis=1), n)
 

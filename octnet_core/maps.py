@@ -102,14 +102,22 @@ class OccupancyMap:
         For grid coordinates ``(..., 2)`` (cells): True where the point is outside the map or in a
         blocked (occupied or unknown) cell.
         """
-        col = np.floor(g[..., 0])
-        row = np.floor(g[..., 1])
-        h, w = self.shape
-        inside = (col >= 0) & (col < w) & (row >= 0) & (row < h) & np.isfinite(col) & np.isfinite(row)
-        blocked = self.blocked(occupied_threshold)
-        out = np.ones(g.shape[:-1], dtype=bool)
-        out[inside] = blocked[row[inside].astype(np.intp), col[inside].astype(np.intp)]
-        return out
+        return blocked_at(self.blocked(occupied_threshold), g)
+
+
+def blocked_at(blocked: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """Look up grid points in a blocked mask.
+
+    ``(H, W)`` bool and grid coordinates ``(..., 2)`` (cells) -> ``(...)`` bool: True where the
+    point is outside the grid, not finite, or in a True cell.
+    """
+    col = np.floor(g[..., 0])
+    row = np.floor(g[..., 1])
+    h, w = blocked.shape
+    inside = (col >= 0) & (col < w) & (row >= 0) & (row < h) & np.isfinite(col) & np.isfinite(row)
+    out = np.ones(g.shape[:-1], dtype=bool)
+    out[inside] = blocked[row[inside].astype(np.intp), col[inside].astype(np.intp)]
+    return out
 
 
 def same_building(old: OccupancyMap, new: OccupancyMap, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD,

@@ -40,6 +40,7 @@ from octnet_core.heatmap import density_grid
 from octnet_core.maps import same_building
 from octnet_core.methods import default_model_path, load_model
 from octnet_core.prediction import PredictionSettings, predict, setting
+from octnet_core.windows import DEFAULT_CELL_SIZE
 
 from .cdr import encoding_matches, markers_cdr, path_cdr
 from .conversions import (clear_markers, completion_markers, density_to_grid, grid_to_map, headings, marker_parts,
@@ -252,6 +253,10 @@ class Predictor(Node):
         """Predict again when a parameter that shapes the prediction was changed."""
         if any(p.name in _REPREDICT for p in params):
             self._repredict(supersede=True)
+        if any(p.name in ("model_cell_size", "align_to_walls", "occupied_threshold", "max_cells") for p in params):
+            with self._obs_cond:  # the completions' map frame is built again with them
+                self._frame = None
+                self._obs_cond.notify()
 
     def _repredict(self, supersede: bool) -> bool:
         """Ask for a fresh prediction on the current map (False: there is none yet)."""
@@ -351,32 +356,45 @@ class Predictor(Node):
     # --- completion worker ------------------------------------------------------------------
     def _complete_work(self) -> None:
         while True:
-            with self._obs_cond:
-                while not self._obs_queue and not self._stop:
+            with self._obs_cond:  # wake for tracks, and for a new map (its frame is built before any track needs it)
+                while not self._obs_queue and not self._stop and (self._obs_map is None or self._frame_is_current()):
                     self._obs_cond.wait()
                 if self._stop:
                     return
                 batch, self._obs_queue = self._obs_queue, []
                 map_msg = self._obs_map
             try:
-                self._complete(batch, map_msg)
+                if not self._frame_is_current():
+                    self._build_frame(map_msg)
+                if batch:
+                    self._complete(batch)
             except Exception:  # a bug, not a bad track (those are warnings): log it whole, keep serving
                 if not self.context.ok():
                     return
                 self.get_logger().error(f"completion failed with an unexpected error:\n{traceback.format_exc()}")
 
-    def _complete(self, batch: list, map_msg: OccupancyGrid) -> None:
+    def _frame_is_current(self) -> bool:
+        """Tell whether the completions' map frame is built from the latest map (or that map was unusable)."""
+        return self._frame is not None and self._frame[0] is self._obs_map
+
+    def _build_frame(self, map_msg: OccupancyGrid) -> None:
+        """Prepare the latest map for completions (its grid along the walls at the model's cell size)."""
+        ps = self._settings()
+        try:
+            m = grid_to_map(map_msg, self.get_parameter("max_cells").value)
+            frame = MapFrame.build(m, ps.model_cell_size or DEFAULT_CELL_SIZE, ps.align_to_walls,
+                                   ps.occupied_threshold)
+        except OctnetError:  # the prediction worker warns about a bad map
+            frame = None
+        self._frame = (map_msg, map_msg.header.frame_id or "map", frame)
+
+    def _complete(self, batch: list) -> None:
         """Complete a batch of observed tracks on the latest map and publish each one's completions."""
-        s, ps = self._completion_settings(), self._settings()
-        if self._frame is None or self._frame[0] is not map_msg:
-            try:
-                m = grid_to_map(map_msg, self.get_parameter("max_cells").value)
-                frame = MapFrame.build(m, ps.model_cell_size or 0.25, ps.align_to_walls, ps.occupied_threshold)
-            except OctnetError as e:
-                self.get_logger().warning(f"cannot complete {len(batch)} observed track(s) on this map: {e}")
-                return
-            self._frame = (map_msg, map_msg.header.frame_id or "map", frame)
-        _, frame_id, frame = self._frame
+        s = self._completion_settings()
+        map_msg, frame_id, frame = self._frame
+        if frame is None:
+            self.get_logger().warning(f"cannot complete {len(batch)} observed track(s): the latest map is unusable")
+            return
         seed = self.get_parameter("seed").value
         width = max(2 * float(map_msg.info.resolution), 0.02)
         for stamp, obs, _ in batch:  # one at a time: each person's completions go out as soon as they are ready
