@@ -103,7 +103,7 @@ def over_dds(yaml: Path, repeats: int) -> None:
         obs_pub = node.create_publisher(PathMsg, "observed_tracks", OBSERVED_QOS)
         done_pub = node.create_publisher(PathMsg, "observed_tracks/complete", OBSERVED_QOS)
         pub = start_node("octnet_ros.map_publisher", env, f"yaml_filename:={yaml}")
-        pred = start_node("octnet_ros.predictor", env, "relearn_every:=1")
+        pred = start_node("octnet_ros.predictor", env, "relearn_every:=1", ros_args=("--log-level", "predictor:=debug"))
         try:
             end = time.time() + 60
             while node.count_subscribers("/observed_tracks") < 1 or node.count_publishers("/map") < 1:
@@ -155,6 +155,16 @@ def over_dds(yaml: Path, repeats: int) -> None:
         finally:
             log = stop_node(pred)
             stop_node(pub)
+        # the node's own figure per track: observed_tracks callback -> its last Path published
+        own = [float(ln.rsplit(" ", 2)[-2]) / 1000 for ln in log.splitlines()
+               if "observed track completed: received ->" in ln]
+        n1, n50 = repeats, 50 * max(3, repeats // 10)
+        if len(own) >= n1 + n50 + repeats:
+            own = own[-(n1 + n50 + repeats):]
+            print("  in the node (callback -> last Path published):")
+            print(f"    1 person                              {pct(own[:n1])}")
+            print(f"    50 people at once (each)              {pct(own[n1:n1 + n50])}")
+            print(f"    1 person while re-predicting          {pct(own[n1 + n50:])}")
         learnt = [line for line in log.splitlines() if "finished tracks learnt from" in line]
         print(f"  predictions during the run: {len(learnt)}; the last: ...{learnt[-1][-160:] if learnt else ''}")
 

@@ -397,14 +397,14 @@ class Predictor(Node):
             return
         seed = self.get_parameter("seed").value
         width = max(2 * float(map_msg.info.resolution), 0.02)
-        for stamp, obs, _ in batch:  # one at a time: each person's completions go out as soon as they are ready
+        for stamp, obs, received in batch:  # one at a time: each person's completions go out as soon as ready
             c = complete(self.model, frame, [obs], s, None if seed < 0 else seed + self._marker_id)[0]
             self._publish_completions(c, frame_id, stamp)
+            self.get_logger().debug(f"observed track completed: received -> {len(c.paths)} paths published "
+                                    f"{1000 * (time.perf_counter() - received):.2f} ms")
             self.conditioned_markers_pub.publish(completion_markers(c.paths, frame_id, stamp, width, self._marker_id,
                                                                     float(c.times[-1])))
             self._marker_id = (self._marker_id + len(c.paths)) % 1_000_000
-        self.get_logger().debug(f"{len(batch)} observed track(s) completed; the first arrived "
-                                f"{1000 * (time.perf_counter() - batch[0][2]):.1f} ms ago")
 
     def _publish_completions(self, c, frame_id: str, stamp) -> None:
         """One nav_msgs/Path per completion, header ``stamp``, pose j stamped ``stamp + c.times[j]``."""

@@ -48,8 +48,9 @@ def ros_session(node_name: str):
             rclpy.try_shutdown()
 
 
-def start_node(module: str, env: dict, *params: str, params_file: str | None = None) -> subprocess.Popen:
-    """Start ``python -m module --ros-args [--params-file F] -p NAME:=VALUE ...`` in its own process.
+def start_node(module: str, env: dict, *params: str, params_file: str | None = None,
+               ros_args: tuple[str, ...] = ()) -> subprocess.Popen:
+    """Start ``python -m module --ros-args [--params-file F] -p NAME:=VALUE ... [ros_args]`` in its own process.
 
     Its output goes to a temporary file, not a pipe: a pipe nobody reads fills up after 64 KB of
     log lines and then blocks the node's next log call (a soak of a thousand warnings did).
@@ -59,6 +60,7 @@ def start_node(module: str, env: dict, *params: str, params_file: str | None = N
         args += ["--params-file", params_file]
     for p in params:
         args += ["-p", p]
+    args += list(ros_args)
     log = tempfile.TemporaryFile(mode="w+")
     proc = subprocess.Popen(args, env=env, stdout=log, stderr=subprocess.STDOUT, text=True)
     proc.log_file = log
