@@ -31,33 +31,17 @@ def pct(v) -> str:
     return f"p50 {np.percentile(v, 50):7.1f} ms   p95 {np.percentile(v, 95):7.1f} ms   (n = {len(v)})"
 
 
-def tracks_on(m, n: int, seed: int = 0):
-    """``n`` straight walkers (8 poses, 0.4 s, 1.2 m/s) on free cells of ``m``, each in a free direction."""
-    from octnet_core.completion import Observation
-
-    rng = np.random.default_rng(seed)
-    free = np.argwhere(~m.blocked())
-    out = []
-    while len(out) < n:
-        r, c = free[rng.integers(len(free))]
-        a = rng.uniform(0, 2 * np.pi)
-        start = m.grid_to_world(np.array([c + 0.5, r + 0.5]))
-        xy = start + 1.2 * 0.4 * np.arange(8)[:, None] * np.array([np.cos(a), np.sin(a)])
-        if not m.cells_blocked(m.world_to_grid(xy)).any():
-            out.append(Observation(100.0 + 0.4 * np.arange(8), xy))
-    return out
-
-
 def in_process(m, repeats: int) -> None:
     import torch
 
-    from octnet_core.completion import MapFrame, _prepare, complete, CompletionSettings
+    from octnet_core.completion import CompletionSettings, MapFrame, _prepare, complete
+    from octnet_core.completion_eval import straight_walkers
     from octnet_core.methods import default_model_path, load_model
 
     torch.set_num_threads(1)
     model = load_model(default_model_path())
     frame = MapFrame.build(m)
-    obs = tracks_on(m, 50)
+    obs = straight_walkers(m, 50)
     s = CompletionSettings()
     complete(model, frame, obs[:2], s)  # warm up
     one, fifty, net = [], [], []
@@ -81,6 +65,7 @@ def in_process(m, repeats: int) -> None:
 
 
 def over_dds(yaml: Path, repeats: int) -> None:
+    from octnet_core.completion_eval import straight_walkers
     from octnet_core.maps import read_map_server_yaml
     from octnet_ros.testing import ros_session, start_node, stop_node
 
@@ -90,8 +75,7 @@ def over_dds(yaml: Path, repeats: int) -> None:
         from nav_msgs.msg import Path as PathMsg
 
         from octnet_ros.qos import CONDITIONED_QOS, OBSERVED_QOS
-        sys.path.insert(0, str(ROOT / "test"))
-        from test_ros_completions import track_msg
+        from octnet_ros.conversions import track_to_path as track_msg
 
         arrived: dict[int, list[float]] = {}
 
@@ -110,7 +94,7 @@ def over_dds(yaml: Path, repeats: int) -> None:
                 rclpy.spin_once(node, timeout_sec=0.1)
                 if time.time() > end:
                     raise SystemExit("nodes did not come up")
-            obs = tracks_on(m, 50, seed=1)
+            obs = straight_walkers(m, 50, seed=1)
             counter = [0]
 
             def send(batch) -> list[tuple[int, float]]:

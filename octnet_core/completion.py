@@ -134,8 +134,8 @@ class Completion:
 
     ``paths`` ``(K, P + 1, 2)`` metres, map frame, pose 0 the last observed position, pose j at
     ``times[j]`` seconds after it; ``cut`` ``(K,)``: the completion stops where it would have met an
-    obstacle (the fallback); ``speed`` m/s used; ``conditioned``: the model's posterior was used
-    (False: none of the model's candidates, only cut ones).
+    obstacle, or is one of the least plausible candidates (the fallback when too few are wholly
+    free and plausible); ``speed`` m/s, the person's observed speed.
     """
 
     paths: np.ndarray
@@ -357,7 +357,7 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
     want = s.conditioned_per_track
     times = s.times
     kept: list[list[np.ndarray]] = [[] for _ in range(b)]
-    spare: list[list[tuple[int, np.ndarray]]] = [[] for _ in range(b)]  # (free segments, poses) of cut ones
+    spare: list[list[tuple]] = [[] for _ in range(b)]  # (plausible, free segments, poses) of the others
     for _ in range(s.completion_rounds):
         need = np.array([want - sum(len(x) for x in kept[k]) for k in range(b)])
         if (need <= 0).all():

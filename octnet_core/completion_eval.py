@@ -56,6 +56,27 @@ def track_cases(tracks: list[Track], n_obs: int = N_OBS, n_future: int = N_FUTUR
     return Cases(obs, np.array(fut).reshape(-1, n_future, 2), np.array(ft).reshape(-1, n_future), np.array(who))
 
 
+def straight_walkers(m, n: int, seed: int = 0, speed: float = 1.2, points: int = 8, step: float = 0.4) -> list:
+    """Return ``n`` synthetic observed tracks on the free cells of map ``m``: people walking straight.
+
+    Each: ``points`` poses ``step`` s apart at ``speed`` m/s from a random free cell in a random
+    direction, every pose on a free cell (for demos and benches; tries at most 1000 n starts).
+    """
+    rng = np.random.default_rng(seed)
+    free = np.argwhere(~m.blocked())
+    out = []
+    for _ in range(1000 * n):  # rejection of starts that run into obstacles
+        if len(out) == n or not len(free):
+            break
+        r, c = free[rng.integers(len(free))]
+        a = rng.uniform(0, 2 * np.pi)
+        start = m.grid_to_world(np.array([c + 0.5, r + 0.5]))
+        xy = start + speed * step * np.arange(points)[:, None] * np.array([np.cos(a), np.sin(a)])
+        if not m.cells_blocked(m.world_to_grid(xy)).any():
+            out.append(Observation(100.0 + step * np.arange(points), xy))
+    return out
+
+
 def last_velocity(observations: list) -> np.ndarray:
     """``(N, 2)`` m/s: each observation's last step."""
     return np.array([(o.xy[-1] - o.xy[-2]) / (o.t[-1] - o.t[-2]) for o in observations]).reshape(-1, 2)

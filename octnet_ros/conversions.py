@@ -240,3 +240,23 @@ def completion_markers(paths: np.ndarray, frame_id: str, stamp, width: float, fi
         mk.points = [Point(x=x, y=y, z=0.0) for x, y in t.tolist()]
         out.markers.append(mk)
     return out
+
+
+def track_to_path(xy: np.ndarray, t: np.ndarray, frame_id: str = "map") -> Path:
+    """Build an ``observed_tracks`` message: poses at ``xy`` ``(n, 2)`` metres, pose i stamped ``t[i]`` s.
+
+    ``header.stamp`` is the last pose's, as the predictor expects of a person's track so far.
+    """
+    msg = Path()
+    msg.header.frame_id = frame_id
+    for (x, y), s in zip(np.asarray(xy, float).tolist(), np.asarray(t, float).tolist()):
+        ps = PoseStamped()
+        ps.header.frame_id = frame_id
+        ns = int(round(s * 1e9))
+        ps.header.stamp.sec, ps.header.stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+        ps.pose.position.x, ps.pose.position.y = x, y
+        ps.pose.orientation.w = 1.0
+        msg.poses.append(ps)
+    if msg.poses:
+        msg.header.stamp = msg.poses[-1].header.stamp
+    return msg

@@ -2,9 +2,12 @@
 
 The main job, end to end over ROS 2 on this machine only: start ``map_publisher`` with the
 example map and ``predictor`` with the shipped model (separate processes), collect one
-prediction's paths here, write a PNG of the map with them, print how many arrived and the latency.
+prediction's paths here, write a PNG of the map with them, print how many arrived and the latency;
+then publish one person's track so far on ``observed_tracks``, collect its completions from
+``predicted_paths/conditioned`` and draw them too.
 
     python -m octnet_ros.demo [--map FILE.yaml] [--out demo_out/ros_paths.png]
+                              [--completions-out demo_out/ros_completions.png]
 """
 from __future__ import annotations
 
@@ -26,6 +29,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="demo_out/ros_paths.png", help="PNG to write")
     ap.add_argument("--cell-size",
                     help="predictor model_cell_size (m; default: the node's, 0.25; 0: matched to the map)")
+    ap.add_argument("--completions-out", default="demo_out/ros_completions.png",
+                    help="PNG of an observed track and its completions")
     ap.add_argument("--timeout", type=float, default=60.0)
     args = ap.parse_args(argv)
 
@@ -38,9 +43,16 @@ def main(argv: list[str] | None = None) -> int:
         from octnet_core.plotting import plot_map
         from octnet_core.tracks import path_length
 
-        from .qos import MARKERS_QOS, PATHS_QOS
+        from octnet_core.completion_eval import straight_walkers
 
-        paths, markers = [], []
+        from .conversions import track_to_path
+        from .qos import CONDITIONED_QOS, MARKERS_QOS, OBSERVED_QOS, PATHS_QOS
+
+        paths, markers, completions = [], [], []
+        node.create_subscription(Path, "predicted_paths/conditioned",
+                                 lambda m: completions.append((time.perf_counter(), m)), CONDITIONED_QOS)
+        obs_pub = node.create_publisher(Path, "observed_tracks", OBSERVED_QOS)
+        walker = None
         node.create_subscription(Path, "predicted_paths", lambda m: paths.append((time.perf_counter(), m)),
                                  PATHS_QOS)
         node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, MARKERS_QOS)
@@ -61,6 +73,16 @@ def main(argv: list[str] | None = None) -> int:
                 rclpy.spin_once(node, timeout_sec=0.1)
                 if pred.poll() is not None or pub.poll() is not None:
                     break
+            # a person the robot sees: their track so far, completed by the node
+            found = straight_walkers(read_map_server_yaml(args.map), 1, seed=0, speed=1.0)
+            walker = found[0] if found else None
+            t_obs = None
+            while walker is not None and len(completions) < 20 and time.time() < deadline:
+                if t_obs is None or time.perf_counter() - t_obs > 2.0:  # resent until it is matched
+                    completions.clear()
+                    t_obs = time.perf_counter()
+                    obs_pub.publish(track_to_path(walker.xy, walker.t))
+                rclpy.spin_once(node, timeout_sec=0.01)
         finally:
             log = stop_node(pred)
             if pub is not None:
@@ -83,6 +105,19 @@ def main(argv: list[str] | None = None) -> int:
     print(f"predictor ready {t_map - t0:.1f} s after its start (loading the model); from starting map_publisher "
           f"to the last path received: {batch[-1][0] - t_map:.2f} s (includes that process's start-up)")
     print(f"wrote {args.out}")
+    if walker is not None and len(completions) >= 20:
+        futures = [np.array([[q.pose.position.x, q.pose.position.y] for q in p.poses]) for _, p in completions[:20]]
+        plot_map(m, futures, args.completions_out, truth=[walker.xy],
+                 title="an observed track (blue) and its 20 completions")
+        span = (completions[19][1].poses[-1].header.stamp.sec - completions[19][1].header.stamp.sec
+                + 1e-9 * (completions[19][1].poses[-1].header.stamp.nanosec - completions[19][1].header.stamp.nanosec))
+        print(f"20 completions of one observed track arrived on predicted_paths/conditioned "
+              f"{1000 * (completions[19][0] - t_obs):.0f} ms after it was published, each "
+              f"{len(futures[0])} poses over {span:.1f} s")
+        print(f"wrote {args.completions_out}")
+    else:
+        print("demo: no completions arrived for the observed track", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -9,10 +9,10 @@ import pytest
 from conftest import ROOT
 
 rclpy = pytest.importorskip("rclpy")
-from geometry_msgs.msg import PoseStamped  # noqa: E402
 from nav_msgs.msg import OccupancyGrid, Path  # noqa: E402
 
 from octnet_core.maps import read_map_server_yaml  # noqa: E402
+from octnet_ros.conversions import track_to_path  # noqa: E402
 from octnet_ros.qos import CONDITIONED_QOS, HEATMAP_QOS, OBSERVED_QOS  # noqa: E402
 from octnet_ros.testing import start_node, stop_node  # noqa: E402
 
@@ -22,20 +22,8 @@ CORRIDOR_Y = 0.25
 
 
 def track_msg(xy: np.ndarray, t: np.ndarray, frame: str = "map") -> Path:
-    """One person's track: poses at ``xy`` metres, each stamped ``t`` seconds; header stamp = the last."""
-    msg = Path()
-    msg.header.frame_id = frame
-    for (x, y), s in zip(np.asarray(xy, float).tolist(), np.asarray(t, float).tolist()):
-        ps = PoseStamped()
-        ps.header.frame_id = frame
-        if np.isfinite(s):
-            ps.header.stamp.sec, ps.header.stamp.nanosec = int(s), int(round((s - int(s)) * 1e9))
-        ps.pose.position.x, ps.pose.position.y = x, y
-        ps.pose.orientation.w = 1.0
-        msg.poses.append(ps)
-    if msg.poses:
-        msg.header.stamp = msg.poses[-1].header.stamp
-    return msg
+    """Build one person's track message (the package's own helper)."""
+    return track_to_path(xy, t, frame)
 
 
 def walker(t0: float = 100.0, n: int = 8, x0: float = -6.0) -> tuple[np.ndarray, np.ndarray]:
@@ -191,3 +179,15 @@ def test_finished_tracks_move_the_next_prediction_towards_them(ros_env, listener
     assert "another building: 5 finished tracks dropped" in log
     assert "0 finished tracks learnt from" in lines[3]
     assert after > 1.2 * before, (before, after)
+
+
+def test_the_demo_draws_a_prediction_and_an_observed_tracks_completions(ros_env, tmp_path):
+    import subprocess
+    import sys
+
+    a, b = tmp_path / "paths.png", tmp_path / "completions.png"
+    r = subprocess.run([sys.executable, "-m", "octnet_ros.demo", "--out", str(a), "--completions-out", str(b)],
+                       env=ros_env, capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "paths arrived on predicted_paths" in r.stdout and "20 completions of one observed track" in r.stdout
+    assert a.stat().st_size > 1000 and b.stat().st_size > 1000
