@@ -398,7 +398,11 @@ class Predictor(Node):
         seed = self.get_parameter("seed").value
         width = max(2 * float(map_msg.info.resolution), 0.02)
         for stamp, obs, received in batch:  # one at a time: each person's completions go out as soon as ready
-            c = complete(self.model, frame, [obs], s, None if seed < 0 else seed + self._marker_id)[0]
+            try:
+                c = complete(self.model, frame, [obs], s, None if seed < 0 else seed + self._marker_id)[0]
+            except OctnetError as e:  # a model that cannot condition (not a mixture): say so, keep serving
+                self.get_logger().warning(f"cannot complete {len(batch)} observed track(s): {e}")
+                return
             self._publish_completions(c, frame_id, stamp)
             self.get_logger().debug(f"observed track completed: received -> {len(c.paths)} paths published "
                                     f"{1000 * (time.perf_counter() - received):.2f} ms")

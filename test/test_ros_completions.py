@@ -191,3 +191,26 @@ def test_the_demo_draws_a_prediction_and_an_observed_tracks_completions(ros_env,
     assert r.returncode == 0, r.stdout + r.stderr
     assert "paths arrived on predicted_paths" in r.stdout and "20 completions of one observed track" in r.stdout
     assert a.stat().st_size > 1000 and b.stat().st_size > 1000
+
+
+def test_a_model_that_cannot_condition_says_so_and_the_node_keeps_serving(ros_env, listener):
+    from octnet_core.methods import shipped_model_path
+
+    node = listener.node
+    obs_pub = node.create_publisher(Path, "observed_tracks", OBSERVED_QOS)
+    pub = start_node("octnet_ros.map_publisher", ros_env, f"yaml_filename:={EXAMPLE}")
+    pred = start_node("octnet_ros.predictor", ros_env, f"model_path:={shipped_model_path('cvae')}",
+                      "trajectories_per_window:=4")
+    heat: list = []
+    node.create_subscription(OccupancyGrid, "predicted_paths/heatmap", heat.append, HEATMAP_QOS)
+    try:
+        assert listener.spin_until(lambda: len(heat) >= 1, 60), "no prediction"  # the map has arrived
+        xy, t = walker()
+        obs_pub.publish(track_msg(xy, t))
+        listener.spin_until(lambda: False, 2.0)
+        assert pred.poll() is None
+    finally:
+        log = stop_node(pred)
+        stop_node(pub)
+    assert "cannot complete 1 observed track(s): completions condition a Gaussian mixture" in log
+    assert "Traceback" not in log
