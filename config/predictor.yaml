@@ -39,4 +39,7 @@ predictor:
     log_speed_sd: 0.25            # spread of every candidate's speed (sd of its log) about the observed speed
     speed_steps: 1                # the observed speed: mean over the track's last this many steps
     obstacle_tolerance: 0.0       # metres a completion may reach into blocked cells (imprecise maps); 0 = free space only
+    history_weight: 10.0          # finished tracks passing a person (within history_radius, same way): n / (this + n) of
+                                  # the candidates follow them on
+    history_radius: 1.0           # metres
     completion_rounds: 4          # rounds of candidates before completions meeting an obstacle are cut there

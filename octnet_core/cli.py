@@ -442,7 +442,7 @@ def cmd_complete(args) -> int:
 
 
 def cmd_evaluate_completions(args) -> int:
-    from .completion import MapFrame, complete, prior_completions
+    from .completion import History, MapFrame, complete, prior_completions
     from .completion_eval import (at_times, constant_velocity, fit_velocity_noise, min_ade_fde, noisy_velocity,
                                   track_cases)
     from .maps import read_map_server_yaml
@@ -468,12 +468,15 @@ def cmd_evaluate_completions(args) -> int:
         return np.stack([np.resize(at_times(c.paths, c.times, ft), (k, len(ft), 2)) if len(c.paths)
                          else np.full((k, len(ft), 2), np.nan) for c, ft in zip(done, cases.future_t)])
 
+    observed = _observed_tracks(args)
+    history = History(observed) if observed else None
     t0 = time.perf_counter()
-    ours = complete(model, frame, cases.observations, s, args.seed)
+    ours = complete(model, frame, cases.observations, s, args.seed, history=history)
     ms = 1000 * (time.perf_counter() - t0) / len(cases.observations)
     import dataclasses
 
-    rows = {f"{method} completions (K = {k})": scored(ours),
+    seen = f", {len(observed)} finished tracks of this building observed" if observed else ""
+    rows = {f"{method} completions (K = {k}{seen})": scored(ours),
             f"{method} posterior alone (kinematic_share 0, K = {k})":
                 scored(complete(model, frame, cases.observations, dataclasses.replace(s, kinematic_share=0.0),
                                 args.seed)),
@@ -499,6 +502,8 @@ def cmd_evaluate_completions(args) -> int:
             staged.path(json_path).write_text(json.dumps({
                 "map": str(args.map), "tracks": str(args.tracks), "split": args.split, "cases": len(cases.observations),
                 "people": len(set(cases.person)), "heading_sd": heading_sd, "log_speed_sd": log_speed_sd,
+                "observed": args.observed, "observed_split": args.observed_split,
+                "observed_fraction": args.observed_fraction, "observed_tracks": len(observed),
                 "noise_from": args.noise_from, "ms_per_completion": ms, "cut_share": cut, "rows": table}, indent=1))
     return 0
 
@@ -745,6 +750,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="fit the heading and speed noise (of the noisy baseline and the completions' own motion) "
                          "on these tracks (repeatable: other scenes' tracks)")
     ec.add_argument("--stride", type=_positive_int, default=1, help="step between scored cases of a person")
+    ec.add_argument("--observed", help="CSV of finished tracks of people seen in this building: the completions "
+                                       "follow them where they pass (as the node does with observed_tracks/complete)")
+    ec.add_argument("--observed-split", help="with --observed: only the people of this split")
+    ec.add_argument("--observed-fraction", type=float, default=1.0,
+                    help="with --observed: this share of its people, drawn with --seed (default 1)")
     ec.add_argument("--json", help="also write the figures as JSON")
     completion_flags(ec)
     ec.set_defaults(func=cmd_evaluate_completions)

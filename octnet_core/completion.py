@@ -94,6 +94,11 @@ class CompletionSettings:
     obstacle_tolerance: float = setting(0.0, 0.0, 1.0, "metres a completion may reach into blocked cells (for "
                                         "maps known to be imprecise); 0: free space only, except as deep as the "
                                         "person's own observed positions already are")
+    history_weight: float = setting(10.0, 0.0, 1e6, "finished tracks of this building: with n of them passing "
+                                    "within history_radius of the person, heading the same way (within 45 degrees), "
+                                    "n / (history_weight + n) of the candidates follow them on")
+    history_radius: float = setting(1.0, 0.0, 100.0, "metres: a finished track passing this close to the "
+                                    "person's last position counts for its completions")
     completion_rounds: int = setting(4, 1, 100, "rounds of candidates (4 x conditioned_per_track each) before "
                                      "completions that meet an obstacle are cut there instead")
 
@@ -228,11 +233,14 @@ class MapFrame:
 
 
 def complete(model, frame: MapFrame, observations: list[Observation],
-             s: CompletionSettings = CompletionSettings(), seed: int | None = 0) -> list[Completion]:
+             s: CompletionSettings = CompletionSettings(), seed: int | None = 0,
+             history: "History | None" = None) -> list[Completion]:
     """Complete each observed track (map-frame metres) with ``s.conditioned_per_track`` futures.
 
     ``model`` needs :meth:`mixture` (OCTNet, Normal or Laplace, and the unconditional baseline);
-    other models raise :class:`OctnetError`.
+    other models raise :class:`OctnetError`. ``history``: finished tracks of people seen in this
+    building; where some pass the person heading the same way, a share of the candidates follow
+    them on (see :class:`History`).
     """
     if not hasattr(model, "mixture"):
         raise OctnetError(f"completions condition a Gaussian mixture; the {model.method} model has none "
@@ -240,8 +248,59 @@ def complete(model, frame: MapFrame, observations: list[Observation],
     rng = np.random.default_rng(seed)
     out: list[Completion] = []
     for i in range(0, len(observations), CHUNK):  # chunks of observations, each one batch
-        out += _complete_chunk(model, frame, observations[i:i + CHUNK], s, rng)
+        out += _complete_chunk(model, frame, observations[i:i + CHUNK], s, rng, history=history)
     return out
+
+
+class History:
+    """Finished tracks of people seen in this building, ready to be followed from any position.
+
+    Built once from tracks ``(T_i, 2)`` metres: every point with its track, its arc length along
+    the track and the track's heading there.
+    """
+
+    MAX_TURN = math.radians(45.0)  # a track counts only where it heads within this of the person
+
+    def __init__(self, tracks: list[np.ndarray]):
+        tracks = [np.asarray(t, float) for t in tracks if len(t) >= 2]
+        self.tracks = tracks
+        if not tracks:
+            tracks = [np.zeros((2, 2))]  # empty arrays of the right shapes below
+        arcs = [np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(t, axis=0), axis=1))]) for t in tracks]
+        keep = slice(None) if self.tracks else slice(0, 0)
+        self.xy = np.concatenate(tracks)[keep]  # (N, 2) every point of every track
+        self.owner = np.concatenate([np.full(len(t), i) for i, t in enumerate(tracks)])[keep]
+        self.arc = np.concatenate(arcs)[keep]  # along its own track, metres
+        self.total = np.concatenate([np.full(len(a), a[-1]) for a in arcs])[keep]  # its track's length
+        d = np.concatenate([np.concatenate([np.diff(t, axis=0), np.diff(t, axis=0)[-1:]]) for t in tracks])
+        self.heading = np.arctan2(d[:, 1], d[:, 0])[keep]
+
+    def __len__(self) -> int:
+        return len(self.tracks)
+
+    def continuations(self, last: np.ndarray, heading: float, radius: float, length: float) -> np.ndarray:
+        """Curves ``(C, CURVE_POINTS, 2)`` metres: each matching track, on from its point nearest ``last``.
+
+        A track matches where it passes within ``radius`` of ``last`` heading within 45 degrees of
+        ``heading``; it is followed for ``length`` metres (or to its end, at least 0.5 m).
+        """
+        if not len(self.xy):
+            return np.zeros((0, CURVE_POINTS, 2))
+        dist = np.linalg.norm(self.xy - last, axis=1)
+        turn = np.abs(np.angle(np.exp(1j * (self.heading - heading))))
+        ok = (dist <= radius) & (turn <= self.MAX_TURN)
+        if not ok.any():
+            return np.zeros((0, CURVE_POINTS, 2))
+        idx = np.flatnonzero(ok)
+        order = np.lexsort((dist[idx], self.owner[idx]))  # per track, the nearest point first
+        idx = idx[order]
+        first = idx[np.concatenate([[True], self.owner[idx][1:] != self.owner[idx][:-1]])]
+        from .tracks import resample_by_length
+
+        first = first[self.total[first] - self.arc[first] >= 0.5]
+        out = [resample_by_length(self.tracks[self.owner[j]], CURVE_POINTS, self.arc[j],
+                                  min(self.total[j], self.arc[j] + length)) for j in first]  # a handful of tracks
+        return np.array(out).reshape(-1, CURVE_POINTS, 2)
 
 
 @dataclass(frozen=True)
@@ -320,7 +379,8 @@ def _prepare(frame: MapFrame, observations: list[Observation], size: int, s: Com
 
 
 def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: CompletionSettings,
-                    rng: np.random.Generator, offsets: np.ndarray | None = None) -> list[Completion]:
+                    rng: np.random.Generator, offsets: np.ndarray | None = None,
+                    history: History | None = None) -> list[Completion]:
     size = model.window_shape[0]
     emb = model.embedding
     m_basis = emb.n_basis
@@ -356,6 +416,12 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
     prob /= prob.sum(axis=1, keepdims=True)
     want = s.conditioned_per_track
     times = s.times
+    # finished tracks of this building passing each person, heading the same way: followed on by a share
+    ahead = 1.5 * p.speed * times[-1] + 1.0
+    followed = [history.continuations(p.last[k], p.heading[k], s.history_radius, ahead[k])
+                if history is not None and len(history) else np.zeros((0, CURVE_POINTS, 2)) for k in range(b)]
+    n_follow = np.array([len(f) for f in followed], float)
+    follow_share = n_follow / np.maximum(s.history_weight + n_follow, 1e-12)
     kept: list[list[np.ndarray]] = [[] for _ in range(b)]
     spare: list[list[tuple]] = [[] for _ in range(b)]  # (plausible, free segments, poses) of the others
     for _ in range(s.completion_rounds):
@@ -386,6 +452,11 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
         a = p.heading[bb] + s.heading_sd * rng.standard_normal(len(bb))
         line = np.stack([np.cos(a), np.sin(a)], axis=-1)[:, None] * np.linspace(0.0, 1.0, CURVE_POINTS)[None, :, None]
         world = np.where(kin[:, None, None], p.last[bb, None] + line, world)
+        follow = rng.random(len(bb)) < follow_share[bb]
+        for k in np.flatnonzero(n_follow):  # the people some finished track passes (B <= CHUNK)
+            rows = np.flatnonzero((bb == k) & follow)
+            world[rows] = followed[k][rng.integers(len(followed[k]), size=len(rows))]
+        kin = kin | follow  # observed people's paths need no heading check: they are what people did
         speed = p.speed[bb] * np.exp(s.log_speed_sd * rng.standard_normal(len(bb)))
         poses = walk(world, p.last[bb], speed, times)
         first_bad = frame.first_blocked(poses, p.tolerance[bb])

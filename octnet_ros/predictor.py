@@ -34,7 +34,7 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from octnet_core.completion import CompletionSettings, MapFrame, complete
+from octnet_core.completion import CompletionSettings, History, MapFrame, complete
 from octnet_core.errors import OctnetError
 from octnet_core.heatmap import density_grid
 from octnet_core.maps import same_building
@@ -146,6 +146,8 @@ class Predictor(Node):
         self._marker_id = 0
         self._finished: list[np.ndarray] = []  # finished tracks of this building, (T, 2) metres
         self._finished_new = 0
+        self._finished_version = 0  # changes with the finished tracks; the completions' History follows it
+        self._history: tuple[int, History] | None = None
         self._building = None  # the OccupancyMap the finished tracks belong to
         # paths and markers go out as CDR bytes built with numpy when that encoding is right for this RMW
         self._raw_paths = encoding_matches()
@@ -236,6 +238,7 @@ class Predictor(Node):
         with self._cond:
             self._finished = (self._finished + [xy])[-keep:] if keep else []
             self._finished_new += 1
+            self._finished_version += 1
             relearn = self._finished_new >= self.get_parameter("relearn_every").value
             if relearn:
                 self._finished_new = 0
@@ -309,6 +312,7 @@ class Predictor(Node):
             if self._building is not None and self._finished and not same_building(self._building, m):
                 self.get_logger().info(f"the map is another building: {len(self._finished)} finished tracks dropped")
                 self._finished, self._finished_new = [], 0
+                self._finished_version += 1
             self._building = m
             observed = list(self._finished)
         seed = self.get_parameter("seed").value
@@ -397,9 +401,15 @@ class Predictor(Node):
             return
         seed = self.get_parameter("seed").value
         width = max(2 * float(map_msg.info.resolution), 0.02)
+        with self._cond:
+            version, finished = self._finished_version, list(self._finished)
+        if self._history is None or self._history[0] != version:  # the finished tracks changed: index them again
+            self._history = (version, History(finished))
+        history = self._history[1]
         for stamp, obs, received in batch:  # one at a time: each person's completions go out as soon as ready
             try:
-                c = complete(self.model, frame, [obs], s, None if seed < 0 else seed + self._marker_id)[0]
+                c = complete(self.model, frame, [obs], s, None if seed < 0 else seed + self._marker_id,
+                             history=history)[0]
             except OctnetError as e:  # a model that cannot condition (not a mixture): say so, keep serving
                 self.get_logger().warning(f"cannot complete {len(batch)} observed track(s): {e}")
                 return

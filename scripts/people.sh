@@ -25,3 +25,12 @@ for s in eth hotel zara01 zara02; do
 done
 .venv/bin/python scripts/plot_learning.py "$OUT"
 .venv/bin/python scripts/plot_learning.py "$OUT" --png /dev/null --heat $R/hotel "$MODELS/without_hotel" --heat-png docs/learning_heat.png > /dev/null
+# completions in the building once the reference half was seen (beyond the issue)
+for s in eth hotel zara01 zara02; do
+  case $s in zara*) model=without_zara; others="eth hotel" ;; *) model=without_$s; others=$(echo eth hotel zara01 zara02 | tr " " "\n" | grep -v "^$s$" | tr "\n" " ") ;; esac
+  noise=()
+  for o in $others; do noise+=(--noise-from $R/$o/tracks.csv); done
+  OMP_NUM_THREADS=1 .venv/bin/octnet evaluate-completions --map $R/$s/map.yaml --tracks $R/$s/tracks.csv --split test \
+    --model "$MODELS/$model" "${noise[@]}" --observed $R/$s/tracks.csv --observed-split reference \
+    --json "$OUT/completions_${s}_observed.json" > "$OUT/completions_${s}_observed.md"
+done

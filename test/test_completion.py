@@ -259,3 +259,28 @@ def test_batched_cholesky_and_solves_match_numpy():
     low = cholesky(spd)
     assert np.allclose(low, np.linalg.cholesky(spd))
     assert np.allclose(backward(low, forward(low, b)), np.linalg.solve(spd, b[..., None])[..., 0])
+
+
+def test_finished_tracks_of_the_building_lead_the_completions_their_way(model):
+    """At a junction where every finished track turned left, completions turn left more often."""
+    data = np.full((200, 200), 100, np.int8)
+    data[90:110, 5:195] = 0  # a corridor along y = 10 m
+    data[5:110, 90:110] = 0  # a branch down from its middle, x = 10 m
+    m = OccupancyMap(data, 0.1)
+    frame = MapFrame.build(m)
+    obs = Observation(0.4 * np.arange(8), np.stack([5.0 + 0.5 * np.arange(8), np.full(8, 10.0)], axis=1))  # to x 8.5
+    turned = [np.concatenate([np.stack([np.linspace(2.0, 10.0, 40), np.full(40, 10.0)], 1),
+                              np.stack([np.full(40, 10.0), np.linspace(9.8, 2.0, 40)], 1)]) for _ in range(30)]
+    from octnet_core.completion import History
+
+    def down(c):
+        return float((c.paths[:, -1, 1] < 8.0).mean())
+
+    alone = complete(model, frame, [obs], seed=0)[0]
+    led = complete(model, frame, [obs], seed=0, history=History(turned))[0]
+    assert down(led) > down(alone) + 0.3, (down(alone), down(led))
+    assert not m.cells_blocked(m.world_to_grid(led.paths)).any()
+    # tracks heading the other way do not count
+    back = History([t[::-1] for t in turned])
+    assert len(back.continuations(obs.xy[-1], 0.0, 1.0, 6.0)) == 0
+    assert len(History(turned).continuations(obs.xy[-1], 0.0, 1.0, 6.0)) == 30
