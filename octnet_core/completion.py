@@ -40,7 +40,7 @@ blocked cells than the person already was (at most ``MAX_TOLERANCE``), or than
 """
 from __future__ import annotations
 
-import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
@@ -50,6 +50,7 @@ from .errors import OctnetError
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap, blocked_at
 from .orientation import MIN_TURN, aligned, wall_angle
 from .prediction import check_ranges, setting
+from .tracks import resample_by_length
 from scipy import ndimage
 
 from .windows import DEFAULT_CELL_SIZE, resample_blocked
@@ -158,7 +159,6 @@ class MapFrame:
     grid_map: OccupancyMap  # the map on a grid along its walls (same map frame), or the map itself
     model_blocked: np.ndarray  # (h, w) bool, grid_map at cell_size
     cell_size: float
-    _depth: list = dataclasses.field(default_factory=list, repr=False)  # the depth grid, once it is needed
 
     @classmethod
     def build(cls, m: OccupancyMap, cell_size: float = DEFAULT_CELL_SIZE, align_to_walls: bool = True,
@@ -173,18 +173,16 @@ class MapFrame:
         blocked = m.blocked(occupied_threshold)
         return cls(m, blocked, g, resample_blocked(g, cell_size, occupied_threshold), float(cell_size))
 
-    @property
+    @functools.cached_property  # works on a frozen dataclass: it writes the instance __dict__ directly
     def depth(self) -> np.ndarray:
         """``(H, W)`` uint8: cells from each blocked cell to the nearest free one (0 on free cells, 255 at most).
 
         Computed on first use (only tracks inside blocked cells, or a tolerance, need it) and kept:
         a byte per cell, so a 25-million-cell map costs 25 MB, not 200.
         """
-        if not self._depth:
-            d = ndimage.distance_transform_edt(self.blocked) if (~self.blocked).any() \
-                else np.full(self.blocked.shape, 255.0)
-            self._depth.append(np.minimum(np.ceil(d), 255).astype(np.uint8))
-        return self._depth[0]
+        d = ndimage.distance_transform_edt(self.blocked) if (~self.blocked).any() \
+            else np.full(self.blocked.shape, 255.0)
+        return np.minimum(np.ceil(d), 255).astype(np.uint8)
 
     def depth_at(self, xy: np.ndarray) -> np.ndarray:
         """Metres ``(...)`` from free space of the cells under map-frame points ``(..., 2)`` (inf off the map)."""
@@ -262,18 +260,16 @@ class History:
     MAX_TURN = math.radians(45.0)  # a track counts only where it heads within this of the person
 
     def __init__(self, tracks: list[np.ndarray]):
-        tracks = [np.asarray(t, float) for t in tracks if len(t) >= 2]
-        self.tracks = tracks
-        if not tracks:
-            tracks = [np.zeros((2, 2))]  # empty arrays of the right shapes below
-        arcs = [np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(t, axis=0), axis=1))]) for t in tracks]
-        keep = slice(None) if self.tracks else slice(0, 0)
-        self.xy = np.concatenate(tracks)[keep]  # (N, 2) every point of every track
-        self.owner = np.concatenate([np.full(len(t), i) for i, t in enumerate(tracks)])[keep]
-        self.arc = np.concatenate(arcs)[keep]  # along its own track, metres
-        self.total = np.concatenate([np.full(len(a), a[-1]) for a in arcs])[keep]  # its track's length
-        d = np.concatenate([np.concatenate([np.diff(t, axis=0), np.diff(t, axis=0)[-1:]]) for t in tracks])
-        self.heading = np.arctan2(d[:, 1], d[:, 0])[keep]
+        self.tracks = [np.asarray(t, float) for t in tracks if len(t) >= 2]
+        step = [np.diff(t, axis=0) for t in self.tracks]
+        arcs = [np.concatenate([[0.0], np.cumsum(np.linalg.norm(d, axis=1))]) for d in step]
+        # per point of every track (N,): position, its track, arc length along it, the track's length, heading
+        self.xy = np.concatenate(self.tracks) if self.tracks else np.zeros((0, 2))
+        self.owner = np.concatenate([np.full(len(t), i) for i, t in enumerate(self.tracks)] + [np.zeros(0, np.intp)])
+        self.arc = np.concatenate(arcs + [np.zeros(0)])
+        self.total = np.concatenate([np.full(len(a), a[-1]) for a in arcs] + [np.zeros(0)])
+        d = np.concatenate([np.concatenate([e, e[-1:]]) for e in step] + [np.zeros((0, 2))])
+        self.heading = np.arctan2(d[:, 1], d[:, 0])
 
     def __len__(self) -> int:
         return len(self.tracks)
@@ -295,9 +291,8 @@ class History:
         order = np.lexsort((dist[idx], self.owner[idx]))  # per track, the nearest point first
         idx = idx[order]
         first = idx[np.concatenate([[True], self.owner[idx][1:] != self.owner[idx][:-1]])]
-        from .tracks import resample_by_length
 
-        first = first[self.total[first] - self.arc[first] >= 0.5]
+        first = first[self.total[first] - self.arc[first] >= 0.5]  # at least half a metre still to go
         out = [resample_by_length(self.tracks[self.owner[j]], CURVE_POINTS, self.arc[j],
                                   min(self.total[j], self.arc[j] + length)) for j in first]  # a handful of tracks
         return np.array(out).reshape(-1, CURVE_POINTS, 2)
@@ -429,33 +424,22 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
         if (need <= 0).all():
             break
         nd = DRAWS_PER_ROUND * want
-        pick = np.stack([rng.choice(prob.shape[1], nd, p=prob[k]) for k in range(b)])  # (B, nd)
-        h_i, q_i = pick // q, pick % q
         bb = np.repeat(np.arange(b), nd)
-        h_f, q_f = h_i.ravel(), q_i.ravel()
-        # Matheron's rule: a prior draw, corrected by the residual of a simulated observation
-        w = mu[bb, q_f] + sd[bb, q_f] * rng.standard_normal((len(bb), 2 * m_basis))
-        ph = phi[bb, h_f, q_f]  # (D, n, M)
-        for d in range(2):
-            sl = slice(d * m_basis, (d + 1) * m_basis)
-            y_sim = np.einsum("dnm,dm->dn", ph, w[:, sl]) + np.sqrt(noise[bb]) * rng.standard_normal(ph.shape[:2])
-            r = np.where(p.mask[bb], p.local[bb, :, d] - y_sim, 0.0)
-            chol = solved[d][bb, h_f, q_f]
-            gain = backward(chol, forward(chol, r))  # C^-1 r, (D, n)
-            w[:, sl] += var[bb, q_f][:, sl] * np.einsum("dnm,dn->dm", ph, gain)
-        start = t_last[bb, h_f, q_f][:, None]
-        taus = start + (1.0 - start) * np.linspace(0.0, 1.0, CURVE_POINTS)[None]
-        curves = _evaluate_at(emb, w, taus) + p.offsets[bb, None, :]  # (D, C, 2) model grid cells
-        world = frame.to_world(curves)
-        # the person's own motion: straight on, the heading drawn about the last step's
-        kin = rng.random(len(bb)) < s.kinematic_share
-        a = p.heading[bb] + s.heading_sd * rng.standard_normal(len(bb))
-        line = np.stack([np.cos(a), np.sin(a)], axis=-1)[:, None] * np.linspace(0.0, 1.0, CURVE_POINTS)[None, :, None]
-        world = np.where(kin[:, None, None], p.last[bb, None] + line, world)
+        # each candidate is one of three kinds: a finished track followed on, the person's own motion
+        # (straight on, the heading drawn about the last step's), or a draw of the map's posterior
         follow = rng.random(len(bb)) < follow_share[bb]
+        kin = ~follow & (rng.random(len(bb)) < s.kinematic_share)
+        world = np.empty((len(bb), CURVE_POINTS, 2))
         for k in np.flatnonzero(n_follow):  # the people some finished track passes (B <= CHUNK)
             rows = np.flatnonzero((bb == k) & follow)
             world[rows] = followed[k][rng.integers(len(followed[k]), size=len(rows))]
+        a = p.heading[bb[kin]] + s.heading_sd * rng.standard_normal(int(kin.sum()))
+        line = np.stack([np.cos(a), np.sin(a)], axis=-1)[:, None] * np.linspace(0.0, 1.0, CURVE_POINTS)[None, :, None]
+        world[kin] = p.last[bb[kin], None] + line
+        mapped = np.flatnonzero(~follow & ~kin)  # only these need the posterior
+        if len(mapped):
+            world[mapped] = _posterior_curves(emb, frame, p, bb[mapped], prob, q, mu, sd, var, phi, noise, solved,
+                                              t_last, rng)
         kin = kin | follow  # observed people's paths need no heading check: they are what people did
         speed = p.speed[bb] * np.exp(s.log_speed_sd * rng.standard_normal(len(bb)))
         poses = walk(world, p.last[bb], speed, times)
@@ -485,6 +469,35 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
         cut = np.arange(len(paths)) >= len(good)
         out.append(Completion(paths, times, cut, float(p.speed[k])))
     return out
+
+
+def _posterior_curves(emb, frame: MapFrame, p: _Prepared, bb: np.ndarray, prob: np.ndarray, q: int, mu, sd, var,
+                      phi, noise, solved, t_last, rng: np.random.Generator) -> np.ndarray:
+    """Draw one curve of the posterior mixture for each of the tracks ``bb`` ``(D,)`` -> ``(D, C, 2)`` metres.
+
+    A (hypothesis, component) pair from the track's posterior weights ``prob`` ``(B, H*Q)``, then
+    Matheron's rule: a prior draw of the component, corrected by the residual of a simulated
+    observation (``solved``: the Cholesky factors of the observations' covariances, per
+    coordinate); the curve is followed from the hypothesised tau of the last point.
+    """
+    m_basis = emb.n_basis
+    pick = np.empty(len(bb), np.intp)
+    for k in np.unique(bb):  # a track at a time (B <= CHUNK)
+        rows = np.flatnonzero(bb == k)
+        pick[rows] = rng.choice(prob.shape[1], len(rows), p=prob[k])
+    h_f, q_f = pick // q, pick % q
+    w = mu[bb, q_f] + sd[bb, q_f] * rng.standard_normal((len(bb), 2 * m_basis))
+    ph = phi[bb, h_f, q_f]  # (D, n, M)
+    for d in range(2):
+        sl = slice(d * m_basis, (d + 1) * m_basis)
+        y_sim = np.einsum("dnm,dm->dn", ph, w[:, sl]) + np.sqrt(noise[bb]) * rng.standard_normal(ph.shape[:2])
+        r = np.where(p.mask[bb], p.local[bb, :, d] - y_sim, 0.0)
+        chol = solved[d][bb, h_f, q_f]
+        gain = backward(chol, forward(chol, r))  # C^-1 r, (D, n)
+        w[:, sl] += var[bb, q_f][:, sl] * np.einsum("dnm,dn->dm", ph, gain)
+    start = t_last[bb, h_f, q_f][:, None]
+    taus = start + (1.0 - start) * np.linspace(0.0, 1.0, CURVE_POINTS)[None]
+    return frame.to_world(_evaluate_at(emb, w, taus) + p.offsets[bb, None, :])
 
 
 def _grid_taus(p: "_Prepared", q: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
