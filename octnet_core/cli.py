@@ -6,6 +6,7 @@ exit with status 2; no traceback.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -442,7 +443,7 @@ def cmd_complete(args) -> int:
 
 
 def cmd_evaluate_completions(args) -> int:
-    from .completion import History, MapFrame, complete, prior_completions
+    from .completion import CompletionSettings, History, MapFrame, complete, prior_completions
     from .completion_eval import (at_times, constant_velocity, fit_velocity_noise, min_ade_fde, noisy_velocity,
                                   track_cases)
     from .maps import read_map_server_yaml
@@ -453,14 +454,16 @@ def cmd_evaluate_completions(args) -> int:
     cases = track_cases(read_tracks(args.tracks, args.split), stride=args.stride)
     if not cases.observations:
         raise OctnetError(f"{args.tracks}: no run of 20 evenly spaced points to score")
+    # the noisy baseline's spread: fitted on --noise-from, else the completions' defaults; the
+    # completions' own motion uses the same unless --heading-sd / --log-speed-sd say otherwise
     if args.noise_from:
         heading_sd, log_speed_sd = fit_velocity_noise(track_cases([t for f in args.noise_from for t in read_tracks(f)]))
     else:
-        heading_sd, log_speed_sd = args.heading_sd or 0.25, args.log_speed_sd or 0.25
-    args.heading_sd = args.heading_sd if args.heading_sd is not None else heading_sd
-    args.log_speed_sd = args.log_speed_sd if args.log_speed_sd is not None else log_speed_sd
+        heading_sd, log_speed_sd = CompletionSettings.heading_sd, CompletionSettings.log_speed_sd
     model, method = _model_for(args.method, args.model)
     s = _completion_settings(args)
+    s = dataclasses.replace(s, heading_sd=heading_sd if args.heading_sd is None else s.heading_sd,
+                            log_speed_sd=log_speed_sd if args.log_speed_sd is None else s.log_speed_sd)
     frame = MapFrame.build(m)
     k = s.conditioned_per_track
 
@@ -473,7 +476,6 @@ def cmd_evaluate_completions(args) -> int:
     t0 = time.perf_counter()
     ours = complete(model, frame, cases.observations, s, args.seed, history=history)
     ms = 1000 * (time.perf_counter() - t0) / len(cases.observations)
-    import dataclasses
 
     seen = f", {len(observed)} finished tracks of this building observed" if observed else ""
     rows = {f"{method} completions (K = {k}{seen})": scored(ours),
