@@ -97,7 +97,7 @@ SETTING_FLAGS = {"steps": "--steps", "per_map": "--nearest-per-map", "epochs": "
                  "bn_recalibrate": "--no-bn-recalibrate", "scale_floor": "--scale-floor",
                  "temperature": "--temperature", "seed": "--seed",
                  "exclude_self": "--exclude-self", "feature_floor_quantile": "--feature-floor-quantile",
-                 "scene_symmetries": "--scene-symmetries"}
+                 "scene_symmetries": "--scene-symmetries", "symmetry_search": "--symmetry-search"}
 
 
 def cmd_train(args) -> int:
@@ -178,19 +178,30 @@ def _maps_for_generate(args):
     return [(i, (e := load_environment(args.dataset, i)).map, e.trajectories) for i in _ids_for(args)], "cells"
 
 
-def _model_for(method: str | None, path: str | None):
+def _model_for(method: str | None, path: str | None, search: str | None = None):
     """Load the model a command names.
 
     (model, method name): ``path`` if given (any model file), else the shipped model of
-    ``method`` (no method: the shipped default).
+    ``method`` (no method: the shipped default). ``search`` ``on``/``off`` overrides the
+    model's ``symmetry_search`` where its config has one (None: the model's own).
     """
+    import dataclasses
+
     from .methods import load_model, shipped_model_path
 
     model = load_model(path if path else shipped_model_path(method or "octnet"))
     found = model.method
     if method and path and found.split("-")[0] != method.split("-")[0]:
         raise OctnetError(f"--model {path} is a '{found}' model, not '{method}'")
+    if search is not None and hasattr(model.config, "symmetry_search"):
+        model.config = dataclasses.replace(model.config, symmetry_search=search == "on")
     return model, method or found
+
+
+def _search_flag(parser) -> None:
+    parser.add_argument("--symmetry-search", choices=("on", "off"),
+                        help="draw for each window in whichever of its 8 symmetries is most like a reference "
+                             "(octnet, nearest-map; default: the model's own setting)")
 
 
 def cmd_generate(args) -> int:
@@ -206,7 +217,7 @@ def cmd_generate(args) -> int:
         raise OctnetError(f"--num {args.num} x --points {args.points} is more than {MAX_OUTPUT_POINTS:,} points "
                           "per map; ask for fewer")
     maps, units = _maps_for_generate(args)
-    model, method = _model_for(args.method, args.model)
+    model, method = _model_for(args.method, args.model, args.symmetry_search)
     entry = method_named(model.method)
     if args.fallback and not entry.fallback:
         print(f"octnet: warning: --fallback is the paper's protocol for gan and cvae; ignored for {method}",
@@ -305,7 +316,7 @@ def cmd_evaluate(args) -> int:
     envs = load_environments(args.dataset, _ids_for(args))
     if any(not e.trajectories for e in envs):
         raise OctnetError("every evaluated map needs its trajectories file")
-    models = {name: _model_for(None if name == "octnet" else name, paths.get(name))[0]
+    models = {name: _model_for(None if name == "octnet" else name, paths.get(name), args.symmetry_search)[0]
               for name in methods if name != "floor"}  # all loaded first: a bad path fails before any run
     eval_ids = {e.id for e in envs}
     for name, model in models.items():
@@ -347,7 +358,7 @@ def cmd_evaluate_tracks(args) -> int:
     held = read_tracks(args.tracks, args.split)
     other = {"test": "reference", "reference": "test"}.get(args.split)
     reference = [t.xy for t in read_tracks(args.tracks, other)] if other else None
-    model, method = _model_for(args.method, args.model)
+    model, method = _model_for(args.method, args.model, args.symmetry_search)
     observed = _observed_tracks(args)
     try:
         p = predict(model, m, PredictionSettings(), args.seed, observed=observed)
@@ -417,7 +428,7 @@ def cmd_complete(args) -> int:
         tracks = [t for t in tracks if t.person == args.person]
         if not tracks:
             raise OctnetError(f"{args.track}: no person '{args.person}'")
-    model, method = _model_for(args.method, args.model)
+    model, method = _model_for(args.method, args.model, args.symmetry_search)
     s = _completion_settings(args)
     frame = MapFrame.build(m)
     t0 = time.perf_counter()
@@ -460,7 +471,7 @@ def cmd_evaluate_completions(args) -> int:
         heading_sd, log_speed_sd = fit_velocity_noise(track_cases([t for f in args.noise_from for t in read_tracks(f)]))
     else:
         heading_sd, log_speed_sd = CompletionSettings.heading_sd, CompletionSettings.log_speed_sd
-    model, method = _model_for(args.method, args.model)
+    model, method = _model_for(args.method, args.model, args.symmetry_search)
     s = _completion_settings(args)
     s = dataclasses.replace(s, heading_sd=heading_sd if args.heading_sd is None else s.heading_sd,
                             log_speed_sd=log_speed_sd if args.log_speed_sd is None else s.log_speed_sd)
@@ -624,6 +635,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--scene-symmetries", action="store_const", const=True,
                    help="octnet: train on the --scene windows in all 8 symmetries (rotations by 90 degrees and "
                         "mirrors; one drawn at random each time a window is in a batch), not as references")
+    t.add_argument("--symmetry-search", action="store_const", const=True,
+                   help="octnet, nearest-map: draw for each window in whichever of its 8 symmetries is most like a "
+                        "reference, turned back (a sampling setting saved with the model; off by default)")
     t.add_argument("--feature-floor-quantile", type=float,
                    help="octnet: lift the features of maps unlike every reference to this quantile of the training "
                         "maps' similarity to their nearest other reference (0: off) (default: the method's)")
@@ -649,6 +663,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Sample valid trajectories for a map file or for listed dataset maps.")
     g.add_argument("--method", choices=TRAINABLE, help="which method's model (default: the shipped default model)")
     g.add_argument("--model", help="model path (default: the shipped model of --method)")
+    _search_flag(g)
     g.add_argument("--map", help="an Occ-Traj120 map file or a map_server YAML")
     g.add_argument("--dataset", help="Occ-Traj120 folder (with --ids)")
     g.add_argument("--ids", help="file of map ids")
@@ -677,6 +692,7 @@ def build_parser() -> argparse.ArgumentParser:
     e = sub.add_parser("evaluate", help="score methods on held-out maps (markdown table)", formatter_class=fmt,
                        description="Score methods on held-out maps: MTD and coverage (Hausdorff, Frechet, DTW).")
     e.add_argument("--model", help="model path for the 'octnet' row (default: the shipped default model)")
+    _search_flag(e)
     e.add_argument("--model-for", action="append", metavar="NAME=PATH",
                    help="a model for method NAME instead of its shipped one (repeatable)")
     e.add_argument("--dataset", required=True, help="Occ-Traj120 folder")
@@ -704,6 +720,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "upper reference)")
     et.add_argument("--method", choices=TRAINABLE, help="which method's shipped model (default: the default model)")
     et.add_argument("--model", help="model path (default: the shipped model of --method)")
+    _search_flag(et)
     et.add_argument("--blur", type=_positive_float, default=0.5, help="heat maps' Gaussian blur, metres")
     et.add_argument("--seed", type=int, default=0, help="random seed (prediction, baselines, ties)")
     et.add_argument("--json", help="also write the figures as JSON")
@@ -717,6 +734,7 @@ def build_parser() -> argparse.ArgumentParser:
     def completion_flags(c) -> None:
         c.add_argument("--method", choices=TRAINABLE, help="which method's shipped model (default: the default model)")
         c.add_argument("--model", help="model path (default: the shipped model of --method)")
+        _search_flag(c)
         c.add_argument("--conditioned-per-track", type=_int_in(1, 1000), help="completions per track (default 20)")
         c.add_argument("--conditioned-horizon-s", type=_positive_float, help="seconds ahead (default 4.8)")
         c.add_argument("--conditioned-step-s", type=_positive_float, help="seconds between poses (default 0.4)")

@@ -29,6 +29,11 @@ class Draws:
 
     fn: Callable[[np.ndarray, int], np.ndarray]
     capacity: np.ndarray | None = None
+    #: a second proposal of the same model for the windows marked in ``alternative_for`` ``(K,)``
+    #: bool; the sampler probes both there and keeps, per window, the one more of whose draws
+    #: are valid (:func:`octnet_core.sampler.settle_proposals`)
+    alternative: Callable[[np.ndarray, int], np.ndarray] | None = None
+    alternative_for: np.ndarray | None = None
 
     def __call__(self, active: np.ndarray, b: int) -> np.ndarray:
         return self.fn(np.asarray(active, dtype=np.intp), int(b))

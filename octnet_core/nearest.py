@@ -20,6 +20,7 @@ from .embedding import RBFEmbedding
 from .features import HausdorffEncoder
 from .interface import Draws, check_windows
 from .persistence import ModelFile, write_model
+from .symmetry import symmetric_windows, turned_back
 from .training import Log
 
 
@@ -30,6 +31,7 @@ class NearestConfig:
     ridge: float = 1e-3
     length_scale: float = 50.0  # l_H of the similarity
     seed: int = 0
+    symmetry_search: bool = False  # retrieve for each window's symmetry nearest a reference (octnet_core.symmetry)
 
     def __post_init__(self) -> None:
         if self.per_map < 1 or self.n_basis < 3 or self.ridge < 0 or not self.length_scale > 0:
@@ -75,7 +77,14 @@ class NearestMapModel:
         """
         blocked = check_windows(blocked, self.window_shape)
         rng = np.random.default_rng(seed)
-        delta = self.encoder.distances(blocked)  # (K, N) cells; 0: the same occupied set
+        choice = None
+        if self.config.symmetry_search:  # the version of each window nearest a reference other than itself
+            versions = symmetric_windows(blocked)
+            every = self.encoder.distances(versions.reshape(-1, *self.window_shape)).reshape(8, len(blocked), -1)
+            choice = np.where(every > 0, every, np.inf).min(axis=2).argmin(axis=0)  # (K,)
+            delta = every[choice, np.arange(len(blocked))]
+        else:
+            delta = self.encoder.distances(blocked)  # (K, N) cells; 0: the same occupied set
         to_owner = delta[:, self.owner]  # (K, R) cells
         usable = to_owner > 0
         # per window: the stored trajectories by their map's distance (then map), shuffled within
@@ -93,7 +102,9 @@ class NearestMapModel:
             take = order[active[:, None], np.minimum(idx, order.shape[1] - 1)]
             return np.where(inside[..., None], self.weights[take], np.nan)  # (A, b, 2M); NaN past the store
 
-        return Draws(draw, capacity)
+        if choice is None:
+            return Draws(draw, capacity)
+        return turned_back(Draws(draw, capacity), choice, self.window_shape[0], self.embedding)
 
     def save(self, path: str | Path) -> tuple[Path, Path]:
         arrays = {"reference_occupied": np.packbits(self.reference_occupied, axis=-1),

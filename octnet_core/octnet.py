@@ -22,7 +22,11 @@ from .features import HausdorffEncoder
 from .interface import Draws, check_windows, torch_generator
 from .mdn import MDN, MDNConfig
 from .persistence import ModelFile, module_arrays, write_model
+from .symmetry import symmetric_windows, weights_back
 from .training import Log, MapBatches, gradient_step, train_loop
+
+
+NEAREST_REFERENCES = 5  # reference maps whose mixtures propose for a window unlike every reference
 
 
 @dataclass(frozen=True)
@@ -48,6 +52,7 @@ class OCTNetConfig:
     exclude_self: bool = False  # train on each map's similarities to the *other* references (measured worse)
     scene_symmetries: bool = False  # each step sees a scene window (id '<scene>@..') in one of its 8 symmetries
     feature_floor_quantile: float = 0.0  # lift phi of maps unlike every reference (see OCTNet.features); 0: off
+    symmetry_search: bool = False  # draw each window in the symmetry most like a reference (octnet_core.symmetry)
 
     def __post_init__(self) -> None:
         for name in ("epochs", "maps_per_batch"):
@@ -121,20 +126,81 @@ class OCTNet:
         """Return draws from p(w | phi) of each window.
 
         Draws from p(w | phi) of each window; the network runs once here, every later round
-        only samples the mixtures.
+        only samples the mixtures. A window unlike every reference (its largest S_H below the
+        feature floor) also gets an alternative proposal: the network's mixtures for the
+        ``NEAREST_REFERENCES`` reference maps most similar to the window as it is (their own phi,
+        inputs the network was trained on), weighted by S_H; the sampler switches to it where the
+        first proposal fails (:func:`~octnet_core.sampler.settle_proposals`). With
+        ``symmetry_search`` the first proposal is drawn in the window's version most like a
+        reference and turned back.
         """
+        versions = self._raw_versions(blocked)  # (V, K, N): V = 8 with the symmetry search, else 1
+        _, n_win, n_ref = versions.shape
+        raw, choice = _chosen(versions)
         with torch.no_grad():
-            params = self.network(torch.from_numpy(self.features(blocked)))
+            params = self.network(torch.from_numpy(lifted(raw, self.feature_floor)))
         gen = torch_generator(seed)
         temp = self.config.temperature if temperature is None else float(temperature)
         mix = self.config.mixture_temperature
+        size = self.window_shape[0]
+
+        def sample(p: tuple, b: int, turn: np.ndarray | None = None) -> np.ndarray:  # (rows, b, 2M) cells
+            z, _ = self.network.draw(p, b, generator=gen, temperature=temp, mixture_temperature=mix)
+            w = z.double().numpy() * self.w_std + self.w_mean
+            return w if turn is None else weights_back(w, turn, size, self.embedding)  # turned back
 
         def draw(active: np.ndarray, b: int) -> np.ndarray:
-            z, _ = self.network.draw(tuple(t[active] for t in params), b, generator=gen, temperature=temp,
-                                     mixture_temperature=mix)
-            return z.double().numpy() * self.w_std + self.w_mean  # (A, b, 2M) cells
+            return sample(tuple(t[active] for t in params), b, None if choice is None else choice[active])
 
-        return Draws(draw)
+        below = raw.max(axis=1) < self.feature_floor if self.config.conditional else np.zeros(n_win, bool)
+        alternative = None
+        if below.any():
+            # the references most like the window as it is (not turned): a proposal that does not
+            # rest on the search's choice, for windows where the first one fails
+            k = min(NEAREST_REFERENCES, n_ref)
+            top = np.argsort(-versions[0], axis=1, kind="stable")[:, :k]  # (K, k)
+            share = np.take_along_axis(versions[0], top, axis=1).astype(np.float64) + 1e-12
+            cdf = np.cumsum(share / share.sum(axis=1, keepdims=True), axis=1)  # (K, k)
+            with torch.no_grad():
+                ref_params = self.network(torch.from_numpy(self.reference_features[top.reshape(-1)]))
+            rng = np.random.default_rng(seed)
+
+            def alternative(active: np.ndarray, b: int) -> np.ndarray:
+                rows = (active[:, None] * k + np.arange(k)).reshape(-1)
+                w = sample(tuple(t[torch.from_numpy(rows)] for t in ref_params), b)
+                w = w.reshape(len(active), k, b, -1)
+                src = np.minimum((rng.random((len(active), b, 1)) > cdf[active, None, :]).sum(axis=-1), k - 1)
+                return np.take_along_axis(w, src[:, None, :, None], axis=1)[:, 0]  # (A, b, 2M)
+
+        return Draws(draw, None, alternative, below if alternative is not None else None)
+
+    @functools.cached_property
+    def reference_features(self) -> np.ndarray:
+        """``(N, N)`` float32 phi of the reference maps themselves (what the network was trained on).
+
+        A reference's own entry is 1, so the floor (at most 1) never lifts these rows.
+        """
+        return self.encoder.encode(self.reference_occupied)
+
+    def _raw_versions(self, occupied: np.ndarray) -> np.ndarray:
+        """Unlifted S_H ``(V, K, N)`` of each window in its 8 symmetries with the search (V = 8), else as is (V = 1)."""
+        occupied = check_windows(occupied, self.window_shape)
+        if not self.config.conditional:
+            return np.zeros((1, len(occupied), self.in_dim), np.float32)
+        if not self.config.symmetry_search:
+            return self.encoder.encode(occupied)[None]
+        versions = symmetric_windows(occupied)  # (8, K, H, W)
+        return self.encoder.encode(versions.reshape(-1, *self.window_shape)).reshape(8, len(occupied), -1)
+
+    def searched_features(self, occupied: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """Return phi ``(K, N)`` of each window's version most like a reference, and which ``(K,)``.
+
+        With ``symmetry_search`` each window is encoded in all 8 symmetries and the one whose
+        largest S_H is highest is kept (the identity on ties); the choice is None without it
+        (phi is :meth:`features`).
+        """
+        raw, choice = _chosen(self._raw_versions(occupied))
+        return lifted(raw, self.feature_floor), choice
 
     def mixture(self, blocked: np.ndarray, temperature: float | None = None
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -147,14 +213,19 @@ class OCTNet:
         closed-form conditioning (:mod:`octnet_core.completion`) needs Gaussians, and rejection
         against the map still decides what is valid.
         """
+        phi, choice = self.searched_features(blocked)
         with torch.no_grad():
-            logits, mu, scale = self.network(torch.from_numpy(self.features(blocked)))
+            logits, mu, scale = self.network(torch.from_numpy(phi))
         temp = self.config.temperature if temperature is None else float(temperature)
         logp = torch.log_softmax(logits / self.config.mixture_temperature, -1).double().numpy()
         sd = scale.double().numpy() * temp * self.w_std
         if self.config.mdn.distribution == "laplace":
             sd = sd * np.sqrt(2.0)
-        return logp, mu.double().numpy() * self.w_std + self.w_mean, sd
+        mean = mu.double().numpy() * self.w_std + self.w_mean
+        if choice is not None:  # a symmetry permutes and mirrors coordinates: sds stay diagonal
+            mean = weights_back(mean, choice, self.window_shape[0], self.embedding)
+            sd = np.abs(weights_back(sd, choice, self.window_shape[0], self.embedding, shift=False))
+        return logp, mean, sd
 
     def save(self, path: str | Path) -> tuple[Path, Path]:
         """Write ``path.safetensors`` and ``path.json``."""
@@ -181,6 +252,17 @@ class OCTNet:
         if model.method != f.method:
             raise ModelFileError(f"{f.json_path}: method '{f.method}' but its config describes '{model.method}'")
         return model
+
+
+def _chosen(versions: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """``(V, K, N)`` S_H of K windows' versions -> the ``(K, N)`` of each one's version with the largest S_H.
+
+    Also returns which version ``(K,)`` (the identity, version 0, on ties), or None for V = 1.
+    """
+    if len(versions) == 1:
+        return versions[0], None
+    choice = versions.max(axis=2).argmax(axis=0)
+    return versions[choice, np.arange(versions.shape[1])], choice
 
 
 def lifted(phi: np.ndarray, floor: float) -> np.ndarray:

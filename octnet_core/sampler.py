@@ -24,6 +24,8 @@ PROBE_RATE = 0.25  # acceptance assumed for sizing the first round (a lower rate
 ROUND_MIN, ROUND_MAX = 32, 512  # candidates per window and round
 GIVE_UP_AFTER = 0.25  # a window with nothing valid after this share of its attempts stops
 OVERDRAW = 1.15  # a round draws this many times what the expected acceptance needs
+PROPOSAL_PROBE = 64  # candidates drawn from each of a model's two proposals to pick one (settle_proposals)
+PROPOSAL_MIN_RATE = 1 / 16  # below this probe acceptance a proposal counts as failing in a window
 PRIOR_DRAWS = 64  # a window's acceptance is estimated as if it had drawn this many more at the pooled rate
 
 
@@ -138,6 +140,7 @@ def sample_windows(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, p
     per_window = np.broadcast_to(np.asarray(per_window, dtype=np.intp), (k,))
     if (per_window < 0).any() or n_points < 2 or max_attempts < 1:
         raise ValueError("need per_window >= 0, n_points >= 2, max_attempts >= 1")
+    draws = settle_proposals(draws, embedding, blocked, per_window > 0, n_points, check_spacing)
     budget = np.full(k, max_attempts, dtype=np.intp)
     if draws.capacity is not None:
         budget = np.minimum(budget, draws.capacity)
@@ -173,6 +176,41 @@ def sample_windows(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, p
     weights = np.concatenate(kept_w) if kept_w else np.zeros((0, 2 * embedding.n_basis))
     which = np.concatenate(kept_k) if kept_k else np.zeros(0, dtype=np.intp)
     return Samples(weights, which, drawn, valid)
+
+
+def settle_proposals(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, wanted: np.ndarray,
+                     n_points: int = 50, check_spacing: float = 0.1, probe: int = PROPOSAL_PROBE) -> Draws:
+    """Pick, per window, which of a model's two proposals the sampler draws from.
+
+    Where ``draws`` has an ``alternative`` for a window (``alternative_for``) that is ``wanted``
+    ``(K,)`` bool, ``probe`` candidates are drawn from each proposal and checked. The first
+    proposal is kept unless it is failing there (fewer than ``PROPOSAL_MIN_RATE`` of its
+    candidates valid) and more of the alternative's are valid. The probe's candidates are not
+    kept or counted. Returns draws with one proposal per window.
+    """
+    if draws.alternative is None or draws.alternative_for is None:
+        return draws
+    cand = np.nonzero(np.asarray(draws.alternative_for, dtype=bool) & np.asarray(wanted, dtype=bool))[0]
+    use_alt = np.zeros(len(blocked), dtype=bool)
+    if len(cand):
+        own = curves_valid(embedding, draws.fn(cand, probe), blocked[cand], check_spacing, output_points=n_points)
+        alt = curves_valid(embedding, draws.alternative(cand, probe), blocked[cand], check_spacing,
+                           output_points=n_points)
+        n_own, n_alt = own.sum(axis=1), alt.sum(axis=1)
+        use_alt[cand] = (n_own < PROPOSAL_MIN_RATE * probe) & (n_alt > n_own)
+    if not use_alt.any():
+        return Draws(draws.fn, draws.capacity)
+
+    def draw(active: np.ndarray, b: int) -> np.ndarray:
+        alt = use_alt[active]
+        out = np.empty((len(active), b, 2 * embedding.n_basis))
+        if (~alt).any():
+            out[~alt] = draws.fn(active[~alt], b)
+        if alt.any():
+            out[alt] = draws.alternative(active[alt], b)
+        return out
+
+    return Draws(draw, draws.capacity)
 
 
 #: candidates per window and round come in these sizes (steps of 2^(1/4)), so one round

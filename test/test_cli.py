@@ -216,3 +216,23 @@ def test_generate_tiles_other_maps_as_the_node_does(tmp_path):
     assert entry["window_samples"] == len(p.trajectories) and entry["routes"] == p.n_routes
     assert len(got) == len(p.paths) > 0  # the routes the node publishes
     assert all(a.shape == b.shape and np.abs(a - b).max() < 1e-4 for a, b in zip(got, p.paths))
+
+
+def test_symmetry_search_is_saved_by_train_and_overridden_per_command(dataset, tmp_path, capsys):
+    from octnet_core.methods import load_model
+
+    out = tmp_path / "sym"
+    assert main(["train", "--method", "nearest-map", "--dataset", str(dataset), "--ids", str(dataset / "train.txt"),
+                 "--symmetry-search", "--out", str(out), "--quiet"]) == 0
+    assert json.loads(out.with_suffix(".json").read_text())["config"]["symmetry_search"] is True
+    assert load_model(out).config.symmetry_search
+    for flag in ("on", "off"):
+        g = tmp_path / f"g_{flag}.json"
+        assert main(["generate", "--model", str(out), "--symmetry-search", flag, "--map",
+                     str(dataset / "occtraj_synthetic10_map.txt"), "--num", "3", "--out", str(g)]) == 0
+        assert len(json.loads(g.read_text())["maps"]["synthetic10"]["trajectories"]) == 3
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as ctx:
+        main(["generate", "--model", str(out), "--symmetry-search", "sideways", "--map",
+              str(dataset / "occtraj_synthetic10_map.txt"), "--out", str(tmp_path / "x.json")])
+    assert ctx.value.code == 2 and "invalid choice" in capsys.readouterr().err

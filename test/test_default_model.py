@@ -25,6 +25,7 @@ def test_shipped_default_model_loads_and_records_how_it_was_trained():
     assert sorted(occtraj) == sorted(split)
     assert info["command"].startswith(f"octnet train --method {DEFAULT_METHOD} ")
     assert DEFAULT_METHOD.startswith("octnet-")  # the mission's method is the default
+    assert model.config.symmetry_search and " --symmetry-search" in info["command"]  # a real building at any angle
 
 
 def test_main_job_on_the_example_map(tmp_path, capsys):

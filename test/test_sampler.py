@@ -110,3 +110,22 @@ def test_checked_points_cover_every_curve_at_the_spacing_and_reject_wild_ones():
         step = np.linalg.norm(np.diff(pts, axis=1), axis=-1).max()
         assert step <= 0.1 * 1.05 and step > 0.1 / 2.2 / MAX_SUBDIVISION  # at the spacing, not far finer
     assert len(groups) >= 3  # slow and fast curves are checked at different densities
+
+
+def test_the_sampler_keeps_whichever_proposal_fits_each_window():
+    """A window marked for an alternative draws from it where the first proposal fails and it does not."""
+    emb = RBFEmbedding(20, None, 1e-3)
+    g = np.zeros((3, 40, 40), bool)
+    g[:, :20, :] = True  # the lower half is a wall in every window
+    upper = emb.fit([np.array([[5.0, 30.0], [35.0, 30.0]])])[0]  # a free line
+    lower = emb.fit([np.array([[5.0, 10.0], [35.0, 10.0]])])[0]  # through the wall
+
+    def const(w):
+        return lambda active, b: np.broadcast_to(w, (len(active), b, w.size)).copy()
+
+    draws = Draws(const(lower), None, const(upper), np.array([True, True, False]))
+    s = sample_windows(draws, emb, g, 5, max_attempts=200)
+    assert np.bincount(s.window, minlength=3).tolist() == [5, 5, 0]
+    # the other way round: the first proposal fits, so the alternative is never used
+    s = sample_windows(Draws(const(upper), None, const(lower), np.array([True, True, True])), emb, g, 5)
+    assert (np.bincount(s.window, minlength=3) == 5).all()

@@ -1,0 +1,88 @@
+"""Windows seen in the symmetry that best matches a model's references (test-time symmetry search).
+
+A square window can be turned by multiples of 90 degrees and mirrored (the 8 symmetries of
+:data:`octnet_core.datasets.SYMMETRIES`) without changing what it is. A model that encodes a window
+by its similarity to stored reference maps (OCTNet's S_H, the nearest-map baseline's distances)
+sees a stored layout only in the orientation it was stored in; searching the 8 versions of the
+window for the one most like a reference lets every reference serve in every orientation,
+without training on 8 times as many maps. The model draws in that version's frame, and the
+draws are turned back here, as RBF weights, before the sampler checks them against the window.
+"""
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from .datasets import SYMMETRIES, transform_grid, transform_points
+from .embedding import RBFEmbedding
+from .interface import Draws
+
+
+def symmetric_windows(blocked: np.ndarray) -> np.ndarray:
+    """``(K, H, W)`` bool square windows -> ``(8, K, H, W)``: each window in every symmetry."""
+    g = np.asarray(blocked, dtype=bool)
+    if g.shape[-1] != g.shape[-2]:
+        raise ValueError(f"the symmetry search needs square windows, got {g.shape[-2]}x{g.shape[-1]} cells")
+    return np.stack([transform_grid(g, s) for s in SYMMETRIES])
+
+
+def chosen_windows(versions: np.ndarray, choice: np.ndarray) -> np.ndarray:
+    """``(8, K, H, W)`` versions and ``(K,)`` symmetry indices -> ``(K, H, W)``: each window's chosen one."""
+    return versions[np.asarray(choice, dtype=np.intp), np.arange(versions.shape[1])]
+
+
+@functools.lru_cache(maxsize=8)
+def _inverse_affine(size: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per symmetry, the affine map ``p = A p' + c`` from its frame back to the window's, cells.
+
+    ``(8, 2, 2)`` A and ``(8, 2)`` c for a ``size`` x ``size`` window; found from where the
+    symmetry sends three points, so it agrees with :func:`transform_points` by construction.
+    """
+    base = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    a, c = np.zeros((len(SYMMETRIES), 2, 2)), np.zeros((len(SYMMETRIES), 2))
+    for k, s in enumerate(SYMMETRIES):  # 8 fixed maps, computed once per window size
+        p = transform_points(base, s, (size, size))  # forward: p' = F p + d
+        f = np.stack([p[1] - p[0], p[2] - p[0]], axis=1)
+        inv = np.linalg.inv(f)
+        a[k], c[k] = inv, -inv @ p[0]
+    return a, c
+
+
+def _constant_weights(embedding: RBFEmbedding) -> np.ndarray:
+    """``(M,)`` weights of the constant curve 1 (least squares on a dense tau grid, max error ~2e-3)."""
+    tau = np.linspace(0.0, 1.0, 400)
+    return np.linalg.lstsq(embedding.basis(tau), np.ones_like(tau), rcond=None)[0]
+
+
+def weights_back(weights: np.ndarray, choice: np.ndarray, size: int, embedding: RBFEmbedding,
+                 shift: bool = True) -> np.ndarray:
+    """Turn RBF weights drawn in each window's chosen symmetry back into the window's frame.
+
+    ``(A, b, 2M)`` weights (cells, in the frame of symmetry ``choice`` ``(A,)``) -> ``(A, b, 2M)``.
+    The curves are affine images of each other, so the weights are: ``w = A w' + c k`` per
+    coordinate, k the weights of the constant curve. NaN weights (a store run dry) stay NaN.
+    ``shift`` False applies A alone (for spreads rather than positions).
+    """
+    a, c = _inverse_affine(int(size))
+    a, c = a[choice], c[choice]  # (A, 2, 2), (A, 2)
+    m = embedding.n_basis
+    w = np.asarray(weights, dtype=np.float64)
+    wx, wy = w[..., :m], w[..., m:]  # (A, b, M)
+    k = _constant_weights(embedding) if shift else np.zeros(m)
+    out_x = a[:, 0, 0, None, None] * wx + a[:, 0, 1, None, None] * wy + c[:, 0, None, None] * k
+    out_y = a[:, 1, 0, None, None] * wx + a[:, 1, 1, None, None] * wy + c[:, 1, None, None] * k
+    return np.concatenate([out_x, out_y], axis=-1)
+
+
+def turned_back(draws: Draws, choice: np.ndarray, size: int, embedding: RBFEmbedding) -> Draws:
+    """Wrap ``draws`` made on the chosen versions of K windows so that they come in the windows' frames."""
+    choice = np.asarray(choice, dtype=np.intp)
+
+    def back(fn):
+        def draw(active: np.ndarray, b: int) -> np.ndarray:
+            return weights_back(fn(np.asarray(active, dtype=np.intp), int(b)), choice[active], size, embedding)
+        return draw
+
+    alternative = back(draws.alternative) if draws.alternative is not None else None
+    return Draws(back(draws.fn), draws.capacity, alternative, draws.alternative_for)
