@@ -7,7 +7,7 @@ figure seen here (map published -> MarkerArray received, DDS both ways included)
 40x40-cell map and a 2000x2000 map at 0.05 m; then the node's peak resident memory
 (VmHWM, read from /proc before it stops).
 
-    python bench/bench_ros.py [--repeats 10]
+    python bench/bench_ros.py [--repeats 10] [--param symmetry_search:=false ...]
 """
 from __future__ import annotations
 
@@ -38,6 +38,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=10)
     ap.add_argument("--log", action="store_true", help="also print the predictor's prediction log lines")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME:=VALUE",
+                    help="a predictor parameter (repeatable), e.g. symmetry_search:=false")
     args = ap.parse_args()
     from octnet_core.maps import read_map_server_yaml
     from octnet_ros.testing import peak_memory_mib, ros_session, start_node, stop_node
@@ -54,7 +56,7 @@ def main() -> None:
         node.create_subscription(MarkerArray, "predicted_paths/markers",
                                  lambda m: got.append((time.perf_counter(), m)), 10)
         pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
-        pred = start_node("octnet_ros.predictor", env, "max_cells:=5000000")
+        pred = start_node("octnet_ros.predictor", env, "max_cells:=5000000", *args.param)
         deadline = time.time() + 60
         while node.count_subscribers("/map") < 1 or node.count_publishers("/predicted_paths/markers") < 1:
             rclpy.spin_once(node, timeout_sec=0.1)
@@ -90,7 +92,7 @@ def main() -> None:
           "|---|---|---|---|---|---|")
     for (label, lat), m in zip(results.items(), maps.values()):
         h, w = m.shape
-        lines = re.findall(rf"map {w}x{h} .*? accepted/attempted, seed \S+, (\d+) ms "
+        lines = re.findall(rf"map {w}x{h} .*? accepted/attempted, (?:.*?, )?seed \S+, (\d+) ms "
                            r"\(received -> published (\d+) ms\)", log)
         own = np.array(lines[1:], float).reshape(-1, 2)  # the first is the warm-up
         pct = lambda a, q: f"{np.percentile(a, q):.0f} ms" if len(a) else "n/a"  # noqa: E731

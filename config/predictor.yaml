@@ -3,8 +3,8 @@
 predictor:
   ros__parameters:
     model_path: ""                # model JSON/safetensors stem; "" = the model shipped in the package (read-only)
-    symmetry_search: model        # model (the model's own: on for the shipped default), on or off (read-only); on: each
-                                  # window drawn in whichever of its 8 symmetries is most like a reference (2-3x slower)
+    symmetry_search: true         # each window drawn in whichever of its 8 symmetries is most like a reference, for
+                                  # OCTNet and nearest-map models (read-only); false: 2-3x faster predictions
     map_durability: transient_local  # transient_local (nav2 map_server, slam_toolbox) or volatile (read-only)
     model_cell_size: 0.25         # metres per model cell (a 40-cell window is 10 m); 0.0 = matched per map: the cell size
                                   # that gives the map's free space the median clearance of the model's training maps

@@ -162,7 +162,7 @@ class OCTNet:
             share = np.take_along_axis(versions[0], top, axis=1).astype(np.float64) + 1e-12
             cdf = np.cumsum(share / share.sum(axis=1, keepdims=True), axis=1)  # (K, k)
             with torch.no_grad():
-                ref_params = self.network(torch.from_numpy(self.reference_features[top.reshape(-1)]))
+                ref_params = self.network(torch.from_numpy(self.reference_features(top.reshape(-1))))
             rng = np.random.default_rng(seed)
 
             def alternative(active: np.ndarray, b: int) -> np.ndarray:
@@ -174,13 +174,19 @@ class OCTNet:
 
         return Draws(draw, None, alternative, below if alternative is not None else None)
 
-    @functools.cached_property
-    def reference_features(self) -> np.ndarray:
-        """``(N, N)`` float32 phi of the reference maps themselves (what the network was trained on).
+    def reference_features(self, rows: np.ndarray) -> np.ndarray:
+        """``(R, N)`` float32 phi of the reference maps ``rows`` themselves (what the network was trained on).
 
-        A reference's own entry is 1, so the floor (at most 1) never lifts these rows.
+        A reference's own entry is 1, so the floor (at most 1) never lifts these rows. Rows are
+        computed when first asked for and kept (all N of them cost about a second).
         """
-        return self.encoder.encode(self.reference_occupied)
+        rows = np.asarray(rows, dtype=np.intp)
+        if "_reference_phi" not in self.__dict__:
+            self._reference_phi = np.full((self.in_dim, self.in_dim), np.nan, np.float32)
+        todo = np.unique(rows[np.isnan(self._reference_phi[rows, 0])])
+        if len(todo):
+            self._reference_phi[todo] = self.encoder.encode(self.reference_occupied[todo])
+        return self._reference_phi[rows]
 
     def _raw_versions(self, occupied: np.ndarray) -> np.ndarray:
         """Unlifted S_H ``(V, K, N)`` of each window in its 8 symmetries with the search (V = 8), else as is (V = 1)."""

@@ -56,9 +56,9 @@ class NodeSettings:
 
     model_path: str = setting("", description="model JSON/safetensors stem; empty: the shipped default model",
                               read_only=True)
-    symmetry_search: str = setting("model", description="draw for each window in whichever of its 8 symmetries "
-                                   "is most like a reference: model (the model's own setting; on for the shipped "
-                                   "default), on, or off (2-3x faster predictions)", read_only=True)
+    symmetry_search: bool = setting(True, description="draw for each window in whichever of its 8 symmetries is "
+                                    "most like a reference, for every model that can (OCTNet, nearest map); false: "
+                                    "2-3x faster predictions", read_only=True)
     map_durability: str = setting("transient_local", description="QoS durability of the map subscription: "
                                   "transient_local (map_server, slam_toolbox) or volatile", read_only=True)
     seed: int = setting(0, -1, 2**31 - 1, "random seed of the first prediction (-1: random); each later "
@@ -113,11 +113,9 @@ class Predictor(Node):
         # cores (a 2000x2000 map: 590 ms with one thread, 600-1100 ms with two, in-process)
         torch.set_num_threads(1)
         self.model = load_model(path)
-        search = self.get_parameter("symmetry_search").value
-        if search not in ("model", "on", "off"):
-            raise OctnetError(f"symmetry_search must be model, on or off, got '{search}'")
-        if search != "model" and hasattr(self.model.config, "symmetry_search"):
-            self.model.config = dataclasses.replace(self.model.config, symmetry_search=search == "on")
+        if hasattr(self.model.config, "symmetry_search"):
+            self.model.config = dataclasses.replace(self.model.config,
+                                                    symmetry_search=self.get_parameter("symmetry_search").value)
         durability = self.get_parameter("map_durability").value
         try:
             qos = map_qos(durability)

@@ -175,7 +175,7 @@ def test_a_changed_parameter_predicts_again(ros_env, listener):
     (["--params-file", "/nonexistent/predictor.yaml"], "no such readable file"),
     (["-p", "model_path:=/nonexistent/model"], "model not found"),
     (["-p", "map_durability:=sometimes"], "map_durability must be"),
-    (["-p", "symmetry_search:=sideways"], "symmetry_search must be model, on or off"),
+    (["-p", "symmetry_search:=sideways"], "expecting type 'BOOL'"),
 ])
 def test_startup_mistakes_give_one_line_and_exit_2(ros_env, args, text):
     r = subprocess.run([sys.executable, "-m", "octnet_ros.predictor", "--ros-args", *args], env=ros_env,

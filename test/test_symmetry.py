@@ -90,7 +90,6 @@ def test_a_window_unlike_every_reference_gets_the_nearest_references_mixtures(ti
         tiny_model.feature_floor = 0.0
         assert tiny_model.draws(window, 0).alternative is None
         tiny_model.feature_floor = 1.5  # above any S_H: every window counts as unlike every reference
-        tiny_model.__dict__.pop("reference_features", None)
         d = tiny_model.draws(window, 0)
         assert d.alternative is not None and d.alternative_for.tolist() == [True]
         w = d.alternative(np.array([0]), 200)
@@ -98,6 +97,8 @@ def test_a_window_unlike_every_reference_gets_the_nearest_references_mixtures(ti
         from octnet_core.sampler import curves_valid
 
         assert curves_valid(tiny_model.embedding, w, window).mean() > 0.2  # training maps' corridors fit it
+        rows = np.array([3, 0, 3])
+        full = tiny_model.encoder.encode(tiny_model.reference_occupied)
+        assert np.allclose(tiny_model.reference_features(rows), full[rows])
     finally:
         tiny_model.feature_floor = base_floor
-        tiny_model.__dict__.pop("reference_features", None)
