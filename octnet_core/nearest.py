@@ -20,7 +20,7 @@ from .embedding import RBFEmbedding
 from .features import HausdorffEncoder
 from .interface import Draws, check_windows
 from .persistence import ModelFile, write_model
-from .symmetry import symmetric_windows, turned_back
+from .symmetry import chosen_windows, encode_versions, turned_back
 from .training import Log
 
 
@@ -79,10 +79,9 @@ class NearestMapModel:
         rng = np.random.default_rng(seed)
         choice = None
         if self.config.symmetry_search:  # the version of each window nearest a reference other than itself
-            versions = symmetric_windows(blocked)
-            every = self.encoder.distances(versions.reshape(-1, *self.window_shape)).reshape(8, len(blocked), -1)
+            every = encode_versions(self.encoder.distances, blocked)  # (8, K, N) cells
             choice = np.where(every > 0, every, np.inf).min(axis=2).argmin(axis=0)  # (K,)
-            delta = every[choice, np.arange(len(blocked))]
+            delta = chosen_windows(every, choice)
         else:
             delta = self.encoder.distances(blocked)  # (K, N) cells; 0: the same occupied set
         to_owner = delta[:, self.owner]  # (K, R) cells

@@ -22,7 +22,7 @@ from .features import HausdorffEncoder
 from .interface import Draws, check_windows, torch_generator
 from .mdn import MDN, MDNConfig
 from .persistence import ModelFile, module_arrays, write_model
-from .symmetry import symmetric_windows, weights_back
+from .symmetry import chosen_windows, encode_versions, weights_back
 from .training import Log, MapBatches, gradient_step, train_loop
 
 
@@ -195,8 +195,7 @@ class OCTNet:
             return np.zeros((1, len(occupied), self.in_dim), np.float32)
         if not self.config.symmetry_search:
             return self.encoder.encode(occupied)[None]
-        versions = symmetric_windows(occupied)  # (8, K, H, W)
-        return self.encoder.encode(versions.reshape(-1, *self.window_shape)).reshape(8, len(occupied), -1)
+        return encode_versions(self.encoder.encode, occupied)
 
     def searched_features(self, occupied: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """Return phi ``(K, N)`` of each window's version most like a reference, and which ``(K,)``.
@@ -268,7 +267,7 @@ def _chosen(versions: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
     if len(versions) == 1:
         return versions[0], None
     choice = versions.max(axis=2).argmax(axis=0)
-    return versions[choice, np.arange(versions.shape[1])], choice
+    return chosen_windows(versions, choice), choice
 
 
 def lifted(phi: np.ndarray, floor: float) -> np.ndarray:

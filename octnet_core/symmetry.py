@@ -11,6 +11,7 @@ draws are turned back here, as RBF weights, before the sampler checks them again
 from __future__ import annotations
 
 import functools
+from typing import Callable
 
 import numpy as np
 
@@ -28,8 +29,14 @@ def symmetric_windows(blocked: np.ndarray) -> np.ndarray:
 
 
 def chosen_windows(versions: np.ndarray, choice: np.ndarray) -> np.ndarray:
-    """``(8, K, H, W)`` versions and ``(K,)`` symmetry indices -> ``(K, H, W)``: each window's chosen one."""
+    """``(8, K, ...)`` per-version arrays (grids, features) and ``(K,)`` symmetry indices -> ``(K, ...)``."""
     return versions[np.asarray(choice, dtype=np.intp), np.arange(versions.shape[1])]
+
+
+def encode_versions(encode: Callable[[np.ndarray], np.ndarray], blocked: np.ndarray) -> np.ndarray:
+    """``encode`` ``(K', H, W) -> (K', N)`` applied to K square windows in all 8 symmetries -> ``(8, K, N)``."""
+    versions = symmetric_windows(blocked)
+    return encode(versions.reshape(-1, *versions.shape[2:])).reshape(8, versions.shape[1], -1)
 
 
 @functools.lru_cache(maxsize=8)
@@ -49,6 +56,7 @@ def _inverse_affine(size: int) -> tuple[np.ndarray, np.ndarray]:
     return a, c
 
 
+@functools.lru_cache(maxsize=8)
 def _constant_weights(embedding: RBFEmbedding) -> np.ndarray:
     """``(M,)`` weights of the constant curve 1 (least squares on a dense tau grid, max error ~2e-3)."""
     tau = np.linspace(0.0, 1.0, 400)
@@ -76,13 +84,15 @@ def weights_back(weights: np.ndarray, choice: np.ndarray, size: int, embedding: 
 
 
 def turned_back(draws: Draws, choice: np.ndarray, size: int, embedding: RBFEmbedding) -> Draws:
-    """Wrap ``draws`` made on the chosen versions of K windows so that they come in the windows' frames."""
+    """Wrap ``draws`` made on the chosen versions of K windows so that they come in the windows' frames.
+
+    For draws with one proposal (a model with an alternative turns its proposals back itself).
+    """
+    if draws.alternative is not None:
+        raise ValueError("turned_back wraps draws with one proposal")
     choice = np.asarray(choice, dtype=np.intp)
 
-    def back(fn):
-        def draw(active: np.ndarray, b: int) -> np.ndarray:
-            return weights_back(fn(np.asarray(active, dtype=np.intp), int(b)), choice[active], size, embedding)
-        return draw
+    def draw(active: np.ndarray, b: int) -> np.ndarray:
+        return weights_back(draws(active, b), choice[active], size, embedding)
 
-    alternative = back(draws.alternative) if draws.alternative is not None else None
-    return Draws(back(draws.fn), draws.capacity, alternative, draws.alternative_for)
+    return Draws(draw, draws.capacity)
