@@ -13,6 +13,7 @@ predictor:
     occupied_threshold: 65        # OccupancyGrid value at or above which a cell is occupied (nav2's); -1 is never free
     trajectories_per_window: 20   # trajectories sampled in each window
     samples_by_free_area: false   # true: per window in proportion to its share of the free area (20 on average)
+    body_radius: 0.25             # metres every path keeps from blocked and unknown cells (half a shoulder width); 0 = may touch
     points_per_trajectory: 50     # poses per published nav_msgs/Path
     seed: 0                       # seed of the first prediction (-1: random); each later prediction adds 1
     max_attempts: 2000            # candidates drawn per window at most

@@ -264,13 +264,13 @@ def cmd_generate(args) -> int:
 
 
 def _tiled(model, m, key: str, args):
-    """Predict on a map of any size as the node does (``--cell-size``, ``--per-window``)."""
+    """Predict on a map of any size as the node does (``--cell-size``, ``--per-window``, ``--body-radius``)."""
     from .methods import Generation
     from .prediction import NoFreeSpaceError, PredictionSettings, predict
 
     try:
         settings = PredictionSettings(model_cell_size=args.cell_size, trajectories_per_window=args.per_window,
-                                      points_per_trajectory=args.points,
+                                      points_per_trajectory=args.points, body_radius=args.body_radius,
                                       max_attempts=args.max_attempts or PredictionSettings().max_attempts,
                                       temperature=args.temperature or 0.0)
     except ValueError as e:
@@ -675,6 +675,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--cell-size", type=float, default=DEFAULT_CELL_SIZE,
                    help=f"tiled maps: metres per model cell (default {DEFAULT_CELL_SIZE}, the node's; 0: matched to "
                         "the map's clearance)")
+    g.add_argument("--body-radius", type=float, default=PredictionSettings().body_radius,
+                   help="tiled maps: metres every path keeps from blocked and unknown cells (the node's default)")
     g.add_argument("--points", type=_int_in(2, MAX_POINTS), default=50, help="points per trajectory")
     g.add_argument("--seed", type=int, default=0, help="random seed")
     g.add_argument("--max-attempts", type=_int_in(1, MAX_ATTEMPTS),

@@ -21,7 +21,8 @@ from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
 from .orientation import MIN_TURN, aligned, wall_angle
 from .routes import join_routes, representative
 from .sampler import sample_windows
-from .windows import DEFAULT_CELL_SIZE, free_shares, matched_cell_size, window_to_world, windows_for_map
+from .windows import (DEFAULT_CELL_SIZE, free_shares, inflate, matched_cell_size, resample_blocked, tile,
+                      window_to_world, windows_like)
 
 
 OBSERVED_MIN_CELLS = 4.0  # an observed track's run through a window counts if at least this long (model cells)
@@ -65,6 +66,9 @@ class PredictionSettings:
                                            "with samples_by_free_area)")
     samples_by_free_area: bool = setting(False, description="give each window samples in proportion to its share "
                                          "of the free area (measured worse on real scenes: off)")
+    body_radius: float = setting(0.25, 0.0, 10.0, "metres every predicted path keeps from blocked and unknown "
+                                 "cells (half a person's shoulder width; a person is not a point); 0: paths may "
+                                 "touch them")
     points_per_trajectory: int = setting(50, 2, 2000, "poses per published path")
     max_attempts: int = setting(2000, 1, 1_000_000, "candidates drawn per window at most")
     occupied_threshold: int = setting(DEFAULT_OCCUPIED_THRESHOLD, 1, 100, "a cell at or above this value is "
@@ -150,7 +154,8 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
             cell = matched_cell_size(m, ref, s.occupied_threshold)
         except ValueError:
             raise NoFreeSpaceError("the map has no free space (not one free cell)") from None
-    win = windows_for_map(m, cell, size, s.window_stride, s.min_free_fraction, s.occupied_threshold)
+    grid = resample_blocked(m, cell, s.occupied_threshold)
+    win = tile(grid, size, s.window_stride, s.min_free_fraction, cell)
     if len(win.offsets) == 0:
         raise NoFreeSpaceError(f"no {size}x{size}-cell window of {cell:g} m cells has at least "
                                f"{100 * s.min_free_fraction:.0f} % free space")
@@ -158,7 +163,9 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     draws = model.draws(win.blocked, seed, s.temperature or None)
     per_window = samples_per_window(win, s.trajectories_per_window) if s.samples_by_free_area \
         else s.trajectories_per_window
-    r = sample_windows(draws, model.embedding, win.blocked, per_window, s.points_per_trajectory,
+    # a sample must keep body_radius clear of blocked cells; the features see the map itself
+    walkable = windows_like(inflate(grid, s.body_radius / cell), win) if s.body_radius > 0 else win.blocked
+    r = sample_windows(draws, model.embedding, walkable, per_window, s.points_per_trajectory,
                        s.max_attempts, cancelled=cancelled)
     n = s.points_per_trajectory
     pts = model.embedding.evaluate(r.weights, n) if len(r.weights) else np.zeros((0, n, 2))

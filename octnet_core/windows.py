@@ -151,13 +151,45 @@ def tile(blocked: np.ndarray, size: int, stride: int, min_free_fraction: float =
     rows, cols = starts(ph, (~grid).any(axis=1)), starts(pw, (~grid).any(axis=0))
     rr, cc = np.meshgrid(rows, cols, indexing="ij")
     offsets = np.stack([cc.ravel(), rr.ravel()], axis=1)
-    # (K, size, size) views gathered at once
-    from numpy.lib.stride_tricks import sliding_window_view
-
-    views = sliding_window_view(grid, (size, size))[rr.ravel(), cc.ravel()]
+    views = _cut(grid, offsets, size)
     free = 1.0 - views.reshape(len(views), -1).mean(axis=1)
     keep = free >= min_free_fraction
     return Windows(views[keep].copy(), offsets[keep], float(cell_size))
+
+
+def _cut(grid: np.ndarray, offsets: np.ndarray, size: int) -> np.ndarray:
+    """Return the ``(K, size, size)`` views of ``grid`` at ``offsets`` ``(K, 2)`` (col, row), gathered at once."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    return sliding_window_view(grid, (size, size))[offsets[:, 1], offsets[:, 0]]
+
+
+def inflate(blocked: np.ndarray, radius: float) -> np.ndarray:
+    """Return a blocked grid ``(H, W)`` bool with every cell within ``radius`` cells of a blocked one blocked too.
+
+    Within: centre to centre (a disk), so a radius below one cell changes nothing; beyond the
+    grid counts as blocked. nav2's inflation, as a hard limit: a person is not a point.
+    """
+    r = int(math.floor(radius))
+    if r < 1:
+        return blocked
+    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
+    return ndimage.binary_dilation(blocked, xx ** 2 + yy ** 2 <= radius ** 2, border_value=1)
+
+
+def windows_like(grid: np.ndarray, windows: Windows) -> np.ndarray:
+    """Return ``(K, S, S)`` bool: another blocked grid ``(h, w)`` cut into the same windows as ``windows``.
+
+    The grid has the same cells as the one ``windows`` was cut from; padded as :func:`tile` pads
+    (beyond the grid blocked).
+    """
+    size = windows.blocked.shape[-1]
+    if len(windows.offsets) == 0:
+        return windows.blocked.copy()
+    h, w = grid.shape
+    padded = np.ones((max(h, size), max(w, size)), dtype=bool)
+    padded[:h, :w] = grid
+    return _cut(padded, windows.offsets, size).copy()
 
 
 def free_shares(windows: Windows) -> np.ndarray:

@@ -81,7 +81,8 @@ def test_the_cli_path_and_the_node_path_give_identical_trajectories(tiny_model, 
     """The CLI's path and the node's path give identical trajectories.
 
     One map of the model's window shape: sample_map (what `octnet generate` runs) and predict at
-    the map's own cell size (what the node runs) are the same loop with one window.
+    the map's own cell size (what the node runs) are the same loop with one window (with no body
+    radius: the window path checks the model's cells, as the training maps are drawn).
     """
     from octnet_core.methods import sample_map
 
@@ -90,7 +91,8 @@ def test_the_cli_path_and_the_node_path_give_identical_trajectories(tiny_model, 
         m = OccupancyMap(env.map.data, 0.25, (1.5, -2.0, 0.3), env.id)
         g = sample_map(tiny_model, m, 10, n_points=30, seed=4, max_attempts=20000)
         p = predict(tiny_model, m, PredictionSettings(model_cell_size=0.25, trajectories_per_window=10,
-                                                      points_per_trajectory=30, max_attempts=20000), seed=4)
+                                                      points_per_trajectory=30, max_attempts=20000,
+                                                      body_radius=0.0), seed=4)
         assert p.n_windows == 1
         assert np.array_equal(g.trajectories, p.trajectories)
         assert (g.attempts, g.valid) == (p.attempts, p.valid)
@@ -126,3 +128,24 @@ def test_samples_in_proportion_to_free_area_when_asked(tiny_model):
     s = PredictionSettings(model_cell_size=0.25, trajectories_per_window=4, max_attempts=500, samples_by_free_area=True)
     p = predict(tiny_model, m, s, seed=0)
     assert not m.cells_blocked(m.world_to_grid(p.trajectories)).any()
+
+
+def test_paths_keep_body_radius_clear_of_blocked_cells(tiny_model):
+    """body_radius: no pose nearer blocked space than the radius allows (to within a model cell); nearer without it."""
+    from scipy.spatial import cKDTree
+
+    m = _corridors(300, 450, 0.1, (3.0, -7.0, 0.7))  # corridors 2 m wide
+    rows, cols = np.nonzero(m.blocked())
+    walls = cKDTree(m.grid_to_world(np.stack([cols + 0.5, rows + 0.5], axis=1)))  # blocked cells' centres
+
+    def nearest_wall(radius):
+        s = PredictionSettings(model_cell_size=0.25, trajectories_per_window=10, max_attempts=2000, body_radius=radius,
+                               align_to_walls=False)
+        p = predict(tiny_model, m, s, seed=0)
+        assert len(p.trajectories) > 20
+        return walls.query(p.trajectories.reshape(-1, 2))[0].min()
+
+    # a free model cell's centre lies over 2 cells (0.5 m) from every blocked one's, so a pose in
+    # it is at least 0.5 m - sqrt(2) x 0.25 m from any blocked source cell inside those
+    assert nearest_wall(0.5) >= 0.5 - np.sqrt(2) * 0.25
+    assert nearest_wall(0.0) < 0.5 - np.sqrt(2) * 0.25
