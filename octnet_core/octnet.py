@@ -126,11 +126,11 @@ class OCTNet:
         """Return draws from p(w | phi) of each window.
 
         Draws from p(w | phi) of each window; the network runs once here, every later round
-        only samples the mixtures. A window unlike every reference (its largest S_H below the
-        feature floor) also gets an alternative proposal: the network's mixtures for the
-        ``NEAREST_REFERENCES`` reference maps most similar to the window as it is (their own phi,
-        inputs the network was trained on), weighted by S_H; the sampler switches to it where the
-        first proposal fails (:func:`~octnet_core.sampler.settle_proposals`). With
+        only samples the mixtures. Every window also gets an alternative proposal: the
+        network's mixtures for the ``NEAREST_REFERENCES`` reference maps most similar to the
+        window as it is (their own phi, inputs the network was trained on), weighted by S_H; the
+        sampler switches to it where the first proposal fails
+        (:func:`~octnet_core.sampler.settle_proposals`). With
         ``symmetry_search`` the first proposal is drawn in the window's version most like a
         reference and turned back.
         """
@@ -152,11 +152,11 @@ class OCTNet:
         def draw(active: np.ndarray, b: int) -> np.ndarray:
             return sample(tuple(t[active] for t in params), b, None if choice is None else choice[active])
 
-        below = raw.max(axis=1) < self.feature_floor if self.config.conditional else np.zeros(n_win, bool)
         alternative = None
-        if below.any():
+        if self.config.conditional:
             # the references most like the window as it is (not turned): a proposal that does not
-            # rest on the search's choice, for windows where the first one fails
+            # rest on the network's reading of this window, nor on the search's choice, for
+            # windows where the first one fails
             k = min(NEAREST_REFERENCES, n_ref)
             top = np.argsort(-versions[0], axis=1, kind="stable")[:, :k]  # (K, k)
             share = np.take_along_axis(versions[0], top, axis=1).astype(np.float64) + 1e-12
@@ -172,7 +172,7 @@ class OCTNet:
                 src = np.minimum((rng.random((len(active), b, 1)) > cdf[active, None, :]).sum(axis=-1), k - 1)
                 return np.take_along_axis(w, src[:, None, :, None], axis=1)[:, 0]  # (A, b, 2M)
 
-        return Draws(draw, None, alternative, below if alternative is not None else None)
+        return Draws(draw, None, alternative, np.ones(n_win, bool) if alternative is not None else None)
 
     def reference_features(self, rows: np.ndarray) -> np.ndarray:
         """``(R, N)`` float32 phi of the reference maps ``rows`` themselves (what the network was trained on).

@@ -82,14 +82,16 @@ def test_mixture_is_turned_back_with_the_draws(tiny_model):
     assert (sd > 0).all() and sd.shape == mean.shape
 
 
-def test_a_window_unlike_every_reference_gets_the_nearest_references_mixtures(tiny_model, synthetic_envs):
-    """Below the feature floor the model also proposes its mixtures for the most similar references."""
-    base_floor = tiny_model.feature_floor
+def test_every_window_also_gets_the_nearest_references_mixtures(tiny_model, synthetic_envs):
+    """A conditional model also proposes, for each window, its mixtures for the most similar references."""
+    import dataclasses
+
+    base_config = tiny_model.config
     window = synthetic_envs[10].map.occupied()[None]
     try:
-        tiny_model.feature_floor = 0.0
-        assert tiny_model.draws(window, 0).alternative is None
-        tiny_model.feature_floor = 1.5  # above any S_H: every window counts as unlike every reference
+        tiny_model.config = dataclasses.replace(base_config, conditional=False)
+        assert tiny_model.draws(window, 0).alternative is None  # no references to be near
+        tiny_model.config = base_config
         d = tiny_model.draws(window, 0)
         assert d.alternative is not None and d.alternative_for.tolist() == [True]
         w = d.alternative(np.array([0]), 200)
@@ -101,4 +103,4 @@ def test_a_window_unlike_every_reference_gets_the_nearest_references_mixtures(ti
         full = tiny_model.encoder.encode(tiny_model.reference_occupied)
         assert np.allclose(tiny_model.reference_features(rows), full[rows])
     finally:
-        tiny_model.feature_floor = base_floor
+        tiny_model.config = base_config
