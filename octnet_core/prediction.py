@@ -83,7 +83,8 @@ class PredictionSettings:
                              "(one per k-means cluster of the routes' shapes); the heat map counts them all")
     observed_weight: float = setting(10.0, 0.0, 1e6, "how many observed people the model's prior is worth in a "
                                      "window: a window crossed by n observed tracks takes n / (observed_weight + n) "
-                                     "of its density from them (a Dirichlet-process posterior)")
+                                     "of its density from them and its total grows as observed_weight + n (a "
+                                     "gamma-process posterior)")
 
     def __post_init__(self) -> None:
         check_ranges(self)
@@ -134,10 +135,12 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     ``cancelled()`` true stops the sampling early (see :func:`~octnet_core.sampler.sample_windows`).
 
     ``observed``: finished tracks of people seen in this map (``(T_i, 2)`` metres, its frame), past
-    experience of *this* building. Each window's prior becomes the Dirichlet-process posterior
-    with the model as base measure: with n runs of observed tracks through a window, the model's
-    samples there weigh ``a / (a + n)`` and the runs (at most ``4 x trajectories_per_window`` of
-    them, drawn at random) the rest, ``a = observed_weight``; the runs join the routes like samples.
+    experience of *this* building. Each window's prior becomes the gamma-process (unnormalised
+    Dirichlet-process) posterior ``a G0 + sum of the runs`` with the model as base measure
+    ``G0``, ``a = observed_weight``: with n runs of observed tracks through a window, the model's
+    share of its density is ``a / (a + n)``, the runs' (at most ``4 x trajectories_per_window`` of
+    them, drawn at random, standing for all n) the rest, and its total mass is ``(a + n) / a``
+    times a window nobody was seen in; the runs join the routes like samples.
     """
     t0 = time.perf_counter()
     size = model.window_shape[0]
@@ -201,9 +204,15 @@ def _with_observed(pts: np.ndarray, which: np.ndarray, win, m: OccupancyMap, obs
     run_pts = [resample_by_length(runs[i][j], pts.shape[1]) for i in range(k) for j in used[i]]
     run_win = np.concatenate([np.full(len(u), i) for i, u in enumerate(used)]).astype(np.intp)
     n_used = np.array([len(u) for u in used], float)
-    prior_share = np.where(n_runs > 0, a / np.maximum(a + n_runs, 1e-12), 1.0)  # a = 0: the runs alone
-    w_model = prior_share[which]
-    w_runs = (s.trajectories_per_window * (1.0 - prior_share) / np.maximum(n_used, 1.0))[run_win]
+    # the posterior measure a G0 + sum of the runs, in units of one model sample (a / T): each model
+    # sample weighs 1, each observed person T / a (the runs kept stand for all n of a window)
+    t = s.trajectories_per_window
+    if a > 0:
+        w_model = np.ones(len(pts))
+        w_runs = (t / a * n_runs / np.maximum(n_used, 1.0))[run_win]
+    else:  # a -> 0: the runs alone, and the model only while nobody has been seen anywhere
+        w_model = np.full(len(pts), 0.0 if n_runs.any() else 1.0)
+        w_runs = (n_runs / np.maximum(n_used, 1.0))[run_win]
     if not run_pts:
         return pts, which, np.ones(len(pts)), 0
     return (np.concatenate([pts, np.array(run_pts)]), np.concatenate([which, run_win]),

@@ -163,6 +163,11 @@ def test_finished_tracks_move_the_prediction_towards_them(model):
     assert learnt.n_observed > 0 and len(learnt.weights) == len(learnt.trajectories)
     runs = learnt.trajectories[-learnt.n_observed:]
     assert np.abs(runs[..., 1] - 4.5).max() < 0.3  # the runs are the observed lane, in metres
+    # the posterior a G0 + runs in units of one model sample (a / T): the model's samples weigh 1 in
+    # every window (a window the lane crosses gains mass, none is renormalised), each run T / a = 1
+    # (30 runs per window, under the cap of 4 T)
+    assert np.allclose(learnt.weights[:-learnt.n_observed], 1.0)
+    assert np.allclose(learnt.weights[-learnt.n_observed:], 10 / 10)
     on_lane = (np.abs(np.arange(m.shape[0]) * 0.1 + 0.05 - 4.5) < 0.3)[:, None] & (np.arange(m.shape[1]) < 190)[None]
     free = ~m.blocked()
 
