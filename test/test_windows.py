@@ -132,3 +132,21 @@ def test_free_shares_count_every_free_cell_once():
     assert len(share) == len(w.offsets) and share.sum() == pytest.approx((~grid).sum())
     left, right = np.argmin(w.offsets[:, 0]), np.argmax(w.offsets[:, 0])
     assert share[left] > share[right]
+
+
+def test_inflate_blocks_cells_within_the_radius_and_windows_like_cuts_the_same_windows():
+    from octnet_core.windows import inflate, windows_like
+
+    g = np.zeros((60, 60), bool)
+    g[30, 30] = True
+    assert (inflate(g, 0.9) == g).all()  # under one cell: centre-to-centre distances are >= 1
+    one = inflate(g, 1.0)
+    assert one[29:32, 30].all() and one[30, 29:32].all() and not one[29, 29]  # a cross: diagonals are 1.41 away
+    two = inflate(g, 2.0)
+    assert two[29, 29] and two[28, 30] and not two[28, 29]  # sqrt(5) > 2
+    assert two[0].all() and two[:, -1].all()  # beyond the grid counts as blocked
+    w = tile(g, 40, 20)
+    cut = windows_like(one, w)
+    assert cut.shape == w.blocked.shape
+    for k, (c, r) in enumerate(w.offsets):
+        assert (cut[k] == one[r:r + 40, c:c + 40]).all()
