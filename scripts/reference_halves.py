@@ -1,0 +1,63 @@
+"""Selection on the real scenes' reference halves: prediction settings against AUC inside the tracked area and recall.
+
+The leave-one-site-out models of ``scripts/real_scenes.sh`` (``without_eth``, ``without_hotel``,
+``without_zara`` for both zara scenes) predict with the node's defaults changed by each JSON
+object of SETTINGS (``PredictionSettings`` fields); each prediction is scored against the scene's
+*reference* half (``track_eval.score_prior``), so the test half stays out of every choice. The
+first settings also print the clearance and random-shortest-path baselines.
+
+    python scripts/reference_halves.py SCENE '[{}, {"body_radius": 0}]' [--models DIR] [--seed N]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+SCENES = ROOT.parent / "shared" / "datasets" / "realtracks-dev"
+MODEL = {"eth": "without_eth", "hotel": "without_hotel", "zara01": "without_zara", "zara02": "without_zara"}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("scene", choices=sorted(MODEL))
+    ap.add_argument("settings", help="JSON list of objects of PredictionSettings fields")
+    ap.add_argument("--models", default="runs/real_scenes", help="folder of scripts/real_scenes.sh's models")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    import numpy as np
+    import torch
+
+    from octnet_core.heatmap import heat_map
+    from octnet_core.maps import read_map_server_yaml
+    from octnet_core.methods import load_model
+    from octnet_core.prediction import PredictionSettings, predict
+    from octnet_core.track_eval import Prior, baselines, score_prior
+    from octnet_core.tracks import path_length, read_tracks
+
+    torch.set_num_threads(1)
+    m = read_map_server_yaml(SCENES / args.scene / "map.yaml")
+    held = [t.xy for t in read_tracks(SCENES / args.scene / "tracks.csv", "reference")]
+    model = load_model(Path(args.models) / MODEL[args.scene])
+    for i, kw in enumerate(json.loads(args.settings)):
+        t0 = time.perf_counter()
+        p = predict(model, m, PredictionSettings(**kw), args.seed)
+        ms = 1000 * (time.perf_counter() - t0)
+        length = float(np.median([path_length(q) for q in p.paths])) if p.paths else 10.0
+        r = score_prior(m, Prior("model", p.paths, heat_map(m, list(p.trajectories), 0.5, p.weights)), held, length)
+        print(f"{args.scene} seed {args.seed} {json.dumps(kw)}: {len(p.trajectories)} samples, {p.n_routes} routes, "
+              f"segments {length:.1f} m, AUC tracked {r['auc_tracked']:.3f}, recall {r['recall_m']:.2f} m, "
+              f"precision {r['precision_m']:.2f} m ({ms:.0f} ms)", flush=True)
+        if i == 0:
+            for b in baselines(m, p.paths, None, args.seed)[1:]:
+                rb = score_prior(m, b, held, length)
+                print(f"{args.scene}   {b.name}: AUC tracked {rb['auc_tracked']:.3f}, recall {rb['recall_m']:.2f} m",
+                      flush=True)
+
+
+if __name__ == "__main__":
+    main()
