@@ -97,7 +97,8 @@ SETTING_FLAGS = {"steps": "--steps", "per_map": "--nearest-per-map", "epochs": "
                  "bn_recalibrate": "--no-bn-recalibrate", "scale_floor": "--scale-floor",
                  "temperature": "--temperature", "seed": "--seed",
                  "exclude_self": "--exclude-self", "feature_floor_quantile": "--feature-floor-quantile",
-                 "scene_symmetries": "--scene-symmetries", "symmetry_search": "--symmetry-search"}
+                 "scene_symmetries": "--scene-symmetries", "symmetry_search": "--symmetry-search",
+                 "exclude_own_scene": "--exclude-own-scene"}
 
 
 def cmd_train(args) -> int:
@@ -632,6 +633,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="octnet: also train on the 8 symmetries of every map (rotations/flips of map and paths)")
     t.add_argument("--exclude-self", action="store_const", const=True,
                    help="octnet: train each map on its similarities to the other references only (as a new map)")
+    t.add_argument("--exclude-own-scene", action="store_const", const=True,
+                   help="octnet: train each --scene window on its similarities to the references of other scenes "
+                        "and Occ-Traj120 only, floor-lifted (the features a building never seen gets)")
     t.add_argument("--scene-symmetries", action="store_const", const=True,
                    help="octnet: train on the --scene windows in all 8 symmetries (rotations by 90 degrees and "
                         "mirrors; one drawn at random each time a window is in a batch), not as references")

@@ -51,6 +51,9 @@ class OCTNetConfig:
     conditional: bool = True  # False: phi is a constant (the unconditional baseline)
     exclude_self: bool = False  # train on each map's similarities to the *other* references (measured worse)
     scene_symmetries: bool = False  # each step sees a scene window (id '<scene>@..') in one of its 8 symmetries
+    # train each scene window on its similarities to references of *other* scenes and Occ-Traj120 only,
+    # floor-lifted: the features a window of a building never seen gets
+    exclude_own_scene: bool = False
     feature_floor_quantile: float = 0.0  # lift phi of maps unlike every reference (see OCTNet.features); 0: off
     symmetry_search: bool = False  # draw each window in the symmetry most like a reference (octnet_core.symmetry)
 
@@ -161,12 +164,22 @@ class OCTNet:
             top = np.argsort(-versions[0], axis=1, kind="stable")[:, :k]  # (K, k)
             share = np.take_along_axis(versions[0], top, axis=1).astype(np.float64) + 1e-12
             cdf = np.cumsum(share / share.sum(axis=1, keepdims=True), axis=1)  # (K, k)
-            with torch.no_grad():
-                ref_params = self.network(torch.from_numpy(self.reference_features(top.reshape(-1))))
             rng = np.random.default_rng(seed)
+            ref_params: list[torch.Tensor] = []  # (K * k, ...) each, filled for the windows asked for
+            done = np.zeros(n_win, bool)
 
             def alternative(active: np.ndarray, b: int) -> np.ndarray:
                 rows = (active[:, None] * k + np.arange(k)).reshape(-1)
+                todo = np.unique(active[~done[active]])
+                if len(todo):  # only windows whose own proposal failed get here: computed when first asked
+                    with torch.no_grad():  # eval mode: each row's mixture is independent of the batch
+                        new = self.network(torch.from_numpy(self.reference_features(top[todo].reshape(-1))))
+                    if not ref_params:
+                        ref_params.extend(torch.empty((n_win * k, *t.shape[1:]), dtype=t.dtype) for t in new)
+                    at = torch.from_numpy((todo[:, None] * k + np.arange(k)).reshape(-1))
+                    for store, t in zip(ref_params, new):
+                        store[at] = t
+                    done[todo] = True
                 w = sample(tuple(t[torch.from_numpy(rows)] for t in ref_params), b)
                 w = w.reshape(len(active), k, b, -1)
                 src = np.minimum((rng.random((len(active), b, 1)) > cdf[active, None, :]).sum(axis=-1), k - 1)
@@ -284,6 +297,23 @@ def nearest_other_similarity(phi_refs: np.ndarray, source: np.ndarray) -> np.nda
     return np.where(source[:, None] == source[None, :], 0.0, phi_refs).max(axis=1)
 
 
+def _without_own_scene(phi: torch.Tensor, rows: list[str], refs: list[str], floor: float) -> torch.Tensor:
+    """Zero each scene window's entries for references of its own scene (ids ``<scene>@..``), then lift it.
+
+    ``phi`` ``(R, N)`` of training rows ``rows`` against references ``refs`` (ids); other rows are
+    returned as they are. The lifted rows are the features a window of an unseen building gets.
+    """
+    scene_of = np.array([i.split("@")[0] if "@" in i else "" for i in rows])
+    ref_scene = np.array([i.split("@")[0] if "@" in i else "" for i in refs])
+    same = (scene_of[:, None] == ref_scene[None, :]) & (scene_of[:, None] != "")
+    if not same.any():
+        return phi
+    masked = phi.masked_fill(torch.from_numpy(same), 0.0).numpy()
+    hit = same.any(axis=1)
+    masked[hit] = lifted(masked[hit], floor)
+    return torch.from_numpy(masked)
+
+
 # --- training ---------------------------------------------------------------------------------
 def _weights(envs: list[Environment], emb: RBFEmbedding) -> tuple[np.ndarray, np.ndarray]:
     """All trajectories' RBF weights ``(P, 2M)`` and the index of their environment ``(P,)``."""
@@ -361,6 +391,8 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
         same = np.zeros(tuple(phi.shape), bool)
         same[:len(envs), :len(ref_occ)] = source[:, None] == source[None, :]
         phi = phi.masked_fill(torch.from_numpy(same), 0.0)
+    if config.exclude_own_scene and config.conditional:
+        phi = _without_own_scene(phi, [e.id for e in every], [e.id for e in envs], floor)
     w, owner = _weights(every, emb)
     w_mean, w_std = w.mean(axis=0), w.std(axis=0) + 1e-6
     z = torch.from_numpy(((w - w_mean) / w_std).astype(np.float32))

@@ -183,9 +183,9 @@ def settle_proposals(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray,
     """Pick, per window, which of a model's two proposals the sampler draws from.
 
     Where ``draws`` has an ``alternative`` for a window (``alternative_for``) that is ``wanted``
-    ``(K,)`` bool, ``probe`` candidates are drawn from each proposal and checked. The first
-    proposal is kept unless it is failing there (fewer than ``PROPOSAL_MIN_RATE`` of its
-    candidates valid) and more of the alternative's are valid. The probe's candidates are not
+    ``(K,)`` bool, ``probe`` candidates are drawn from the first proposal and checked; where it is
+    failing (fewer than ``PROPOSAL_MIN_RATE`` of them valid), ``probe`` of the alternative too,
+    and the window switches to it if more of those are valid. The probe's candidates are not
     kept or counted. Returns draws with one proposal per window.
     """
     if draws.alternative is None or draws.alternative_for is None:
@@ -194,10 +194,12 @@ def settle_proposals(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray,
     use_alt = np.zeros(len(blocked), dtype=bool)
     if len(cand):
         own = curves_valid(embedding, draws.fn(cand, probe), blocked[cand], check_spacing, output_points=n_points)
-        alt = curves_valid(embedding, draws.alternative(cand, probe), blocked[cand], check_spacing,
-                           output_points=n_points)
-        n_own, n_alt = own.sum(axis=1), alt.sum(axis=1)
-        use_alt[cand] = (n_own < PROPOSAL_MIN_RATE * probe) & (n_alt > n_own)
+        n_own = own.sum(axis=1)
+        failing = cand[n_own < PROPOSAL_MIN_RATE * probe]  # only these probe (and compute) the alternative
+        if len(failing):
+            alt = curves_valid(embedding, draws.alternative(failing, probe), blocked[failing], check_spacing,
+                               output_points=n_points)
+            use_alt[failing] = alt.sum(axis=1) > n_own[n_own < PROPOSAL_MIN_RATE * probe]
     if not use_alt.any():
         return Draws(draws.fn, draws.capacity)
 

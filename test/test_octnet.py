@@ -167,3 +167,18 @@ def test_scene_windows_train_in_all_symmetries_but_stay_one_reference_each(synth
     model = fit_octnet(synthetic_envs[3:6] + scenes, None, cfg, progress=False, log=lines.append)
     assert len(model.reference_ids) == 6 and model.in_dim == 6
     assert "27 with the scenes' symmetries" in lines[0]  # 3 maps + 3 scene windows x 8
+
+
+def test_scene_windows_train_on_features_without_their_own_scene():
+    """--exclude-own-scene: a scene window's entries for its own scene's windows are zeroed, the row floor-lifted."""
+    import torch
+
+    from octnet_core.octnet import _without_own_scene
+
+    phi = torch.tensor([[1.0, 0.9, 0.2, 0.1], [0.9, 1.0, 0.3, 0.1], [0.2, 0.3, 1.0, 0.5]])
+    rows = ["eth@0,0", "eth@10,0", "map1"]
+    refs = ["eth@0,0", "eth@10,0", "map1", "hotel@0,0"]
+    out = _without_own_scene(phi, rows, refs, 0.6).numpy()
+    assert np.allclose(out[0], [0, 0, 0.6, 0.3]) and np.allclose(out[1], [0, 0, 0.6, 0.2])
+    assert np.allclose(out[2], phi[2].numpy())  # an Occ-Traj120 map keeps its own entry
+    assert _without_own_scene(phi, ["a", "b", "c"], ["a", "b", "c", "d"], 0.6) is phi
