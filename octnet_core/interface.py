@@ -30,8 +30,8 @@ class Draws:
     fn: Callable[[np.ndarray, int], np.ndarray]
     capacity: np.ndarray | None = None
     #: a second proposal of the same model for the windows marked in ``alternative_for`` ``(K,)``
-    #: bool; the sampler probes both there and switches a window to the second where the first
-    #: is failing and the second does better (:func:`octnet_core.sampler.settle_proposals`)
+    #: bool; where the first is failing in a probe there, the sampler probes the second and
+    #: switches the window to it if it does better (:func:`octnet_core.sampler.settle_proposals`)
     alternative: Callable[[np.ndarray, int], np.ndarray] | None = None
     alternative_for: np.ndarray | None = None
 

@@ -26,7 +26,7 @@ from .symmetry import chosen_windows, encode_versions, weights_back
 from .training import Log, MapBatches, gradient_step, train_loop
 
 
-NEAREST_REFERENCES = 5  # reference maps whose mixtures propose for a window unlike every reference
+NEAREST_REFERENCES = 5  # reference maps whose mixtures make a window's second proposal (OCTNet.draws)
 
 
 @dataclass(frozen=True)

@@ -195,11 +195,12 @@ def settle_proposals(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray,
     if len(cand):
         own = curves_valid(embedding, draws.fn(cand, probe), blocked[cand], check_spacing, output_points=n_points)
         n_own = own.sum(axis=1)
-        failing = cand[n_own < PROPOSAL_MIN_RATE * probe]  # only these probe (and compute) the alternative
+        fails = n_own < PROPOSAL_MIN_RATE * probe
+        failing = cand[fails]  # only these probe (and compute) the alternative
         if len(failing):
             alt = curves_valid(embedding, draws.alternative(failing, probe), blocked[failing], check_spacing,
                                output_points=n_points)
-            use_alt[failing] = alt.sum(axis=1) > n_own[n_own < PROPOSAL_MIN_RATE * probe]
+            use_alt[failing] = alt.sum(axis=1) > n_own[fails]
     if not use_alt.any():
         return Draws(draws.fn, draws.capacity)
 

@@ -132,10 +132,8 @@ def tile(blocked: np.ndarray, size: int, stride: int, min_free_fraction: float =
     """
     if size < 1 or stride < 1:
         raise ValueError("window size and stride must be >= 1")
-    h, w = blocked.shape
-    ph, pw = max(h, size), max(w, size)
-    grid = np.ones((ph, pw), dtype=bool)
-    grid[:h, :w] = blocked
+    grid = _padded(blocked, size)
+    ph, pw = grid.shape
 
     def starts(n: int, free: np.ndarray) -> np.ndarray:
         """Window starts along one axis of n cells, covering the free cells' extent ``free`` (bool, (n,))."""
@@ -155,6 +153,14 @@ def tile(blocked: np.ndarray, size: int, stride: int, min_free_fraction: float =
     free = 1.0 - views.reshape(len(views), -1).mean(axis=1)
     keep = free >= min_free_fraction
     return Windows(views[keep].copy(), offsets[keep], float(cell_size))
+
+
+def _padded(blocked: np.ndarray, size: int) -> np.ndarray:
+    """Return a blocked grid ``(h, w)`` padded as blocked to at least ``size`` x ``size`` cells (far side)."""
+    h, w = blocked.shape
+    grid = np.ones((max(h, size), max(w, size)), dtype=bool)
+    grid[:h, :w] = blocked
+    return grid
 
 
 def _cut(grid: np.ndarray, offsets: np.ndarray, size: int) -> np.ndarray:
@@ -186,10 +192,7 @@ def windows_like(grid: np.ndarray, windows: Windows) -> np.ndarray:
     size = windows.blocked.shape[-1]
     if len(windows.offsets) == 0:
         return windows.blocked.copy()
-    h, w = grid.shape
-    padded = np.ones((max(h, size), max(w, size)), dtype=bool)
-    padded[:h, :w] = grid
-    return _cut(padded, windows.offsets, size).copy()
+    return _cut(_padded(grid, size), windows.offsets, size).copy()
 
 
 def free_shares(windows: Windows) -> np.ndarray:
