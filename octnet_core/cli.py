@@ -90,7 +90,8 @@ def _ids_for(args) -> list[str]:
 # --- train ------------------------------------------------------------------------------------
 #: train flags that set a config field of the same name (dest), for every method that has it
 SETTING_FLAGS = {"steps": "--steps", "per_map": "--nearest-per-map", "epochs": "--epochs",
-                 "n_components": "--components", "width": "--width", "depth": "--depth", "dropout": "--dropout",
+                 "n_components": "--components", "rank": "--rank", "width": "--width", "depth": "--depth",
+                 "dropout": "--dropout",
                  "n_basis": "--basis", "ridge": "--ridge", "augment": "--augment",
                  "maps_per_batch": "--maps-per-batch", "trajectories_per_map": "--trajectories-per-map",
                  "lr": "--lr", "weight_decay": "--weight-decay", "bn_eps": "--bn-eps", "bn_momentum": "--bn-momentum",
@@ -624,6 +625,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write the model so far to OUT at every record (OCTNet: every epoch), so an "
                         "interrupted training leaves its latest model")
     t.add_argument("--components", dest="n_components", type=_positive_int, help=f"octnet: mixture components Q {d}")
+    t.add_argument("--rank", type=_nonneg_int, help="octnet-normal: low-rank covariance factors per mixture "
+                   f"component (0: independent weights, the paper's) {d}")
     t.add_argument("--width", type=_positive_int, help=f"octnet: units per hidden layer {d}")
     t.add_argument("--depth", type=_nonneg_int, help=f"octnet: dropout blocks {d}")
     t.add_argument("--dropout", type=float, help=f"octnet: dropout probability of those blocks {d}")

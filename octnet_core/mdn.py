@@ -2,16 +2,23 @@
 
 Architecture (paper, Table I): Dense(width) ReLU, BatchNorm, [Dense(width) ReLU, Dropout] x depth,
 Dense(width) ReLU; heads: means (Q*D), scales through exp (Q*D) plus a floor, mixture logits (Q).
-Components are products of independent Normal or Laplace distributions; the mixture is a
-``torch.distributions.MixtureSameFamily``, whose log_prob is a log-sum-exp (stable).
+Components are products of independent Normal or Laplace distributions (the paper's); the mixture
+is a ``torch.distributions.MixtureSameFamily``, whose log_prob is a log-sum-exp (stable).
+
+Beyond the paper, ``rank`` > 0 gives each Normal component a low-rank covariance, diag(s^2) + F F^T
+with a factor head F (Q*D*rank; ``torch.distributions.LowRankMultivariateNormal``): the weights of
+one trajectory are strongly correlated (a smooth curve moves many neighbouring RBF weights
+together), which independent components can only express by shrinking every scale, so their
+draws are wiggly where the truth is smooth.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
 from torch import nn
-from torch.distributions import Categorical, Independent, Laplace, MixtureSameFamily, Normal
+from torch.distributions import Categorical, Independent, Laplace, LowRankMultivariateNormal, MixtureSameFamily, Normal
 
 DISTRIBUTIONS = {"normal": Normal, "laplace": Laplace}
 
@@ -32,6 +39,7 @@ class MDNConfig:
     scale_floor: float = 1e-3  # in standardised weight units
     bn_eps: float = 1e-3
     bn_momentum: float = 0.01
+    rank: int = 0  # low-rank covariance factors per Normal component; 0: independent (the paper's)
 
     def __post_init__(self) -> None:
         if self.distribution not in DISTRIBUTIONS:
@@ -43,6 +51,9 @@ class MDNConfig:
             raise ValueError("depth must be >= 0 and dropout in [0, 1)")
         if not (self.scale_floor > 0 and self.bn_eps > 0 and 0 < self.bn_momentum <= 1):
             raise ValueError("scale_floor and bn_eps must be > 0, bn_momentum in (0, 1]")
+        if self.rank < 0 or self.rank and self.distribution != "normal":
+            raise ValueError(f"rank must be >= 0, and 0 for Laplace components, got {self.rank} "
+                             f"({self.distribution})")
 
 
 class MDN(nn.Module):
@@ -63,21 +74,41 @@ class MDN(nn.Module):
         self.mu = nn.Linear(c.width, c.n_components * out_dim)
         self.log_scale = nn.Linear(c.width, c.n_components * out_dim)
         self.logits = nn.Linear(c.width, c.n_components)
+        if c.rank:
+            self.factor = nn.Linear(c.width, c.n_components * out_dim * c.rank)
+            with torch.no_grad():  # start near independent components
+                self.factor.weight.mul_(0.1)
+                self.factor.bias.zero_()
 
-    def forward(self, phi: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """-> (logits ``(B, Q)``, means ``(B, Q, D)``, scales ``(B, Q, D)``)."""
+    def forward(self, phi: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """-> (logits ``(B, Q)``, means ``(B, Q, D)``, scales ``(B, Q, D)``[, factors ``(B, Q, D, rank)``]).
+
+        The factors only with ``rank`` > 0; every method taking these parameters takes either form.
+        """
         h = self.body(phi)
         q, d = self.config.n_components, self.out_dim
         mu = self.mu(h).view(-1, q, d)
         # clamp before exp: keeps a diverging step finite and is inactive in normal training
         scale = torch.exp(self.log_scale(h).clamp(-12.0, 8.0)).view(-1, q, d) + self.config.scale_floor
+        if self.config.rank:
+            return self.logits(h), mu, scale, self.factor(h).view(-1, q, d, self.config.rank)
         return self.logits(h), mu, scale
 
     def mixture(self, logits: torch.Tensor, mu: torch.Tensor, scale: torch.Tensor,
-                temperature: float = 1.0) -> MixtureSameFamily:
+                factor: torch.Tensor | None = None, temperature: float = 1.0) -> MixtureSameFamily:
         """Return the mixture with these parameters; ``temperature`` multiplies every component's scale."""
-        comp = Independent(DISTRIBUTIONS[self.config.distribution](mu, scale * temperature), 1)
+        if factor is not None:
+            comp = LowRankMultivariateNormal(mu, factor * temperature, (scale * temperature) ** 2)
+        else:
+            comp = Independent(DISTRIBUTIONS[self.config.distribution](mu, scale * temperature), 1)
         return MixtureSameFamily(Categorical(logits=logits), comp)
+
+    @staticmethod
+    def marginal_scale(params: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        """``(B, Q, D)`` each weight's own standard deviation (with factors: sqrt(s^2 + sum_r F^2))."""
+        if len(params) == 3:
+            return params[2]
+        return torch.sqrt(params[2] ** 2 + (params[3] ** 2).sum(-1))
 
     def nll(self, phi: torch.Tensor, w: torch.Tensor, owner: torch.Tensor | None = None) -> torch.Tensor:
         """Mean negative log-likelihood of standardised weights ``w`` ``(P, D)``.
@@ -85,13 +116,15 @@ class MDN(nn.Module):
         With ``owner`` ``(P,)``, row p of w belongs to map ``owner[p]`` of phi ``(B, in_dim)``: the
         network runs once per map, not once per trajectory (all trajectories of a map share phi).
         """
-        logits, mu, scale = self(phi)
+        params = self(phi)
+        if len(params) == 4:
+            return -low_rank_log_prob(params, w, owner).mean()
         if owner is not None:
-            logits, mu, scale = logits[owner], mu[owner], scale[owner]
-        return -self.mixture(logits, mu, scale).log_prob(w).mean()
+            params = tuple(t[owner] for t in params)
+        return -self.mixture(*params).log_prob(w).mean()
 
     @torch.no_grad()
-    def draw(self, params: tuple[torch.Tensor, torch.Tensor, torch.Tensor], n: int,
+    def draw(self, params: tuple[torch.Tensor, ...], n: int,
              generator: torch.Generator | None = None, temperature: float = 1.0,
              mixture_temperature: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
         """Draw weights from the mixtures.
@@ -103,7 +136,7 @@ class MDN(nn.Module):
         logits (> 1 flattens the weights towards uniform, spreading draws over more components).
         Both 1: exact draws from the model. Draws use the explicit generator: a seed reproduces them.
         """
-        logits, mu, scale = params
+        logits, mu, scale = params[:3]
         b, q, d = mu.shape
         probs = torch.softmax(logits / mixture_temperature, -1)
         comp = torch.multinomial(probs, n, replacement=True, generator=generator)  # (B, n)
@@ -116,4 +149,33 @@ class MDN(nn.Module):
             u = torch.rand(m.shape, generator=generator, dtype=m.dtype) - 0.5
             u = u.clamp(-0.5 + 1e-7, 0.5 - 1e-7)
             eps = -torch.sign(u) * torch.log1p(-2.0 * u.abs())
-        return m + s * eps, comp
+        w = m + s * eps
+        if len(params) == 4:  # + F z, z ~ N(0, I_rank)
+            f = torch.gather(params[3], 1, comp[..., None, None].expand(b, n, d, params[3].shape[-1]))
+            z = torch.randn((b, n, f.shape[-1]), generator=generator, dtype=m.dtype)
+            w = w + temperature * (f @ z[..., None])[..., 0]
+        return w, comp
+
+
+def low_rank_log_prob(params: tuple[torch.Tensor, ...], w: torch.Tensor, owner: torch.Tensor | None = None
+                      ) -> torch.Tensor:
+    """``(P,)`` log p(w) under mixtures of low-rank Normals ``(logits, mu, scale, factor)`` of B maps.
+
+    The same density as :meth:`MDN.mixture`'s ``LowRankMultivariateNormal`` components, with the
+    capacitance matrix I + F^T D^-1 F factorised once per map and component, not once per
+    trajectory (the Woodbury identity); ``owner`` ``(P,)`` as in :meth:`MDN.nll`.
+    """
+    logits, mu, scale, factor = params
+    d, r = factor.shape[-2:]
+    dinv = scale ** -2  # (B, Q, D)
+    ft_dinv = factor.transpose(-1, -2) * dinv[..., None, :]  # (B, Q, r, D)
+    low = torch.linalg.cholesky(torch.eye(r, dtype=mu.dtype) + ft_dinv @ factor)  # (B, Q, r, r)
+    logdet = 2.0 * torch.log(scale).sum(-1) + 2.0 * torch.log(torch.diagonal(low, dim1=-2, dim2=-1)).sum(-1)
+    a = torch.linalg.solve_triangular(low, ft_dinv, upper=False)  # (B, Q, r, D): L^-1 F^T D^-1
+    if owner is not None:
+        logits, mu, dinv, a, logdet = logits[owner], mu[owner], dinv[owner], a[owner], logdet[owner]
+    res = w[:, None, :] - mu  # (P, Q, D)
+    v = (a @ res[..., None])[..., 0]  # (P, Q, r)
+    maha = (res * res * dinv).sum(-1) - (v * v).sum(-1)
+    comp = -0.5 * (d * math.log(2.0 * math.pi) + logdet + maha)
+    return torch.logsumexp(torch.log_softmax(logits, -1) + comp, -1)

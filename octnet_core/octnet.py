@@ -229,14 +229,16 @@ class OCTNet:
         ``temperature`` is given. Normal components are exact; a Laplace component of scale b is
         replaced by the Normal of the same mean and variance (sd = sqrt(2) b): the completions'
         closed-form conditioning (:mod:`octnet_core.completion`) needs Gaussians, and rejection
-        against the map still decides what is valid.
+        against the map still decides what is valid. Low-rank components (``mdn.rank`` > 0) give
+        their marginal standard deviations: the correlations are dropped here.
         """
         phi, choice = self.searched_features(blocked)
         with torch.no_grad():
-            logits, mu, scale = self.network(torch.from_numpy(phi))
+            params = self.network(torch.from_numpy(phi))
+        logits, mu = params[:2]
         temp = self.config.temperature if temperature is None else float(temperature)
         logp = torch.log_softmax(logits / self.config.mixture_temperature, -1).double().numpy()
-        sd = scale.double().numpy() * temp * self.w_std
+        sd = self.network.marginal_scale(params).double().numpy() * temp * self.w_std
         if self.config.mdn.distribution == "laplace":
             sd = sd * np.sqrt(2.0)
         mean = mu.double().numpy() * self.w_std + self.w_mean

@@ -71,3 +71,36 @@ def test_mixture_temperature_flattens_component_frequencies():
     fu = cu[0].bincount(minlength=3).float() / 30000
     assert torch.allclose(f1, probs, atol=0.02)
     assert torch.allclose(fu, torch.full((3,), 1 / 3), atol=0.02)
+
+
+def test_low_rank_components_nll_and_draws_match_their_covariance():
+    net = _net("normal", rank=2)
+    with torch.no_grad():  # factors large enough that the correlations show
+        net.factor.weight.mul_(30.0)
+        net.factor.bias.normal_(0.0, 0.5)
+    phi, w = torch.randn(5, 6), torch.randn(5, 4)
+    with torch.no_grad():
+        logits, mu, scale, factor = net(phi)
+    assert factor.shape == (5, 3, 4, 2)
+    cov = torch.diag_embed(scale ** 2) + factor @ factor.transpose(-1, -2)  # (B, Q, D, D)
+    comp = torch.distributions.MultivariateNormal(mu, covariance_matrix=cov).log_prob(w[:, None])
+    want = -torch.logsumexp(torch.log_softmax(logits, -1) + comp, -1).mean()
+    assert torch.allclose(net.nll(phi, w), want, atol=1e-4)
+    x, c = net.draw(net(phi[:1]), 40000, torch.Generator().manual_seed(3))
+    k = int(c[0].bincount().argmax())
+    got = torch.cov((x[0][c[0] == k]).T)
+    assert torch.allclose(got, cov[0, k], atol=0.1 * float(cov[0, k].diagonal().max()))
+    with torch.no_grad():
+        marginal = net.marginal_scale(net(phi))
+    assert torch.allclose(marginal, cov.diagonal(dim1=-2, dim2=-1).sqrt(), atol=1e-5)
+    with pytest.raises(ValueError, match="rank"):
+        MDNConfig(rank=2, distribution="laplace")
+
+
+def test_low_rank_nll_grouped_by_map_equals_torchs_density():
+    net = _net("normal", rank=3)
+    phi, w = torch.randn(3, 6), torch.randn(5, 4)
+    owner = torch.tensor([0, 0, 1, 2, 2])
+    with torch.no_grad():
+        want = -net.mixture(*(t[owner] for t in net(phi))).log_prob(w).mean()
+        assert torch.allclose(net.nll(phi, w, owner), want, atol=1e-5)
