@@ -69,6 +69,7 @@ CHUNK = 1  # observations conditioned in one batch: larger batches measured no f
 #           already batches of 80 candidates), and one at a time lets a caller stream them
 DRAWS_PER_ROUND = 4  # candidates per wanted completion and round
 MAX_TOLERANCE = 1.0  # metres: completions never go deeper into an obstacle than this
+INSIDE_MARGIN = 0.0  # metres beyond its own observed depth a person seen inside blocked cells may go
 MASKED_SD = 1e4  # cells: the noise of a padded (absent) observation, which then carries no information
 
 
@@ -368,7 +369,8 @@ def _prepare(frame: MapFrame, observations: list[Observation], size: int, s: Com
     back = np.concatenate([np.cumsum(step[:, ::-1], axis=1)[:, ::-1], np.zeros((b, 1))], axis=1)
     # the map is at least as wrong near a person as the person's own observed positions show
     depth = np.array([frame.depth_at(x).max() for x in hist])
-    tolerance = np.maximum(np.minimum(np.where(depth > 0, depth + frame.map.resolution, 0.0), MAX_TOLERANCE),
+    tolerance = np.maximum(np.minimum(np.where(depth > 0, depth + frame.map.resolution + INSIDE_MARGIN, 0.0),
+                                      MAX_TOLERANCE),
                            s.obstacle_tolerance)
     return _Prepared(off, windows, local, mask, back, last, speed, heading, tolerance)
 

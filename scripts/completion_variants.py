@@ -7,7 +7,8 @@ sites). ``align=0`` uses the shared tau grid instead of the per-component alignm
 ``top=N`` conditions only the N most probable components.
 
 Usage: python scripts/completion_variants.py [--stride 5] [--models runs/i11/models] [align=1] [top=64]
-       [kinematic_share=0.9] [heading_sd=0.25] [...any CompletionSettings field=value]
+       [inside_margin=0] [max_tolerance=1] [kinematic_share=0.9] [heading_sd=0.25]
+       [...any CompletionSettings field=value]
 """
 from __future__ import annotations
 
@@ -43,9 +44,12 @@ def main() -> None:
     kw = dict(a.split("=", 1) for a in args.settings)
     C.ALIGN = kw.pop("align", "1") == "1"
     C.TOP_COMPONENTS = int(kw.pop("top", str(C.TOP_COMPONENTS)))
+    C.INSIDE_MARGIN = float(kw.pop("inside_margin", str(C.INSIDE_MARGIN)))
+    C.MAX_TOLERANCE = float(kw.pop("max_tolerance", str(C.MAX_TOLERANCE)))
     types = {f.name: f.type for f in dataclasses.fields(CompletionSettings)}
     s = CompletionSettings(**{k: (int(v) if types[k] in (int, "int") else float(v)) for k, v in kw.items()})
-    print(f"align {C.ALIGN}, top {C.TOP_COMPONENTS}, {s}")
+    print(f"align {C.ALIGN}, top {C.TOP_COMPONENTS}, inside margin {C.INSIDE_MARGIN}, max tolerance "
+          f"{C.MAX_TOLERANCE}, {s}")
     for sc in args.scenes.split(","):
         m = read_map(R / sc / "map.yaml")
         cases = track_cases(read_tracks(R / sc / "tracks.csv", "reference"), stride=args.stride)
