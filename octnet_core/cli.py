@@ -99,7 +99,7 @@ SETTING_FLAGS = {"steps": "--steps", "per_map": "--nearest-per-map", "epochs": "
                  "temperature": "--temperature", "seed": "--seed",
                  "exclude_self": "--exclude-self", "feature_floor_quantile": "--feature-floor-quantile",
                  "scene_symmetries": "--scene-symmetries", "symmetry_search": "--symmetry-search",
-                 "exclude_own_scene": "--exclude-own-scene"}
+                 "exclude_own_scene": "--exclude-own-scene", "scene_weight": "--scene-weight"}
 
 
 def cmd_train(args) -> int:
@@ -639,6 +639,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--exclude-own-scene", action="store_const", const=True,
                    help="octnet: train each --scene window on its similarities to the references of other scenes "
                         "and Occ-Traj120 only, floor-lifted (the features a building never seen gets)")
+    t.add_argument("--scene-weight", type=float, help="octnet: share of the --scene windows trained on in each "
+                   "pass, drawn anew each pass (1: all, as often as an Occ-Traj120 map)")
     t.add_argument("--scene-symmetries", action="store_const", const=True,
                    help="octnet: train on the --scene windows in all 8 symmetries (rotations by 90 degrees and "
                         "mirrors; one drawn at random each time a window is in a batch), not as references")

@@ -54,6 +54,7 @@ class OCTNetConfig:
     # train each scene window on its similarities to references of *other* scenes and Occ-Traj120 only,
     # floor-lifted: the features a window of a building never seen gets
     exclude_own_scene: bool = False
+    scene_weight: float = 1.0  # per pass, this share of the scene windows (id '<scene>@..') is trained on
     feature_floor_quantile: float = 0.0  # lift phi of maps unlike every reference (see OCTNet.features); 0: off
     symmetry_search: bool = False  # draw each window in the symmetry most like a reference (octnet_core.symmetry)
 
@@ -61,6 +62,8 @@ class OCTNetConfig:
         for name in ("epochs", "maps_per_batch"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if not 0.0 < self.scene_weight <= 1.0:
+            raise ValueError(f"scene_weight must be in (0, 1], got {self.scene_weight}")
         if not 0.0 <= self.feature_floor_quantile <= 1.0:
             raise ValueError(f"feature_floor_quantile must be in [0, 1], got {self.feature_floor_quantile}")
         if self.trajectories_per_map < 0 or self.weight_decay < 0:
@@ -409,7 +412,9 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
     net = MDN(config.mdn, phi.shape[1], w.shape[1])
     opt = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     batches = MapBatches(owner, len(every))
-    per_epoch = -(-len(envs) // config.maps_per_batch)
+    is_scene = np.array(["@" in e.id for e in envs])
+    n_scene = int(round(config.scene_weight * is_scene.sum()))  # scene windows per pass
+    per_epoch = -(-(int((~is_scene).sum()) + n_scene) // config.maps_per_batch)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=config.epochs * per_epoch)
     perm = np.zeros(0, np.intp)
 
@@ -418,7 +423,10 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
         s = i % per_epoch
         if s == 0:  # a new epoch: the maps in a new order
             net.train()
-            perm = rng.permutation(len(envs))
+            perm = np.flatnonzero(~is_scene) if n_scene < is_scene.sum() else np.arange(len(envs))
+            if n_scene < is_scene.sum():  # a different share of the scene windows each pass
+                perm = np.concatenate([perm, rng.choice(np.flatnonzero(is_scene), n_scene, replace=False)])
+            perm = rng.permutation(perm)
         maps = perm[s * config.maps_per_batch:(s + 1) * config.maps_per_batch]
         if len(maps) < 2:  # BatchNorm needs two rows
             return None

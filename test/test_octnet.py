@@ -169,6 +169,26 @@ def test_scene_windows_train_in_all_symmetries_but_stay_one_reference_each(synth
     assert "27 with the scenes' symmetries" in lines[0]  # 3 maps + 3 scene windows x 8
 
 
+def test_scene_weight_trains_on_a_share_of_the_scene_windows_each_pass(synthetic_envs):
+    from octnet_core.datasets import Environment
+    from octnet_core.maps import OccupancyMap
+    from octnet_core.mdn import MDNConfig
+    from octnet_core.octnet import OCTNetConfig, fit_octnet
+
+    scenes = [Environment(OccupancyMap(e.map.data, 0.25, (0.0, 0.0, 0.0), f"street@{k},0"), e.trajectories)
+              for k, e in enumerate(synthetic_envs[:4])]
+    steps = {}
+    for weight in (1.0, 0.5):
+        cfg = OCTNetConfig(mdn=MDNConfig(n_components=2, width=16, depth=1), epochs=2, maps_per_batch=2,
+                           scene_weight=weight)
+        model = fit_octnet(synthetic_envs[4:8] + scenes, None, cfg, progress=False, log=lambda _: None)
+        steps[weight] = model.info["history"][0]["step"]  # steps in the first pass
+        assert len(model.reference_ids) == 8  # every scene window stays a reference
+    assert steps == {1.0: 4, 0.5: 3}  # (4 maps + 4 or 2 scene windows) / 2 per batch
+    with pytest.raises(ValueError, match="scene_weight"):
+        OCTNetConfig(scene_weight=0.0)
+
+
 def test_scene_windows_train_on_features_without_their_own_scene():
     """--exclude-own-scene: a scene window's entries for its own scene's windows are zeroed, the row floor-lifted."""
     import torch
