@@ -48,6 +48,21 @@ def test_save_load_round_trip_reproduces_samples(tiny_model, synthetic_envs, tmp
     assert not list(tmp_path.glob(".m.*"))  # no temporary file left from the atomic write
 
 
+def test_low_rank_model_trains_saves_loads_and_samples(synthetic_envs, tmp_path):
+    cfg = OCTNetConfig(mdn=MDNConfig(n_components=3, width=64, depth=1, rank=2), epochs=40, maps_per_batch=4,
+                       lr=3e-3)  # the tiny_model fixture's recipe, with factors
+    model = fit_octnet(synthetic_envs[:10], synthetic_envs[10:], cfg, progress=False, log=lambda _: None)
+    assert np.isfinite(model.info["history"][-1]["val_nll"])
+    model.save(tmp_path / "lr")
+    back = load_model(tmp_path / "lr")
+    assert back.config.mdn.rank == 2
+    env = synthetic_envs[11]
+    a, b = sample_map(model, env.map, 10, seed=5), sample_map(back, env.map, 10, seed=5)
+    assert len(a.trajectories) and np.allclose(a.trajectories, b.trajectories)
+    logp, mean, sd = back.mixture(env.map.occupied()[None])  # marginal standard deviations
+    assert logp.shape == (1, 3) and mean.shape == sd.shape == (1, 3, 2 * cfg.n_basis) and (sd > 0).all()
+
+
 def test_loading_rejects_bad_files_with_clear_messages(tiny_model, tmp_path):
     st, js = tiny_model.save(tmp_path / "m")
     with pytest.raises(ModelFileError, match="model not found"):
