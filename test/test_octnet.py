@@ -104,7 +104,9 @@ def test_version_1_files_still_load(tiny_model, tmp_path):
     """The layout before one format served every method (flat config, a separate 'mdn' entry)."""
     st, js = tiny_model.save(tmp_path / "m")
     meta = json.loads(js.read_text())
-    mdn = meta["config"].pop("mdn")
+    from octnet_core.persistence import _V1_MDN_KEYS
+
+    mdn = {k: v for k, v in meta["config"].pop("mdn").items() if k in _V1_MDN_KEYS}  # rank came later
     meta["config"].update(mdn)
     meta.update(version=1, mdn={**mdn, "in_dim": len(meta["reference_ids"]), "out_dim": 40})
     del meta["method"]
