@@ -626,7 +626,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "interrupted training leaves its latest model")
     t.add_argument("--components", dest="n_components", type=_positive_int, help=f"octnet: mixture components Q {d}")
     t.add_argument("--rank", type=_nonneg_int, help="octnet-normal: low-rank covariance factors per mixture "
-                   f"component (0: independent weights, the paper's) {d}")
+                   f"component (0: independent weights, the paper's; more fits better, samples worse) {d}")
     t.add_argument("--width", type=_positive_int, help=f"octnet: units per hidden layer {d}")
     t.add_argument("--depth", type=_nonneg_int, help=f"octnet: dropout blocks {d}")
     t.add_argument("--dropout", type=float, help=f"octnet: dropout probability of those blocks {d}")
@@ -640,7 +640,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="octnet: train each --scene window on its similarities to the references of other scenes "
                         "and Occ-Traj120 only, floor-lifted (the features a building never seen gets)")
     t.add_argument("--scene-weight", type=float, help="octnet: share of the --scene windows trained on in each "
-                   "pass, drawn anew each pass (1: all, as often as an Occ-Traj120 map)")
+                   "pass, drawn anew each pass (1: all, as often as an Occ-Traj120 map; less measured worse)")
     t.add_argument("--scene-symmetries", action="store_const", const=True,
                    help="octnet: train on the --scene windows in all 8 symmetries (rotations by 90 degrees and "
                         "mirrors; one drawn at random each time a window is in a batch), not as references")

@@ -39,7 +39,9 @@ class MDNConfig:
     scale_floor: float = 1e-3  # in standardised weight units
     bn_eps: float = 1e-3
     bn_momentum: float = 0.01
-    rank: int = 0  # low-rank covariance factors per Normal component; 0: independent (the paper's)
+    # low-rank covariance factors per Normal component; 0: independent (the paper's); > 0 fits better and
+    # samples worse (RESULTS.md)
+    rank: int = 0
 
     def __post_init__(self) -> None:
         if self.distribution not in DISTRIBUTIONS:

@@ -54,7 +54,8 @@ class OCTNetConfig:
     # train each scene window on its similarities to references of *other* scenes and Occ-Traj120 only,
     # floor-lifted: the features a window of a building never seen gets
     exclude_own_scene: bool = False
-    scene_weight: float = 1.0  # per pass, this share of the scene windows (id '<scene>@..') is trained on
+    # per pass, this share of the scene windows (id '<scene>@..') is trained on (< 1 measured worse: RESULTS.md)
+    scene_weight: float = 1.0
     feature_floor_quantile: float = 0.0  # lift phi of maps unlike every reference (see OCTNet.features); 0: off
     symmetry_search: bool = False  # draw each window in the symmetry most like a reference (octnet_core.symmetry)
 
