@@ -22,6 +22,7 @@ from .features import HausdorffEncoder
 from .interface import Draws, check_windows, torch_generator
 from .mdn import MDN, MDNConfig
 from .persistence import ModelFile, module_arrays, write_model
+from .scenes import scene_of
 from .symmetry import chosen_windows, encode_versions, weights_back
 from .training import Log, MapBatches, gradient_step, train_loop
 
@@ -309,9 +310,9 @@ def _without_own_scene(phi: torch.Tensor, rows: list[str], refs: list[str], floo
     ``phi`` ``(R, N)`` of training rows ``rows`` against references ``refs`` (ids); other rows are
     returned as they are. The lifted rows are the features a window of an unseen building gets.
     """
-    scene_of = np.array([i.split("@")[0] if "@" in i else "" for i in rows])
-    ref_scene = np.array([i.split("@")[0] if "@" in i else "" for i in refs])
-    same = (scene_of[:, None] == ref_scene[None, :]) & (scene_of[:, None] != "")
+    row_scene = np.array([scene_of(i) for i in rows])
+    ref_scene = np.array([scene_of(i) for i in refs])
+    same = (row_scene[:, None] == ref_scene[None, :]) & (row_scene[:, None] != "")
     if not same.any():
         return phi
     masked = phi.masked_fill(torch.from_numpy(same), 0.0).numpy()
@@ -373,7 +374,7 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
     every, versions = list(envs), [[i] for i in range(len(envs))]
     if config.scene_symmetries and not config.augment:
         for i, e in enumerate(envs):
-            if "@" in e.id:
+            if scene_of(e.id):
                 versions[i] += list(range(len(every), len(every) + 7))
                 every += augment([e])[1:]
     encoder = HausdorffEncoder(ref_occ, config.hausdorff_length_scale)
@@ -413,9 +414,10 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
     net = MDN(config.mdn, phi.shape[1], w.shape[1])
     opt = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     batches = MapBatches(owner, len(every))
-    is_scene = np.array(["@" in e.id for e in envs])
-    n_scene = int(round(config.scene_weight * is_scene.sum()))  # scene windows per pass
-    per_epoch = -(-(int((~is_scene).sum()) + n_scene) // config.maps_per_batch)
+    is_scene = np.array([bool(scene_of(e.id)) for e in envs])
+    scene_rows = np.flatnonzero(is_scene)
+    n_scene = int(round(config.scene_weight * len(scene_rows)))  # scene windows per pass
+    per_epoch = -(-(len(envs) - len(scene_rows) + n_scene) // config.maps_per_batch)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=config.epochs * per_epoch)
     perm = np.zeros(0, np.intp)
 
@@ -424,10 +426,10 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
         s = i % per_epoch
         if s == 0:  # a new epoch: the maps in a new order
             net.train()
-            perm = np.flatnonzero(~is_scene) if n_scene < is_scene.sum() else np.arange(len(envs))
-            if n_scene < is_scene.sum():  # a different share of the scene windows each pass
-                perm = np.concatenate([perm, rng.choice(np.flatnonzero(is_scene), n_scene, replace=False)])
-            perm = rng.permutation(perm)
+            keep = np.arange(len(envs))
+            if n_scene < len(scene_rows):  # a different share of the scene windows each pass
+                keep = np.concatenate([np.flatnonzero(~is_scene), rng.choice(scene_rows, n_scene, replace=False)])
+            perm = rng.permutation(keep)
         maps = perm[s * config.maps_per_batch:(s + 1) * config.maps_per_batch]
         if len(maps) < 2:  # BatchNorm needs two rows
             return None

@@ -23,6 +23,11 @@ from .tracks import Track, read_tracks
 from .windows import Windows, windows_for_map
 
 
+def scene_of(map_id: str) -> str:
+    """Return the scene a window's id ``<scene>@<col>,<row>`` (:func:`scene_environments`) is cut from; '' if none."""
+    return map_id.split("@")[0] if "@" in map_id else ""
+
+
 @dataclass(frozen=True)
 class Scene:
     """A real scene: its map, its tracks and a name (the map file's folder)."""
