@@ -110,6 +110,10 @@ def cmd_train(args) -> int:
     check_output(model_paths(args.out)[1], "--out")
     if not args.dataset and not args.scene:
         raise OctnetError("give --dataset (Occ-Traj120) or --scene MAP_YAML TRACKS_CSV (or both)")
+    if args.zoom and not args.dataset:
+        raise OctnetError("--zoom draws the --dataset maps larger: give --dataset")
+    if args.zoom and min(args.zoom) < 2:
+        raise OctnetError(f"--zoom factors must be whole numbers >= 2, got {' '.join(map(str, args.zoom))}")
     ids = _ids_for(args) if args.dataset else []
     val_ids = read_ids(args.val_ids) if args.val_ids else []
     overlap = set(ids) & set(val_ids)
@@ -133,11 +137,15 @@ def cmd_train(args) -> int:
     log = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr))
     train = load_environments(args.dataset, ids) if args.dataset else []
     val = load_environments(args.dataset, val_ids) if val_ids else None
+    if args.zoom:
+        train += _zoomed_environments(args, train, log)
     train += _scene_environments(args, train[0].map.shape if train else (40, 40), log)
     progress = not args.quiet and sys.stderr.isatty()
     model = entry.fit_function(train, val, config, progress=progress, log=log,
                                checkpoint=args.out if args.checkpoint else None)
     model.info["method"] = method
+    if args.zoom:
+        model.info["zoom"] = {"factors": args.zoom, "seed": args.seed or 0}
     if args.scene:
         model.info["scenes"] = [{"map": m, "tracks": t, "split": args.scene_split, "cell_size": args.scene_cell_size}
                                 for m, t in args.scene]
@@ -164,6 +172,16 @@ def _scene_environments(args, shape: tuple[int, int], log) -> list:
             f"{sum(len(e.trajectories) for e in envs)} track runs from {len(scene.tracks)} people")
         out += envs
     return out
+
+
+def _zoomed_environments(args, train: list, log) -> list:
+    """Return one window of every training map drawn larger (``--zoom``; :func:`.scenes.zoomed_environments`)."""
+    from .scenes import zoomed_environments
+
+    shape = train[0].map.shape
+    envs = zoomed_environments(train, tuple(args.zoom), args.seed or 0, shape[0])
+    log(f"zoom: {len(envs)} windows of the {len(train)} maps drawn {'/'.join(map(str, args.zoom))} times larger")
+    return envs
 
 
 # --- generate ---------------------------------------------------------------------------------
@@ -611,6 +629,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"metres per model cell when cutting scenes into windows (default {DEFAULT_CELL_SIZE}, "
                         "the node's default)")
     t.add_argument("--scene-stride", type=_positive_int, default=10, help="cells between scene windows (default 10)")
+    t.add_argument("--zoom", type=_positive_int, nargs="+", metavar="F",
+                   help="also train on one window of every --dataset map drawn F times larger (each map cell F x F "
+                        "model cells; F drawn per map from the factors given, whole numbers >= 2): corridors and "
+                        "open spaces as wide as a real building's at the node's cell size")
     t.add_argument("--val-ids", help="file of validation map ids (validation NLL per epoch; never trained on)")
     t.add_argument("--method", choices=TRAINABLE,
                    help="what to train (default: octnet-normal, or octnet-DIST with --dist)")

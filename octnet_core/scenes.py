@@ -8,6 +8,10 @@ and runs at least ``min_length`` cells long become that window's trajectories (c
 columns, y along rows). Windows with fewer than ``min_trajectories`` runs are dropped. A
 window's map marks every blocked cell (occupied, unknown, outside the map) occupied: the model's
 features see what the node's windows show it.
+
+:func:`zoomed_environments` does the same to Occ-Traj120 maps drawn larger (each map cell 2, 3 or
+4 model cells): the node's windows of real buildings have corridors and open spaces several
+times wider, in model cells, than Occ-Traj120's (median clearance 6-9 cells at 0.25 m against 2).
 """
 from __future__ import annotations
 
@@ -63,6 +67,36 @@ def scene_environments(scene: Scene, cell_size: float, size: int = 40, stride: i
             data = np.where(blocked, 100, 0).astype(np.int8)
             out.append(Environment(OccupancyMap(data, cell_size, (0.0, 0.0, 0.0), f"{scene.name}@{off[0]},{off[1]}"),
                                    trajs))
+    return out
+
+
+def zoomed_environments(envs: list[Environment], factors: tuple[int, ...], seed: int = 0, size: int = 40,
+                        stride: int = 10, min_length: float = 8.0, min_trajectories: int = 3,
+                        min_points: int = 4) -> list[Environment]:
+    """Return one window of each map drawn larger: ``size`` x ``size`` cells of a map zoomed by a factor of ``factors``.
+
+    Each map (trajectories in its cells) is zoomed by a factor drawn at random from ``factors``
+    (whole numbers >= 2: each map cell becomes f x f model cells), tiled every ``stride`` cells,
+    and one of the windows with at least ``min_trajectories`` track runs (as :func:`scene_environments`
+    keeps them) is drawn at random (uniformly among them); a map with none gives nothing. Ids ``<id>#x<f>:<col>,<row>``:
+    the map's own id before ``#``, so the feature floor counts it as the same source map.
+    """
+    if not factors or any(int(f) != f or f < 2 for f in factors):
+        raise ValueError(f"zoom factors must be whole numbers >= 2, got {list(factors)}")
+    rng = np.random.default_rng(seed)
+    out = []
+    for e in envs:
+        f = int(rng.choice(np.asarray(factors, int)))
+        m = OccupancyMap(e.map.data, 1.0, (0.0, 0.0, 0.0), e.id)  # a map cell as the unit of length
+        win = windows_for_map(m, 1.0 / f, size, stride, 0.0)
+        for i in rng.permutation(len(win.offsets)):  # the windows in random order; the first that has enough runs
+            one = Windows(win.blocked[i:i + 1], win.offsets[i:i + 1], win.cell_size)
+            runs = window_runs(m, one, e.trajectories, min_length, min_points)[0]
+            if len(runs) >= min_trajectories:
+                c, r = win.offsets[i]
+                data = np.where(win.blocked[i], 100, 0).astype(np.int8)
+                out.append(Environment(OccupancyMap(data, 1.0, (0.0, 0.0, 0.0), f"{e.id}#x{f}:{c},{r}"), runs))
+                break
     return out
 
 

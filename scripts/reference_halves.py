@@ -6,7 +6,9 @@ object of SETTINGS (``PredictionSettings`` fields); each prediction is scored ag
 *reference* half (``track_eval.score_prior``), so the test half stays out of every choice. The
 first settings also print the clearance and random-shortest-path baselines.
 
-    python scripts/reference_halves.py SCENE '[{}, {"body_radius": 0}]' [--models DIR] [--seed N]
+    python scripts/reference_halves.py SCENE '[{}, {"body_radius": 0}]' [--models DIR | --model PATH] [--seed N]
+
+``--model PATH`` scores one model on every scene instead (one that was trained on none of them).
 """
 from __future__ import annotations
 
@@ -27,6 +29,7 @@ def main() -> None:
     ap.add_argument("scene", choices=sorted(MODEL))
     ap.add_argument("settings", help="JSON list of objects of PredictionSettings fields")
     ap.add_argument("--models", default="runs/real_scenes", help="folder of scripts/real_scenes.sh's models")
+    ap.add_argument("--model", help="one model for every scene (trained on none of them), instead of --models")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     import numpy as np
@@ -42,7 +45,7 @@ def main() -> None:
     torch.set_num_threads(1)
     m = read_map_server_yaml(SCENES / args.scene / "map.yaml")
     held = [t.xy for t in read_tracks(SCENES / args.scene / "tracks.csv", "reference")]
-    model = load_model(Path(args.models) / MODEL[args.scene])
+    model = load_model(args.model or Path(args.models) / MODEL[args.scene])
     for i, kw in enumerate(json.loads(args.settings)):
         t0 = time.perf_counter()
         p = predict(model, m, PredictionSettings(**kw), args.seed)

@@ -236,3 +236,17 @@ def test_symmetry_search_is_saved_by_train_and_overridden_per_command(dataset, t
         main(["generate", "--model", str(out), "--symmetry-search", "sideways", "--map",
               str(dataset / "occtraj_synthetic10_map.txt"), "--out", str(tmp_path / "x.json")])
     assert ctx.value.code == 2 and "invalid choice" in capsys.readouterr().err
+
+
+def test_train_with_zoom_adds_one_larger_window_per_map_as_a_reference(dataset, tmp_path):
+    out = tmp_path / "zoomed"
+    assert main(["train", "--method", "nearest-map", "--dataset", str(dataset), "--ids", str(dataset / "train.txt"),
+                 "--zoom", "2", "3", "--out", str(out), "--quiet"]) == 0
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["info"]["zoom"] == {"factors": [2, 3], "seed": 0}
+    from octnet_core.methods import load_model
+
+    ids = load_model(out).reference_ids
+    plain = [i for i in ids if "#" not in i]
+    assert len(plain) == 10 and 0 < len(ids) - len(plain) <= 10
+    assert all(i.split("#")[1][:2] in ("x2", "x3") for i in ids if "#" in i)
