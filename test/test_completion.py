@@ -249,9 +249,9 @@ def test_evaluate_tracks_learns_from_observed_tracks(tmp_path, capsys):
     r0, r1 = (json.loads(p.read_text()) for p in (js0, js1))
     assert r1["observed_tracks"] == 6
     assert r1["rows"][name]["auc_tracked"] > r0["rows"][name]["auc_tracked"] + 0.05
-    # the published paths move toward the people (recall is not monotone in this: the observed
-    # runs join the routes and change the segment length; here the prior alone already reaches both lanes)
-    assert r1["rows"][name]["precision_m"] < r0["rows"][name]["precision_m"] - 0.5
+    # the heat map moves toward the people: more of their cells among its highest 10 % (the path
+    # measures are not monotone in this: the observed runs join the routes and change the segment length)
+    assert r1["rows"][name]["top10_share"] > r0["rows"][name]["top10_share"] + 0.1
     assert main(base + ["--observed-fraction", "0.5"]) == 2
     assert "need --observed" in capsys.readouterr().err
 

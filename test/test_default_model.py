@@ -17,15 +17,20 @@ def test_shipped_default_model_loads_and_records_how_it_was_trained():
     model = load_model(default_model_path())
     assert method_of(model) == DEFAULT_METHOD and model.window_shape == (40, 40)
     info = model.info
-    occtraj = [i for i in info["train_ids"] if "@" not in i]  # scene windows are named <scene>@<col>,<row>
+    # scene windows are named <scene>@<col>,<row>, windows of maps drawn larger <id>#x<f>:<col>,<row>
+    occtraj = [i for i in info["train_ids"] if "@" not in i and "#" not in i]
     assert len(occtraj) == 256
     assert not set(info["train_ids"]) & set(info.get("val_ids", []))
     split = [ln for ln in (ROOT / "config/splits/occtraj120_train.txt").read_text().splitlines()
              if ln and not ln.startswith("#")]
     assert sorted(occtraj) == sorted(split)
-    assert info["command"].startswith(f"octnet train --method {DEFAULT_METHOD} ")
+    assert info["command"].startswith("octnet train ") and f" --method {DEFAULT_METHOD} " in info["command"]
     assert DEFAULT_METHOD.startswith("octnet-")  # the mission's method is the default
     assert model.config.symmetry_search and " --symmetry-search" in info["command"]  # a real building at any angle
+    # corridors as wide as a real building's at the node's 0.25 m cells
+    assert info["zoom"]["factors"] == [2, 3, 4] and " --zoom 2 3 4" in info["command"]
+    zoomed = [i for i in info["train_ids"] if "#x" in i]
+    assert len(zoomed) > 200 and {i.split("#")[0] for i in zoomed} <= set(occtraj)
 
 
 def test_main_job_on_the_example_map(tmp_path, capsys):
@@ -53,7 +58,7 @@ def test_a_shipped_model_of_every_method_loads_and_was_trained_on_the_training_s
     for name in METHODS:
         model = load_model(shipped_model_path(name))
         assert method_of(model) == name and model.window_shape == (40, 40)
-        assert sorted(i for i in model.info["train_ids"] if "@" not in i) == split, name
+        assert sorted(i for i in model.info["train_ids"] if "@" not in i and "#" not in i) == split, name
 
 
 def test_every_shipped_method_generates_on_the_example_map(tmp_path):
