@@ -51,7 +51,7 @@ def in_process(m, repeats: int) -> None:
         one.append(time.perf_counter() - t)
         win = _prepare(frame, [obs[r % 50]], model.window_shape[0], s).windows
         t = time.perf_counter()
-        model.mixture(win)
+        model.mixture(win, search=s.conditioned_symmetry_search)  # as complete() runs it
         net.append(time.perf_counter() - t)
     for r in range(max(3, repeats // 10)):
         t = time.perf_counter()

@@ -46,3 +46,4 @@ predictor:
                                   # the candidates follow them on
     history_radius: 1.0           # metres
     completion_rounds: 4          # rounds of candidates before completions meeting an obstacle are cut there
+    conditioned_symmetry_search: false  # also search the person's window's 8 symmetries (8x the features, ~2x the time)

@@ -103,6 +103,9 @@ class CompletionSettings:
                                     "person's last position counts for its completions")
     completion_rounds: int = setting(4, 1, 100, "rounds of candidates (4 x conditioned_per_track each) before "
                                      "completions that meet an obstacle are cut there instead")
+    conditioned_symmetry_search: bool = setting(False, description="encode each person's window in its 8 "
+                                                "symmetries too (the prior's symmetry_search): 8x the features, "
+                                                "about twice a completion's time, measured no better")
 
     def __post_init__(self) -> None:
         check_ranges(self)
@@ -383,7 +386,7 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
     m_basis = emb.n_basis
     p = _prepare(frame, observations, size, s, offsets)
     b = len(observations)
-    logp, mu, sd = model.mixture(p.windows)  # (B, Q), (B, Q, 2M), (B, Q, 2M) cells
+    logp, mu, sd = model.mixture(p.windows, search=s.conditioned_symmetry_search)  # (B, Q), (B, Q, 2M) x 2 cells
     if logp.shape[1] > TOP_COMPONENTS:  # the rest carry little prior mass: not worth conditioning
         top = np.argsort(-logp, axis=1)[:, :TOP_COMPONENTS]
         logp = np.take_along_axis(logp, top, 1)

@@ -206,26 +206,30 @@ class OCTNet:
             self._reference_phi[todo] = self.encoder.encode(self.reference_occupied[todo])
         return self._reference_phi[rows]
 
-    def _raw_versions(self, occupied: np.ndarray) -> np.ndarray:
-        """Unlifted S_H ``(V, K, N)`` of each window in its 8 symmetries with the search (V = 8), else as is (V = 1)."""
+    def _raw_versions(self, occupied: np.ndarray, search: bool | None = None) -> np.ndarray:
+        """Unlifted S_H ``(V, K, N)`` of each window in its 8 symmetries with the search (V = 8), else as is (V = 1).
+
+        ``search`` None: the model's ``symmetry_search``.
+        """
         occupied = check_windows(occupied, self.window_shape)
         if not self.config.conditional:
             return np.zeros((1, len(occupied), self.in_dim), np.float32)
-        if not self.config.symmetry_search:
+        if not (self.config.symmetry_search if search is None else search):
             return self.encoder.encode(occupied)[None]
         return encode_versions(self.encoder.encode, occupied)
 
-    def searched_features(self, occupied: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    def searched_features(self, occupied: np.ndarray, search: bool | None = None
+                          ) -> tuple[np.ndarray, np.ndarray | None]:
         """Return phi ``(K, N)`` of each window's version most like a reference, and which ``(K,)``.
 
-        With ``symmetry_search`` each window is encoded in all 8 symmetries and the one whose
-        largest S_H is highest is kept (the identity on ties); the choice is None without it
-        (phi is :meth:`features`).
+        With ``symmetry_search`` (or ``search``, where given) each window is encoded in all 8
+        symmetries and the one whose largest S_H is highest is kept (the identity on ties); the
+        choice is None without it (phi is :meth:`features`).
         """
-        raw, choice = _chosen(self._raw_versions(occupied))
+        raw, choice = _chosen(self._raw_versions(occupied, search))
         return lifted(raw, self.feature_floor), choice
 
-    def mixture(self, blocked: np.ndarray, temperature: float | None = None
+    def mixture(self, blocked: np.ndarray, temperature: float | None = None, search: bool | None = None
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return p(w | phi) of each window as a mixture of diagonal Gaussians in window cells.
 
@@ -235,9 +239,10 @@ class OCTNet:
         replaced by the Normal of the same mean and variance (sd = sqrt(2) b): the completions'
         closed-form conditioning (:mod:`octnet_core.completion`) needs Gaussians, and rejection
         against the map still decides what is valid. Low-rank components (``mdn.rank`` > 0) give
-        their marginal standard deviations: the correlations are dropped here.
+        their marginal standard deviations: the correlations are dropped here. ``search``
+        overrides the model's ``symmetry_search`` (None: the model's own).
         """
-        phi, choice = self.searched_features(blocked)
+        phi, choice = self.searched_features(blocked, search)
         with torch.no_grad():
             params = self.network(torch.from_numpy(phi))
         logits, mu = params[:2]

@@ -47,7 +47,12 @@ def main() -> None:
     C.INSIDE_MARGIN = float(kw.pop("inside_margin", str(C.INSIDE_MARGIN)))
     C.MAX_TOLERANCE = float(kw.pop("max_tolerance", str(C.MAX_TOLERANCE)))
     types = {f.name: f.type for f in dataclasses.fields(CompletionSettings)}
-    s = CompletionSettings(**{k: (int(v) if types[k] in (int, "int") else float(v)) for k, v in kw.items()})
+    def value(k: str, v: str):
+        if types[k] in (bool, "bool"):
+            return v.lower() in ("1", "true", "on")
+        return int(v) if types[k] in (int, "int") else float(v)
+
+    s = CompletionSettings(**{k: value(k, v) for k, v in kw.items()})
     print(f"align {C.ALIGN}, top {C.TOP_COMPONENTS}, inside margin {C.INSIDE_MARGIN}, max tolerance "
           f"{C.MAX_TOLERANCE}, {s}")
     for sc in args.scenes.split(","):

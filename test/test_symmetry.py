@@ -82,6 +82,30 @@ def test_mixture_is_turned_back_with_the_draws(tiny_model):
     assert (sd > 0).all() and sd.shape == mean.shape
 
 
+def test_the_search_can_be_set_per_call_of_mixture(tiny_model):
+    """Completions choose the search themselves (``conditioned_symmetry_search``): search= overrides the model's."""
+    from octnet_core.synthetic import corridor_environment
+
+    window = transform_grid(corridor_environment(12).map.occupied(), SYMMETRIES[4])[None]
+    base_cfg = tiny_model.config
+    try:
+        for own in (False, True):
+            tiny_model.config = dataclasses.replace(base_cfg, symmetry_search=own)
+            native = tiny_model.mixture(window)
+            for search in (False, True):
+                got = tiny_model.mixture(window, search=search)
+                tiny_model.config = dataclasses.replace(base_cfg, symmetry_search=search)
+                want = tiny_model.mixture(window)
+                tiny_model.config = dataclasses.replace(base_cfg, symmetry_search=own)
+                assert all(np.allclose(a, b) for a, b in zip(got, want))
+            assert all(np.allclose(a, b) for a, b in zip(native, tiny_model.mixture(window, search=own)))
+        tiny_model.config = dataclasses.replace(base_cfg, symmetry_search=False)
+        off, on = tiny_model.mixture(window, search=False), tiny_model.mixture(window, search=True)
+        assert not np.allclose(off[1], on[1])  # the turned corridor: the search changes the mixture
+    finally:
+        tiny_model.config = base_cfg
+
+
 def test_every_window_also_gets_the_nearest_references_mixtures(tiny_model, synthetic_envs):
     """A conditional model also proposes, for each window, its mixtures for the most similar references."""
     import dataclasses
