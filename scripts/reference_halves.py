@@ -30,6 +30,7 @@ def main() -> None:
     ap.add_argument("settings", help="JSON list of objects of PredictionSettings fields")
     ap.add_argument("--models", default="runs/real_scenes", help="folder of scripts/real_scenes.sh's models")
     ap.add_argument("--model", help="one model for every scene (trained on none of them), instead of --models")
+    ap.add_argument("--symmetry-search", choices=("on", "off"), help="override the model's symmetry search")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     import numpy as np
@@ -46,6 +47,10 @@ def main() -> None:
     m = read_map_server_yaml(SCENES / args.scene / "map.yaml")
     held = [t.xy for t in read_tracks(SCENES / args.scene / "tracks.csv", "reference")]
     model = load_model(args.model or Path(args.models) / MODEL[args.scene])
+    if args.symmetry_search and hasattr(model.config, "symmetry_search"):
+        import dataclasses
+
+        model.config = dataclasses.replace(model.config, symmetry_search=args.symmetry_search == "on")
     for i, kw in enumerate(json.loads(args.settings)):
         t0 = time.perf_counter()
         p = predict(model, m, PredictionSettings(**kw), args.seed)
