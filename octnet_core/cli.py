@@ -110,10 +110,15 @@ def cmd_train(args) -> int:
     check_output(model_paths(args.out)[1], "--out")
     if not args.dataset and not args.scene:
         raise OctnetError("give --dataset (Occ-Traj120) or --scene MAP_YAML TRACKS_CSV (or both)")
-    if args.zoom and not args.dataset:
-        raise OctnetError("--zoom draws the --dataset maps larger: give --dataset")
-    if args.zoom and min(args.zoom) < 2:
-        raise OctnetError(f"--zoom factors must be whole numbers >= 2, got {' '.join(map(str, args.zoom))}")
+    if args.zoom:
+        from .scenes import check_zoom_factors
+
+        if not args.dataset:
+            raise OctnetError("--zoom draws the --dataset maps larger: give --dataset")
+        try:
+            check_zoom_factors(args.zoom)
+        except ValueError as e:
+            raise OctnetError(f"--{e}") from None
     ids = _ids_for(args) if args.dataset else []
     val_ids = read_ids(args.val_ids) if args.val_ids else []
     overlap = set(ids) & set(val_ids)
@@ -138,14 +143,14 @@ def cmd_train(args) -> int:
     train = load_environments(args.dataset, ids) if args.dataset else []
     val = load_environments(args.dataset, val_ids) if val_ids else None
     if args.zoom:
-        train += _zoomed_environments(args, train, log)
+        train += _zoomed_environments(args.zoom, config.seed, train, log)
     train += _scene_environments(args, train[0].map.shape if train else (40, 40), log)
     progress = not args.quiet and sys.stderr.isatty()
     model = entry.fit_function(train, val, config, progress=progress, log=log,
                                checkpoint=args.out if args.checkpoint else None)
     model.info["method"] = method
     if args.zoom:
-        model.info["zoom"] = {"factors": args.zoom, "seed": args.seed or 0}
+        model.info["zoom"] = {"factors": args.zoom, "seed": config.seed}
     if args.scene:
         model.info["scenes"] = [{"map": m, "tracks": t, "split": args.scene_split, "cell_size": args.scene_cell_size}
                                 for m, t in args.scene]
@@ -174,13 +179,13 @@ def _scene_environments(args, shape: tuple[int, int], log) -> list:
     return out
 
 
-def _zoomed_environments(args, train: list, log) -> list:
+def _zoomed_environments(factors: list[int], seed: int, train: list, log) -> list:
     """Return one window of every training map drawn larger (``--zoom``; :func:`.scenes.zoomed_environments`)."""
     from .scenes import zoomed_environments
 
     shape = train[0].map.shape
-    envs = zoomed_environments(train, tuple(args.zoom), args.seed or 0, shape[0])
-    log(f"zoom: {len(envs)} windows of the {len(train)} maps drawn {'/'.join(map(str, args.zoom))} times larger")
+    envs = zoomed_environments(train, tuple(factors), seed, shape[0])
+    log(f"zoom: {len(envs)} windows of the {len(train)} maps drawn {'/'.join(map(str, factors))} times larger")
     return envs
 
 

@@ -60,14 +60,23 @@ def scene_environments(scene: Scene, cell_size: float, size: int = 40, stride: i
         raise DatasetError(f"scene {scene.name}: no tracks")
     m = scene.map
     win = windows_for_map(m, cell_size, size, stride, 0.0, occupied_threshold)
-    out = []
     runs = window_runs(m, win, [t.xy for t in scene.tracks], min_length, min_points)
-    for blocked, off, trajs in zip(win.blocked, win.offsets, runs):
-        if len(trajs) >= min_trajectories:
-            data = np.where(blocked, 100, 0).astype(np.int8)
-            out.append(Environment(OccupancyMap(data, cell_size, (0.0, 0.0, 0.0), f"{scene.name}@{off[0]},{off[1]}"),
-                                   trajs))
-    return out
+    return [_window_environment(blocked, cell_size, f"{scene.name}@{off[0]},{off[1]}", trajs)
+            for blocked, off, trajs in zip(win.blocked, win.offsets, runs) if len(trajs) >= min_trajectories]
+
+
+def _window_environment(blocked: np.ndarray, cell_size: float, name: str, trajectories: list[np.ndarray]
+                        ) -> Environment:
+    """Return a window ``(S, S)`` bool (blocked cells occupied) with its runs ``(T, 2)`` cells as an environment."""
+    data = np.where(blocked, 100, 0).astype(np.int8)
+    return Environment(OccupancyMap(data, cell_size, (0.0, 0.0, 0.0), name), trajectories)
+
+
+def check_zoom_factors(factors) -> tuple[int, ...]:
+    """Return ``factors`` as ints; ValueError unless they are whole numbers >= 2 (at least one)."""
+    if not len(factors) or any(int(f) != f or f < 2 for f in factors):
+        raise ValueError(f"zoom factors must be whole numbers >= 2, got {' '.join(map(str, factors)) or 'none'}")
+    return tuple(int(f) for f in factors)
 
 
 def zoomed_environments(envs: list[Environment], factors: tuple[int, ...], seed: int = 0, size: int = 40,
@@ -81,12 +90,11 @@ def zoomed_environments(envs: list[Environment], factors: tuple[int, ...], seed:
     keeps them) is drawn at random (uniformly among them); a map with none gives nothing. Ids ``<id>#x<f>:<col>,<row>``:
     the map's own id before ``#``, so the feature floor counts it as the same source map.
     """
-    if not factors or any(int(f) != f or f < 2 for f in factors):
-        raise ValueError(f"zoom factors must be whole numbers >= 2, got {list(factors)}")
+    factors = np.asarray(check_zoom_factors(factors))
     rng = np.random.default_rng(seed)
     out = []
     for e in envs:
-        f = int(rng.choice(np.asarray(factors, int)))
+        f = int(rng.choice(factors))
         m = OccupancyMap(e.map.data, 1.0, (0.0, 0.0, 0.0), e.id)  # a map cell as the unit of length
         win = windows_for_map(m, 1.0 / f, size, stride, 0.0)
         for i in rng.permutation(len(win.offsets)):  # the windows in random order; the first that has enough runs
@@ -94,8 +102,7 @@ def zoomed_environments(envs: list[Environment], factors: tuple[int, ...], seed:
             runs = window_runs(m, one, e.trajectories, min_length, min_points)[0]
             if len(runs) >= min_trajectories:
                 c, r = win.offsets[i]
-                data = np.where(win.blocked[i], 100, 0).astype(np.int8)
-                out.append(Environment(OccupancyMap(data, 1.0, (0.0, 0.0, 0.0), f"{e.id}#x{f}:{c},{r}"), runs))
+                out.append(_window_environment(win.blocked[i], 1.0, f"{e.id}#x{f}:{c},{r}", runs))
                 break
     return out
 

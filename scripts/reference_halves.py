@@ -13,6 +13,7 @@ first settings also print the clearance and random-shortest-path baselines.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -48,8 +49,6 @@ def main() -> None:
     held = [t.xy for t in read_tracks(SCENES / args.scene / "tracks.csv", "reference")]
     model = load_model(args.model or Path(args.models) / MODEL[args.scene])
     if args.symmetry_search and hasattr(model.config, "symmetry_search"):
-        import dataclasses
-
         model.config = dataclasses.replace(model.config, symmetry_search=args.symmetry_search == "on")
     for i, kw in enumerate(json.loads(args.settings)):
         t0 = time.perf_counter()
