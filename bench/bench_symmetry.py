@@ -1,8 +1,10 @@
-"""What the symmetry search costs: `predict` with it off (the baseline) and on, in this process.
+"""What the symmetry search and the symmetry average cost: `predict` with neither (baseline), either one.
 
-The search encodes each window in its 8 symmetries against the model's references, so the
-features cost about 8 times as much; this prints, per map, the prediction's p50 milliseconds with
-the search off and on, and the ratio, with the node's default settings and one torch thread.
+Both encode each window in its 8 symmetries against the model's references, so the features cost
+about 8 times as much; the average also runs the network on all 8 versions and draws from 8 x Q
+components. This prints, per map, the prediction's p50 milliseconds with neither (search off,
+``symmetry_average`` 0), with the search alone, and with the average (the node's default), and
+the ratios to the baseline, with the node's other default settings and one torch thread.
 
     python bench/bench_symmetry.py [--model MODEL] [--repeats 3]
 """
@@ -43,18 +45,22 @@ def main() -> None:
     maps.append(("mall (synthetic, 2800x1200 cells)", mall_map()))
     predict(model, maps[0][1], PredictionSettings(), seed=0)  # warm-up: reference features, torch
     print(f"model {args.model or default_model_path()}, {args.repeats} repeats, p50 of predict (ms)\n")
-    print("| map | windows | search off (baseline) | search on | ratio |\n|---|---|---|---|---|")
+    print("| map | windows | neither (baseline) | search | ratio | average (default) | ratio |\n"
+          "|---|---|---|---|---|---|---|")
+    variants = {"neither": (False, 0.0), "search": (True, 0.0), "average": (False, 1.0)}
     for name, m in maps:
         ms = {}
-        for on in (False, True):
-            model.config = dataclasses.replace(base, symmetry_search=on)
+        for key, (search, average) in variants.items():
+            model.config = dataclasses.replace(base, symmetry_search=search)
             times = []
             for r in range(args.repeats):
                 t = time.perf_counter()
-                p = predict(model, m, PredictionSettings(), seed=r)
+                p = predict(model, m, PredictionSettings(symmetry_average=average), seed=r)
                 times.append(1e3 * (time.perf_counter() - t))
-            ms[on] = float(np.median(times))
-        print(f"| {name} | {p.n_windows} | {ms[False]:.0f} | {ms[True]:.0f} | {ms[True] / ms[False]:.2f} |", flush=True)
+            ms[key] = float(np.median(times))
+        print(f"| {name} | {p.n_windows} | {ms['neither']:.0f} | {ms['search']:.0f} | "
+              f"{ms['search'] / ms['neither']:.2f} | {ms['average']:.0f} | {ms['average'] / ms['neither']:.2f} |",
+              flush=True)
     model.config = base
 
 

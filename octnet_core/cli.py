@@ -66,6 +66,16 @@ def _int_in(lo: int, hi: int):
     return parse
 
 
+def _nonneg_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got '{text}'") from None
+    if not (v >= 0 and np.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text}")
+    return v
+
+
 def _positive_float(text: str) -> float:
     try:
         v = float(text)
@@ -99,6 +109,7 @@ SETTING_FLAGS = {"steps": "--steps", "per_map": "--nearest-per-map", "epochs": "
                  "temperature": "--temperature", "seed": "--seed",
                  "exclude_self": "--exclude-self", "feature_floor_quantile": "--feature-floor-quantile",
                  "scene_symmetries": "--scene-symmetries", "symmetry_search": "--symmetry-search",
+                 "symmetry_average": "--symmetry-average",
                  "exclude_own_scene": "--exclude-own-scene", "scene_weight": "--scene-weight"}
 
 
@@ -203,12 +214,13 @@ def _maps_for_generate(args):
     return [(i, (e := load_environment(args.dataset, i)).map, e.trajectories) for i in _ids_for(args)], "cells"
 
 
-def _model_for(method: str | None, path: str | None, search: str | None = None):
+def _model_for(method: str | None, path: str | None, search: str | None = None, average: float | None = None):
     """Load the model a command names.
 
     (model, method name): ``path`` if given (any model file), else the shipped model of
     ``method`` (no method: the shipped default). ``search`` ``on``/``off`` overrides the
-    model's ``symmetry_search`` where its config has one (None: the model's own).
+    model's ``symmetry_search`` and ``average`` its ``symmetry_average`` where its config has
+    them (None: the model's own).
     """
     import dataclasses
 
@@ -220,6 +232,8 @@ def _model_for(method: str | None, path: str | None, search: str | None = None):
         raise OctnetError(f"--model {path} is a '{found}' model, not '{method}'")
     if search is not None and hasattr(model.config, "symmetry_search"):
         model.config = dataclasses.replace(model.config, symmetry_search=search == "on")
+    if average is not None and hasattr(model.config, "symmetry_average"):
+        model.config = dataclasses.replace(model.config, symmetry_average=float(average))
     return model, method or found
 
 
@@ -227,6 +241,11 @@ def _search_flag(parser) -> None:
     parser.add_argument("--symmetry-search", choices=("on", "off"),
                         help="draw for each window in whichever of its 8 symmetries is most like a reference "
                              "(octnet, nearest-map; default: the model's own setting)")
+    parser.add_argument("--symmetry-average", type=_nonneg_float, metavar="POWER",
+                        help="octnet: draw each window from all 8 of its symmetries' mixtures at once, each "
+                             "weighted by its largest S_H to POWER (0: off, --symmetry-search decides; default: "
+                             "on a map tiled as the node tiles it, the node's 1; on an Occ-Traj120 window, the "
+                             "model's own setting)")
 
 
 def cmd_generate(args) -> int:
@@ -242,7 +261,7 @@ def cmd_generate(args) -> int:
         raise OctnetError(f"--num {args.num} x --points {args.points} is more than {MAX_OUTPUT_POINTS:,} points "
                           "per map; ask for fewer")
     maps, units = _maps_for_generate(args)
-    model, method = _model_for(args.method, args.model, args.symmetry_search)
+    model, method = _model_for(args.method, args.model, args.symmetry_search, args.symmetry_average)
     entry = method_named(model.method)
     if args.fallback and not entry.fallback:
         print(f"octnet: warning: --fallback is the paper's protocol for gan and cvae; ignored for {method}",
@@ -288,6 +307,14 @@ def cmd_generate(args) -> int:
     return 0
 
 
+def _tiled_average(args) -> float:
+    """Return a tiled prediction's symmetry average: ``--symmetry-average`` if given, else the node's default."""
+    from .prediction import PredictionSettings
+
+    given = getattr(args, "symmetry_average", None)
+    return PredictionSettings().symmetry_average if given is None else given
+
+
 def _tiled(model, m, key: str, args):
     """Predict on a map of any size as the node does (``--cell-size``, ``--per-window``, ``--body-radius``)."""
     from .methods import Generation
@@ -297,7 +324,8 @@ def _tiled(model, m, key: str, args):
         settings = PredictionSettings(model_cell_size=args.cell_size, trajectories_per_window=args.per_window,
                                       points_per_trajectory=args.points, body_radius=args.body_radius,
                                       max_attempts=args.max_attempts or PredictionSettings().max_attempts,
-                                      temperature=args.temperature or 0.0)
+                                      temperature=args.temperature or 0.0,
+                                      symmetry_average=_tiled_average(args))
     except ValueError as e:
         raise OctnetError(str(e)) from None
     try:
@@ -341,7 +369,8 @@ def cmd_evaluate(args) -> int:
     envs = load_environments(args.dataset, _ids_for(args))
     if any(not e.trajectories for e in envs):
         raise OctnetError("every evaluated map needs its trajectories file")
-    models = {name: _model_for(None if name == "octnet" else name, paths.get(name), args.symmetry_search)[0]
+    models = {name: _model_for(None if name == "octnet" else name, paths.get(name), args.symmetry_search,
+                                  args.symmetry_average)[0]
               for name in methods if name != "floor"}  # all loaded first: a bad path fails before any run
     eval_ids = {e.id for e in envs}
     for name, model in models.items():
@@ -383,10 +412,11 @@ def cmd_evaluate_tracks(args) -> int:
     held = read_tracks(args.tracks, args.split)
     other = {"test": "reference", "reference": "test"}.get(args.split)
     reference = [t.xy for t in read_tracks(args.tracks, other)] if other else None
-    model, method = _model_for(args.method, args.model, args.symmetry_search)
+    model, method = _model_for(args.method, args.model, args.symmetry_search, args.symmetry_average)
     observed = _observed_tracks(args)
     try:
-        p = predict(model, m, PredictionSettings(), args.seed, observed=observed)
+        p = predict(model, m, PredictionSettings(symmetry_average=_tiled_average(args)), args.seed,
+                    observed=observed)
         # as the node: the published paths (routes) and the heat map of every valid sample
         paths, samples, weights = p.paths, list(p.trajectories), p.weights
         note = f"{p.n_windows} windows of {p.cell_size:g} m cells, {len(samples)} samples, {p.n_routes} routes"
@@ -453,7 +483,7 @@ def cmd_complete(args) -> int:
         tracks = [t for t in tracks if t.person == args.person]
         if not tracks:
             raise OctnetError(f"{args.track}: no person '{args.person}'")
-    model, method = _model_for(args.method, args.model, args.symmetry_search)
+    model, method = _model_for(args.method, args.model, args.symmetry_search, args.symmetry_average)
     s = _completion_settings(args)
     frame = MapFrame.build(m)
     t0 = time.perf_counter()
@@ -496,7 +526,7 @@ def cmd_evaluate_completions(args) -> int:
         heading_sd, log_speed_sd = fit_velocity_noise(track_cases([t for f in args.noise_from for t in read_tracks(f)]))
     else:
         heading_sd, log_speed_sd = CompletionSettings.heading_sd, CompletionSettings.log_speed_sd
-    model, method = _model_for(args.method, args.model, args.symmetry_search)
+    model, method = _model_for(args.method, args.model, args.symmetry_search, args.symmetry_average)
     s = _completion_settings(args)
     s = dataclasses.replace(s, heading_sd=heading_sd if args.heading_sd is None else s.heading_sd,
                             log_speed_sd=log_speed_sd if args.log_speed_sd is None else s.log_speed_sd)
@@ -674,6 +704,10 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--symmetry-search", action="store_const", const=True,
                    help="octnet, nearest-map: draw for each window in whichever of its 8 symmetries is most like a "
                         "reference, turned back (a sampling setting saved with the model; off by default)")
+    t.add_argument("--symmetry-average", type=_nonneg_float,
+                   help="octnet: draw each window from the mixtures of all 8 of its symmetries at once, each "
+                        "weighted by its largest S_H to this power (a sampling setting saved with the model; "
+                        "0: off, the default)")
     t.add_argument("--feature-floor-quantile", type=float,
                    help="octnet: lift the features of maps unlike every reference to this quantile of the training "
                         "maps' similarity to their nearest other reference (0: off) (default: the method's)")

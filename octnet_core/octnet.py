@@ -59,11 +59,19 @@ class OCTNetConfig:
     scene_weight: float = 1.0
     feature_floor_quantile: float = 0.0  # lift phi of maps unlike every reference (see OCTNet.features); 0: off
     symmetry_search: bool = False  # draw each window in the symmetry most like a reference (octnet_core.symmetry)
+    # draw each window from all 8 of its symmetries' mixtures at once (test-time symmetry averaging), each
+    # version weighted by its largest S_H to this power; 0: off (symmetry_search decides)
+    symmetry_average: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("epochs", "maps_per_batch"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if not (self.symmetry_average >= 0 and np.isfinite(self.symmetry_average)):
+            raise ValueError(f"symmetry_average must be a number >= 0, got {self.symmetry_average}")
+        if self.symmetry_average > 0 and self.mdn.rank:
+            raise ValueError("symmetry_average needs independent components (rank 0): a symmetry would have to "
+                             "turn the low-rank factors too")
         if not 0.0 < self.scene_weight <= 1.0:
             raise ValueError(f"scene_weight must be in (0, 1], got {self.scene_weight}")
         if not 0.0 <= self.feature_floor_quantile <= 1.0:
@@ -130,7 +138,13 @@ class OCTNet:
         """The network's input size: one S_H per reference."""
         return len(self.reference_ids)
 
-    def draws(self, blocked: np.ndarray, seed: int | None, temperature: float | None = None) -> Draws:
+    @property
+    def averages_symmetries(self) -> bool:
+        """Whether :meth:`draws` can average over a window's 8 symmetries (independent components only)."""
+        return self.config.conditional and not self.config.mdn.rank
+
+    def draws(self, blocked: np.ndarray, seed: int | None, temperature: float | None = None,
+              symmetry_average: float | None = None) -> Draws:
         """Return draws from p(w | phi) of each window.
 
         Draws from p(w | phi) of each window; the network runs once here, every later round
@@ -140,13 +154,23 @@ class OCTNet:
         sampler switches to it where the first proposal fails
         (:func:`~octnet_core.sampler.settle_proposals`). With
         ``symmetry_search`` the first proposal is drawn in the window's version most like a
-        reference and turned back.
+        reference and turned back; with ``symmetry_average`` > 0 (None: the model's own) it is
+        drawn from all 8 versions' mixtures at once (:meth:`_averaged_params`).
         """
-        versions = self._raw_versions(blocked)  # (V, K, N): V = 8 with the symmetry search, else 1
+        power = self.config.symmetry_average if symmetry_average is None else float(symmetry_average)
+        if not (power >= 0 and np.isfinite(power)):
+            raise ValueError(f"symmetry_average must be a number >= 0, got {symmetry_average}")
+        average = power > 0 and self.config.conditional
+        if average and self.config.mdn.rank:
+            raise ValueError("symmetry_average needs independent components (rank 0)")
+        versions = self._raw_versions(blocked, True if average else None)  # (V, K, N): V = 8 searched, else 1
         _, n_win, n_ref = versions.shape
-        raw, choice = _chosen(versions)
-        with torch.no_grad():
-            params = self.network(torch.from_numpy(lifted(raw, self.feature_floor)))
+        if average:
+            params, choice = self._averaged_params(versions, power), None
+        else:
+            raw, choice = _chosen(versions)
+            with torch.no_grad():
+                params = self.network(torch.from_numpy(lifted(raw, self.feature_floor)))
         gen = torch_generator(seed)
         temp = self.config.temperature if temperature is None else float(temperature)
         mix = self.config.mixture_temperature
@@ -191,6 +215,41 @@ class OCTNet:
                 return np.take_along_axis(w, src[:, None, :, None], axis=1)[:, 0]  # (A, b, 2M)
 
         return Draws(draw, None, alternative, np.ones(n_win, bool) if alternative is not None else None)
+
+    def _averaged_params(self, versions: np.ndarray, power: float) -> tuple[torch.Tensor, ...]:
+        """One mixture per window over all 8 of its symmetries' mixtures, turned back: ``(K, 8Q, ...)``.
+
+        ``versions`` ``(8, K, N)`` unlifted S_H. Version s of a window weighs
+        ``S_s ** power`` (S_s its largest S_H), normalised over the 8; its components
+        keep their own weights within it. Means and scales are turned back into the window's
+        frame as RBF weights (a symmetry permutes and mirrors the coordinates, so independent
+        components stay independent) and put back into the network's normalised units. The
+        logits come scaled by the mixture temperature, so that the draw's division restores them.
+        """
+        v, k, _ = versions.shape
+        q, d = self.config.mdn.n_components, 2 * self.config.n_basis
+        size, mix = self.window_shape[0], self.config.mixture_temperature
+        best = versions.max(axis=2).astype(np.float64) + 1e-12  # (8, K)
+        log_alpha = power * np.log(best)
+        log_alpha -= np.logaddexp.reduce(log_alpha, axis=0)  # (8, K)
+        # filled one version at a time, so that only one version's network output exists at once
+        logp = np.empty((k, v, q), np.float32)
+        mu_z = np.empty((k, v, q, d), np.float32)
+        sd_z = np.empty((k, v, q, d), np.float32)
+        turn = np.zeros(1, np.intp)
+        for s in range(v):  # the 8 fixed versions; eval mode: each row's mixture is independent of the batch
+            turn[0] = s
+            with torch.no_grad():
+                logits, mu, scale = self.network(torch.from_numpy(lifted(versions[s], self.feature_floor)))[:3]
+            logp[:, s] = mix * (torch.log_softmax(logits.double() / mix, -1).numpy() + log_alpha[s][:, None])
+            m = mu.double().numpy().reshape(1, k * q, d) * self.w_std + self.w_mean
+            m = weights_back(m, turn, size, self.embedding)[0]
+            mu_z[:, s] = ((m - self.w_mean) / self.w_std).reshape(k, q, d)
+            sd = scale.double().numpy().reshape(1, k * q, d) * self.w_std
+            sd_z[:, s] = (np.abs(weights_back(sd, turn, size, self.embedding, shift=False)[0])
+                          / self.w_std).reshape(k, q, d)
+        return (torch.from_numpy(logp.reshape(k, v * q)), torch.from_numpy(mu_z.reshape(k, v * q, d)),
+                torch.from_numpy(sd_z.reshape(k, v * q, d)))
 
     def reference_features(self, rows: np.ndarray) -> np.ndarray:
         """``(R, N)`` float32 phi of the reference maps ``rows`` themselves (what the network was trained on).

@@ -74,6 +74,10 @@ class PredictionSettings:
     occupied_threshold: int = setting(DEFAULT_OCCUPIED_THRESHOLD, 1, 100, "a cell at or above this value is "
                                       "occupied (nav2: 65); -1 is never free")
     temperature: float = setting(0.0, 0.0, 10.0, "sampling temperature; 0 uses the model's default")
+    symmetry_average: float = setting(1.0, 0.0, 100.0, "OCTNet: draw each window from the mixtures of all 8 of "
+                                      "its symmetries at once (a window of a real map has no canonical "
+                                      "orientation), each weighted by its largest S_H to this power; 0: off "
+                                      "(the model's symmetry_search decides)")
     align_to_walls: bool = setting(True, description="cut windows along the map's dominant wall direction "
                                    "(a building at any angle to the map axes); false: along the map axes")
     route_join_distance: float = setting(0.5, 0.0, 100.0, "metres: where a path leaves its window, a path of "
@@ -163,7 +167,9 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
         raise NoFreeSpaceError(f"no {size}x{size}-cell window of {cell:g} m cells has at least "
                                f"{100 * s.min_free_fraction:.0f} % free space")
     # unknown and padding count as occupied
-    draws = model.draws(win.blocked, seed, s.temperature or None)
+    # a real map's windows have no canonical orientation: average over their 8 symmetries where the model can
+    average = {"symmetry_average": s.symmetry_average} if getattr(model, "averages_symmetries", False) else {}
+    draws = model.draws(win.blocked, seed, s.temperature or None, **average)
     per_window = samples_per_window(win, s.trajectories_per_window) if s.samples_by_free_area \
         else s.trajectories_per_window
     # a sample must keep body_radius clear of blocked cells; the features see the map itself

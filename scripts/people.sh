@@ -5,28 +5,31 @@
 #  2. learning: `octnet evaluate-tracks` on the test half with 0, 10, 30 and 100 % of the reference half fed
 #     as observed finished tracks (--observed), then a table and a plot (scripts/plot_learning.py).
 #   bash scripts/people.sh [MODELS_DIR] [OUT_DIR]   (MODELS_DIR: the models of scripts/real_scenes.sh)
+#   PARTS="learning" bash scripts/people.sh ...      (any of: completions learning observed; default all three)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 MODELS=${1:-runs/real_scenes}
 OUT=${2:-runs/people}
 R=../shared/datasets/realtracks-dev
+PARTS=${PARTS:-completions learning observed}
+has() { [[ " $PARTS " == *" $1 "* ]]; }
 mkdir -p "$OUT"
 for s in eth hotel zara01 zara02; do
   case $s in zara*) model=without_zara; others="eth hotel" ;; *) model=without_$s; others=$(echo eth hotel zara01 zara02 | tr ' ' '\n' | grep -v "^$s$" | tr '\n' ' ') ;; esac
   noise=()
   for o in $others; do noise+=(--noise-from $R/$o/tracks.csv); done
-  OMP_NUM_THREADS=1 .venv/bin/octnet evaluate-completions --map $R/$s/map.yaml --tracks $R/$s/tracks.csv --split test \
+  has completions && OMP_NUM_THREADS=1 .venv/bin/octnet evaluate-completions --map $R/$s/map.yaml --tracks $R/$s/tracks.csv --split test \
     --model "$MODELS/$model" "${noise[@]}" --json "$OUT/completions_$s.json" | tee "$OUT/completions_$s.md"
-  for f in 0 0.1 0.3 1; do
+  has learning && for f in 0 0.1 0.3 1; do
     obs=(--observed $R/$s/tracks.csv --observed-split reference --observed-fraction $f)
     OMP_NUM_THREADS=1 .venv/bin/octnet evaluate-tracks --map $R/$s/map.yaml --tracks $R/$s/tracks.csv --split test \
       --model "$MODELS/$model" "${obs[@]}" --json "$OUT/learn_${s}_$f.json" > "$OUT/learn_${s}_$f.md"
   done
 done
-.venv/bin/python scripts/plot_learning.py "$OUT"
-.venv/bin/python scripts/plot_learning.py "$OUT" --png /dev/null --heat $R/hotel "$MODELS/without_hotel" --heat-png docs/learning_heat.png > /dev/null
+has learning && .venv/bin/python scripts/plot_learning.py "$OUT"
+has learning && .venv/bin/python scripts/plot_learning.py "$OUT" --png /dev/null --heat $R/hotel "$MODELS/without_hotel" --heat-png docs/learning_heat.png > /dev/null
 # completions in the building once the reference half was seen (beyond the issue)
-for s in eth hotel zara01 zara02; do
+has observed && for s in eth hotel zara01 zara02; do
   case $s in zara*) model=without_zara; others="eth hotel" ;; *) model=without_$s; others=$(echo eth hotel zara01 zara02 | tr " " "\n" | grep -v "^$s$" | tr "\n" " ") ;; esac
   noise=()
   for o in $others; do noise+=(--noise-from $R/$o/tracks.csv); done
@@ -34,3 +37,4 @@ for s in eth hotel zara01 zara02; do
     --model "$MODELS/$model" "${noise[@]}" --observed $R/$s/tracks.csv --observed-split reference \
     --json "$OUT/completions_${s}_observed.json" > "$OUT/completions_${s}_observed.md"
 done
+exit 0

@@ -33,6 +33,10 @@ def main() -> None:
     ap.add_argument("--model", help="one model for every scene (trained on none of them), instead of --models")
     ap.add_argument("--symmetry-search", choices=("on", "off"), help="override the model's symmetry search")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--symmetry-average", type=float,
+                    help="the settings' symmetry_average where a settings object does not give it (power; 0: off)")
+    ap.add_argument("--blurs", type=float, nargs="+", default=[0.5],
+                    help="heat-map blurs (metres) to score the model's and the path baselines' AUC at")
     args = ap.parse_args()
     import numpy as np
     import torch
@@ -52,18 +56,24 @@ def main() -> None:
         model.config = dataclasses.replace(model.config, symmetry_search=args.symmetry_search == "on")
     for i, kw in enumerate(json.loads(args.settings)):
         t0 = time.perf_counter()
-        p = predict(model, m, PredictionSettings(**kw), args.seed)
+        given = {} if args.symmetry_average is None else {"symmetry_average": args.symmetry_average}
+        p = predict(model, m, PredictionSettings(**{**given, **kw}), args.seed)
         ms = 1000 * (time.perf_counter() - t0)
         length = float(np.median([path_length(q) for q in p.paths])) if p.paths else 10.0
-        r = score_prior(m, Prior("model", p.paths, heat_map(m, list(p.trajectories), 0.5, p.weights)), held, length)
-        print(f"{args.scene} seed {args.seed} {json.dumps(kw)}: {len(p.trajectories)} samples, {p.n_routes} routes, "
-              f"segments {length:.1f} m, AUC tracked {r['auc_tracked']:.3f}, recall {r['recall_m']:.2f} m, "
-              f"precision {r['precision_m']:.2f} m ({ms:.0f} ms)", flush=True)
+        for blur in args.blurs:
+            r = score_prior(m, Prior("model", p.paths, heat_map(m, list(p.trajectories), blur, p.weights)), held,
+                            length)
+            print(f"{args.scene} seed {args.seed} {json.dumps(kw)} blur {blur:g}: {len(p.trajectories)} samples, "
+                  f"{p.n_routes} routes, segments {length:.1f} m, AUC tracked {r['auc_tracked']:.3f}, "
+                  f"recall {r['recall_m']:.2f} m, precision {r['precision_m']:.2f} m ({ms:.0f} ms)", flush=True)
         if i == 0:
             for b in baselines(m, p.paths, None, args.seed)[1:]:
-                rb = score_prior(m, b, held, length)
-                print(f"{args.scene}   {b.name}: AUC tracked {rb['auc_tracked']:.3f}, recall {rb['recall_m']:.2f} m",
-                      flush=True)
+                for blur in args.blurs if b.heat is None else [None]:
+                    heat = b.heat if b.heat is not None else heat_map(m, b.paths, blur)
+                    rb = score_prior(m, Prior(b.name, b.paths, heat), held, length)
+                    tag = "" if blur is None else f" blur {blur:g}"
+                    print(f"{args.scene}   {b.name}{tag}: AUC tracked {rb['auc_tracked']:.3f}, "
+                          f"recall {rb['recall_m']:.2f} m", flush=True)
 
 
 if __name__ == "__main__":

@@ -238,6 +238,25 @@ def test_symmetry_search_is_saved_by_train_and_overridden_per_command(dataset, t
     assert ctx.value.code == 2 and "invalid choice" in capsys.readouterr().err
 
 
+def test_symmetry_average_is_saved_by_train_and_overridden_per_command(dataset, tmp_path):
+    from octnet_core.methods import load_model
+
+    out = tmp_path / "avg"
+    assert main(["train", "--dataset", str(dataset), "--ids", str(dataset / "train.txt"), "--epochs", "2",
+                 "--components", "2", "--width", "32", "--depth", "1", "--symmetry-average", "2", "--out", str(out),
+                 "--quiet"]) == 0
+    assert json.loads(out.with_suffix(".json").read_text())["config"]["symmetry_average"] == 2.0
+    assert load_model(out).config.symmetry_average == 2.0
+    got = {}
+    for power in ("0", "1"):
+        g = tmp_path / f"g_{power}.json"
+        assert main(["generate", "--model", str(out), "--symmetry-average", power, "--map",
+                     str(dataset / "occtraj_synthetic10_map.txt"), "--num", "3", "--out", str(g)]) == 0
+        got[power] = json.loads(g.read_text())["maps"]["synthetic10"]["trajectories"]
+        assert len(got[power]) == 3
+    assert got["0"] != got["1"]  # the flag reaches the sampler
+
+
 def test_train_with_zoom_adds_one_larger_window_per_map_as_a_reference(dataset, tmp_path):
     out = tmp_path / "zoomed"
     assert main(["train", "--method", "nearest-map", "--dataset", str(dataset), "--ids", str(dataset / "train.txt"),

@@ -59,6 +59,8 @@ def _cases(tmp_path):
         (gen + ["--out", out, "--points", "1000000000"], "expected an integer in [2, 10,000]"),
         (gen + ["--out", out, "--points", str(2 ** 63)], "expected an integer in [2, 10,000]"),
         (gen + ["--out", out, "--num", "100000", "--points", "10000"], "more than 10,000,000 points"),
+        (gen + ["--out", out, "--symmetry-average", "-1"], "expected a number >= 0, got -1"),
+        (gen + ["--out", out, "--symmetry-average", "nan"], "expected a number >= 0, got nan"),
         (["generate", "--map", _yaml(tmp_path, image=str(big)), "--out", out], "is too large for a map"),
         (["generate", "--map", binary, "--out", out], "binary file"),
         (["generate", "--map", binary_txt, "--out", out], "binary file"),

@@ -1,4 +1,4 @@
-"""Test-time symmetry search: weights turned back exactly, and a turned layout served by its references."""
+"""Test-time symmetry search and averaging: weights turned back exactly, a turned layout served by its references."""
 import dataclasses
 
 import numpy as np
@@ -128,3 +128,83 @@ def test_every_window_also_gets_the_nearest_references_mixtures(tiny_model, synt
         assert np.allclose(tiny_model.reference_features(rows), full[rows])
     finally:
         tiny_model.config = base_config
+
+
+def _averaged(model, window, power):
+    """Return one window's averaged mixture: (probabilities (8Q,), mean curves (8Q, 30, 2) cells)."""
+    import torch
+
+    logits, mu, _ = model._averaged_params(model._raw_versions(window[None], True), power)
+    probs = torch.softmax(logits[0].double() / model.config.mixture_temperature, -1).numpy()
+    curves = model.embedding.evaluate(mu[0].double().numpy() * model.w_std + model.w_mean, 30)
+    return probs, curves
+
+
+def test_symmetry_average_makes_the_prior_equivariant(tiny_model):
+    """Averaged over the 8 symmetries, a turned window's mixture is the window's mixture, turned."""
+    from octnet_core.synthetic import corridor_environment
+
+    window = corridor_environment(13).map.occupied()  # a corridor with a branch: no symmetry of its own
+    probs, curves = _averaged(tiny_model, window, 1.0)
+    assert probs.shape == (8 * tiny_model.config.mdn.n_components,) and np.isclose(probs.sum(), 1.0)
+    for k in (1, 4, 6):
+        s = SYMMETRIES[k]
+        probs_t, curves_t = _averaged(tiny_model, transform_grid(window, s), 1.0)
+        moved = np.stack([transform_points(c, s, window.shape) for c in curves])  # (8Q, 30, 2)
+        d = np.abs(moved[:, None] - curves_t[None]).max(axis=(2, 3))  # (8Q, 8Q) cells
+        match = d.argmin(axis=1)
+        assert d.min(axis=1).max() < 0.1, k
+        assert np.allclose(probs, probs_t[match], atol=1e-6), k
+
+
+def test_symmetry_average_weighs_each_version_by_its_similarity(tiny_model):
+    """Version s of a window carries S_s ** power of the mass (S_s its largest S_H), normalised."""
+    from octnet_core.synthetic import corridor_environment
+
+    window = corridor_environment(13).map.occupied()
+    best = tiny_model._raw_versions(window[None], True).max(axis=2)[:, 0].astype(float)  # (8,)
+    q = tiny_model.config.mdn.n_components
+    for power in (1.0, 30.0):
+        probs, _ = _averaged(tiny_model, window, power)
+        want = best ** power / (best ** power).sum()
+        assert np.allclose(probs.reshape(8, q).sum(axis=1), want, atol=1e-6), power
+    with pytest.raises(ValueError, match="symmetry_average"):
+        dataclasses.replace(tiny_model.config, symmetry_average=-1.0)
+
+
+def test_symmetry_average_serves_a_turned_corridor(tiny_model):
+    """Trained on horizontal corridors only, a vertical corridor gets valid vertical curves from the average."""
+    from octnet_core.synthetic import corridor_environment
+
+    vertical = np.stack([transform_grid(corridor_environment(s).map.occupied(), SYMMETRIES[4]) for s in (12, 14, 16)])
+    base_cfg = tiny_model.config
+    try:
+        tiny_model.config = dataclasses.replace(base_cfg, symmetry_search=False)
+        plain_rate, _ = _directions(tiny_model, vertical)
+        tiny_model.config = dataclasses.replace(base_cfg, symmetry_search=False, symmetry_average=1.0)
+        rate, spans = _directions(tiny_model, vertical)
+    finally:
+        tiny_model.config = base_cfg
+    assert rate > 1.5 * plain_rate + 0.02, (rate, plain_rate)
+    assert spans and all(sy > 2 * sx for sx, sy in spans), spans
+
+
+def test_predict_averages_symmetries_on_real_maps_by_default(tiny_model):
+    """The node's settings average (``symmetry_average`` 1); 0 gives the model's own draws, as before."""
+    from octnet_core.maps import OccupancyMap
+    from octnet_core.prediction import PredictionSettings, predict
+    from octnet_core.synthetic import corridor_environment
+
+    occ = np.concatenate([corridor_environment(13).map.occupied(), corridor_environment(12).map.occupied()], axis=1)
+    m = OccupancyMap(np.where(occ, 100, 0).astype(np.int8), 0.25, (0.0, 0.0, 0.0))
+    assert PredictionSettings().symmetry_average == 1.0
+    kw = dict(body_radius=0.0, align_to_walls=False)
+    on = predict(tiny_model, m, PredictionSettings(**kw), seed=3)
+    off = predict(tiny_model, m, PredictionSettings(symmetry_average=0.0, **kw), seed=3)
+    base = tiny_model.draws(np.stack([occ[:, :40], occ[:, 40:]]), 3)(np.arange(2), 5)
+    avg = tiny_model.draws(np.stack([occ[:, :40], occ[:, 40:]]), 3, symmetry_average=1.0)(np.arange(2), 5)
+    assert len(on.trajectories) and len(off.trajectories)
+    assert not np.allclose(base, avg)
+    assert not (on.trajectories.shape == off.trajectories.shape and np.allclose(on.trajectories, off.trajectories))
+    with pytest.raises(ValueError, match="symmetry_average"):
+        tiny_model.draws(occ[None, :, :40], 0, symmetry_average=-1.0)
