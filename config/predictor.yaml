@@ -4,8 +4,8 @@ predictor:
   ros__parameters:
     model_path: ""                # model JSON/safetensors stem; "" = the model shipped in the package (read-only)
     symmetry_search: true         # each window drawn in whichever of its 8 symmetries is most like a reference, for
-                                  # nearest-map models, and OCTNet ones where symmetry_average is 0 (read-only); false
-                                  # with symmetry_average 0: 2-3x faster predictions
+                                  # OCTNet and nearest-map models, where symmetry_average is 0 (read-only); false with
+                                  # symmetry_average 0: 2-3x faster predictions
     map_durability: transient_local  # transient_local (nav2 map_server, slam_toolbox) or volatile (read-only)
     model_cell_size: 0.25         # metres per model cell (a 40-cell window is 10 m); 0.0 = matched per map: the cell size
                                   # that gives the map's free space the median clearance of the model's training maps
@@ -19,9 +19,9 @@ predictor:
     seed: 0                       # seed of the first prediction (-1: random); each later prediction adds 1
     max_attempts: 2000            # candidates drawn per window at most
     temperature: 0.0              # sampling temperature; 0 = the model's own default
-    symmetry_average: 1.0         # OCTNet: each window drawn from all 8 of its symmetries' mixtures at once (a real map's
-                                  # windows have no canonical orientation), each weighted by its largest S_H to this
-                                  # power; 0.0 = off (symmetry_search decides)
+    symmetry_average: 1.0         # each window drawn from all 8 of its symmetries at once (a real map's windows have no
+                                  # canonical orientation): OCTNet weighs each version's mixture by its largest S_H to
+                                  # this power, other models take the 8 equally; 0.0 = off (symmetry_search decides)
     align_to_walls: true          # cut windows along the map's dominant wall direction (buildings at any angle)
     route_join_distance: 0.5      # metres: where a path leaves its window, one of another window passing this close continues it
     max_route_length: 200.0       # metres a joined route grows to at most

@@ -8,6 +8,7 @@ ranges and descriptions are the ``predictor`` node's parameters (and ``config/pr
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import time
 from dataclasses import dataclass
@@ -16,11 +17,12 @@ from typing import Callable
 import numpy as np
 
 from .errors import OctnetError
-from .interface import TrajectoryModel
+from .interface import Draws, TrajectoryModel
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
 from .orientation import MIN_TURN, aligned, wall_angle
 from .routes import join_routes, representative
 from .sampler import sample_windows
+from .symmetry import averaged_draws
 from .windows import (DEFAULT_CELL_SIZE, free_shares, inflate, matched_cell_size, resample_blocked, tile,
                       window_to_world, windows_like)
 
@@ -74,10 +76,10 @@ class PredictionSettings:
     occupied_threshold: int = setting(DEFAULT_OCCUPIED_THRESHOLD, 1, 100, "a cell at or above this value is "
                                       "occupied (nav2: 65); -1 is never free")
     temperature: float = setting(0.0, 0.0, 10.0, "sampling temperature; 0 uses the model's default")
-    symmetry_average: float = setting(1.0, 0.0, 100.0, "OCTNet: draw each window from the mixtures of all 8 of "
-                                      "its symmetries at once (a window of a real map has no canonical "
-                                      "orientation), each weighted by its largest S_H to this power; 0: off "
-                                      "(the model's symmetry_search decides)")
+    symmetry_average: float = setting(1.0, 0.0, 100.0, "draw each window from all 8 of its symmetries at once (a "
+                                      "window of a real map has no canonical orientation): OCTNet weighs each "
+                                      "version's mixture by its largest S_H to this power, other models take the "
+                                      "8 equally; 0: off (the model's symmetry_search decides)")
     align_to_walls: bool = setting(True, description="cut windows along the map's dominant wall direction "
                                    "(a building at any angle to the map axes); false: along the map axes")
     route_join_distance: float = setting(0.5, 0.0, 100.0, "metres: where a path leaves its window, a path of "
@@ -167,9 +169,7 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
         raise NoFreeSpaceError(f"no {size}x{size}-cell window of {cell:g} m cells has at least "
                                f"{100 * s.min_free_fraction:.0f} % free space")
     # unknown and padding count as occupied
-    # a real map's windows have no canonical orientation: average over their 8 symmetries where the model can
-    average = {"symmetry_average": s.symmetry_average} if getattr(model, "averages_symmetries", False) else {}
-    draws = model.draws(win.blocked, seed, s.temperature or None, **average)
+    draws = _draws(model, win.blocked, seed, s)
     per_window = samples_per_window(win, s.trajectories_per_window) if s.samples_by_free_area \
         else s.trajectories_per_window
     # a sample must keep body_radius clear of blocked cells; the features see the map itself
@@ -189,6 +189,26 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     keep = representative(routes, s.max_paths, seed=0 if seed is None else seed)
     return Prediction(world, which, r.attempts, r.n_valid, len(win.offsets), 1000 * (time.perf_counter() - t0),
                       cell, [routes[i] for i in keep], len(routes), weights, n_obs)
+
+
+def _draws(model: TrajectoryModel, blocked: np.ndarray, seed: int | None, s: PredictionSettings) -> Draws:
+    """Return the model's draws for windows ``(K, H, W)``, averaged over their 8 symmetries if ``symmetry_average``.
+
+    A real map's windows have no canonical orientation. OCTNet weighs the versions itself
+    (``averages_symmetries``); a model without that attribute (nearest map, CVAE, GAN) draws
+    from the even mixture of its 8 versions (:func:`~octnet_core.symmetry.averaged_draws`), with
+    its own search off; an OCTNet model that cannot (low-rank, unconditional) draws as it is.
+    """
+    temperature = s.temperature or None
+    if s.symmetry_average > 0:
+        if getattr(model, "averages_symmetries", False):
+            return model.draws(blocked, seed, temperature, symmetry_average=s.symmetry_average)
+        if not hasattr(model, "averages_symmetries"):
+            plain = copy.copy(model)  # the same arrays, its own config: no search within the versions
+            if hasattr(plain.config, "symmetry_search"):
+                plain.config = dataclasses.replace(plain.config, symmetry_search=False)
+            return averaged_draws(lambda g: plain.draws(g, seed, temperature), blocked, seed, model.embedding)
+    return model.draws(blocked, seed, temperature)
 
 
 def _with_observed(pts: np.ndarray, which: np.ndarray, win, m: OccupancyMap, observed: list[np.ndarray],

@@ -96,3 +96,33 @@ def turned_back(draws: Draws, choice: np.ndarray, size: int, embedding: RBFEmbed
         return weights_back(draws(active, b), choice[active], size, embedding)
 
     return Draws(draw, draws.capacity)
+
+
+def averaged_draws(draws_for: Callable[[np.ndarray], Draws], blocked: np.ndarray, seed: int | None,
+                   embedding: RBFEmbedding) -> Draws:
+    """Draws from the even mixture of K square windows' 8 symmetries, for a model that cannot weigh them itself.
+
+    ``draws_for(windows (K', H, W)) -> Draws`` is the model's own draws (without a search of its
+    own). It is asked once for all 8 K versions; each call for b candidates of a window takes
+    ceil(b / 8) from each of its 8 versions (stratified: every version equally), turns them back
+    (:func:`weights_back`) and returns b of them in random order. NaN weights (a store run dry)
+    stay NaN; a finite store's capacity is the sum of its versions'. Draws with a second proposal
+    are refused (the model would lose it).
+    """
+    versions = symmetric_windows(blocked)  # (8, K, H, W)
+    v, k = versions.shape[:2]
+    inner = draws_for(versions.reshape(v * k, *versions.shape[2:]))
+    if inner.alternative is not None:
+        raise ValueError("averaged_draws wraps draws with one proposal")
+    size = versions.shape[-1]
+    rng = np.random.default_rng(seed)
+    capacity = None if inner.capacity is None else np.asarray(inner.capacity).reshape(v, k).sum(axis=0)
+
+    def draw(active: np.ndarray, b: int) -> np.ndarray:
+        per = -(-b // v)
+        parts = [weights_back(inner(s * k + active, per), np.full(len(active), s), size, embedding) for s in range(v)]
+        pool = np.concatenate(parts, axis=1)  # (A, 8 per, 2M), version-major
+        pick = np.argsort(rng.random(pool.shape[:2]), axis=1)[:, :b]  # a random b of each row's 8 per
+        return np.take_along_axis(pool, pick[..., None], axis=1)
+
+    return Draws(draw, capacity)

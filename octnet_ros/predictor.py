@@ -57,8 +57,8 @@ class NodeSettings:
     model_path: str = setting("", description="model JSON/safetensors stem; empty: the shipped default model",
                               read_only=True)
     symmetry_search: bool = setting(True, description="draw for each window in whichever of its 8 symmetries is "
-                                    "most like a reference, for every model that can (nearest map; OCTNet where "
-                                    "symmetry_average is 0); false with symmetry_average 0: 2-3x faster "
+                                    "most like a reference, for every model that can (OCTNet, nearest map), "
+                                    "where symmetry_average is 0; false with symmetry_average 0: 2-3x faster "
                                     "predictions", read_only=True)
     map_durability: str = setting("transient_local", description="QoS durability of the map subscription: "
                                   "transient_local (map_server, slam_toolbox) or volatile", read_only=True)

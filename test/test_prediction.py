@@ -82,7 +82,8 @@ def test_the_cli_path_and_the_node_path_give_identical_trajectories(tiny_model, 
 
     One map of the model's window shape: sample_map (what `octnet generate` runs) and predict at
     the map's own cell size (what the node runs) are the same loop with one window (with no body
-    radius: the window path checks the model's cells, as the training maps are drawn).
+    radius: the window path checks the model's cells, as the training maps are drawn; with no
+    symmetry average: the window path draws as the model is saved, a real map's windows average).
     """
     from octnet_core.methods import sample_map
 
@@ -92,7 +93,7 @@ def test_the_cli_path_and_the_node_path_give_identical_trajectories(tiny_model, 
         g = sample_map(tiny_model, m, 10, n_points=30, seed=4, max_attempts=20000)
         p = predict(tiny_model, m, PredictionSettings(model_cell_size=0.25, trajectories_per_window=10,
                                                       points_per_trajectory=30, max_attempts=20000,
-                                                      body_radius=0.0), seed=4)
+                                                      body_radius=0.0, symmetry_average=0.0), seed=4)
         assert p.n_windows == 1
         assert np.array_equal(g.trajectories, p.trajectories)
         assert (g.attempts, g.valid) == (p.attempts, p.valid)

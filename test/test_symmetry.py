@@ -208,3 +208,57 @@ def test_predict_averages_symmetries_on_real_maps_by_default(tiny_model):
     assert not (on.trajectories.shape == off.trajectories.shape and np.allclose(on.trajectories, off.trajectories))
     with pytest.raises(ValueError, match="symmetry_average"):
         tiny_model.draws(occ[None, :, :40], 0, symmetry_average=-1.0)
+
+
+def test_averaged_draws_take_every_version_equally_and_turn_them_back():
+    """The even mixture for models that cannot weigh versions: b/8 from each version, in the window's frame."""
+    from octnet_core.interface import Draws
+    from octnet_core.symmetry import averaged_draws
+
+    emb = RBFEmbedding(20, None, 1e-3)
+    t = np.linspace(0.0, 1.0, 60)
+    line = emb.fit([np.stack([2 + 28 * t, 3 + 7 * t], axis=1)])[0]  # one curve, drawn in every version's frame
+    asked = []
+
+    def draws_for(windows):
+        asked.append(len(windows))
+        return Draws(lambda active, b: np.broadcast_to(line, (len(active), b, len(line))).copy(),
+                     np.full(len(windows), 5))
+
+    blocked = np.zeros((3, 40, 40), bool)
+    d = averaged_draws(draws_for, blocked, seed=0, embedding=emb)
+    assert asked == [24] and (d.capacity == 40).all()  # 8 versions x 3 windows; 8 x 5 stored each
+    w = d(np.array([0, 2]), 16)  # (2, 16, 2M)
+    curves = emb.evaluate(w.reshape(32, -1), 20).reshape(2, 16, 20, 2)
+    want = np.stack([emb.evaluate(weights_back(line[None, None], np.array([s]), 40, emb)[0], 20)[0]
+                     for s in range(8)])  # (8, 20, 2): the line turned back from each version
+    for row in curves:
+        which = np.abs(row[:, None] - want[None]).max(axis=(2, 3)).argmin(axis=1)
+        assert np.abs(row - want[which]).max() < 1e-6
+        assert np.bincount(which, minlength=8).tolist() == [2] * 8  # stratified: every version twice
+    assert len({tuple(np.round(c[0], 3)) for c in want}) == 8  # the 8 versions differ
+    with pytest.raises(ValueError, match="one proposal"):
+        averaged_draws(lambda g: Draws(lambda a, b: None, None, lambda a, b: None, np.ones(len(g), bool)),
+                       blocked, 0, emb)
+
+
+def test_a_model_that_cannot_weigh_versions_averages_them_evenly_in_predict(synthetic_envs):
+    """The nearest map in predict: the even average by default (its search off inside), its own draws at 0."""
+    from octnet_core.maps import OccupancyMap
+    from octnet_core.nearest import NearestConfig, fit_nearest
+    from octnet_core.prediction import PredictionSettings, predict
+    from octnet_core.synthetic import corridor_environment
+
+    model = fit_nearest(synthetic_envs[:10], config=NearestConfig(per_map=30, symmetry_search=True), progress=False,
+                        log=lambda s: None)
+    occ = transform_grid(corridor_environment(12).map.occupied(), SYMMETRIES[4])  # a vertical corridor
+    m = OccupancyMap(np.where(occ, 100, 0).astype(np.int8), 0.25, (0.0, 0.0, 0.0))
+    kw = dict(body_radius=0.0, align_to_walls=False, trajectories_per_window=16)
+    on = predict(model, m, PredictionSettings(**kw), seed=1)
+    off = predict(model, m, PredictionSettings(symmetry_average=0.0, **kw), seed=1)
+    assert len(on.trajectories) == len(off.trajectories) == 16
+    assert not np.allclose(on.trajectories, off.trajectories)
+    assert model.config.symmetry_search  # the model itself is left as it was
+    free = ~occ
+    cells = np.floor(on.trajectories / 0.25).astype(int)  # map frame at origin 0: cells (col, row)
+    assert free[cells[..., 1].clip(0, 39), cells[..., 0].clip(0, 39)].all()
