@@ -99,7 +99,8 @@ def test_one_sigint_stops_the_node_twenty_times_in_a_row(ros_env, listener):
             except subprocess.TimeoutExpired:
                 pytest.fail(f"run {run}: the predictor ignored SIGINT for 10 s")
             times.append(time.perf_counter() - t)
-            assert pred.returncode == 0, f"run {run}: exit status {pred.returncode}"
+            if pred.returncode != 0:
+                pytest.fail(f"run {run}: exit status {pred.returncode}; its output:\n{stop_node(pred)[-3000:]}")
         finally:
             stop_node(pred)
     assert max(times) < 2.0, f"SIGINT to exit took up to {max(times):.2f} s: {np.round(times, 2)}"
