@@ -33,6 +33,13 @@ def run(make_node: Callable[[], Node], name: str, args: list[str] | None = None)
         first = str(e).split(", at ")[0]
         print(f"{name}: error: {first}", file=sys.stderr)
         return 2
+    try:
+        return _spin(make_node, name)
+    except KeyboardInterrupt:  # the SIGINT that ended the spin, delivered again by Python (see _shut_down)
+        return 0
+
+
+def _spin(make_node: Callable[[], Node], name: str) -> int:
     node = None
     try:
         node = make_node()
@@ -43,7 +50,24 @@ def run(make_node: Callable[[], Node], name: str, args: list[str] | None = None)
         print(f"{name}: error: {e}", file=sys.stderr)
         return 2
     finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        _shut_down(node)
     return 0
+
+
+def _shut_down(node: Node | None) -> None:
+    """Destroy ``node`` (if any) and shut rclpy down, even if a KeyboardInterrupt lands meanwhile.
+
+    rclpy's SIGINT handler ends the spin (ExternalShutdownException) and then calls Python's
+    own, whose KeyboardInterrupt can arrive a moment later, inside this cleanup: then the
+    cleanup runs once more (``destroy_node`` and ``try_shutdown`` may be called twice), so one
+    SIGINT still stops the node cleanly with status 0.
+    """
+    for attempt in range(2):
+        try:
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
+            return
+        except KeyboardInterrupt:
+            if attempt:
+                raise
