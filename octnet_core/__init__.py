@@ -14,6 +14,8 @@ Data flows one way: map -> windows -> features -> model -> samples -> prior.
 - methods: the registry of methods, loading any model, sampling one map
 - sampler: the one rejection loop and the one validity check
 - windows: a real map to model windows and back; orientation: the map along its walls
+- symmetry: a window's 8 symmetries (turns and mirrors): the search for the one most like a
+  reference, the even average for any model, and draws turned back into the window's frame
 - routes: window samples joined into routes, and the representative ones
 - prediction: a whole map's trajectories and routes; heatmap: the prior's density per cell
 - tracks, scenes, track_eval: real tracks; real scenes as training windows; scores against people
