@@ -11,6 +11,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -66,24 +67,22 @@ def _int_in(lo: int, hi: int):
     return parse
 
 
-def _nonneg_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got '{text}'") from None
-    if not (v >= 0 and np.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text}")
-    return v
+def _float_where(ok: Callable[[float], bool], what: str) -> Callable[[str], float]:
+    """Return an argparse type: a finite number for which ``ok`` holds, else a one-line error naming ``what``."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got '{text}'") from None
+        if not (np.isfinite(v) and ok(v)):
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text}")
+        return v
+
+    return parse
 
 
-def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got '{text}'") from None
-    if not (v > 0 and np.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
-    return v
+_nonneg_float = _float_where(lambda v: v >= 0, "a number >= 0")
+_positive_float = _float_where(lambda v: v > 0, "a positive number")
 
 
 def _ids_for(args) -> list[str]:
@@ -311,8 +310,7 @@ def _tiled_average(args) -> float:
     """Return a tiled prediction's symmetry average: ``--symmetry-average`` if given, else the node's default."""
     from .prediction import PredictionSettings
 
-    given = getattr(args, "symmetry_average", None)
-    return PredictionSettings().symmetry_average if given is None else given
+    return PredictionSettings().symmetry_average if args.symmetry_average is None else args.symmetry_average
 
 
 def _tiled(model, m, key: str, args):

@@ -67,11 +67,7 @@ class OCTNetConfig:
         for name in ("epochs", "maps_per_batch"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if not (self.symmetry_average >= 0 and np.isfinite(self.symmetry_average)):
-            raise ValueError(f"symmetry_average must be a number >= 0, got {self.symmetry_average}")
-        if self.symmetry_average > 0 and self.mdn.rank:
-            raise ValueError("symmetry_average needs independent components (rank 0): a symmetry would have to "
-                             "turn the low-rank factors too")
+        check_symmetry_average(self.symmetry_average, self.mdn.rank)
         if not 0.0 < self.scene_weight <= 1.0:
             raise ValueError(f"scene_weight must be in (0, 1], got {self.scene_weight}")
         if not 0.0 <= self.feature_floor_quantile <= 1.0:
@@ -158,11 +154,8 @@ class OCTNet:
         drawn from all 8 versions' mixtures at once (:meth:`_averaged_params`).
         """
         power = self.config.symmetry_average if symmetry_average is None else float(symmetry_average)
-        if not (power >= 0 and np.isfinite(power)):
-            raise ValueError(f"symmetry_average must be a number >= 0, got {symmetry_average}")
+        check_symmetry_average(power, self.config.mdn.rank)
         average = power > 0 and self.config.conditional
-        if average and self.config.mdn.rank:
-            raise ValueError("symmetry_average needs independent components (rank 0)")
         versions = self._raw_versions(blocked, True if average else None)  # (V, K, N): V = 8 searched, else 1
         _, n_win, n_ref = versions.shape
         if average:
@@ -236,9 +229,8 @@ class OCTNet:
         logp = np.empty((k, v, q), np.float32)
         mu_z = np.empty((k, v, q, d), np.float32)
         sd_z = np.empty((k, v, q, d), np.float32)
-        turn = np.zeros(1, np.intp)
         for s in range(v):  # the 8 fixed versions; eval mode: each row's mixture is independent of the batch
-            turn[0] = s
+            turn = np.array([s])
             with torch.no_grad():
                 logits, mu, scale = self.network(torch.from_numpy(lifted(versions[s], self.feature_floor)))[:3]
             logp[:, s] = mix * (torch.log_softmax(logits.double() / mix, -1).numpy() + log_alpha[s][:, None])
@@ -341,6 +333,18 @@ class OCTNet:
         if model.method != f.method:
             raise ModelFileError(f"{f.json_path}: method '{f.method}' but its config describes '{model.method}'")
         return model
+
+
+def check_symmetry_average(power: float, rank: int) -> None:
+    """ValueError unless ``power`` is a finite number >= 0, and 0 for low-rank components (``rank`` > 0).
+
+    A symmetry would have to turn the low-rank factors too: only independent components average.
+    """
+    if not (power >= 0 and np.isfinite(power)):
+        raise ValueError(f"symmetry_average must be a number >= 0, got {power}")
+    if power > 0 and rank:
+        raise ValueError("symmetry_average needs independent components (rank 0): a symmetry would have to "
+                         "turn the low-rank factors too")
 
 
 def _chosen(versions: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:

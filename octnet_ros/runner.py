@@ -57,10 +57,11 @@ def _spin(make_node: Callable[[], Node], name: str) -> int:
 def _shut_down(node: Node | None) -> None:
     """Destroy ``node`` (if any) and shut rclpy down, even if a KeyboardInterrupt lands meanwhile.
 
-    rclpy's SIGINT handler ends the spin (ExternalShutdownException) and then calls Python's
-    own, whose KeyboardInterrupt can arrive a moment later, inside this cleanup: then the
-    cleanup runs once more (``destroy_node`` and ``try_shutdown`` may be called twice), so one
-    SIGINT still stops the node cleanly with status 0.
+    If a SIGINT can end the spin both through rclpy's handler (ExternalShutdownException) and
+    through Python's (KeyboardInterrupt), the second may arrive a moment later, inside this
+    cleanup (suspected, not confirmed, behind a rare exit status 1 in CI): then the cleanup runs
+    once more (``destroy_node`` and ``try_shutdown`` may be called twice), so one SIGINT still
+    stops the node with status 0.
     """
     for attempt in range(2):
         try:

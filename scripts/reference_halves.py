@@ -31,7 +31,9 @@ def main() -> None:
     ap.add_argument("settings", help="JSON list of objects of PredictionSettings fields")
     ap.add_argument("--models", default="runs/real_scenes", help="folder of scripts/real_scenes.sh's models")
     ap.add_argument("--model", help="one model for every scene (trained on none of them), instead of --models")
-    ap.add_argument("--symmetry-search", choices=("on", "off"), help="override the model's symmetry search")
+    ap.add_argument("--symmetry-search", choices=("on", "off"),
+                    help="override the model's symmetry search (it decides only with --symmetry-average 0: the "
+                         "settings average over the symmetries by default)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--symmetry-average", type=float,
                     help="the settings' symmetry_average where a settings object does not give it (power; 0: off)")
