@@ -3,8 +3,10 @@
 Both encode each window in its 8 symmetries against the model's references, so the features cost
 about 8 times as much; the average also runs the network on all 8 versions and draws from 8 x Q
 components. This prints, per map, the prediction's p50 milliseconds with neither (search off,
-``symmetry_average`` 0), with the search alone, and with the average (the node's default), and
-the ratios to the baseline, with the node's other default settings and one torch thread.
+``symmetry_average`` 0), with the search alone, with the average over the windows as blocked
+(``unknown_as_open`` false) and with the average over both readings of unknown cells (the node's
+default: 16 versions where a window has unknown cells), and the ratios to the baseline, with the
+node's other default settings and one torch thread.
 
     python bench/bench_symmetry.py [--model MODEL] [--repeats 3]
 """
@@ -45,22 +47,22 @@ def main() -> None:
     maps.append(("mall (synthetic, 2800x1200 cells)", mall_map()))
     predict(model, maps[0][1], PredictionSettings(), seed=0)  # warm-up: reference features, torch
     print(f"model {args.model or default_model_path()}, {args.repeats} repeats, p50 of predict (ms)\n")
-    print("| map | windows | neither (baseline) | search | ratio | average (default) | ratio |\n"
-          "|---|---|---|---|---|---|---|")
-    variants = {"neither": (False, 0.0), "search": (True, 0.0), "average": (False, 1.0)}
+    print("| map | windows | neither (baseline) | search | ratio | average, unknown as wall | ratio | "
+          "average, both readings (default) | ratio |\n|---|---|---|---|---|---|---|---|---|")
+    variants = {"neither": (False, 0.0, False), "search": (True, 0.0, False), "average": (False, 1.0, False),
+                "both": (False, 1.0, True)}
     for name, m in maps:
         ms = {}
-        for key, (search, average) in variants.items():
+        for key, (search, average, both) in variants.items():
             model.config = dataclasses.replace(base, symmetry_search=search)
             times = []
             for r in range(args.repeats):
                 t = time.perf_counter()
-                p = predict(model, m, PredictionSettings(symmetry_average=average), seed=r)
+                p = predict(model, m, PredictionSettings(symmetry_average=average, unknown_as_open=both), seed=r)
                 times.append(1e3 * (time.perf_counter() - t))
             ms[key] = float(np.median(times))
-        print(f"| {name} | {p.n_windows} | {ms['neither']:.0f} | {ms['search']:.0f} | "
-              f"{ms['search'] / ms['neither']:.2f} | {ms['average']:.0f} | {ms['average'] / ms['neither']:.2f} |",
-              flush=True)
+        cells = " | ".join(f"{ms[k]:.0f} | {ms[k] / ms['neither']:.2f}" for k in ("search", "average", "both"))
+        print(f"| {name} | {p.n_windows} | {ms['neither']:.0f} | {cells} |", flush=True)
     model.config = base
 
 

@@ -22,6 +22,8 @@ predictor:
     symmetry_average: 1.0         # each window drawn from all 8 of its symmetries at once (a real map's windows have no
                                   # canonical orientation): OCTNet weighs each version's mixture by its largest S_H to
                                   # this power, other models take the 8 equally; 0.0 = off (symmetry_search decides)
+    unknown_as_open: true         # with symmetry_average: the prior also reads unknown cells as open space (where the
+                                  # view or the map ended) and averages that with unknown-as-wall; paths never enter them
     align_to_walls: true          # cut windows along the map's dominant wall direction (buildings at any angle)
     route_join_distance: 0.5      # metres: where a path leaves its window, one of another window passing this close continues it
     max_route_length: 200.0       # metres a joined route grows to at most

@@ -236,7 +236,8 @@ def _model_for(method: str | None, path: str | None, search: str | None = None, 
     return model, method or found
 
 
-def _search_flag(parser) -> None:
+def _search_flag(parser, tiled: bool = False) -> None:
+    """Add the symmetry flags; ``tiled``: also the flags of a prediction on a tiled map."""
     parser.add_argument("--symmetry-search", choices=("on", "off"),
                         help="draw for each window in whichever of its 8 symmetries is most like a reference "
                              "(octnet, nearest-map; default: the model's own setting)")
@@ -245,6 +246,12 @@ def _search_flag(parser) -> None:
                              "weighted by its largest S_H to POWER (0: off, --symmetry-search decides; default: "
                              "on a map tiled as the node tiles it, the node's 1; on an Occ-Traj120 window, the "
                              "model's own setting)")
+    if not tiled:
+        return
+    parser.add_argument("--unknown-as-open", choices=("on", "off"),
+                        help="with the symmetry average, on a map tiled as the node tiles it: also read the "
+                             "map's unknown cells as open space and average both readings (default: on, the "
+                             "node's unknown_as_open)")
 
 
 def cmd_generate(args) -> int:
@@ -306,6 +313,14 @@ def cmd_generate(args) -> int:
     return 0
 
 
+def _tiled_open(args) -> bool:
+    """Return a tiled prediction's ``unknown_as_open``: ``--unknown-as-open`` if given, else the node's default."""
+    from .prediction import PredictionSettings
+
+    flag = getattr(args, "unknown_as_open", None)
+    return PredictionSettings().unknown_as_open if flag is None else flag == "on"
+
+
 def _tiled_average(args) -> float:
     """Return a tiled prediction's symmetry average: ``--symmetry-average`` if given, else the node's default."""
     from .prediction import PredictionSettings
@@ -323,7 +338,7 @@ def _tiled(model, m, key: str, args):
                                       points_per_trajectory=args.points, body_radius=args.body_radius,
                                       max_attempts=args.max_attempts or PredictionSettings().max_attempts,
                                       temperature=args.temperature or 0.0,
-                                      symmetry_average=_tiled_average(args))
+                                      symmetry_average=_tiled_average(args), unknown_as_open=_tiled_open(args))
     except ValueError as e:
         raise OctnetError(str(e)) from None
     try:
@@ -413,7 +428,8 @@ def cmd_evaluate_tracks(args) -> int:
     model, method = _model_for(args.method, args.model, args.symmetry_search, args.symmetry_average)
     observed = _observed_tracks(args)
     try:
-        p = predict(model, m, PredictionSettings(symmetry_average=_tiled_average(args)), args.seed,
+        p = predict(model, m, PredictionSettings(symmetry_average=_tiled_average(args),
+                                                 unknown_as_open=_tiled_open(args)), args.seed,
                     observed=observed)
         # as the node: the published paths (routes) and the heat map of every valid sample
         paths, samples, weights = p.paths, list(p.trajectories), p.weights
@@ -731,7 +747,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Sample valid trajectories for a map file or for listed dataset maps.")
     g.add_argument("--method", choices=TRAINABLE, help="which method's model (default: the shipped default model)")
     g.add_argument("--model", help="model path (default: the shipped model of --method)")
-    _search_flag(g)
+    _search_flag(g, tiled=True)
     g.add_argument("--map", help="an Occ-Traj120 map file or a map_server YAML")
     g.add_argument("--dataset", help="Occ-Traj120 folder (with --ids)")
     g.add_argument("--ids", help="file of map ids")
@@ -790,7 +806,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "upper reference)")
     et.add_argument("--method", choices=TRAINABLE, help="which method's shipped model (default: the default model)")
     et.add_argument("--model", help="model path (default: the shipped model of --method)")
-    _search_flag(et)
+    _search_flag(et, tiled=True)
     et.add_argument("--blur", type=_positive_float, default=0.5, help="heat maps' Gaussian blur, metres")
     et.add_argument("--seed", type=int, default=0, help="random seed (prediction, baselines, ties)")
     et.add_argument("--json", help="also write the figures as JSON")

@@ -140,7 +140,7 @@ class OCTNet:
         return self.config.conditional and not self.config.mdn.rank
 
     def draws(self, blocked: np.ndarray, seed: int | None, temperature: float | None = None,
-              symmetry_average: float | None = None) -> Draws:
+              symmetry_average: float | None = None, open_reading: np.ndarray | None = None) -> Draws:
         """Return draws from p(w | phi) of each window.
 
         Draws from p(w | phi) of each window; the network runs once here, every later round
@@ -152,6 +152,12 @@ class OCTNet:
         ``symmetry_search`` the first proposal is drawn in the window's version most like a
         reference and turned back; with ``symmetry_average`` > 0 (None: the model's own) it is
         drawn from all 8 versions' mixtures at once (:meth:`_averaged_params`).
+
+        ``open_reading`` ``(K, H, W)`` bool, with the average only: the same windows with their
+        unknown cells read as open space instead of walls (the view or the map ended there). The
+        average then runs over both readings' 8 versions (16), each weighed by its own largest
+        S_H; windows the two readings agree on are encoded once. The alternative proposal reads
+        the windows as ``blocked``.
         """
         power = self.config.symmetry_average if symmetry_average is None else float(symmetry_average)
         check_symmetry_average(power, self.config.mdn.rank)
@@ -159,7 +165,17 @@ class OCTNet:
         versions = self._raw_versions(blocked, True if average else None)  # (V, K, N): V = 8 searched, else 1
         _, n_win, n_ref = versions.shape
         if average:
-            params, choice = self._averaged_params(versions, power), None
+            same = None
+            if open_reading is not None:
+                read = check_windows(open_reading, self.window_shape)
+                if read.shape != check_windows(blocked, self.window_shape).shape:
+                    raise ValueError(f"open_reading has {len(read)} windows, blocked {len(versions[0])}")
+                same = ~(read != check_windows(blocked, self.window_shape)).any(axis=(1, 2))
+                second = versions.copy()
+                if not same.all():
+                    second[:, ~same] = self._raw_versions(read[~same], True)
+                versions = np.concatenate([versions, second])  # (16, K, N)
+            params, choice = self._averaged_params(versions, power, same), None
         else:
             raw, choice = _chosen(versions)
             with torch.no_grad():
@@ -209,10 +225,13 @@ class OCTNet:
 
         return Draws(draw, None, alternative, np.ones(n_win, bool) if alternative is not None else None)
 
-    def _averaged_params(self, versions: np.ndarray, power: float) -> tuple[torch.Tensor, ...]:
+    def _averaged_params(self, versions: np.ndarray, power: float, same: np.ndarray | None = None
+                         ) -> tuple[torch.Tensor, ...]:
         """One mixture per window over all 8 of its symmetries' mixtures, turned back: ``(K, 8Q, ...)``.
 
-        ``versions`` ``(8, K, N)`` unlifted S_H. Version s of a window weighs
+        ``versions`` ``(8, K, N)`` unlifted S_H, or ``(16, K, N)`` for two readings of the windows
+        (version s turned as s mod 8; ``same`` ``(K,)`` bool: windows whose second reading equals
+        the first, whose network output is copied, not recomputed). Version s of a window weighs
         ``S_s ** power`` (S_s its largest S_H), normalised over the 8; its components
         keep their own weights within it. Means and scales are turned back into the window's
         frame as RBF weights (a symmetry permutes and mirrors the coordinates, so independent
@@ -229,17 +248,24 @@ class OCTNet:
         logp = np.empty((k, v, q), np.float32)
         mu_z = np.empty((k, v, q, d), np.float32)
         sd_z = np.empty((k, v, q, d), np.float32)
-        for s in range(v):  # the 8 fixed versions; eval mode: each row's mixture is independent of the batch
-            turn = np.array([s])
+        for s in range(v):  # the 8 (16) fixed versions; eval mode: each row's mixture is independent of the batch
+            turn = np.array([s % 8])
+            rows = np.arange(k) if s < 8 or same is None else np.flatnonzero(~same)
+            if s >= 8 and same is not None:  # the first reading's components, where the readings agree
+                mu_z[same, s], sd_z[same, s] = mu_z[same, s - 8], sd_z[same, s - 8]
+                logp[same, s] = logp[same, s - 8] + mix * (log_alpha[s] - log_alpha[s - 8])[same, None]
+            if not len(rows):
+                continue
+            n = len(rows)
             with torch.no_grad():
-                logits, mu, scale = self.network(torch.from_numpy(lifted(versions[s], self.feature_floor)))[:3]
-            logp[:, s] = mix * (torch.log_softmax(logits.double() / mix, -1).numpy() + log_alpha[s][:, None])
-            m = mu.double().numpy().reshape(1, k * q, d) * self.w_std + self.w_mean
+                logits, mu, scale = self.network(torch.from_numpy(lifted(versions[s][rows], self.feature_floor)))[:3]
+            logp[rows, s] = mix * (torch.log_softmax(logits.double() / mix, -1).numpy() + log_alpha[s][rows, None])
+            m = mu.double().numpy().reshape(1, n * q, d) * self.w_std + self.w_mean
             m = weights_back(m, turn, size, self.embedding)[0]
-            mu_z[:, s] = ((m - self.w_mean) / self.w_std).reshape(k, q, d)
-            sd = scale.double().numpy().reshape(1, k * q, d) * self.w_std
-            sd_z[:, s] = (np.abs(weights_back(sd, turn, size, self.embedding, shift=False)[0])
-                          / self.w_std).reshape(k, q, d)
+            mu_z[rows, s] = ((m - self.w_mean) / self.w_std).reshape(n, q, d)
+            sd = scale.double().numpy().reshape(1, n * q, d) * self.w_std
+            sd_z[rows, s] = (np.abs(weights_back(sd, turn, size, self.embedding, shift=False)[0])
+                             / self.w_std).reshape(n, q, d)
         return (torch.from_numpy(logp.reshape(k, v * q)), torch.from_numpy(mu_z.reshape(k, v * q, d)),
                 torch.from_numpy(sd_z.reshape(k, v * q, d)))
 

@@ -80,6 +80,10 @@ class PredictionSettings:
                                       "window of a real map has no canonical orientation): OCTNet weighs each "
                                       "version's mixture by its largest S_H to this power, other models take the "
                                       "8 equally; 0: off (the model's symmetry_search decides)")
+    unknown_as_open: bool = setting(True, description="with symmetry_average, the prior also reads unknown cells "
+                                    "as open space (where a sensor's view or the map ended, not a wall) and "
+                                    "averages that reading with unknown-as-wall, each weighed as the symmetries "
+                                    "are; paths never enter unknown cells either way; false: unknown reads as wall")
     align_to_walls: bool = setting(True, description="cut windows along the map's dominant wall direction "
                                    "(a building at any angle to the map axes); false: along the map axes")
     route_join_distance: float = setting(0.5, 0.0, 100.0, "metres: where a path leaves its window, a path of "
@@ -168,8 +172,13 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     if len(win.offsets) == 0:
         raise NoFreeSpaceError(f"no {size}x{size}-cell window of {cell:g} m cells has at least "
                                f"{100 * s.min_free_fraction:.0f} % free space")
-    # unknown and padding count as occupied
-    draws = _draws(model, win.blocked, seed, s)
+    # unknown and padding count as occupied; with unknown_as_open the features also read unknown as open
+    open_reading = None
+    if s.unknown_as_open and s.symmetry_average > 0:
+        opened = resample_blocked(m, cell, s.occupied_threshold, unknown=False)
+        if (opened != grid).any():
+            open_reading = windows_like(opened, win)
+    draws = _draws(model, win.blocked, seed, s, open_reading)
     per_window = samples_per_window(win, s.trajectories_per_window) if s.samples_by_free_area \
         else s.trajectories_per_window
     # a sample must keep body_radius clear of blocked cells; the features see the map itself
@@ -191,23 +200,28 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
                       cell, [routes[i] for i in keep], len(routes), weights, n_obs)
 
 
-def _draws(model: TrajectoryModel, blocked: np.ndarray, seed: int | None, s: PredictionSettings) -> Draws:
+def _draws(model: TrajectoryModel, blocked: np.ndarray, seed: int | None, s: PredictionSettings,
+           open_reading: np.ndarray | None = None) -> Draws:
     """Return the model's draws for windows ``(K, H, W)``, averaged over their 8 symmetries if ``symmetry_average``.
 
     A real map's windows have no canonical orientation. OCTNet weighs the versions itself
     (``averages_symmetries``); a model without that attribute (nearest map, CVAE, GAN) draws
     from the even mixture of its 8 versions (:func:`~octnet_core.symmetry.averaged_draws`), with
     its own search off; an OCTNet model that cannot (low-rank, unconditional) draws as it is.
+    ``open_reading``: the windows with unknown read as open, averaged in beside ``blocked``
+    (both readings' 8 versions).
     """
     temperature = s.temperature or None
     if s.symmetry_average > 0:
         if getattr(model, "averages_symmetries", False):
-            return model.draws(blocked, seed, temperature, symmetry_average=s.symmetry_average)
+            return model.draws(blocked, seed, temperature, symmetry_average=s.symmetry_average,
+                               open_reading=open_reading)
         if not hasattr(model, "averages_symmetries"):
             plain = copy.copy(model)  # the same arrays, its own config: no search within the versions
             if hasattr(plain.config, "symmetry_search"):
                 plain.config = dataclasses.replace(plain.config, symmetry_search=False)
-            return averaged_draws(lambda g: plain.draws(g, seed, temperature), blocked, seed, model.embedding)
+            return averaged_draws(lambda g: plain.draws(g, seed, temperature), blocked, seed, model.embedding,
+                                  open_reading)
     return model.draws(blocked, seed, temperature)
 
 

@@ -99,7 +99,7 @@ def turned_back(draws: Draws, choice: np.ndarray, size: int, embedding: RBFEmbed
 
 
 def averaged_draws(draws_for: Callable[[np.ndarray], Draws], blocked: np.ndarray, seed: int | None,
-                   embedding: RBFEmbedding) -> Draws:
+                   embedding: RBFEmbedding, open_reading: np.ndarray | None = None) -> Draws:
     """Draws from the even mixture of K square windows' 8 symmetries, for a model that cannot weigh them itself.
 
     ``draws_for(windows (K', H, W)) -> Draws`` is the model's own draws (without a search of its
@@ -108,8 +108,15 @@ def averaged_draws(draws_for: Callable[[np.ndarray], Draws], blocked: np.ndarray
     (:func:`weights_back`) and returns b of them in random order. NaN weights (a store run dry)
     stay NaN; a finite store's capacity is the sum of its versions'. Draws with a second proposal
     are refused (the model would lose it).
+
+    ``open_reading`` ``(K, H, W)``: the same windows with their unknown cells read as open; the
+    even mixture then runs over both readings' 8 versions (16).
     """
     versions = symmetric_windows(blocked)  # (8, K, H, W)
+    if open_reading is not None:
+        if np.shape(open_reading) != np.shape(blocked):
+            raise ValueError(f"open_reading has shape {np.shape(open_reading)}, blocked {np.shape(blocked)}")
+        versions = np.concatenate([versions, symmetric_windows(open_reading)])  # (16, K, H, W)
     v, k = versions.shape[:2]
     inner = draws_for(versions.reshape(v * k, *versions.shape[2:]))
     if inner.alternative is not None:
@@ -120,9 +127,10 @@ def averaged_draws(draws_for: Callable[[np.ndarray], Draws], blocked: np.ndarray
 
     def draw(active: np.ndarray, b: int) -> np.ndarray:
         per = -(-b // v)
-        parts = [weights_back(inner(s * k + active, per), np.full(len(active), s), size, embedding) for s in range(v)]
-        pool = np.concatenate(parts, axis=1)  # (A, 8 per, 2M), version-major
-        pick = np.argsort(rng.random(pool.shape[:2]), axis=1)[:, :b]  # a random b of each row's 8 per
+        parts = [weights_back(inner(s * k + active, per), np.full(len(active), s % 8), size, embedding)
+                 for s in range(v)]
+        pool = np.concatenate(parts, axis=1)  # (A, v per, 2M), version-major
+        pick = np.argsort(rng.random(pool.shape[:2]), axis=1)[:, :b]  # a random b of each row's v per
         return np.take_along_axis(pool, pick[..., None], axis=1)
 
     return Draws(draw, capacity)

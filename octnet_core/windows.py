@@ -24,16 +24,17 @@ DEFAULT_CELL_SIZE = 0.25
 
 
 def resample_blocked(m: OccupancyMap, cell_size: float,
-                     occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> np.ndarray:
+                     occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD, unknown: bool = True) -> np.ndarray:
     """Resample a map's blocked cells conservatively to another cell size.
 
     ``(h, w)`` bool blocked grid at ``cell_size`` metres per cell, same origin and axes as ``m``:
-    True where any part of the cell is blocked or unknown in ``m`` or lies outside it.
+    True where any part of the cell is blocked or unknown in ``m`` or lies outside it
+    (``unknown`` False: unknown cells count as free, occupied ones and the outside still block).
     """
     if not (math.isfinite(cell_size) and cell_size > 0):
         raise ValueError(f"cell size must be a positive number of metres, got {cell_size}")
     f = cell_size / m.resolution  # source cells per model cell
-    blocked = m.blocked(occupied_threshold)
+    blocked = m.blocked(occupied_threshold) if unknown else m.occupied(occupied_threshold)
     hs, ws = blocked.shape
     h, w = max(1, math.ceil(hs / f - 1e-6)), max(1, math.ceil(ws / f - 1e-6))
     k = round(f)

@@ -72,6 +72,23 @@ def test_generate_on_a_yaml_map_gives_metres_in_the_map_frame(trained, dataset, 
     assert not read_map(tmp_path / "y.yaml").cells_blocked(m.world_to_grid(t)).any()
 
 
+def test_generate_on_a_map_with_unknown_cells_reads_them_both_ways_unless_told(trained, dataset, tmp_path):
+    """``--unknown-as-open off`` reads unknown cells as walls only: another prior; neither walks into them."""
+    src = read_map(dataset / "occtraj_synthetic10_map.txt")
+    data = src.data.copy()
+    data[:10][data[:10] >= 65] = -1  # the lower wall, unknown
+    m = OccupancyMap(data, 0.25, (0.0, 0.0, 0.0), "u")
+    write_map_server_yaml(m, tmp_path / "u.yaml")
+    got = {}
+    for flag in ("on", "off"):
+        out = tmp_path / f"{flag}.json"
+        assert main(["generate", "--model", str(trained), "--map", str(tmp_path / "u.yaml"), "--num", "5",
+                     "--unknown-as-open", flag, "--out", str(out)]) == 0
+        got[flag] = np.asarray(json.loads(out.read_text())["maps"]["u.yaml"]["trajectories"])
+        assert len(got[flag]) and not read_map(tmp_path / "u.yaml").cells_blocked(m.world_to_grid(got[flag])).any()
+    assert not (got["on"].shape == got["off"].shape and np.allclose(got["on"], got["off"]))
+
+
 def test_evaluate_prints_a_markdown_table(trained, dataset, capsys):
     rc = main(["evaluate", "--model", str(trained), "--dataset", str(dataset), "--ids", str(dataset / "val.txt"),
                "--num", "5", "--points", "10", "--methods", "octnet,nearest-map,floor"])
