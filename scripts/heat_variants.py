@@ -1,9 +1,9 @@
-"""Heat maps of one real scene's prior with the symmetry search off, on, and the symmetry average, side by side.
+"""Heat maps of one real scene's prior: the symmetry search, the average with unknown as wall, and both readings.
 
 The shipped default model (or ``--model``), the node's other defaults, seed 0; white: the convex
 hull of the reference half (where AUC inside the tracked area is scored), red: the cells its
 people walked, cyan: the published paths. Diagnostic only (docs/RESULTS.md, "test-time symmetry
-averaging").
+averaging" and "unknown cells read both ways").
 
     python scripts/heat_variants.py SCENE [--model PATH] [--png docs/eth_heat_search_average.png]
 """
@@ -46,10 +46,11 @@ def main() -> None:
     free = ~m.blocked(65)
     inside, walked = hull_mask(m, np.concatenate(held)) & free, (visits(m, held) > 0) & free
     fig, ax = plt.subplots(1, 3, figsize=(18, 7))
-    for a, (name, search, average) in zip(ax, [("search off", False, 0.0), ("search on", True, 0.0),
-                                               ("average (default)", False, 1.0)]):
+    for a, (name, search, average, both) in zip(ax, [("search", True, 0.0, False),
+                                                     ("average, unknown as wall", False, 1.0, False),
+                                                     ("average, both readings (default)", False, 1.0, True)]):
         model.config = dataclasses.replace(model.config, symmetry_search=search)
-        p = predict(model, m, PredictionSettings(symmetry_average=average), 0)
+        p = predict(model, m, PredictionSettings(symmetry_average=average, unknown_as_open=both), 0)
         a.imshow(np.where(free, heat_map(m, list(p.trajectories), 0.5, p.weights), np.nan), origin="lower")
         a.contour(inside, [0.5], colors="w")
         a.contour(walked, [0.5], colors="r", linewidths=0.2)
