@@ -25,6 +25,21 @@ sys.path.insert(0, str(ROOT))
 SHARED = ROOT.parent / "shared"
 
 
+def slam_corridors(n: int, res: float = 0.05):
+    """``n`` x ``n`` cells of 2 m corridors every 6 m, walls 0.3 m thick and unknown behind them (a SLAM map)."""
+    from scipy import ndimage
+
+    from octnet_core.maps import OccupancyMap
+
+    data = np.full((n, n), 100, np.int8)
+    step, width = int(6 / res), int(2 / res)
+    for k in range(step // 2, n, step):
+        data[k:k + width, :] = 0
+        data[:, k:k + width] = 0
+    data[ndimage.distance_transform_edt(data != 0) * res > 0.3] = -1
+    return OccupancyMap(data, res, (0.0, 0.0, 0.0), "slam")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", help="model path (default: the shipped default model)")
@@ -45,6 +60,7 @@ def main() -> None:
     if eth.exists():
         maps.append(("eth", read_map(eth)))
     maps.append(("mall (synthetic, 2800x1200 cells)", mall_map()))
+    maps.append(("corridors as SLAM sees them (1000x1000 cells, unknown behind 0.3 m walls)", slam_corridors(1000)))
     predict(model, maps[0][1], PredictionSettings(), seed=0)  # warm-up: reference features, torch
     print(f"model {args.model or default_model_path()}, {args.repeats} repeats, p50 of predict (ms)\n")
     print("| map | windows | neither (baseline) | search | ratio | average, unknown as wall | ratio | "
