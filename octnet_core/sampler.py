@@ -140,7 +140,8 @@ def sample_windows(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, p
     per_window = np.broadcast_to(np.asarray(per_window, dtype=np.intp), (k,))
     if (per_window < 0).any() or n_points < 2 or max_attempts < 1:
         raise ValueError("need per_window >= 0, n_points >= 2, max_attempts >= 1")
-    draws = settle_proposals(draws, embedding, blocked, per_window > 0, n_points, check_spacing)
+    draws = settle_proposals(draws, embedding, blocked, per_window > 0, n_points, check_spacing,
+                             max_probe=max_attempts // 2)
     budget = np.full(k, max_attempts, dtype=np.intp)
     if draws.capacity is not None:
         budget = np.minimum(budget, draws.capacity)
@@ -179,13 +180,16 @@ def sample_windows(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, p
 
 
 def settle_proposals(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, wanted: np.ndarray,
-                     n_points: int = 50, check_spacing: float = 0.1, probe: int = PROPOSAL_PROBE) -> Draws:
+                     n_points: int = 50, check_spacing: float = 0.1, probe: int = PROPOSAL_PROBE,
+                     max_probe: int = PROPOSAL_PROBE) -> Draws:
     """Pick, per window, which of a model's two proposals the sampler draws from.
 
     Where ``draws`` has an ``alternative`` for a window (``alternative_for``) that is ``wanted``
     ``(K,)`` bool, ``probe`` candidates are drawn from the first proposal and checked; where it is
     failing (fewer than ``PROPOSAL_MIN_RATE`` of them valid), ``probe`` of the alternative too,
-    and the window switches to it if more of those are valid. The probe's candidates are not
+    and the window switches to it if more of those are valid. Where both probes give nothing
+    valid (acceptance rates too low for ``probe`` candidates to tell apart), both are probed
+    again with 4x as many, while that is at most ``max_probe``. The probe's candidates are not
     kept or counted. Returns draws with one proposal per window.
     """
     if draws.alternative is None or draws.alternative_for is None:
@@ -197,10 +201,17 @@ def settle_proposals(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray,
         n_own = own.sum(axis=1)
         fails = n_own < PROPOSAL_MIN_RATE * probe
         failing = cand[fails]  # only these probe (and compute) the alternative
-        if len(failing):
-            alt = curves_valid(embedding, draws.alternative(failing, probe), blocked[failing], check_spacing,
-                               output_points=n_points)
-            use_alt[failing] = alt.sum(axis=1) > n_own[fails]
+        n_own = n_own[fails]
+        size = probe
+        while len(failing) and size <= max(probe, max_probe):  # a few rounds, batched over undecided windows
+            if size > probe:  # both found nothing: look again, larger
+                n_own = curves_valid(embedding, draws.fn(failing, size), blocked[failing], check_spacing,
+                                     output_points=n_points).sum(axis=1)
+            n_alt = curves_valid(embedding, draws.alternative(failing, size), blocked[failing], check_spacing,
+                                 output_points=n_points).sum(axis=1)
+            use_alt[failing] = n_alt > n_own
+            undecided = (n_alt == 0) & (n_own == 0)
+            failing, size = failing[undecided], 4 * size
     if not use_alt.any():
         return Draws(draws.fn, draws.capacity)
 

@@ -129,3 +129,32 @@ def test_the_sampler_keeps_whichever_proposal_fits_each_window():
     # the other way round: the first proposal fits, so the alternative is never used
     s = sample_windows(Draws(const(upper), None, const(lower), np.array([True, True, True])), emb, g, 5)
     assert (np.bincount(s.window, minlength=3) == 5).all()
+
+
+def test_proposals_too_rare_to_tell_apart_are_probed_again_larger():
+    """Both probes empty: a second, 4x larger look finds the alternative's 1 % of valid candidates."""
+    from octnet_core.sampler import PROPOSAL_PROBE, settle_proposals
+
+    emb = RBFEmbedding(20, None, 1e-3)
+    g = np.zeros((1, 40, 40), bool)
+    g[:, :20, :] = True
+    upper = emb.fit([np.array([[5.0, 30.0], [35.0, 30.0]])])[0]
+    lower = emb.fit([np.array([[5.0, 10.0], [35.0, 10.0]])])[0]
+    asked = []
+
+    def own(active, b):
+        return np.broadcast_to(lower, (len(active), b, lower.size)).copy()
+
+    def alternative(active, b):  # valid only at draws 100, 200, ...: never in the first probe
+        asked.append(b)
+        w = np.broadcast_to(lower, (len(active), b, lower.size)).copy()
+        w[:, 99::100] = upper
+        return w
+
+    draws = Draws(own, None, alternative, np.array([True]))
+    first = settle_proposals(draws, emb, g, np.array([True]), max_probe=PROPOSAL_PROBE)
+    assert asked == [PROPOSAL_PROBE] and (first(np.array([0]), 200) == lower).all()  # no second look: stays
+    asked.clear()
+    again = settle_proposals(draws, emb, g, np.array([True]), max_probe=1000)
+    assert asked == [PROPOSAL_PROBE, 4 * PROPOSAL_PROBE]  # looked again once, then decided
+    assert (again(np.array([0]), 200)[0, 99] == upper).all()  # switched to the alternative
