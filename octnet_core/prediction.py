@@ -121,6 +121,7 @@ class Prediction:
     n_routes: int = 0
     weights: np.ndarray | None = None  # (K,) each trajectory's weight in the heat map (None: all 1)
     n_observed: int = 0  # of the trajectories, runs of observed tracks (the last ones)
+    n_read_both: int = 0  # windows whose unknown cells were also read as open (unknown_as_open)
 
 
 def samples_per_window(win, mean: int) -> np.ndarray:
@@ -173,11 +174,12 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
         raise NoFreeSpaceError(f"no {size}x{size}-cell window of {cell:g} m cells has at least "
                                f"{100 * s.min_free_fraction:.0f} % free space")
     # unknown and padding count as occupied; with unknown_as_open the features also read unknown as open
-    open_reading = None
+    open_reading, n_read_both = None, 0
     if s.unknown_as_open and s.symmetry_average > 0:
         opened = resample_blocked(m, cell, s.occupied_threshold, unknown=False)
         if (opened != grid).any():
             open_reading = windows_like(opened, win)
+            n_read_both = int((open_reading != win.blocked).any(axis=(1, 2)).sum())
     draws = _draws(model, win.blocked, seed, s, open_reading)
     per_window = samples_per_window(win, s.trajectories_per_window) if s.samples_by_free_area \
         else s.trajectories_per_window
@@ -197,7 +199,7 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
                          open_ends=open_ends)
     keep = representative(routes, s.max_paths, seed=0 if seed is None else seed)
     return Prediction(world, which, r.attempts, r.n_valid, len(win.offsets), 1000 * (time.perf_counter() - t0),
-                      cell, [routes[i] for i in keep], len(routes), weights, n_obs)
+                      cell, [routes[i] for i in keep], len(routes), weights, n_obs, n_read_both)
 
 
 def _draws(model: TrajectoryModel, blocked: np.ndarray, seed: int | None, s: PredictionSettings,

@@ -84,7 +84,9 @@ def test_generate_on_a_map_with_unknown_cells_reads_them_both_ways_unless_told(t
         out = tmp_path / f"{flag}.json"
         assert main(["generate", "--model", str(trained), "--map", str(tmp_path / "u.yaml"), "--num", "5",
                      "--unknown-as-open", flag, "--out", str(out)]) == 0
-        got[flag] = np.asarray(json.loads(out.read_text())["maps"]["u.yaml"]["trajectories"])
+        data = json.loads(out.read_text())["maps"]["u.yaml"]
+        got[flag] = np.asarray(data["trajectories"])
+        assert (data["windows_read_both"] > 0) == (flag == "on"), data
         assert len(got[flag]) and not read_map(tmp_path / "u.yaml").cells_blocked(m.world_to_grid(got[flag])).any()
     assert not (got["on"].shape == got["off"].shape and np.allclose(got["on"], got["off"]))
 

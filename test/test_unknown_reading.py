@@ -76,6 +76,7 @@ def test_predict_reads_unknown_both_ways_and_never_walks_into_it(tiny_model):
     on = predict(tiny_model, m, PredictionSettings(**kw), seed=2)
     off = predict(tiny_model, m, PredictionSettings(unknown_as_open=False, **kw), seed=2)
     assert len(on.trajectories) and len(off.trajectories)
+    assert on.n_read_both == 1 and off.n_read_both == 0
     assert not (on.trajectories.shape == off.trajectories.shape and np.allclose(on.trajectories, off.trajectories))
     cells = np.floor(on.trajectories / 0.25).astype(int)
     assert not walls[cells[..., 1].clip(0, 39), cells[..., 0].clip(0, 39)].any()  # not into unknown or walls
@@ -83,7 +84,7 @@ def test_predict_reads_unknown_both_ways_and_never_walks_into_it(tiny_model):
     known = OccupancyMap(np.where(walls, 100, 0).astype(np.int8), 0.25)
     a = predict(tiny_model, known, PredictionSettings(**kw), seed=2)
     b = predict(tiny_model, known, PredictionSettings(unknown_as_open=False, **kw), seed=2)
-    assert np.array_equal(a.trajectories, b.trajectories)
+    assert np.array_equal(a.trajectories, b.trajectories) and a.n_read_both == 0
 
 
 def test_averaged_draws_take_both_readings_evenly():
