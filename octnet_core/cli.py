@@ -433,8 +433,8 @@ def cmd_evaluate_tracks(args) -> int:
                     observed=observed)
         # as the node: the published paths (routes) and the heat map of every valid sample
         paths, samples, weights = p.paths, list(p.trajectories), p.weights
-        note = (f"{p.n_windows} windows of {p.cell_size:g} m cells ({p.n_read_both} with unknown cells read both "
-                f"ways), {len(samples)} samples, {p.n_routes} routes")
+        note = (f"{p.n_windows} windows of {p.cell_size:g} m cells, {len(samples)} samples, {p.n_routes} routes, "
+                f"{p.n_read_both} windows with unknown cells read both ways")
         if observed:
             note += f", {len(observed)} observed tracks ({p.n_observed} runs through windows)"
     except NoFreeSpaceError as e:

@@ -205,10 +205,8 @@ def settle_proposals(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray,
         size = probe
         while len(failing) and size <= max(probe, max_probe):  # a few rounds, batched over undecided windows
             if size > probe:  # both found nothing: look again, larger
-                n_own = curves_valid(embedding, draws.fn(failing, size), blocked[failing], check_spacing,
-                                     output_points=n_points).sum(axis=1)
-            n_alt = curves_valid(embedding, draws.alternative(failing, size), blocked[failing], check_spacing,
-                                 output_points=n_points).sum(axis=1)
+                n_own = _valid_counts(draws.fn, failing, size, embedding, blocked, check_spacing, n_points)
+            n_alt = _valid_counts(draws.alternative, failing, size, embedding, blocked, check_spacing, n_points)
             use_alt[failing] = n_alt > n_own
             undecided = (n_alt == 0) & (n_own == 0)
             failing, size = failing[undecided], 4 * size
@@ -225,6 +223,21 @@ def settle_proposals(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray,
         return out
 
     return Draws(draw, draws.capacity)
+
+
+def _valid_counts(fn, windows: np.ndarray, size: int, embedding: RBFEmbedding, blocked: np.ndarray,
+                  check_spacing: float, n_points: int) -> np.ndarray:
+    """Count valid candidates among ``size`` drawn by ``fn`` for each of ``windows`` -> ``(A,)``.
+
+    At most ``ROUND_CANDIDATES`` candidates are drawn at once (bounds the probes' memory).
+    """
+    out = np.zeros(len(windows), np.intp)
+    step = max(1, ROUND_CANDIDATES // size)
+    for i in range(0, len(windows), step):  # one call unless thousands of windows probe at once
+        w = windows[i:i + step]
+        out[i:i + step] = curves_valid(embedding, fn(w, size), blocked[w], check_spacing,
+                                       output_points=n_points).sum(axis=1)
+    return out
 
 
 #: candidates per window and round come in these sizes (steps of 2^(1/4)), so one round

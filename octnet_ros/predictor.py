@@ -348,9 +348,10 @@ class Predictor(Node):
         self._last_digest = digest
         self.get_logger().info(
             f"prediction: map {i.width}x{i.height} at {i.resolution:g} m, {p.n_windows} windows of "
-            f"{p.cell_size:g} m cells ({p.n_read_both} with unknown cells read both ways), "
+            f"{p.cell_size:g} m cells, "
             f"{len(p.trajectories)} valid samples joined into {p.n_routes} routes, {len(p.paths)} published, "
-            f"{p.valid}/{p.attempts} accepted/attempted, {len(observed)} finished tracks learnt from, seed {seed}, "
+            f"{p.valid}/{p.attempts} accepted/attempted, {len(observed)} finished tracks learnt from, "
+            f"{p.n_read_both} windows with unknown cells read both ways, seed {seed}, "
             f"{p.ms:.0f} ms "
             f"(received -> published {1000 * (time.perf_counter() - received):.0f} ms)")
 

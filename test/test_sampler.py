@@ -158,3 +158,28 @@ def test_proposals_too_rare_to_tell_apart_are_probed_again_larger():
     again = settle_proposals(draws, emb, g, np.array([True]), max_probe=1000)
     assert asked == [PROPOSAL_PROBE, 4 * PROPOSAL_PROBE]  # looked again once, then decided
     assert (again(np.array([0]), 200)[0, 99] == upper).all()  # switched to the alternative
+
+
+def test_larger_probes_are_drawn_in_bounded_chunks(monkeypatch):
+    """A second look over many windows draws at most ROUND_CANDIDATES candidates per call."""
+    import octnet_core.sampler as sampler
+
+    emb = RBFEmbedding(20, None, 1e-3)
+    g = np.zeros((3, 40, 40), bool)
+    g[:, :20, :] = True
+    upper = emb.fit([np.array([[5.0, 30.0], [35.0, 30.0]])])[0]
+    lower = emb.fit([np.array([[5.0, 10.0], [35.0, 10.0]])])[0]
+    calls = []
+
+    def alternative(active, b):
+        calls.append((len(active), b))
+        w = np.broadcast_to(lower, (len(active), b, lower.size)).copy()
+        w[:, 99::100] = upper
+        return w
+
+    monkeypatch.setattr(sampler, "ROUND_CANDIDATES", 300)
+    draws = Draws(lambda a, b: np.broadcast_to(lower, (len(a), b, lower.size)).copy(), None, alternative,
+                  np.ones(3, bool))
+    d = sampler.settle_proposals(draws, emb, g, np.ones(3, bool), max_probe=1000)
+    assert calls == [(3, 64), (1, 256), (1, 256), (1, 256)]  # 64 x 3 <= 300 at once; 256 one window at a time
+    assert (d(np.arange(3), 100)[:, 99] == upper).all()
