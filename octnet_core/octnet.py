@@ -167,10 +167,10 @@ class OCTNet:
         if average:
             same = None
             if open_reading is not None:
-                read = check_windows(open_reading, self.window_shape)
-                if read.shape != check_windows(blocked, self.window_shape).shape:
-                    raise ValueError(f"open_reading has {len(read)} windows, blocked {len(versions[0])}")
-                same = ~(read != check_windows(blocked, self.window_shape)).any(axis=(1, 2))
+                read, walls = check_windows(open_reading, self.window_shape), check_windows(blocked, self.window_shape)
+                if read.shape != walls.shape:
+                    raise ValueError(f"open_reading has {len(read)} windows, blocked {len(walls)}")
+                same = ~(read != walls).any(axis=(1, 2))
                 second = versions.copy()
                 if not same.all():
                     second[:, ~same] = self._raw_versions(read[~same], True)
@@ -227,12 +227,12 @@ class OCTNet:
 
     def _averaged_params(self, versions: np.ndarray, power: float, same: np.ndarray | None = None
                          ) -> tuple[torch.Tensor, ...]:
-        """One mixture per window over all 8 of its symmetries' mixtures, turned back: ``(K, 8Q, ...)``.
+        """One mixture per window over all its versions' mixtures, turned back: ``(K, VQ, ...)``, V = 8 or 16.
 
         ``versions`` ``(8, K, N)`` unlifted S_H, or ``(16, K, N)`` for two readings of the windows
         (version s turned as s mod 8; ``same`` ``(K,)`` bool: windows whose second reading equals
         the first, whose network output is copied, not recomputed). Version s of a window weighs
-        ``S_s ** power`` (S_s its largest S_H), normalised over the 8; its components
+        ``S_s ** power`` (S_s its largest S_H), normalised over the V; its components
         keep their own weights within it. Means and scales are turned back into the window's
         frame as RBF weights (a symmetry permutes and mirrors the coordinates, so independent
         components stay independent) and put back into the network's normalised units. The
