@@ -427,10 +427,9 @@ def cmd_evaluate_tracks(args) -> int:
     reference = [t.xy for t in read_tracks(args.tracks, other)] if other else None
     model, method = _model_for(args.method, args.model, args.symmetry_search, args.symmetry_average)
     observed = _observed_tracks(args)
+    settings = PredictionSettings(symmetry_average=_tiled_average(args), unknown_as_open=_tiled_open(args))
     try:
-        p = predict(model, m, PredictionSettings(symmetry_average=_tiled_average(args),
-                                                 unknown_as_open=_tiled_open(args)), args.seed,
-                    observed=observed)
+        p = predict(model, m, settings, args.seed, observed=observed)
         # as the node: the published paths (routes) and the heat map of every valid sample
         paths, samples, weights = p.paths, list(p.trajectories), p.weights
         note = (f"{p.n_windows} windows of {p.cell_size:g} m cells, {len(samples)} samples, {p.n_routes} routes, "
@@ -456,7 +455,11 @@ def cmd_evaluate_tracks(args) -> int:
                                                           "blur_m": args.blur, "observed": args.observed,
                                                           "observed_split": args.observed_split,
                                                           "observed_fraction": args.observed_fraction,
-                                                          "observed_tracks": len(observed), "rows": rows}, indent=1))
+                                                          "observed_tracks": len(observed), "method": method,
+                                                          "model": str(args.model) if args.model else None,
+                                                          "seed": args.seed,
+                                                          "prediction": dataclasses.asdict(settings),
+                                                          "rows": rows}, indent=1))
     return 0
 
 

@@ -94,6 +94,8 @@ def test_evaluate_tracks_command(tmp_path, capsys):
         assert name in table
     data = json.loads(out.read_text())
     assert data["split"] == "test" and len(data["rows"]) == 5
+    assert data["seed"] == 0 and data["method"] == "octnet-normal" and data["model"] is None  # the shipped default
+    assert data["prediction"]["unknown_as_open"] is True and data["prediction"]["symmetry_average"] == 1.0
     assert main(["evaluate-tracks", "--map", str(tmp_path / "hall.yaml"), "--tracks", str(tmp_path / "none.csv")]) == 2
 
 
