@@ -1,11 +1,16 @@
-"""Heat maps of one real scene's prior: the symmetry search, the average with unknown as wall, and both readings.
+"""Heat maps of one real scene's prior side by side: how the symmetries and the unknown cells are read.
 
-The shipped default model (or ``--model``), the node's other defaults, seed 0; white: the convex
+The shipped default model (or ``--model``), the node's other defaults; black or white: the convex
 hull of the reference half (where AUC inside the tracked area is scored), red: the cells its
-people walked, cyan: the published paths. Diagnostic only (docs/RESULTS.md, "test-time symmetry
-averaging" and "unknown cells read both ways").
+people walked. Diagnostic only (docs/RESULTS.md, "test-time symmetry averaging" and "unknown
+cells read both ways").
 
-    python scripts/heat_variants.py SCENE [--model PATH] [--png docs/eth_heat_search_average.png]
+- default: the symmetry search, the average with unknown cells as walls, and the average over
+  both readings of unknown cells (the node's default), seed 0, with the published paths (cyan);
+- ``--unknown-difference``: unknown as wall, both readings, and their difference (red: more
+  density with both readings), each the mean of seeds 0-2 normalised over the free cells.
+
+    python scripts/heat_variants.py SCENE [--model PATH] [--unknown-difference] [--png FILE]
 """
 from __future__ import annotations
 
@@ -23,6 +28,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scene", choices=("eth", "hotel", "zara01", "zara02"))
     ap.add_argument("--model", help="model path (default: the shipped default model)")
+    ap.add_argument("--unknown-difference", action="store_true",
+                    help="unknown as wall, both readings and their difference, seeds 0-2 averaged")
     ap.add_argument("--png", type=Path, help="output picture (default: /tmp/heat_SCENE.png)")
     args = ap.parse_args()
     import matplotlib
@@ -45,16 +52,30 @@ def main() -> None:
     held = [t.xy for t in read_tracks(SCENES / args.scene / "tracks.csv", "reference")]
     free = ~m.blocked(65)
     inside, walked = hull_mask(m, np.concatenate(held)) & free, (visits(m, held) > 0) & free
+    panels = []  # (title, heat (H, W), paths, imshow keywords)
+    if args.unknown_difference:
+        heats = []
+        for both in (False, True):
+            runs = [heat_map(m, list(p.trajectories), 0.5, p.weights) for p in
+                    (predict(model, m, PredictionSettings(unknown_as_open=both), seed) for seed in range(3))]
+            heats.append(np.mean([h / h[free].sum() for h in runs], axis=0))
+        diff = heats[1] - heats[0]
+        lim = np.abs(diff[free]).max()
+        panels = [("unknown as wall", heats[0], [], {}), ("both readings (default)", heats[1], [], {}),
+                  ("both - wall (red: more)", diff, [], dict(cmap="RdBu_r", vmin=-lim, vmax=lim))]
+    else:
+        for name, search, average, both in [("search", True, 0.0, False),
+                                            ("average, unknown as wall", False, 1.0, False),
+                                            ("average, both readings (default)", False, 1.0, True)]:
+            model.config = dataclasses.replace(model.config, symmetry_search=search)
+            p = predict(model, m, PredictionSettings(symmetry_average=average, unknown_as_open=both), 0)
+            panels.append((name, heat_map(m, list(p.trajectories), 0.5, p.weights), p.paths, {}))
     fig, ax = plt.subplots(1, 3, figsize=(18, 7))
-    for a, (name, search, average, both) in zip(ax, [("search", True, 0.0, False),
-                                                     ("average, unknown as wall", False, 1.0, False),
-                                                     ("average, both readings (default)", False, 1.0, True)]):
-        model.config = dataclasses.replace(model.config, symmetry_search=search)
-        p = predict(model, m, PredictionSettings(symmetry_average=average, unknown_as_open=both), 0)
-        a.imshow(np.where(free, heat_map(m, list(p.trajectories), 0.5, p.weights), np.nan), origin="lower")
-        a.contour(inside, [0.5], colors="w")
+    for a, (name, heat, paths, kw) in zip(ax, panels):
+        a.imshow(np.where(free, heat, np.nan), origin="lower", **kw)
+        a.contour(inside, [0.5], colors="k" if kw else "w")
         a.contour(walked, [0.5], colors="r", linewidths=0.2)
-        for q in p.paths:
+        for q in paths:
             g = m.world_to_grid(q)
             a.plot(g[:, 0], g[:, 1], "c", lw=0.3)
         a.set_title(f"{args.scene}: {name}")

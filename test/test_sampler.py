@@ -131,15 +131,21 @@ def test_the_sampler_keeps_whichever_proposal_fits_each_window():
     assert (np.bincount(s.window, minlength=3) == 5).all()
 
 
+def _wall_and_two_lines(k: int):
+    """Return an embedding, k windows whose lower half is a wall, and a free line's and a walled line's weights."""
+    emb = RBFEmbedding(20, None, 1e-3)
+    g = np.zeros((k, 40, 40), bool)
+    g[:, :20, :] = True
+    upper = emb.fit([np.array([[5.0, 30.0], [35.0, 30.0]])])[0]
+    lower = emb.fit([np.array([[5.0, 10.0], [35.0, 10.0]])])[0]
+    return emb, g, upper, lower
+
+
 def test_proposals_too_rare_to_tell_apart_are_probed_again_larger():
     """Both probes empty: a second, 4x larger look finds the alternative's 1 % of valid candidates."""
     from octnet_core.sampler import PROPOSAL_PROBE, settle_proposals
 
-    emb = RBFEmbedding(20, None, 1e-3)
-    g = np.zeros((1, 40, 40), bool)
-    g[:, :20, :] = True
-    upper = emb.fit([np.array([[5.0, 30.0], [35.0, 30.0]])])[0]
-    lower = emb.fit([np.array([[5.0, 10.0], [35.0, 10.0]])])[0]
+    emb, g, upper, lower = _wall_and_two_lines(1)
     asked = []
 
     def own(active, b):
@@ -164,11 +170,7 @@ def test_larger_probes_are_drawn_in_bounded_chunks(monkeypatch):
     """A second look over many windows draws at most ROUND_CANDIDATES candidates per call."""
     import octnet_core.sampler as sampler
 
-    emb = RBFEmbedding(20, None, 1e-3)
-    g = np.zeros((3, 40, 40), bool)
-    g[:, :20, :] = True
-    upper = emb.fit([np.array([[5.0, 30.0], [35.0, 30.0]])])[0]
-    lower = emb.fit([np.array([[5.0, 10.0], [35.0, 10.0]])])[0]
+    emb, g, upper, lower = _wall_and_two_lines(3)
     calls = []
 
     def alternative(active, b):
