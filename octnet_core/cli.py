@@ -313,19 +313,13 @@ def cmd_generate(args) -> int:
     return 0
 
 
-def _tiled_open(args) -> bool:
-    """Return a tiled prediction's ``unknown_as_open``: ``--unknown-as-open`` if given, else the node's default."""
+def _tiled_symmetry(args) -> dict:
+    """Return a tiled prediction's symmetry_average and unknown_as_open: the flags where given, else the node's."""
     from .prediction import PredictionSettings
 
-    flag = getattr(args, "unknown_as_open", None)
-    return PredictionSettings().unknown_as_open if flag is None else flag == "on"
-
-
-def _tiled_average(args) -> float:
-    """Return a tiled prediction's symmetry average: ``--symmetry-average`` if given, else the node's default."""
-    from .prediction import PredictionSettings
-
-    return PredictionSettings().symmetry_average if args.symmetry_average is None else args.symmetry_average
+    node = PredictionSettings()
+    return {"symmetry_average": node.symmetry_average if args.symmetry_average is None else args.symmetry_average,
+            "unknown_as_open": node.unknown_as_open if args.unknown_as_open is None else args.unknown_as_open == "on"}
 
 
 def _tiled(model, m, key: str, args):
@@ -338,7 +332,7 @@ def _tiled(model, m, key: str, args):
                                       points_per_trajectory=args.points, body_radius=args.body_radius,
                                       max_attempts=args.max_attempts or PredictionSettings().max_attempts,
                                       temperature=args.temperature or 0.0,
-                                      symmetry_average=_tiled_average(args), unknown_as_open=_tiled_open(args))
+                                      **_tiled_symmetry(args))
     except ValueError as e:
         raise OctnetError(str(e)) from None
     try:
@@ -427,7 +421,7 @@ def cmd_evaluate_tracks(args) -> int:
     reference = [t.xy for t in read_tracks(args.tracks, other)] if other else None
     model, method = _model_for(args.method, args.model, args.symmetry_search, args.symmetry_average)
     observed = _observed_tracks(args)
-    settings = PredictionSettings(symmetry_average=_tiled_average(args), unknown_as_open=_tiled_open(args))
+    settings = PredictionSettings(**_tiled_symmetry(args))
     try:
         p = predict(model, m, settings, args.seed, observed=observed)
         # as the node: the published paths (routes) and the heat map of every valid sample

@@ -175,11 +175,12 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
                                f"{100 * s.min_free_fraction:.0f} % free space")
     # unknown and padding count as occupied; with unknown_as_open the features also read unknown as open
     open_reading, n_read_both = None, 0
-    if s.unknown_as_open and s.symmetry_average > 0:
+    if s.unknown_as_open and _averaging(model, s):
         opened = resample_blocked(m, cell, s.occupied_threshold, unknown=False)
         if (opened != grid).any():
             open_reading = windows_like(opened, win)
             n_read_both = int((open_reading != win.blocked).any(axis=(1, 2)).sum())
+            open_reading = open_reading if n_read_both else None
     draws = _draws(model, win.blocked, seed, s, open_reading)
     per_window = samples_per_window(win, s.trajectories_per_window) if s.samples_by_free_area \
         else s.trajectories_per_window
@@ -202,28 +203,38 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
                       cell, [routes[i] for i in keep], len(routes), weights, n_obs, n_read_both)
 
 
+def _averaging(model: TrajectoryModel, s: PredictionSettings) -> str | None:
+    """How ``model`` averages a window's symmetries under ``s``: "weighted", "even" or None (it does not).
+
+    OCTNet says with ``averages_symmetries`` whether it can weigh the versions itself (not
+    low-rank or unconditional ones: they draw as they are); a model without that attribute
+    (nearest map, CVAE, GAN) takes the even mixture (:func:`~octnet_core.symmetry.averaged_draws`).
+    """
+    if not s.symmetry_average > 0:
+        return None
+    weighs = getattr(model, "averages_symmetries", None)
+    return "even" if weighs is None else ("weighted" if weighs else None)
+
+
 def _draws(model: TrajectoryModel, blocked: np.ndarray, seed: int | None, s: PredictionSettings,
            open_reading: np.ndarray | None = None) -> Draws:
     """Return the model's draws for windows ``(K, H, W)``, averaged over their 8 symmetries if ``symmetry_average``.
 
-    A real map's windows have no canonical orientation. OCTNet weighs the versions itself
-    (``averages_symmetries``); a model without that attribute (nearest map, CVAE, GAN) draws
-    from the even mixture of its 8 versions (:func:`~octnet_core.symmetry.averaged_draws`), with
-    its own search off; an OCTNet model that cannot (low-rank, unconditional) draws as it is.
-    ``open_reading``: the windows with unknown read as open, averaged in beside ``blocked``
-    (both readings' 8 versions).
+    A real map's windows have no canonical orientation (:func:`_averaging` says how the model
+    averages them; with the even mixture its own search is off). ``open_reading``: the windows
+    with unknown read as open, averaged in beside ``blocked`` (both readings' 8 versions).
     """
     temperature = s.temperature or None
-    if s.symmetry_average > 0:
-        if getattr(model, "averages_symmetries", False):
-            return model.draws(blocked, seed, temperature, symmetry_average=s.symmetry_average,
-                               open_reading=open_reading)
-        if not hasattr(model, "averages_symmetries"):
-            plain = copy.copy(model)  # the same arrays, its own config: no search within the versions
-            if hasattr(plain.config, "symmetry_search"):
-                plain.config = dataclasses.replace(plain.config, symmetry_search=False)
-            return averaged_draws(lambda g: plain.draws(g, seed, temperature), blocked, seed, model.embedding,
-                                  open_reading)
+    how = _averaging(model, s)
+    if how == "weighted":
+        return model.draws(blocked, seed, temperature, symmetry_average=s.symmetry_average,
+                           open_reading=open_reading)
+    if how == "even":
+        plain = copy.copy(model)  # the same arrays, its own config: no search within the versions
+        if hasattr(plain.config, "symmetry_search"):
+            plain.config = dataclasses.replace(plain.config, symmetry_search=False)
+        return averaged_draws(lambda g: plain.draws(g, seed, temperature), blocked, seed, model.embedding,
+                              open_reading)
     return model.draws(blocked, seed, temperature)
 
 

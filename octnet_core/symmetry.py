@@ -103,34 +103,54 @@ def averaged_draws(draws_for: Callable[[np.ndarray], Draws], blocked: np.ndarray
     """Draws from the even mixture of K square windows' 8 symmetries, for a model that cannot weigh them itself.
 
     ``draws_for(windows (K', H, W)) -> Draws`` is the model's own draws (without a search of its
-    own). It is asked once for all 8 K versions; each call for b candidates of a window takes
-    ceil(b / 8) from each of its 8 versions (stratified: every version equally), turns them back
+    own). It is asked once for all the versions; each call for b candidates of a window takes
+    ceil(b / V) from each of its V versions (stratified: every version equally), turns them back
     (:func:`weights_back`) and returns b of them in random order. NaN weights (a store run dry)
     stay NaN; a finite store's capacity is the sum of its versions'. Draws with a second proposal
     are refused (the model would lose it).
 
-    ``open_reading`` ``(K, H, W)``: the same windows with their unknown cells read as open; the
-    even mixture then runs over both readings' 8 versions (16).
+    ``open_reading`` ``(K, H, W)``: the same windows with their unknown cells read as open; a
+    window whose two readings differ then takes the even mixture of both readings' 8 versions
+    (V = 16), the others keep their 8 (the same mixture, encoded once).
     """
-    versions = symmetric_windows(blocked)  # (8, K, H, W)
+    walls = symmetric_windows(blocked)  # (8, K, H, W)
+    v, k = walls.shape[:2]
+    differ = np.zeros(k, bool)
     if open_reading is not None:
         if np.shape(open_reading) != np.shape(blocked):
             raise ValueError(f"open_reading has shape {np.shape(open_reading)}, blocked {np.shape(blocked)}")
-        versions = np.concatenate([versions, symmetric_windows(open_reading)])  # (16, K, H, W)
-    v, k = versions.shape[:2]
-    inner = draws_for(versions.reshape(v * k, *versions.shape[2:]))
+        differ = (np.asarray(open_reading, bool) != np.asarray(blocked, bool)).any(axis=(1, 2))
+    opened = symmetric_windows(np.asarray(open_reading)[differ]) if differ.any() else walls[:, :0]  # (8, Kd, ...)
+    kd = opened.shape[1]
+    inner = draws_for(np.concatenate([walls.reshape(v * k, *walls.shape[2:]),
+                                      opened.reshape(v * kd, *walls.shape[2:])]))
     if inner.alternative is not None:
         raise ValueError("averaged_draws wraps draws with one proposal")
-    size = versions.shape[-1]
+    size = walls.shape[-1]
     rng = np.random.default_rng(seed)
-    capacity = None if inner.capacity is None else np.asarray(inner.capacity).reshape(v, k).sum(axis=0)
+    at = np.cumsum(differ) - 1  # each differing window's place among them
+    capacity = None
+    if inner.capacity is not None:
+        cap = np.asarray(inner.capacity)
+        capacity = cap[:v * k].reshape(v, k).sum(axis=0)
+        capacity[differ] += cap[v * k:].reshape(v, kd).sum(axis=0)
+
+    def stratified(active: np.ndarray, b: int, n_versions: int) -> np.ndarray:  # (A, b, 2M)
+        per = -(-b // n_versions)
+        rows = [s * k + active if s < v else v * k + (s - v) * kd + at[active] for s in range(n_versions)]
+        parts = [weights_back(inner(r, per), np.full(len(active), s % v), size, embedding) for s, r in enumerate(rows)]
+        pool = np.concatenate(parts, axis=1)  # (A, V per, 2M), version-major
+        pick = np.argsort(rng.random(pool.shape[:2]), axis=1)[:, :b]  # a random b of each row's V per
+        return np.take_along_axis(pool, pick[..., None], axis=1)
 
     def draw(active: np.ndarray, b: int) -> np.ndarray:
-        per = -(-b // v)
-        parts = [weights_back(inner(s * k + active, per), np.full(len(active), s % 8), size, embedding)
-                 for s in range(v)]
-        pool = np.concatenate(parts, axis=1)  # (A, v per, 2M), version-major
-        pick = np.argsort(rng.random(pool.shape[:2]), axis=1)[:, :b]  # a random b of each row's v per
-        return np.take_along_axis(pool, pick[..., None], axis=1)
+        two = differ[active]
+        if not two.any():
+            return stratified(active, b, v)
+        out = np.empty((len(active), b, 2 * embedding.n_basis))
+        out[two] = stratified(active[two], b, 2 * v)
+        if (~two).any():
+            out[~two] = stratified(active[~two], b, v)
+        return out
 
     return Draws(draw, capacity)

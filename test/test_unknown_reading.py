@@ -88,7 +88,7 @@ def test_predict_reads_unknown_both_ways_and_never_walks_into_it(tiny_model):
 
 
 def test_averaged_draws_take_both_readings_evenly():
-    """Models that cannot weigh versions: the even mixture over both readings' 8 versions (16)."""
+    """Models that cannot weigh versions: the even mixture over both readings' 8 versions (16) where they differ."""
     from octnet_core.embedding import RBFEmbedding
     from octnet_core.interface import Draws
     from octnet_core.symmetry import averaged_draws
@@ -108,8 +108,31 @@ def test_averaged_draws_take_both_readings_evenly():
     opened = blocked.copy()
     opened[0, :5] = True
     d = averaged_draws(draws_for, blocked, seed=0, embedding=emb, open_reading=opened)
-    assert asked == [32]  # 16 versions x 2 windows
+    assert asked == [24]  # 8 versions x 2 windows, and the open reading's 8 of window 0, the one it changes
+    assert d(np.array([0]), 16).shape == (1, 16, 40)
+    assert sorted(rows) == [(s * 2, 1) for s in range(8)] + [(16 + s, 1) for s in range(8)]  # 16 versions, once
+    rows.clear()
     assert d(np.array([1]), 16).shape == (1, 16, 40)
-    assert sorted(rows) == [(s * 2 + 1, 1) for s in range(16)]  # window 1 in each of the 16 versions, once
+    assert sorted(rows) == [(s * 2 + 1, 2) for s in range(8)]  # readings agree: its 8 versions, twice each
+    rows.clear()
+    assert d(np.array([0, 1]), 16).shape == (2, 16, 40) and len(rows) == 24
     with pytest.raises(ValueError, match="open_reading"):
         averaged_draws(draws_for, blocked, 0, emb, open_reading=opened[:1])
+
+
+def test_only_a_model_that_averages_reads_unknown_both_ways():
+    """The open reading follows the average: weighed by OCTNet, even for others, none for a model that cannot."""
+    from octnet_core.prediction import _averaging
+
+    class Weighs:
+        averages_symmetries = True
+
+    class Cannot:  # a low-rank or unconditional OCTNet
+        averages_symmetries = False
+
+    class Even:  # nearest map, CVAE, GAN
+        pass
+
+    s = PredictionSettings()
+    assert [_averaging(M(), s) for M in (Weighs, Cannot, Even)] == ["weighted", None, "even"]
+    assert _averaging(Weighs(), PredictionSettings(symmetry_average=0.0)) is None
