@@ -4,9 +4,10 @@ Both encode each window in its 8 symmetries against the model's references, so t
 about 8 times as much; the average also runs the network on all 8 versions and draws from 8 x Q
 components. This prints, per map, the prediction's p50 milliseconds with neither (search off,
 ``symmetry_average`` 0), with the search alone, with the average over the windows as blocked
-(``unknown_as_open`` false) and with the average over both readings of unknown cells (the node's
-default: 16 versions where a window has unknown cells), and the ratios to the baseline, with the
-node's other default settings and one torch thread.
+(``unknown_as_open`` false), with the average over both readings of unknown cells (16 versions
+where a window has unknown cells) and with that and paths cut where they run on into unknown
+space (``cut_at_unknown``, the node's default; off in the other columns), and the ratios to the
+baseline, with the node's other default settings and one torch thread.
 
     python bench/bench_symmetry.py [--model MODEL] [--repeats 3]
 """
@@ -64,20 +65,24 @@ def main() -> None:
     predict(model, maps[0][1], PredictionSettings(), seed=0)  # warm-up: reference features, torch
     print(f"model {args.model or default_model_path()}, {args.repeats} repeats, p50 of predict (ms)\n")
     print("| map | windows | neither (baseline) | search | ratio | average, unknown as wall | ratio | "
-          "average, both readings (default) | ratio |\n|---|---|---|---|---|---|---|---|---|")
-    variants = {"neither": (False, 0.0, False), "search": (True, 0.0, False), "average": (False, 1.0, False),
-                "both": (False, 1.0, True)}
+          "average, both readings | ratio | both readings, cut at unknown (default) | ratio |\n"
+          "|---|---|---|---|---|---|---|---|---|---|---|")
+    variants = {"neither": (False, 0.0, False, False), "search": (True, 0.0, False, False),
+                "average": (False, 1.0, False, False), "both": (False, 1.0, True, False),
+                "default": (False, 1.0, True, True)}
     for name, m in maps:
         ms = {}
-        for key, (search, average, both) in variants.items():
+        for key, (search, average, both, cut) in variants.items():
             model.config = dataclasses.replace(base, symmetry_search=search)
             times = []
             for r in range(args.repeats):
                 t = time.perf_counter()
-                p = predict(model, m, PredictionSettings(symmetry_average=average, unknown_as_open=both), seed=r)
+                p = predict(model, m, PredictionSettings(symmetry_average=average, unknown_as_open=both,
+                                                         cut_at_unknown=cut), seed=r)
                 times.append(1e3 * (time.perf_counter() - t))
             ms[key] = float(np.median(times))
-        cells = " | ".join(f"{ms[k]:.0f} | {ms[k] / ms['neither']:.2f}" for k in ("search", "average", "both"))
+        cells = " | ".join(f"{ms[k]:.0f} | {ms[k] / ms['neither']:.2f}"
+                           for k in ("search", "average", "both", "default"))
         print(f"| {name} | {p.n_windows} | {ms['neither']:.0f} | {cells} |", flush=True)
     model.config = base
 

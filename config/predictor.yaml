@@ -24,6 +24,8 @@ predictor:
                                   # this power, other models take the 8 equally; 0.0 = off (symmetry_search decides)
     unknown_as_open: true         # with symmetry_average: the prior also reads unknown cells as open space (where the
                                   # view or the map ended) and averages that with unknown-as-wall; paths never enter them
+    cut_at_unknown: true          # a sampled path running on into unknown space or off the map is cut where it leaves the
+                                  # known free space (at least a quarter of its curve kept), not rejected; never enters them
     align_to_walls: true          # cut windows along the map's dominant wall direction (buildings at any angle)
     route_join_distance: 0.5      # metres: where a path leaves its window, one of another window passing this close continues it
     max_route_length: 200.0       # metres a joined route grows to at most

@@ -252,6 +252,10 @@ def _search_flag(parser, tiled: bool = False) -> None:
                         help="with the symmetry average, on a map tiled as the node tiles it: also read the "
                              "map's unknown cells as open space and average both readings (default: on, the "
                              "node's unknown_as_open)")
+    parser.add_argument("--cut-at-unknown", choices=("on", "off"),
+                        help="on a map tiled as the node tiles it: a sampled path that runs on into unknown "
+                             "space or off the map is cut where it leaves the known free space instead of "
+                             "rejected (default: on, the node's cut_at_unknown)")
 
 
 def cmd_generate(args) -> int:
@@ -314,12 +318,13 @@ def cmd_generate(args) -> int:
 
 
 def _tiled_symmetry(args) -> dict:
-    """Return a tiled prediction's symmetry_average and unknown_as_open: the flags where given, else the node's."""
+    """Return a tiled prediction's symmetry and unknown-cell settings: the flags where given, else the node's."""
     from .prediction import PredictionSettings
 
     node = PredictionSettings()
     return {"symmetry_average": node.symmetry_average if args.symmetry_average is None else args.symmetry_average,
-            "unknown_as_open": node.unknown_as_open if args.unknown_as_open is None else args.unknown_as_open == "on"}
+            "unknown_as_open": node.unknown_as_open if args.unknown_as_open is None else args.unknown_as_open == "on",
+            "cut_at_unknown": node.cut_at_unknown if args.cut_at_unknown is None else args.cut_at_unknown == "on"}
 
 
 def _tiled(model, m, key: str, args):

@@ -76,6 +76,15 @@ class RBFEmbedding:
         m = self.n_basis
         return np.stack([w[:, :m] @ k.T, w[:, m:] @ k.T], axis=-1)
 
+    def evaluate_spans(self, weights: np.ndarray, n_points: int, spans: np.ndarray) -> np.ndarray:
+        """``(B, 2M)`` weights and ``(B, 2)`` tau spans -> ``(B, n_points, 2)``: evenly spaced tau over each span."""
+        spans = np.asarray(spans, dtype=np.float64)
+        tau = spans[:, :1] + (spans[:, 1:] - spans[:, :1]) * np.linspace(0.0, 1.0, n_points)[None]  # (B, P)
+        k = self.basis(tau.reshape(-1)).reshape(*tau.shape, self.n_basis)  # (B, P, M)
+        w = np.asarray(weights, dtype=np.float64)
+        m = self.n_basis
+        return np.stack([np.einsum("bpm,bm->bp", k, w[:, :m]), np.einsum("bpm,bm->bp", k, w[:, m:])], axis=-1)
+
     def to_dict(self) -> dict:
         return asdict(self)
 

@@ -84,6 +84,10 @@ class PredictionSettings:
                                     "as open space (where a sensor's view or the map ended, not a wall) and "
                                     "averages that reading with unknown-as-wall, each weighed as the symmetries "
                                     "are; paths never enter unknown cells either way; false: unknown reads as wall")
+    cut_at_unknown: bool = setting(True, description="a sampled path may run on into unknown space or off the "
+                                   "map (where the map's knowledge ends, not a wall): it is cut where it leaves the "
+                                   "known free space, keeping at least a quarter of its curve, instead of rejected; "
+                                   "paths still never enter unknown cells; false: rejected")
     align_to_walls: bool = setting(True, description="cut windows along the map's dominant wall direction "
                                    "(a building at any angle to the map axes); false: along the map axes")
     route_join_distance: float = setting(0.5, 0.0, 100.0, "metres: where a path leaves its window, a path of "
@@ -186,10 +190,11 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
         else s.trajectories_per_window
     # a sample must keep body_radius clear of blocked cells; the features see the map itself
     walkable = windows_like(inflate(grid, s.body_radius / cell), win) if s.body_radius > 0 else win.blocked
+    soft = _leavable(m, grid, win, walkable, cell, s) if s.cut_at_unknown else None
     r = sample_windows(draws, model.embedding, walkable, per_window, s.points_per_trajectory,
-                       s.max_attempts, cancelled=cancelled)
+                       s.max_attempts, cancelled=cancelled, soft=soft)
     n = s.points_per_trajectory
-    pts = model.embedding.evaluate(r.weights, n) if len(r.weights) else np.zeros((0, n, 2))
+    pts = r.evaluate(model.embedding, n) if len(r.weights) else np.zeros((0, n, 2))
     which, weights, n_obs = r.window, None, 0
     if observed:
         pts, which, weights, n_obs = _with_observed(pts, which, win, m, observed, s, seed)
@@ -201,6 +206,19 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     keep = representative(routes, s.max_paths, seed=0 if seed is None else seed)
     return Prediction(world, which, r.attempts, r.n_valid, len(win.offsets), 1000 * (time.perf_counter() - t0),
                       cell, [routes[i] for i in keep], len(routes), weights, n_obs, n_read_both)
+
+
+def _leavable(m: OccupancyMap, grid: np.ndarray, win, walkable: np.ndarray, cell: float,
+              s: PredictionSettings) -> np.ndarray | None:
+    """Return ``(K, S, S)`` bool: the windows' blocked cells a path may run on into (None: there are none).
+
+    Unknown cells and beyond the map, with the body radius about them; not the cells near an
+    occupied one.
+    """
+    occupied = resample_blocked(m, cell, s.occupied_threshold, unknown=False, outside=False)
+    walls = inflate(occupied, s.body_radius / cell, border=False) if s.body_radius > 0 else occupied
+    soft = walkable & ~windows_like(walls, win, pad=False)
+    return soft if soft.any() else None
 
 
 def _averaging(model: TrajectoryModel, s: PredictionSettings) -> str | None:

@@ -26,6 +26,8 @@ GIVE_UP_AFTER = 0.25  # a window with nothing valid after this share of its atte
 OVERDRAW = 1.15  # a round draws this many times what the expected acceptance needs
 PROPOSAL_PROBE = 64  # candidates drawn from each of a model's two proposals to pick one (settle_proposals)
 PROPOSAL_MIN_RATE = 1 / 16  # below this probe acceptance a proposal counts as failing in a window
+MIN_VISIBLE = 0.25  # a curve cut where it leaves the known free space keeps at least this share of its tau
+#                    (0.1, 0.5, 0.75 measured level on the real scenes' reference halves: docs/RESULTS.md)
 PRIOR_DRAWS = 64  # a window's acceptance is estimated as if it had drawn this many more at the pooled rate
 
 
@@ -42,6 +44,13 @@ class Samples:
     window: np.ndarray
     drawn: np.ndarray
     valid: np.ndarray
+    spans: np.ndarray | None = None  # (S, 2) tau: the part of each curve kept (with soft cells; None: all of it)
+
+    def evaluate(self, embedding: RBFEmbedding, n_points: int) -> np.ndarray:
+        """``(S, n_points, 2)`` cells: each kept curve at evenly spaced tau over its kept part."""
+        if self.spans is None:
+            return embedding.evaluate(self.weights, n_points)
+        return embedding.evaluate_spans(self.weights, n_points, self.spans)
 
     @property
     def attempts(self) -> int:
@@ -103,6 +112,49 @@ def curves_valid(embedding: RBFEmbedding, weights: np.ndarray, blocked: np.ndarr
     return ok.reshape(k, b)
 
 
+def curves_spans(embedding: RBFEmbedding, weights: np.ndarray, blocked: np.ndarray, soft: np.ndarray,
+                 check_spacing: float = 0.1, dense_points: int = 200, output_points: int = 32,
+                 min_visible: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Check curves that may run on out of the known free space: cut there instead of rejected.
+
+    Weights ``(K, B, 2M)`` of curves in K grids ``(K, H, W)`` bool blocked, of which ``soft``
+    ``(K, H, W)`` bool are cells a curve may leave through (unknown cells, beyond the map: not
+    known to be walls) -> ``ok`` ``(K, B)`` bool and ``spans`` ``(K, B, 2)`` tau: a curve is valid
+    if it touches no blocked cell outside ``soft`` (nor leaves its grid) and its longest part in free
+    cells covers at least ``min_visible`` of its tau; that part, ``[tau_a, tau_b]``, is what is
+    kept. Checked at sub-cell spacing, as :func:`curves_valid`, and exactly at ``output_points``
+    evenly spaced tau over the kept part (the points a caller outputs). A curve wholly in free
+    cells is valid exactly where :func:`curves_valid` says so, with the span ``[0, 1]``.
+    """
+    min_visible = MIN_VISIBLE if min_visible is None else min_visible
+    k, b, d = weights.shape
+    flat = weights.reshape(k * b, d)
+    owner = np.repeat(np.arange(k), b)
+    padded = np.pad(blocked, ((0, 0), (1, 1), (1, 1)), constant_values=True)  # outside the window = blocked
+    hard = np.pad(blocked & ~soft, ((0, 0), (1, 1), (1, 1)), constant_values=True)
+    spans = np.tile(np.array([0.0, 1.0]), (k * b, 1))
+    ok = ~_blocked_any(embedding.evaluate(flat, PREPASS_POINTS), owner, hard)  # cheap pass: walls reject
+    idx = np.nonzero(ok)[0]
+    if len(idx):
+        for sub, pts in checked_points(embedding, flat[idx], check_spacing, dense_points):
+            rows = idx[sub]
+            wall = _blocked_points(pts.copy(), owner[rows], hard).any(axis=1)
+            free = ~_blocked_points(pts, owner[rows], padded)  # (R, C)
+            c = free.shape[1]
+            at = np.arange(c)
+            last_break = np.maximum.accumulate(np.where(free, -1, at[None]), axis=1)
+            run = np.where(free, at[None] - last_break, 0)  # length of the free run ending at each point
+            end = run.argmax(axis=1)
+            length = run[np.arange(len(rows)), end]
+            ok[rows] = ~wall & (length - 1 >= min_visible * (c - 1))
+            spans[rows] = np.stack([(end - length + 1) / max(c - 1, 1), end / max(c - 1, 1)], axis=1)
+        idx = idx[ok[idx]]
+    if len(idx):  # the output points themselves, exactly
+        pts = embedding.evaluate_spans(flat[idx], output_points, spans[idx])
+        ok[idx] = ~_blocked_any(pts, owner[idx], padded)
+    return ok.reshape(k, b), spans.reshape(k, b, 2)
+
+
 def _blocked_points(pts: np.ndarray, owner: np.ndarray, padded: np.ndarray) -> np.ndarray:
     """Tell which points of curves are blocked or outside their grids.
 
@@ -124,7 +176,8 @@ def _blocked_any(pts: np.ndarray, owner: np.ndarray, padded: np.ndarray) -> np.n
 
 def sample_windows(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, per_window: int | np.ndarray,
                    n_points: int = 50, max_attempts: int = 2000, check_spacing: float = 0.1,
-                   cancelled: Callable[[], bool] | None = None, give_up_after: float = GIVE_UP_AFTER) -> Samples:
+                   cancelled: Callable[[], bool] | None = None, give_up_after: float = GIVE_UP_AFTER,
+                   soft: np.ndarray | None = None) -> Samples:
     """Up to ``per_window`` valid candidates for each of K windows ``(K, H, W)`` bool blocked.
 
     ``per_window``: one number for every window, or ``(K,)``, one per window.
@@ -135,6 +188,10 @@ def sample_windows(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, p
     from the pooled acceptance so far (the first assumes ``PROBE_RATE``): few large rounds, not
     many small ones. ``cancelled()`` is asked before each round; when true, the loop stops with
     what it has.
+
+    ``soft`` ``(K, H, W)`` bool: blocked cells a curve may run on into (unknown, beyond the map);
+    such a curve is cut where it leaves the free cells (:func:`curves_spans`) and the result has
+    ``spans``. The proposals are still chosen (``settle_proposals``) by whole curves.
     """
     k = len(blocked)
     per_window = np.broadcast_to(np.asarray(per_window, dtype=np.intp), (k,))
@@ -150,6 +207,7 @@ def sample_windows(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, p
     valid = np.zeros(k, dtype=np.intp)
     kept_w: list[np.ndarray] = []
     kept_k: list[np.ndarray] = []
+    kept_s: list[np.ndarray] = []
     while cancelled is None or not cancelled():
         hopeless = (have == 0) & (drawn >= give_up_after * max_attempts)
         active = np.nonzero((have < per_window) & (drawn < budget) & ~hopeless)[0]
@@ -163,7 +221,10 @@ def sample_windows(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, p
                                      max_attempts):
             w = draws(group, b)  # (A, b, 2M) cells
             left = np.minimum(budget[group] - drawn[group], b)  # a window near its budget uses only what it has left
-            ok = curves_valid(embedding, w, blocked[group], check_spacing, output_points=n_points)
+            if soft is None:
+                ok = curves_valid(embedding, w, blocked[group], check_spacing, output_points=n_points)
+            else:
+                ok, sp = curves_spans(embedding, w, blocked[group], soft[group], check_spacing, output_points=n_points)
             ok &= np.arange(b)[None] < left[:, None]
             drawn[group] += left
             valid[group] += ok.sum(axis=1)
@@ -173,10 +234,13 @@ def sample_windows(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, p
             aa, bb = np.nonzero(take)
             kept_w.append(w[aa, bb])
             kept_k.append(group[aa])
+            if soft is not None:
+                kept_s.append(sp[aa, bb])
             have[group] += take.sum(axis=1)
     weights = np.concatenate(kept_w) if kept_w else np.zeros((0, 2 * embedding.n_basis))
     which = np.concatenate(kept_k) if kept_k else np.zeros(0, dtype=np.intp)
-    return Samples(weights, which, drawn, valid)
+    spans = None if soft is None else (np.concatenate(kept_s) if kept_s else np.zeros((0, 2)))
+    return Samples(weights, which, drawn, valid, spans)
 
 
 def settle_proposals(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, wanted: np.ndarray,

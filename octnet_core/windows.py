@@ -24,12 +24,14 @@ DEFAULT_CELL_SIZE = 0.25
 
 
 def resample_blocked(m: OccupancyMap, cell_size: float,
-                     occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD, unknown: bool = True) -> np.ndarray:
+                     occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD, unknown: bool = True,
+                     outside: bool = True) -> np.ndarray:
     """Resample a map's blocked cells conservatively to another cell size.
 
     ``(h, w)`` bool blocked grid at ``cell_size`` metres per cell, same origin and axes as ``m``:
     True where any part of the cell is blocked or unknown in ``m`` or lies outside it
-    (``unknown`` False: unknown cells count as free, occupied ones and the outside still block).
+    (``unknown`` False: unknown cells count as free, occupied ones and the outside still block;
+    ``outside`` False: the part of the last row and column beyond the map does not block).
     """
     if not (math.isfinite(cell_size) and cell_size > 0):
         raise ValueError(f"cell size must be a positive number of metres, got {cell_size}")
@@ -39,20 +41,20 @@ def resample_blocked(m: OccupancyMap, cell_size: float,
     h, w = max(1, math.ceil(hs / f - 1e-6)), max(1, math.ceil(ws / f - 1e-6))
     k = round(f)
     if k >= 1 and abs(f - k) <= 1e-6 * max(1.0, f):  # a whole number of source cells per model cell
-        return _blockwise_any(blocked, k, h, w)
-    return _summed_area_any(blocked, f, h, w)
+        return _blockwise_any(blocked, k, h, w, outside)
+    return _summed_area_any(blocked, f, h, w, outside)
 
 
-def _blockwise_any(blocked: np.ndarray, k: int, h: int, w: int) -> np.ndarray:
-    """Return ``(h, w)``: any blocked cell in each k x k block (beyond the map counts as blocked)."""
+def _blockwise_any(blocked: np.ndarray, k: int, h: int, w: int, outside: bool = True) -> np.ndarray:
+    """Return ``(h, w)``: any blocked cell in each k x k block (beyond the map counts as ``outside``)."""
     hs, ws = blocked.shape
-    padded = np.ones((h * k, w * k), dtype=bool)
+    padded = np.full((h * k, w * k), outside, dtype=bool)
     padded[:hs, :ws] = blocked[:h * k, :w * k]
     return padded.reshape(h, k, w, k).any(axis=(1, 3))
 
 
-def _summed_area_any(blocked: np.ndarray, f: float, h: int, w: int) -> np.ndarray:
-    """Return ``(h, w)``: any blocked source cell under each cell of ``f`` source cells (any f)."""
+def _summed_area_any(blocked: np.ndarray, f: float, h: int, w: int, outside: bool = True) -> np.ndarray:
+    """Return ``(h, w)``: any blocked source cell under each cell of ``f`` source cells (any f; outside: as given)."""
     hs, ws = blocked.shape
     # summed-area table: blocked count of any source rectangle in O(1), vectorised over all cells
     sat = np.zeros((hs + 1, ws + 1), dtype=np.int32)  # counts < 2**31 up to max_cells
@@ -72,7 +74,7 @@ def _summed_area_any(blocked: np.ndarray, f: float, h: int, w: int) -> np.ndarra
     outside_c = c1 > ws
     r1c, c1c = np.minimum(r1, hs), np.minimum(c1, ws)
     count = sat[r1c][:, c1c] - sat[r0][:, c1c] - sat[r1c][:, c0] + sat[r0][:, c0]
-    return (count > 0) | outside_r[:, None] | outside_c[None, :]
+    return (count > 0) | (outside & (outside_r[:, None] | outside_c[None, :]))
 
 
 def median_clearance(blocked: np.ndarray) -> float:
@@ -156,10 +158,10 @@ def tile(blocked: np.ndarray, size: int, stride: int, min_free_fraction: float =
     return Windows(views[keep].copy(), offsets[keep], float(cell_size))
 
 
-def _padded(blocked: np.ndarray, size: int) -> np.ndarray:
-    """Return a blocked grid ``(h, w)`` padded as blocked to at least ``size`` x ``size`` cells (far side)."""
+def _padded(blocked: np.ndarray, size: int, pad: bool = True) -> np.ndarray:
+    """Return a blocked grid ``(h, w)`` padded with ``pad`` to at least ``size`` x ``size`` cells (far side)."""
     h, w = blocked.shape
-    grid = np.ones((max(h, size), max(w, size)), dtype=bool)
+    grid = np.full((max(h, size), max(w, size)), pad, dtype=bool)
     grid[:h, :w] = blocked
     return grid
 
@@ -171,29 +173,30 @@ def _cut(grid: np.ndarray, offsets: np.ndarray, size: int) -> np.ndarray:
     return sliding_window_view(grid, (size, size))[offsets[:, 1], offsets[:, 0]]
 
 
-def inflate(blocked: np.ndarray, radius: float) -> np.ndarray:
+def inflate(blocked: np.ndarray, radius: float, border: bool = True) -> np.ndarray:
     """Return a blocked grid ``(H, W)`` bool with every cell within ``radius`` cells of a blocked one blocked too.
 
     Within: centre to centre (a disk), so a radius below one cell changes nothing; beyond the
-    grid counts as blocked. nav2's inflation, as a hard limit: a person is not a point.
+    grid counts as blocked (``border`` false: as free). nav2's inflation, as a hard limit: a
+    person is not a point.
     """
     r = int(math.floor(radius))
     if r < 1:
         return blocked
     yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
-    return ndimage.binary_dilation(blocked, xx ** 2 + yy ** 2 <= radius ** 2, border_value=1)
+    return ndimage.binary_dilation(blocked, xx ** 2 + yy ** 2 <= radius ** 2, border_value=int(border))
 
 
-def windows_like(grid: np.ndarray, windows: Windows) -> np.ndarray:
+def windows_like(grid: np.ndarray, windows: Windows, pad: bool = True) -> np.ndarray:
     """Return ``(K, S, S)`` bool: another blocked grid ``(h, w)`` cut into the same windows as ``windows``.
 
     The grid has the same cells as the one ``windows`` was cut from; padded as :func:`tile` pads
-    (beyond the grid blocked).
+    (beyond the grid blocked), or with ``pad``.
     """
     size = windows.blocked.shape[-1]
     if len(windows.offsets) == 0:
-        return windows.blocked.copy()
-    return _cut(_padded(grid, size), windows.offsets, size).copy()
+        return windows.blocked.copy() if pad else np.zeros_like(windows.blocked)
+    return _cut(_padded(grid, size, pad), windows.offsets, size).copy()
 
 
 def free_shares(windows: Windows) -> np.ndarray:

@@ -91,6 +91,23 @@ def test_generate_on_a_map_with_unknown_cells_reads_them_both_ways_unless_told(t
     assert not (got["on"].shape == got["off"].shape and np.allclose(got["on"], got["off"]))
 
 
+def test_generate_cuts_paths_at_unknown_unless_told(trained, dataset, tmp_path):
+    """``--cut-at-unknown off`` rejects the paths that run on into unknown cells; on, they are cut there."""
+    src = read_map(dataset / "occtraj_synthetic10_map.txt")
+    data = src.data.copy()
+    data[:, 25:][data[:, 25:] < 65] = -1  # the right part of the free space, unknown
+    m = OccupancyMap(data, 0.25, (0.0, 0.0, 0.0), "c")
+    write_map_server_yaml(m, tmp_path / "c.yaml")
+    got = {}
+    for flag in ("on", "off"):
+        out = tmp_path / f"{flag}.json"
+        assert main(["generate", "--model", str(trained), "--map", str(tmp_path / "c.yaml"), "--num", "5",
+                     "--cut-at-unknown", flag, "--unknown-as-open", "off", "--out", str(out)]) == 0
+        got[flag] = np.asarray(json.loads(out.read_text())["maps"]["c.yaml"]["trajectories"])
+        assert not len(got[flag]) or not m.cells_blocked(m.world_to_grid(got[flag])).any()
+    assert len(got["on"]) and not (got["on"].shape == got["off"].shape and np.allclose(got["on"], got["off"]))
+
+
 def test_evaluate_prints_a_markdown_table(trained, dataset, capsys):
     rc = main(["evaluate", "--model", str(trained), "--dataset", str(dataset), "--ids", str(dataset / "val.txt"),
                "--num", "5", "--points", "10", "--methods", "octnet,nearest-map,floor"])
