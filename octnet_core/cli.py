@@ -347,7 +347,8 @@ def _tiled(model, m, key: str, args):
     # the routes the node publishes (window samples joined across windows, at most max_paths)
     return (Generation(p.paths, p.attempts, p.valid, 0),
             {"windows": p.n_windows, "cell_size": p.cell_size, "per_window": args.per_window,
-             "window_samples": len(p.trajectories), "routes": p.n_routes, "windows_read_both": p.n_read_both})
+             "window_samples": len(p.trajectories), "routes": p.n_routes, "windows_read_both": p.n_read_both,
+             "samples_cut_at_unknown": p.n_cut})
 
 
 # --- evaluate ---------------------------------------------------------------------------------
@@ -432,7 +433,7 @@ def cmd_evaluate_tracks(args) -> int:
         # as the node: the published paths (routes) and the heat map of every valid sample
         paths, samples, weights = p.paths, list(p.trajectories), p.weights
         note = (f"{p.n_windows} windows of {p.cell_size:g} m cells, {len(samples)} samples, {p.n_routes} routes, "
-                f"{p.n_read_both} windows with unknown cells read both ways")
+                f"{p.n_read_both} windows with unknown cells read both ways, {p.n_cut} samples cut at unknown space")
         if observed:
             note += f", {len(observed)} observed tracks ({p.n_observed} runs through windows)"
     except NoFreeSpaceError as e:

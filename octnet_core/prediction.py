@@ -126,6 +126,7 @@ class Prediction:
     weights: np.ndarray | None = None  # (K,) each trajectory's weight in the heat map (None: all 1)
     n_observed: int = 0  # of the trajectories, runs of observed tracks (the last ones)
     n_read_both: int = 0  # windows whose unknown cells were also read as open (unknown_as_open)
+    n_cut: int = 0  # samples cut where they ran on into unknown space or off the map (cut_at_unknown)
 
 
 def samples_per_window(win, mean: int) -> np.ndarray:
@@ -204,8 +205,9 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     routes = join_routes(list(world), s.route_join_distance, s.max_route_length, window=which,
                          open_ends=open_ends)
     keep = representative(routes, s.max_paths, seed=0 if seed is None else seed)
+    n_cut = 0 if r.spans is None else int(((r.spans[:, 0] > 0) | (r.spans[:, 1] < 1)).sum())
     return Prediction(world, which, r.attempts, r.n_valid, len(win.offsets), 1000 * (time.perf_counter() - t0),
-                      cell, [routes[i] for i in keep], len(routes), weights, n_obs, n_read_both)
+                      cell, [routes[i] for i in keep], len(routes), weights, n_obs, n_read_both, n_cut)
 
 
 def _leavable(m: OccupancyMap, grid: np.ndarray, win, walkable: np.ndarray, cell: float,

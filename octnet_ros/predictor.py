@@ -353,7 +353,8 @@ class Predictor(Node):
             f"{p.valid}/{p.attempts} accepted/attempted, {len(observed)} finished tracks learnt from, "
             f"{p.n_read_both} windows with unknown cells read both ways, seed {seed}, "
             f"{p.ms:.0f} ms "
-            f"(received -> published {1000 * (time.perf_counter() - received):.0f} ms)")
+            f"(received -> published {1000 * (time.perf_counter() - received):.0f} ms), "
+            f"{p.n_cut} samples cut at unknown space")
 
     def _publish_paths(self, trajs: list[np.ndarray], frame: str, stamp) -> None:
         """One nav_msgs/Path per ``(P_i, 2)`` trajectory (metres), all with ``stamp``."""

@@ -103,7 +103,9 @@ def test_generate_cuts_paths_at_unknown_unless_told(trained, dataset, tmp_path):
         out = tmp_path / f"{flag}.json"
         assert main(["generate", "--model", str(trained), "--map", str(tmp_path / "c.yaml"), "--num", "5",
                      "--cut-at-unknown", flag, "--unknown-as-open", "off", "--out", str(out)]) == 0
-        got[flag] = np.asarray(json.loads(out.read_text())["maps"]["c.yaml"]["trajectories"])
+        data = json.loads(out.read_text())["maps"]["c.yaml"]
+        got[flag] = np.asarray(data["trajectories"])
+        assert (data["samples_cut_at_unknown"] > 0) == (flag == "on"), data
         assert not len(got[flag]) or not m.cells_blocked(m.world_to_grid(got[flag])).any()
     assert len(got["on"]) and not (got["on"].shape == got["off"].shape and np.allclose(got["on"], got["off"]))
 

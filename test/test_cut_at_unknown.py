@@ -79,7 +79,8 @@ def test_predict_cuts_paths_at_unknown_and_never_enters_it(tiny_model):
         assert not blocked[cells[..., 1].clip(0, 39), cells[..., 0].clip(0, 39)].any()  # free cells only
     ends = np.concatenate([on.trajectories[:, 0, 0], on.trajectories[:, -1, 0]])
     assert (ends > 27.0 * 0.25).any()  # some run up to the unknown end and are cut there
-    assert on.attempts < off.attempts or len(on.trajectories) > len(off.trajectories)  # fewer rejected
+    assert len(on.trajectories) > len(off.trajectories)  # fewer rejected
+    assert 0 < on.n_cut <= len(on.trajectories) and off.n_cut == 0
 
 
 def test_a_closed_map_predicts_the_same_either_way(tiny_model):
@@ -91,3 +92,4 @@ def test_a_closed_map_predicts_the_same_either_way(tiny_model):
     a = predict(tiny_model, m, PredictionSettings(**kw), seed=3)
     b = predict(tiny_model, m, PredictionSettings(cut_at_unknown=False, **kw), seed=3)
     assert len(a.trajectories) and np.array_equal(a.trajectories, b.trajectories)
+    assert a.n_cut == b.n_cut == 0
