@@ -153,14 +153,14 @@ def cmd_train(args) -> int:
     train = load_environments(args.dataset, ids) if args.dataset else []
     val = load_environments(args.dataset, val_ids) if val_ids else None
     if args.zoom:
-        train += _zoomed_environments(args.zoom, config.seed, train, log)
+        train += _zoomed_environments(args.zoom, config.seed, train, log, args.zoom_windows)
     train += _scene_environments(args, train[0].map.shape if train else (40, 40), log)
     progress = not args.quiet and sys.stderr.isatty()
     model = entry.fit_function(train, val, config, progress=progress, log=log,
                                checkpoint=args.out if args.checkpoint else None)
     model.info["method"] = method
     if args.zoom:
-        model.info["zoom"] = {"factors": args.zoom, "seed": config.seed}
+        model.info["zoom"] = {"factors": args.zoom, "seed": config.seed, "windows_per_map": args.zoom_windows}
     if args.scene:
         model.info["scenes"] = [{"map": m, "tracks": t, "split": args.scene_split, "cell_size": args.scene_cell_size}
                                 for m, t in args.scene]
@@ -189,12 +189,12 @@ def _scene_environments(args, shape: tuple[int, int], log) -> list:
     return out
 
 
-def _zoomed_environments(factors: list[int], seed: int, train: list, log) -> list:
-    """Return one window of every training map drawn larger (``--zoom``; :func:`.scenes.zoomed_environments`)."""
+def _zoomed_environments(factors: list[int], seed: int, train: list, log, per_map: int = 1) -> list:
+    """Return ``per_map`` windows of each training map, larger (``--zoom``; :func:`.scenes.zoomed_environments`)."""
     from .scenes import zoomed_environments
 
     shape = train[0].map.shape
-    envs = zoomed_environments(train, tuple(factors), seed, shape[0])
+    envs = zoomed_environments(train, tuple(factors), seed, shape[0], per_map=per_map)
     log(f"zoom: {len(envs)} windows of the {len(train)} maps drawn {'/'.join(map(str, factors))} times larger")
     return envs
 
@@ -686,6 +686,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also train on one window of every --dataset map drawn F times larger (each map cell F x F "
                         "model cells; F drawn per map from the factors given, whole numbers >= 2): corridors and "
                         "open spaces as wide as a real building's at the node's cell size")
+    t.add_argument("--zoom-windows", type=_positive_int, default=1, metavar="N",
+                   help="with --zoom: N windows of every map drawn larger, each at its own factor (default 1)")
     t.add_argument("--val-ids", help="file of validation map ids (validation NLL per epoch; never trained on)")
     t.add_argument("--method", choices=TRAINABLE,
                    help="what to train (default: octnet-normal, or octnet-DIST with --dist)")

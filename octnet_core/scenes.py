@@ -81,29 +81,36 @@ def check_zoom_factors(factors) -> tuple[int, ...]:
 
 def zoomed_environments(envs: list[Environment], factors: tuple[int, ...], seed: int = 0, size: int = 40,
                         stride: int = 10, min_length: float = 8.0, min_trajectories: int = 3,
-                        min_points: int = 4) -> list[Environment]:
-    """Return one window of each map drawn larger: ``size`` x ``size`` cells of a map zoomed by a factor of ``factors``.
+                        min_points: int = 4, per_map: int = 1) -> list[Environment]:
+    """Return windows of each map drawn larger: ``size`` x ``size`` cells of a map zoomed by a factor of ``factors``.
 
-    Each map (trajectories in its cells) is zoomed by a factor drawn at random from ``factors``
-    (whole numbers >= 2: each map cell becomes f x f model cells), tiled every ``stride`` cells,
-    and one of the windows with at least ``min_trajectories`` track runs (as :func:`scene_environments`
-    keeps them) is drawn at random (uniformly among them); a map with none gives nothing. Ids ``<id>#x<f>:<col>,<row>``:
-    the map's own id before ``#``, so the feature floor counts it as the same source map.
+    ``per_map`` times for each map (trajectories in its cells): the map is zoomed by a factor drawn
+    at random from ``factors`` (whole numbers >= 2: each map cell becomes f x f model cells), tiled
+    every ``stride`` cells, and one of the windows with at least ``min_trajectories`` track runs
+    (as :func:`scene_environments` keeps them) not drawn before is drawn at random (uniformly among
+    them); a map with none gives nothing. Ids ``<id>#x<f>:<col>,<row>``: the map's own id before
+    ``#``, so the feature floor counts it as the same source map.
     """
     factors = np.asarray(check_zoom_factors(factors))
     rng = np.random.default_rng(seed)
     out = []
     for e in envs:
-        f = int(rng.choice(factors))
         m = OccupancyMap(e.map.data, 1.0, (0.0, 0.0, 0.0), e.id)  # a map cell as the unit of length
-        win = windows_for_map(m, 1.0 / f, size, stride, 0.0)
-        for i in rng.permutation(len(win.offsets)):  # the windows in random order; the first that has enough runs
-            one = Windows(win.blocked[i:i + 1], win.offsets[i:i + 1], win.cell_size)
-            runs = window_runs(m, one, e.trajectories, min_length, min_points)[0]
-            if len(runs) >= min_trajectories:
+        taken: set[str] = set()
+        for _ in range(per_map):
+            f = int(rng.choice(factors))
+            win = windows_for_map(m, 1.0 / f, size, stride, 0.0)
+            for i in rng.permutation(len(win.offsets)):  # the windows in random order; the first with enough runs
                 c, r = win.offsets[i]
-                out.append(_window_environment(win.blocked[i], 1.0, f"{e.id}#x{f}:{c},{r}", runs))
-                break
+                key = f"{e.id}#x{f}:{c},{r}"
+                if key in taken:
+                    continue
+                one = Windows(win.blocked[i:i + 1], win.offsets[i:i + 1], win.cell_size)
+                runs = window_runs(m, one, e.trajectories, min_length, min_points)[0]
+                if len(runs) >= min_trajectories:
+                    out.append(_window_environment(win.blocked[i], 1.0, key, runs))
+                    taken.add(key)
+                    break
     return out
 
 

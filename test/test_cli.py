@@ -300,7 +300,7 @@ def test_train_with_zoom_adds_one_larger_window_per_map_as_a_reference(dataset, 
     assert main(["train", "--method", "nearest-map", "--dataset", str(dataset), "--ids", str(dataset / "train.txt"),
                  "--zoom", "2", "3", "--out", str(out), "--quiet"]) == 0
     meta = json.loads(out.with_suffix(".json").read_text())
-    assert meta["info"]["zoom"] == {"factors": [2, 3], "seed": 0}
+    assert meta["info"]["zoom"] == {"factors": [2, 3], "seed": 0, "windows_per_map": 1}
     from octnet_core.methods import load_model
 
     ids = load_model(out).reference_ids

@@ -27,6 +27,17 @@ def test_a_zoomed_window_is_the_map_drawn_larger_with_its_trajectories(synthetic
     assert [e.id for e in zoomed_environments(envs, (2, 3), seed=0)] == [e.id for e in out]
 
 
+def test_several_zoomed_windows_per_map_are_distinct(synthetic_envs):
+    envs = synthetic_envs[:6]
+    one = zoomed_environments(envs, (2, 3), seed=0)
+    two = zoomed_environments(envs, (2, 3), seed=0, per_map=2)
+    ids = [e.id for e in two]
+    assert len(set(ids)) == len(ids) > len(one)  # more windows, none twice
+    sources = [i.split("#")[0] for i in ids]
+    assert max(sources.count(s) for s in set(sources)) == 2 and all(len(e.trajectories) >= 3 for e in two)
+    assert ids[0] == one[0].id  # the first map's first window is drawn as with one per map
+
+
 def test_zoom_factors_must_be_whole_numbers_of_at_least_two(synthetic_envs):
     for bad in ((), (1,), (2.5,)):
         with pytest.raises(ValueError, match="zoom factors"):
