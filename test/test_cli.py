@@ -72,42 +72,42 @@ def test_generate_on_a_yaml_map_gives_metres_in_the_map_frame(trained, dataset, 
     assert not read_map(tmp_path / "y.yaml").cells_blocked(m.world_to_grid(t)).any()
 
 
+def _generate_on_and_off(trained, tmp_path, m: OccupancyMap, flag: str, *extra: str) -> dict:
+    """Run ``octnet generate --map`` on ``m`` with ``flag`` on and off -> {"on"|"off": the map's JSON, as arrays}."""
+    write_map_server_yaml(m, tmp_path / f"{m.name}.yaml")
+    got = {}
+    for value in ("on", "off"):
+        out = tmp_path / f"{value}.json"
+        assert main(["generate", "--model", str(trained), "--map", str(tmp_path / f"{m.name}.yaml"), "--num", "5",
+                     flag, value, *extra, "--out", str(out)]) == 0
+        data = json.loads(out.read_text())["maps"][f"{m.name}.yaml"]
+        data["trajectories"] = np.asarray(data["trajectories"])
+        t = data["trajectories"]
+        assert not len(t) or not m.cells_blocked(m.world_to_grid(t)).any()  # never into unknown cells or walls
+        got[value] = data
+    a, b = got["on"]["trajectories"], got["off"]["trajectories"]
+    assert not (a.shape == b.shape and np.allclose(a, b))  # the flag reaches the prediction
+    return got
+
+
 def test_generate_on_a_map_with_unknown_cells_reads_them_both_ways_unless_told(trained, dataset, tmp_path):
     """``--unknown-as-open off`` reads unknown cells as walls only: another prior; neither walks into them."""
-    src = read_map(dataset / "occtraj_synthetic10_map.txt")
-    data = src.data.copy()
+    data = read_map(dataset / "occtraj_synthetic10_map.txt").data.copy()
     data[:10][data[:10] >= 65] = -1  # the lower wall, unknown
-    m = OccupancyMap(data, 0.25, (0.0, 0.0, 0.0), "u")
-    write_map_server_yaml(m, tmp_path / "u.yaml")
-    got = {}
-    for flag in ("on", "off"):
-        out = tmp_path / f"{flag}.json"
-        assert main(["generate", "--model", str(trained), "--map", str(tmp_path / "u.yaml"), "--num", "5",
-                     "--unknown-as-open", flag, "--out", str(out)]) == 0
-        data = json.loads(out.read_text())["maps"]["u.yaml"]
-        got[flag] = np.asarray(data["trajectories"])
-        assert (data["windows_read_both"] > 0) == (flag == "on"), data
-        assert len(got[flag]) and not read_map(tmp_path / "u.yaml").cells_blocked(m.world_to_grid(got[flag])).any()
-    assert not (got["on"].shape == got["off"].shape and np.allclose(got["on"], got["off"]))
+    got = _generate_on_and_off(trained, tmp_path, OccupancyMap(data, 0.25, (0.0, 0.0, 0.0), "u"), "--unknown-as-open")
+    for value, d in got.items():
+        assert len(d["trajectories"]) and (d["windows_read_both"] > 0) == (value == "on"), d
 
 
 def test_generate_cuts_paths_at_unknown_unless_told(trained, dataset, tmp_path):
     """``--cut-at-unknown off`` rejects the paths that run on into unknown cells; on, they are cut there."""
-    src = read_map(dataset / "occtraj_synthetic10_map.txt")
-    data = src.data.copy()
+    data = read_map(dataset / "occtraj_synthetic10_map.txt").data.copy()
     data[:, 25:][data[:, 25:] < 65] = -1  # the right part of the free space, unknown
-    m = OccupancyMap(data, 0.25, (0.0, 0.0, 0.0), "c")
-    write_map_server_yaml(m, tmp_path / "c.yaml")
-    got = {}
-    for flag in ("on", "off"):
-        out = tmp_path / f"{flag}.json"
-        assert main(["generate", "--model", str(trained), "--map", str(tmp_path / "c.yaml"), "--num", "5",
-                     "--cut-at-unknown", flag, "--unknown-as-open", "off", "--out", str(out)]) == 0
-        data = json.loads(out.read_text())["maps"]["c.yaml"]
-        got[flag] = np.asarray(data["trajectories"])
-        assert (data["samples_cut_at_unknown"] > 0) == (flag == "on"), data
-        assert not len(got[flag]) or not m.cells_blocked(m.world_to_grid(got[flag])).any()
-    assert len(got["on"]) and not (got["on"].shape == got["off"].shape and np.allclose(got["on"], got["off"]))
+    got = _generate_on_and_off(trained, tmp_path, OccupancyMap(data, 0.25, (0.0, 0.0, 0.0), "c"), "--cut-at-unknown",
+                               "--unknown-as-open", "off")
+    assert len(got["on"]["trajectories"])
+    for value, d in got.items():
+        assert (d["samples_cut_at_unknown"] > 0) == (value == "on"), d
 
 
 def test_evaluate_prints_a_markdown_table(trained, dataset, capsys):
