@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
+from scipy import ndimage
 
 from .errors import OctnetError
 from .interface import Draws, TrajectoryModel
@@ -215,12 +216,14 @@ def _leavable(m: OccupancyMap, grid: np.ndarray, win, walkable: np.ndarray, cell
     """Return ``(K, S, S)`` bool: the windows' blocked cells a path may run on into (None: there are none).
 
     Unknown cells and beyond the map, with the body radius about them; not the cells near an
-    occupied one.
+    occupied one. None also where no such cell touches a free one (a closed map): a curve cannot
+    reach them without touching a wall first, so the whole-curve check says the same, faster.
     """
     occupied = resample_blocked(m, cell, s.occupied_threshold, unknown=False, outside=False)
     walls = inflate(occupied, s.body_radius / cell, border=False) if s.body_radius > 0 else occupied
     soft = walkable & ~windows_like(walls, win, pad=False)
-    return soft if soft.any() else None
+    near_free = ndimage.binary_dilation(~walkable, np.ones((1, 3, 3), bool))  # (K, S, S): free or next to it
+    return soft if (soft & near_free).any() else None
 
 
 def _averaging(model: TrajectoryModel, s: PredictionSettings) -> str | None:
