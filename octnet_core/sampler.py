@@ -26,6 +26,7 @@ GIVE_UP_AFTER = 0.25  # a window with nothing valid after this share of its atte
 OVERDRAW = 1.15  # a round draws this many times what the expected acceptance needs
 PROPOSAL_PROBE = 64  # candidates drawn from each of a model's two proposals to pick one (settle_proposals)
 PROPOSAL_MIN_RATE = 1 / 16  # below this probe acceptance a proposal counts as failing in a window
+DENSE_CHUNK = 2048  # candidates whose dense points are checked at once by curves_spans
 MIN_VISIBLE = 0.25  # a curve cut where it leaves the known free space keeps at least this share of its tau
 #                    (0.1, 0.5, 0.75 measured level on the real scenes' reference halves: docs/RESULTS.md)
 PRIOR_DRAWS = 64  # a window's acceptance is estimated as if it had drawn this many more at the pooled rate
@@ -135,20 +136,22 @@ def curves_spans(embedding: RBFEmbedding, weights: np.ndarray, blocked: np.ndarr
     spans = np.tile(np.array([0.0, 1.0]), (k * b, 1))
     ok = ~_blocked_any(embedding.evaluate(flat, PREPASS_POINTS), owner, hard)  # cheap pass: walls reject
     idx = np.nonzero(ok)[0]
-    if len(idx):
-        for sub, pts in checked_points(embedding, flat[idx], check_spacing, dense_points):
-            rows = idx[sub]
-            wall = _blocked_points(pts.copy(), owner[rows], hard).any(axis=1)
-            free = ~_blocked_points(pts, owner[rows], padded)  # (R, C)
+    for start in range(0, len(idx), DENSE_CHUNK):  # chunks bound the dense points' memory
+        part = idx[start:start + DENSE_CHUNK]
+        for sub, pts in checked_points(embedding, flat[part], check_spacing, dense_points):
+            rows = part[sub]
+            cells = _cell_index(pts, owner[rows], padded.shape)  # (R, C)
+            wall = hard.reshape(-1)[cells].any(axis=1)
+            free = ~padded.reshape(-1)[cells]
             c = free.shape[1]
-            at = np.arange(c)
-            last_break = np.maximum.accumulate(np.where(free, -1, at[None]), axis=1)
-            run = np.where(free, at[None] - last_break, 0)  # length of the free run ending at each point
+            at = np.arange(c, dtype=np.int32)
+            last_break = np.maximum.accumulate(np.where(free, np.int32(-1), at[None]), axis=1)
+            run = np.where(free, at[None] - last_break, np.int32(0))  # length of the free run ending at each point
             end = run.argmax(axis=1)
             length = run[np.arange(len(rows)), end]
             ok[rows] = ~wall & (length - 1 >= min_visible * (c - 1))
             spans[rows] = np.stack([(end - length + 1) / max(c - 1, 1), end / max(c - 1, 1)], axis=1)
-        idx = idx[ok[idx]]
+    idx = idx[ok[idx]]
     if len(idx):  # the output points themselves, exactly
         pts = embedding.evaluate_spans(flat[idx], output_points, spans[idx])
         ok[idx] = ~_blocked_any(pts, owner[idx], padded)
@@ -161,12 +164,17 @@ def _blocked_points(pts: np.ndarray, owner: np.ndarray, padded: np.ndarray) -> n
     Points ``(B, C, 2)`` (cells; overwritten) of curves in grids ``padded[owner]`` (each grid
     with a one-cell blocked border) -> ``(B, C)``: the point is blocked or outside its grid.
     """
-    hp, wp = padded.shape[1:]
+    return padded.reshape(-1)[_cell_index(pts, owner, padded.shape)]
+
+
+def _cell_index(pts: np.ndarray, owner: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
+    """Return flat indices ``(B, C)`` into grids of ``shape`` (K, H + 2, W + 2) of points ``(B, C, 2)`` (changed)."""
+    hp, wp = shape[1:]
     np.nan_to_num(pts, copy=False, nan=-1.0, posinf=-1.0, neginf=-1.0)  # non-finite: outside
     np.floor(pts, out=pts)
     col = np.clip(pts[..., 0], -1, wp - 2).astype(np.intp) + 1  # anything outside lands on the border
     row = np.clip(pts[..., 1], -1, hp - 2).astype(np.intp) + 1
-    return padded.reshape(-1)[(owner[:, None] * hp + row) * wp + col]
+    return (owner[:, None] * hp + row) * wp + col
 
 
 def _blocked_any(pts: np.ndarray, owner: np.ndarray, padded: np.ndarray) -> np.ndarray:
