@@ -317,14 +317,16 @@ def cmd_generate(args) -> int:
     return 0
 
 
-def _tiled_symmetry(args) -> dict:
+def _tiled_settings(args) -> dict:
     """Return a tiled prediction's symmetry and unknown-cell settings: the flags where given, else the node's."""
     from .prediction import PredictionSettings
 
     node = PredictionSettings()
-    return {"symmetry_average": node.symmetry_average if args.symmetry_average is None else args.symmetry_average,
-            "unknown_as_open": node.unknown_as_open if args.unknown_as_open is None else args.unknown_as_open == "on",
-            "cut_at_unknown": node.cut_at_unknown if args.cut_at_unknown is None else args.cut_at_unknown == "on"}
+    out = {"symmetry_average": node.symmetry_average if args.symmetry_average is None else args.symmetry_average}
+    for name in ("unknown_as_open", "cut_at_unknown"):  # on|off flags of the same names
+        flag = getattr(args, name)
+        out[name] = getattr(node, name) if flag is None else flag == "on"
+    return out
 
 
 def _tiled(model, m, key: str, args):
@@ -337,7 +339,7 @@ def _tiled(model, m, key: str, args):
                                       points_per_trajectory=args.points, body_radius=args.body_radius,
                                       max_attempts=args.max_attempts or PredictionSettings().max_attempts,
                                       temperature=args.temperature or 0.0,
-                                      **_tiled_symmetry(args))
+                                      **_tiled_settings(args))
     except ValueError as e:
         raise OctnetError(str(e)) from None
     try:
@@ -427,7 +429,7 @@ def cmd_evaluate_tracks(args) -> int:
     reference = [t.xy for t in read_tracks(args.tracks, other)] if other else None
     model, method = _model_for(args.method, args.model, args.symmetry_search, args.symmetry_average)
     observed = _observed_tracks(args)
-    settings = PredictionSettings(**_tiled_symmetry(args))
+    settings = PredictionSettings(**_tiled_settings(args))
     try:
         p = predict(model, m, settings, args.seed, observed=observed)
         # as the node: the published paths (routes) and the heat map of every valid sample

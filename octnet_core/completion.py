@@ -502,7 +502,7 @@ def _posterior_curves(emb, frame: MapFrame, p: _Prepared, bb: np.ndarray, prob: 
         w[:, sl] += var[bb, q_f][:, sl] * np.einsum("dnm,dn->dm", ph, gain)
     start = t_last[bb, h_f, q_f][:, None]
     taus = start + (1.0 - start) * np.linspace(0.0, 1.0, CURVE_POINTS)[None]
-    return frame.to_world(_evaluate_at(emb, w, taus) + p.offsets[bb, None, :])
+    return frame.to_world(emb.evaluate(w, taus) + p.offsets[bb, None, :])
 
 
 def _grid_taus(p: "_Prepared", q: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -577,13 +577,6 @@ def backward(low: np.ndarray, b: np.ndarray) -> np.ndarray:
     return x
 
 
-def _evaluate_at(emb, w: np.ndarray, taus: np.ndarray) -> np.ndarray:
-    """Curves of weights ``(D, 2M)`` at their own tau ``(D, C)`` -> ``(D, C, 2)`` cells."""
-    m = emb.n_basis
-    k = emb.basis(taus.reshape(-1)).reshape(*taus.shape, m)  # (D, C, M)
-    return np.stack([np.einsum("dcm,dm->dc", k, w[:, :m]), np.einsum("dcm,dm->dc", k, w[:, m:])], axis=-1)
-
-
 def walk(curves: np.ndarray, start: np.ndarray, speed: np.ndarray, times: np.ndarray) -> np.ndarray:
     """Walk curves at given speeds from a given start.
 
@@ -649,7 +642,7 @@ def prior_completions(model, frame: MapFrame, observations: list[Observation],
             order = np.argsort(dist[np.arange(len(rows)), near])[:s.conditioned_per_track]
             start = near[order, None] / 99.0  # the tau of the nearest point, followed to the curve's end
             taus = start + (1.0 - start) * np.linspace(0.0, 1.0, CURVE_POINTS)[None]
-            curves = frame.to_world(_evaluate_at(model.embedding, r.weights[rows[order]], taus)
+            curves = frame.to_world(model.embedding.evaluate(r.weights[rows[order]], taus)
                                     + p.offsets[k][None, None, :])
             poses = walk(curves, np.repeat(p.last[k][None], len(order), 0), np.full(len(order), p.speed[k]), times)
             bad = frame.first_blocked(poses, p.tolerance[k])

@@ -67,23 +67,17 @@ class RBFEmbedding:
     def evaluate(self, weights: np.ndarray, n_points: int | np.ndarray) -> np.ndarray:
         """Evaluate curves from their weights.
 
-        ``(B, 2M)`` weights -> ``(B, P, 2)`` points at ``n_points`` evenly spaced tau, or at the
-        given tau array.
+        ``(B, 2M)`` weights -> ``(B, P, 2)`` points at ``n_points`` evenly spaced tau, at the
+        given tau array ``(P,)``, or at each curve's own tau ``(B, P)``.
         """
-        tau = np.linspace(0.0, 1.0, n_points) if np.isscalar(n_points) else np.asarray(n_points)
+        tau = np.linspace(0.0, 1.0, n_points) if np.isscalar(n_points) else np.asarray(n_points, dtype=np.float64)
+        w = np.asarray(weights, dtype=np.float64)
+        m = self.n_basis
+        if tau.ndim == 2:  # a tau row per curve
+            k = self.basis(tau.reshape(-1)).reshape(*tau.shape, m)  # (B, P, M)
+            return np.stack([np.einsum("bpm,bm->bp", k, w[:, :m]), np.einsum("bpm,bm->bp", k, w[:, m:])], axis=-1)
         k = self.basis(tau)  # (P, M)
-        w = np.asarray(weights, dtype=np.float64)
-        m = self.n_basis
         return np.stack([w[:, :m] @ k.T, w[:, m:] @ k.T], axis=-1)
-
-    def evaluate_spans(self, weights: np.ndarray, n_points: int, spans: np.ndarray) -> np.ndarray:
-        """``(B, 2M)`` weights and ``(B, 2)`` tau spans -> ``(B, n_points, 2)``: evenly spaced tau over each span."""
-        spans = np.asarray(spans, dtype=np.float64)
-        tau = spans[:, :1] + (spans[:, 1:] - spans[:, :1]) * np.linspace(0.0, 1.0, n_points)[None]  # (B, P)
-        k = self.basis(tau.reshape(-1)).reshape(*tau.shape, self.n_basis)  # (B, P, M)
-        w = np.asarray(weights, dtype=np.float64)
-        m = self.n_basis
-        return np.stack([np.einsum("bpm,bm->bp", k, w[:, :m]), np.einsum("bpm,bm->bp", k, w[:, m:])], axis=-1)
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -192,7 +192,7 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
         else s.trajectories_per_window
     # a sample must keep body_radius clear of blocked cells; the features see the map itself
     walkable = windows_like(inflate(grid, s.body_radius / cell), win) if s.body_radius > 0 else win.blocked
-    soft = _leavable(m, grid, win, walkable, cell, s) if s.cut_at_unknown else None
+    soft = _leavable(m, win, walkable, cell, s) if s.cut_at_unknown else None
     r = sample_windows(draws, model.embedding, walkable, per_window, s.points_per_trajectory,
                        s.max_attempts, cancelled=cancelled, soft=soft)
     n = s.points_per_trajectory
@@ -211,8 +211,7 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
                       cell, [routes[i] for i in keep], len(routes), weights, n_obs, n_read_both, n_cut)
 
 
-def _leavable(m: OccupancyMap, grid: np.ndarray, win, walkable: np.ndarray, cell: float,
-              s: PredictionSettings) -> np.ndarray | None:
+def _leavable(m: OccupancyMap, win, walkable: np.ndarray, cell: float, s: PredictionSettings) -> np.ndarray | None:
     """Return ``(K, S, S)`` bool: the windows' blocked cells a path may run on into (None: there are none).
 
     Unknown cells and beyond the map, with the body radius about them; not the cells near an

@@ -51,7 +51,7 @@ class Samples:
         """``(S, n_points, 2)`` cells: each kept curve at evenly spaced tau over its kept part."""
         if self.spans is None:
             return embedding.evaluate(self.weights, n_points)
-        return embedding.evaluate_spans(self.weights, n_points, self.spans)
+        return embedding.evaluate(self.weights, span_taus(self.spans, n_points))
 
     @property
     def attempts(self) -> int:
@@ -60,6 +60,12 @@ class Samples:
     @property
     def n_valid(self) -> int:
         return int(self.valid.sum())
+
+
+def span_taus(spans: np.ndarray, n_points: int) -> np.ndarray:
+    """Return ``(B, n_points)`` evenly spaced tau over each of ``(B, 2)`` spans ``[tau_a, tau_b]``."""
+    spans = np.asarray(spans, dtype=np.float64)
+    return spans[:, :1] + (spans[:, 1:] - spans[:, :1]) * np.linspace(0.0, 1.0, n_points)[None]
 
 
 def checked_points(embedding: RBFEmbedding, weights: np.ndarray, check_spacing: float = 0.1,
@@ -153,7 +159,7 @@ def curves_spans(embedding: RBFEmbedding, weights: np.ndarray, blocked: np.ndarr
             spans[rows] = np.stack([(end - length + 1) / max(c - 1, 1), end / max(c - 1, 1)], axis=1)
     idx = idx[ok[idx]]
     if len(idx):  # the output points themselves, exactly
-        pts = embedding.evaluate_spans(flat[idx], output_points, spans[idx])
+        pts = embedding.evaluate(flat[idx], span_taus(spans[idx], output_points))
         ok[idx] = ~_blocked_any(pts, owner[idx], padded)
     return ok.reshape(k, b), spans.reshape(k, b, 2)
 

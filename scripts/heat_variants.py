@@ -10,7 +10,10 @@ cells read both ways").
 - ``--unknown-difference``: unknown as wall, both readings, and their difference (red: more
   density with both readings), each the mean of seeds 0-2 normalised over the free cells.
 
-    python scripts/heat_variants.py SCENE [--model PATH] [--unknown-difference] [--png FILE]
+Every panel predicts with ``cut_at_unknown`` as ``--cut-at-unknown`` says (default on, the node's
+default; the figures in docs/ were drawn before the cut existed, as with ``off``).
+
+    python scripts/heat_variants.py SCENE [--model PATH] [--unknown-difference] [--cut-at-unknown on|off] [--png FILE]
 """
 from __future__ import annotations
 
@@ -30,6 +33,8 @@ def main() -> None:
     ap.add_argument("--model", help="model path (default: the shipped default model)")
     ap.add_argument("--unknown-difference", action="store_true",
                     help="unknown as wall, both readings and their difference, seeds 0-2 averaged")
+    ap.add_argument("--cut-at-unknown", choices=("on", "off"), default="on",
+                    help="the prediction setting cut_at_unknown in every panel (default on)")
     ap.add_argument("--png", type=Path, help="output picture (default: /tmp/heat_SCENE.png)")
     args = ap.parse_args()
     import matplotlib
@@ -52,12 +57,14 @@ def main() -> None:
     held = [t.xy for t in read_tracks(SCENES / args.scene / "tracks.csv", "reference")]
     free = ~m.blocked(65)
     inside, walked = hull_mask(m, np.concatenate(held)) & free, (visits(m, held) > 0) & free
+    cut = args.cut_at_unknown == "on"
     panels = []  # (title, heat (H, W), paths, imshow keywords)
     if args.unknown_difference:
         heats = []
         for both in (False, True):
+            s = PredictionSettings(unknown_as_open=both, cut_at_unknown=cut)
             runs = [heat_map(m, list(p.trajectories), 0.5, p.weights) for p in
-                    (predict(model, m, PredictionSettings(unknown_as_open=both), seed) for seed in range(3))]
+                    (predict(model, m, s, seed) for seed in range(3))]
             heats.append(np.mean([h / h[free].sum() for h in runs], axis=0))
         diff = heats[1] - heats[0]
         lim = np.abs(diff[free]).max()
@@ -68,7 +75,8 @@ def main() -> None:
                                             ("average, unknown as wall", False, 1.0, False),
                                             ("average, both readings (default)", False, 1.0, True)]:
             model.config = dataclasses.replace(model.config, symmetry_search=search)
-            p = predict(model, m, PredictionSettings(symmetry_average=average, unknown_as_open=both), 0)
+            s = PredictionSettings(symmetry_average=average, unknown_as_open=both, cut_at_unknown=cut)
+            p = predict(model, m, s, 0)
             panels.append((name, heat_map(m, list(p.trajectories), 0.5, p.weights), p.paths, {}))
     fig, ax = plt.subplots(1, 3, figsize=(18, 7))
     for a, (name, heat, paths, kw) in zip(ax, panels):

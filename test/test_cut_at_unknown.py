@@ -4,7 +4,7 @@ import numpy as np
 from octnet_core.embedding import RBFEmbedding
 from octnet_core.maps import OccupancyMap
 from octnet_core.prediction import PredictionSettings, predict
-from octnet_core.sampler import curves_spans, curves_valid, sample_windows
+from octnet_core.sampler import curves_spans, curves_valid, sample_windows, span_taus
 from octnet_core.synthetic import corridor_environment
 from octnet_core.interface import Draws
 from octnet_core.windows import resample_blocked
@@ -37,7 +37,7 @@ def test_a_curve_into_unknown_is_cut_at_its_edge():
     assert ok[0].tolist() == [True, False, False, True]
     assert 0.5 < spans[0, 0, 1] < 0.7 and spans[0, 0, 0] == 0.0  # cut near x = 25 (tau 0.65)
     assert spans[0, 3].tolist() == [0.0, 1.0]
-    pts = emb.evaluate_spans(w[0, [0]], 20, spans[0, [0]])[0]
+    pts = emb.evaluate(w[0, [0]], span_taus(spans[0, [0]], 20))[0]
     assert (pts[:, 0] < 25).all() and pts[-1, 0] > 24  # kept: the free part, up to the unknown
     # with nothing soft, the same check as curves_valid
     ok2, spans2 = curves_spans(emb, w, blocked[None], np.zeros_like(soft)[None], output_points=20)

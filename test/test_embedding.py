@@ -46,3 +46,14 @@ def test_reconstruction_error_on_waypoint_paths_is_sub_cell():
     emb = RBFEmbedding()
     h = paired_hausdorff(list(emb.evaluate(emb.fit(trajs), 50)), trajs)
     assert h.mean() < 0.6
+
+
+def test_each_curve_can_be_evaluated_at_its_own_tau():
+    emb = RBFEmbedding()
+    rng = np.random.default_rng(0)
+    w = rng.normal(size=(3, 2 * emb.n_basis))
+    tau = np.sort(rng.random((3, 7)), axis=1)  # (B, P): a row of tau per curve
+    got = emb.evaluate(w, tau)
+    assert got.shape == (3, 7, 2)
+    for i in range(3):
+        assert np.allclose(got[i], emb.evaluate(w[i:i + 1], tau[i])[0])
