@@ -109,7 +109,7 @@ SETTING_FLAGS = {"steps": "--steps", "per_map": "--nearest-per-map", "epochs": "
                  "exclude_self": "--exclude-self", "feature_floor_quantile": "--feature-floor-quantile",
                  "scene_symmetries": "--scene-symmetries", "symmetry_search": "--symmetry-search",
                  "symmetry_average": "--symmetry-average",
-                 "exclude_own_scene": "--exclude-own-scene", "scene_weight": "--scene-weight"}
+                 "exclude_own_scene": "--exclude-own-scene", "scene_weight": "--scene-weight", "whiten": "--whiten"}
 
 
 def cmd_train(args) -> int:
@@ -706,6 +706,10 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--components", dest="n_components", type=_positive_int, help=f"octnet: mixture components Q {d}")
     t.add_argument("--rank", type=_nonneg_int, help="octnet-normal: low-rank covariance factors per mixture "
                    f"component (0: independent weights, the paper's; more fits better, samples worse) {d}")
+    t.add_argument("--whiten", action="store_const", const=True,
+                   help="octnet: the network's targets are the RBF weights' principal axes (one basis for x and y), "
+                        "whitened, instead of each weight standardised: independent components then vary a curve "
+                        "the way trajectories vary, not one RBF weight at a time")
     t.add_argument("--width", type=_positive_int, help=f"octnet: units per hidden layer {d}")
     t.add_argument("--depth", type=_nonneg_int, help=f"octnet: dropout blocks {d}")
     t.add_argument("--dropout", type=float, help=f"octnet: dropout probability of those blocks {d}")

@@ -386,7 +386,8 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
     m_basis = emb.n_basis
     p = _prepare(frame, observations, size, s, offsets)
     b = len(observations)
-    logp, mu, sd = model.mixture(p.windows, search=s.conditioned_symmetry_search)  # (B, Q), (B, Q, 2M) x 2 cells
+    # (B, Q), (B, Q, 2M) cells, (B, Q, 2M) deviations, in cells or (a whitened model) of the bases' units
+    logp, mu, sd, bases = model.mixture(p.windows, search=s.conditioned_symmetry_search, factored=True)
     if logp.shape[1] > TOP_COMPONENTS:  # the rest carry little prior mass: not worth conditioning
         top = np.argsort(-logp, axis=1)[:, :TOP_COMPONENTS]
         logp = np.take_along_axis(logp, top, 1)
@@ -394,14 +395,18 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
     q = logp.shape[1]
     tau, t_last, ok_h = _aligned_taus(emb, mu, p) if ALIGN else _grid_taus(p, q)  # (B, H, Q, n), (B, H, Q) x 2
     phi = emb.basis(tau.reshape(-1)).reshape(*tau.shape, m_basis)  # (B, H, Q, n, M)
+    # the observation matrices of each coordinate's independent units: phi itself in cells, phi @ basis^T
+    # for a whitened model (its components' weights in cells are correlated: the observed points then
+    # move the whole curve as trajectories move together)
+    seen = [phi, phi] if bases is None else [phi @ bases[d].T for d in range(2)]
     noise = np.where(p.mask, s.observation_noise / frame.cell_size, MASKED_SD) ** 2  # (B, n) cells^2
-    var = sd ** 2
+    var = sd ** 2  # (B, Q, 2M) units
     loglik = np.zeros(t_last.shape)
     solved = []
     for d in range(2):  # x, then y: independent given the component
         md, vd = mu[..., d * m_basis:(d + 1) * m_basis], var[..., d * m_basis:(d + 1) * m_basis]  # (B, Q, M)
         pred = np.einsum("bhqnm,bqm->bhqn", phi, md)  # (B, H, Q, n)
-        cov = (phi * vd[:, None, :, None, :]) @ np.swapaxes(phi, -1, -2)  # (B, H, Q, n, n)
+        cov = (seen[d] * vd[:, None, :, None, :]) @ np.swapaxes(seen[d], -1, -2)  # (B, H, Q, n, n)
         cov += noise[:, None, None, :, None] * np.eye(HISTORY_POINTS)
         resid = np.where(p.mask[:, None, None, :], p.local[:, None, None, :, d] - pred, 0.0)
         chol = cholesky(cov)
@@ -443,8 +448,8 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
         world[kin] = p.last[bb[kin], None] + line
         mapped = np.flatnonzero(~follow & ~kin)  # only these need the posterior
         if len(mapped):
-            world[mapped] = _posterior_curves(emb, frame, p, bb[mapped], prob, q, mu, sd, var, phi, noise, solved,
-                                              t_last, rng)
+            world[mapped] = _posterior_curves(emb, frame, p, bb[mapped], prob, q, mu, sd, bases, phi, seen,
+                                              noise, solved, t_last, rng)
         kin = kin | follow  # observed people's paths need no heading check: they are what people did
         speed = p.speed[bb] * np.exp(s.log_speed_sd * rng.standard_normal(len(bb)))
         poses = walk(world, p.last[bb], speed, times)
@@ -476,14 +481,16 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
     return out
 
 
-def _posterior_curves(emb, frame: MapFrame, p: _Prepared, bb: np.ndarray, prob: np.ndarray, q: int, mu, sd, var,
-                      phi, noise, solved, t_last, rng: np.random.Generator) -> np.ndarray:
+def _posterior_curves(emb, frame: MapFrame, p: _Prepared, bb: np.ndarray, prob: np.ndarray, q: int, mu, sd, bases,
+                      phi, seen, noise, solved, t_last, rng: np.random.Generator) -> np.ndarray:
     """Draw one curve of the posterior mixture for each of the tracks ``bb`` ``(D,)`` -> ``(D, C, 2)`` metres.
 
     A (hypothesis, component) pair from the track's posterior weights ``prob`` ``(B, H*Q)``, then
     Matheron's rule: a prior draw of the component, corrected by the residual of a simulated
     observation (``solved``: the Cholesky factors of the observations' covariances, per
-    coordinate); the curve is followed from the hypothesised tau of the last point.
+    coordinate); the curve is followed from the hypothesised tau of the last point. ``sd`` and
+    ``seen`` (the observation matrices) are of the independent units: cells, or with ``bases``
+    ``(2, M, M)`` a whitened model's, whose draws and corrections are turned into cells by them.
     """
     m_basis = emb.n_basis
     pick = np.empty(len(bb), np.intp)
@@ -491,15 +498,20 @@ def _posterior_curves(emb, frame: MapFrame, p: _Prepared, bb: np.ndarray, prob: 
         rows = np.flatnonzero(bb == k)
         pick[rows] = rng.choice(prob.shape[1], len(rows), p=prob[k])
     h_f, q_f = pick // q, pick % q
-    w = mu[bb, q_f] + sd[bb, q_f] * rng.standard_normal((len(bb), 2 * m_basis))
-    ph = phi[bb, h_f, q_f]  # (D, n, M)
+    spread = sd[bb, q_f] * rng.standard_normal((len(bb), 2 * m_basis))  # (D, 2M) units
+    w = mu[bb, q_f].copy()
     for d in range(2):
         sl = slice(d * m_basis, (d + 1) * m_basis)
+        w[:, sl] += spread[:, sl] if bases is None else spread[:, sl] @ bases[d]
+    for d in range(2):
+        sl = slice(d * m_basis, (d + 1) * m_basis)
+        ph = phi[bb, h_f, q_f]  # (D, n, M) the points' rows, cells
         y_sim = np.einsum("dnm,dm->dn", ph, w[:, sl]) + np.sqrt(noise[bb]) * rng.standard_normal(ph.shape[:2])
         r = np.where(p.mask[bb], p.local[bb, :, d] - y_sim, 0.0)
         chol = solved[d][bb, h_f, q_f]
         gain = backward(chol, forward(chol, r))  # C^-1 r, (D, n)
-        w[:, sl] += var[bb, q_f][:, sl] * np.einsum("dnm,dn->dm", ph, gain)
+        step = sd[bb, q_f][:, sl] ** 2 * np.einsum("dnm,dn->dm", seen[d][bb, h_f, q_f], gain)  # S Phi_u^T C^-1 r
+        w[:, sl] += step if bases is None else step @ bases[d]
     start = t_last[bb, h_f, q_f][:, None]
     taus = start + (1.0 - start) * np.linspace(0.0, 1.0, CURVE_POINTS)[None]
     return frame.to_world(emb.evaluate(w, taus) + p.offsets[bb, None, :])

@@ -62,6 +62,10 @@ class OCTNetConfig:
     # draw each window from all 8 of its symmetries' mixtures at once (test-time symmetry averaging), each
     # version weighted by its largest S_H to this power; 0: off (symmetry_search decides)
     symmetry_average: float = 0.0
+    # the network's target units: False, each RBF weight standardised (the paper's independent weights);
+    # True, the weights' principal axes (one basis shared by x and y), whitened, so that independent
+    # components vary a curve along the directions trajectories vary together (see OCTNet.w_basis)
+    whiten: bool = False
 
     def __post_init__(self) -> None:
         for name in ("epochs", "maps_per_batch"):
@@ -79,6 +83,72 @@ class OCTNetConfig:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
 
 
+@dataclass(frozen=True)
+class TargetUnits:
+    """The network's target units: RBF weights ``(..., 2M)`` cells <-> network units ``(..., 2M)``.
+
+    ``basis`` None: each weight standardised, ``w = mean + z * std``. Otherwise the whitened
+    principal axes ``(M, M)`` (:func:`whitening_basis`), one block per coordinate:
+    ``w_x = mean_x + z_x @ basis``, the same for y.
+    """
+
+    mean: np.ndarray  # (2M,) cells
+    std: np.ndarray  # (2M,) cells
+    basis: np.ndarray | None = None  # (M, M) cells
+
+    def __post_init__(self) -> None:
+        if self.basis is None:
+            return
+        m = len(self.mean) // 2
+        basis = np.asarray(self.basis, np.float64)
+        if basis.shape != (m, m) or not np.isfinite(basis).all():
+            raise ValueError(f"w_basis must be a finite ({m}, {m}) matrix, got shape {basis.shape}")
+        zero = np.zeros((m, m))
+        decode = np.block([[basis, zero], [zero, basis]])  # (2M, 2M): w = mean + z @ decode
+        object.__setattr__(self, "decode", decode)
+        object.__setattr__(self, "encode", np.linalg.inv(decode))
+
+    def to_cells(self, z: np.ndarray) -> np.ndarray:
+        """Network units ``(..., 2M)`` -> RBF weights ``(..., 2M)`` cells."""
+        if self.basis is None:
+            return z * self.std + self.mean
+        return z @ self.decode + self.mean
+
+    def to_units(self, w: np.ndarray) -> np.ndarray:
+        """RBF weights ``(..., 2M)`` cells -> network units ``(..., 2M)`` (the inverse of :meth:`to_cells`)."""
+        if self.basis is None:
+            return (w - self.mean) / self.std
+        return (w - self.mean) @ self.encode
+
+    def spread_in_cells(self, sd: np.ndarray) -> np.ndarray:
+        """Independent standard deviations in network units ``(..., 2M)`` -> each weight's own, cells.
+
+        In the whitened units the weights in cells are correlated; these are their marginal deviations.
+        """
+        if self.basis is None:
+            return sd * self.std
+        return np.sqrt((sd * sd) @ (self.decode * self.decode))
+
+    def turned_spread(self, sd: np.ndarray, turn: np.ndarray, size: int, embedding: RBFEmbedding) -> np.ndarray:
+        """Turn standard deviations ``(A, b, 2M)`` in network units, drawn in symmetries ``turn`` ``(A,)``, back.
+
+        A symmetry permutes and mirrors the coordinates. In cells that keeps independent weights
+        independent; the whitened basis is shared by x and y, so its axes are permuted and
+        mirrored alike (the map ``a`` below is a signed permutation; tested).
+        """
+        if self.basis is None:
+            return np.abs(weights_back(sd * self.std, turn, size, embedding, shift=False)) / self.std
+        rows = np.broadcast_to(self.decode, (len(turn), *self.decode.shape))
+        a = weights_back(rows, turn, size, embedding, shift=False) @ self.encode  # (A, 2M, 2M): z' = z @ a
+        return np.sqrt((sd * sd) @ (a * a))
+
+    def coordinate_bases(self) -> np.ndarray | None:
+        """``(2, M, M)``: coordinate d's weights are ``mean_d + z_d @ bases[d]``; None for standardised units."""
+        if self.basis is None:
+            return None
+        return np.stack([self.basis, self.basis])
+
+
 @dataclass
 class OCTNet:
     """A fitted OCTNet. Construct through :func:`fit_octnet` or :meth:`from_file`."""
@@ -91,9 +161,15 @@ class OCTNet:
     network: MDN
     info: dict = field(default_factory=dict)  # training record: ids, times, losses
     feature_floor: float = 0.0  # the largest entry of phi is lifted to at least this (0: never)
+    # (M, M) with ``whiten``: a coordinate's weights are ``w_x = w_mean_x + z_x @ w_basis`` (y alike), rows
+    # the principal axes scaled by their standard deviations; None: ``w = w_mean + z * w_std``
+    w_basis: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.embedding = RBFEmbedding(self.config.n_basis, self.config.basis_length_scale, self.config.ridge)
+        if (self.w_basis is None) == self.config.whiten:
+            raise ValueError("w_basis must be given exactly when config.whiten is set")
+        self.units = TargetUnits(self.w_mean, self.w_std, self.w_basis)
         self.encoder = HausdorffEncoder(self.reference_occupied, self.config.hausdorff_length_scale)
         self.network.eval()
 
@@ -187,7 +263,7 @@ class OCTNet:
 
         def sample(p: tuple, b: int, turn: np.ndarray | None = None) -> np.ndarray:  # (rows, b, 2M) cells
             z, _ = self.network.draw(p, b, generator=gen, temperature=temp, mixture_temperature=mix)
-            w = z.double().numpy() * self.w_std + self.w_mean
+            w = self.units.to_cells(z.double().numpy())
             return w if turn is None else weights_back(w, turn, size, self.embedding)  # turned back
 
         def draw(active: np.ndarray, b: int) -> np.ndarray:
@@ -260,12 +336,10 @@ class OCTNet:
             with torch.no_grad():
                 logits, mu, scale = self.network(torch.from_numpy(lifted(versions[s][rows], self.feature_floor)))[:3]
             logp[rows, s] = mix * (torch.log_softmax(logits.double() / mix, -1).numpy() + log_alpha[s][rows, None])
-            m = mu.double().numpy().reshape(1, n * q, d) * self.w_std + self.w_mean
-            m = weights_back(m, turn, size, self.embedding)[0]
-            mu_z[rows, s] = ((m - self.w_mean) / self.w_std).reshape(n, q, d)
-            sd = scale.double().numpy().reshape(1, n * q, d) * self.w_std
-            sd_z[rows, s] = (np.abs(weights_back(sd, turn, size, self.embedding, shift=False)[0])
-                             / self.w_std).reshape(n, q, d)
+            m = self.units.to_cells(mu.double().numpy().reshape(1, n * q, d))
+            mu_z[rows, s] = self.units.to_units(weights_back(m, turn, size, self.embedding)[0]).reshape(n, q, d)
+            sd = self.units.turned_spread(scale.double().numpy().reshape(1, n * q, d), turn, size, self.embedding)
+            sd_z[rows, s] = sd.reshape(n, q, d)
         return (torch.from_numpy(logp.reshape(k, v * q)), torch.from_numpy(mu_z.reshape(k, v * q, d)),
                 torch.from_numpy(sd_z.reshape(k, v * q, d)))
 
@@ -306,8 +380,8 @@ class OCTNet:
         raw, choice = _chosen(self._raw_versions(occupied, search))
         return lifted(raw, self.feature_floor), choice
 
-    def mixture(self, blocked: np.ndarray, temperature: float | None = None, search: bool | None = None
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def mixture(self, blocked: np.ndarray, temperature: float | None = None, search: bool | None = None,
+                factored: bool = False) -> tuple:
         """Return p(w | phi) of each window as a mixture of diagonal Gaussians in window cells.
 
         Windows ``(K, H, W)`` bool -> (log mixture weights ``(K, Q)``, means ``(K, Q, 2M)`` cells,
@@ -318,6 +392,12 @@ class OCTNet:
         against the map still decides what is valid. Low-rank components (``mdn.rank`` > 0) give
         their marginal standard deviations: the correlations are dropped here. ``search``
         overrides the model's ``symmetry_search`` (None: the model's own).
+
+        ``factored``: keep a whitened model's correlations. The third item is then the
+        components' independent deviations in network units ``(K, Q, 2M)`` and a fourth,
+        :meth:`TargetUnits.coordinate_bases` ``(2, M, M)``, maps them to cells (coordinate d of a
+        component is ``mean_d + (sd_d * eps) @ bases[d]``, eps standard normal). A model in
+        standardised units gives None there and its deviations in cells, as without ``factored``.
         """
         phi, choice = self.searched_features(blocked, search)
         with torch.no_grad():
@@ -325,19 +405,29 @@ class OCTNet:
         logits, mu = params[:2]
         temp = self.config.temperature if temperature is None else float(temperature)
         logp = torch.log_softmax(logits / self.config.mixture_temperature, -1).double().numpy()
-        sd = self.network.marginal_scale(params).double().numpy() * temp * self.w_std
-        if self.config.mdn.distribution == "laplace":
+        size, laplace = self.window_shape[0], self.config.mdn.distribution == "laplace"
+        mean = self.units.to_cells(mu.double().numpy())
+        if choice is not None:
+            mean = weights_back(mean, choice, size, self.embedding)
+        bases = self.units.coordinate_bases() if factored else None
+        if bases is not None:
+            sd = self.network.marginal_scale(params).double().numpy() * temp * (np.sqrt(2.0) if laplace else 1.0)
+            if choice is not None:
+                sd = self.units.turned_spread(sd, choice, size, self.embedding)
+            return logp, mean, sd, bases
+        sd = self.units.spread_in_cells(self.network.marginal_scale(params).double().numpy() * temp)
+        if laplace:
             sd = sd * np.sqrt(2.0)
-        mean = mu.double().numpy() * self.w_std + self.w_mean
         if choice is not None:  # a symmetry permutes and mirrors coordinates: sds stay diagonal
-            mean = weights_back(mean, choice, self.window_shape[0], self.embedding)
-            sd = np.abs(weights_back(sd, choice, self.window_shape[0], self.embedding, shift=False))
-        return logp, mean, sd
+            sd = np.abs(weights_back(sd, choice, size, self.embedding, shift=False))
+        return (logp, mean, sd, None) if factored else (logp, mean, sd)
 
     def save(self, path: str | Path) -> tuple[Path, Path]:
         """Write ``path.safetensors`` and ``path.json``."""
         arrays = {**module_arrays(self.network), "reference_occupied": np.packbits(self.reference_occupied, axis=-1),
                   "w_mean": self.w_mean.astype(np.float64), "w_std": self.w_std.astype(np.float64)}
+        if self.w_basis is not None:
+            arrays["w_basis"] = self.w_basis.astype(np.float64)
         return write_model(path, self.method, self.config, self.window_shape, arrays, self.info,
                            reference_ids=self.reference_ids, feature_floor=self.feature_floor)
 
@@ -354,8 +444,12 @@ class OCTNet:
         floor = float(f.field("feature_floor", (int, float))) if "feature_floor" in f.meta else 0.0
         if not 0.0 <= floor <= 1.0:
             raise ModelFileError(f"{f.json_path}: 'feature_floor' must be in [0, 1], got {floor}")
-        model = cls(config, ref, ids, f.array("w_mean", (d,)), f.array("w_std", (d,)), net, f.meta.get("info", {}),
-                    floor)
+        basis = f.array("w_basis", (config.n_basis, config.n_basis)) if config.whiten else None
+        try:
+            model = cls(config, ref, ids, f.array("w_mean", (d,)), f.array("w_std", (d,)), net,
+                        f.meta.get("info", {}), floor, basis)
+        except ValueError as e:
+            raise ModelFileError(f"{f.weights_path}: {e}") from None
         if model.method != f.method:
             raise ModelFileError(f"{f.json_path}: method '{f.method}' but its config describes '{model.method}'")
         return model
@@ -416,6 +510,22 @@ def _without_own_scene(phi: torch.Tensor, rows: list[str], refs: list[str], floo
 
 
 # --- training ---------------------------------------------------------------------------------
+def whitening_basis(w: np.ndarray, m: int) -> np.ndarray:
+    """``(M, M)`` principal axes of trajectories' RBF weights ``(P, 2M)`` cells, each row scaled by its deviation.
+
+    One basis for both coordinates, from their weights about their own means pooled: the map
+    symmetries swap and mirror x and y, so a shared basis keeps them signed permutations of the
+    whitened axes (:meth:`TargetUnits.turned_spread`). Signs fixed (each axis' largest entry positive),
+    deviations floored at 1e-6 of the largest, so the basis is deterministic and invertible.
+    """
+    dev = np.concatenate([w[:, :m] - w[:, :m].mean(axis=0), w[:, m:] - w[:, m:].mean(axis=0)])
+    var, vec = np.linalg.eigh(dev.T @ dev / max(len(dev) - 1, 1))
+    var, vec = var[::-1], vec[:, ::-1]  # largest first
+    vec = vec * np.sign(vec[np.abs(vec).argmax(axis=0), np.arange(m)])
+    sd = np.sqrt(np.maximum(var, 1e-12 * max(var[0], 1e-12)))
+    return sd[:, None] * vec.T
+
+
 def _weights(envs: list[Environment], emb: RBFEmbedding) -> tuple[np.ndarray, np.ndarray]:
     """All trajectories' RBF weights ``(P, 2M)`` and the index of their environment ``(P,)``."""
     trajs = [t for e in envs for t in e.trajectories]
@@ -496,11 +606,13 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
         phi = _without_own_scene(phi, [e.id for e in every], [e.id for e in envs], floor)
     w, owner = _weights(every, emb)
     w_mean, w_std = w.mean(axis=0), w.std(axis=0) + 1e-6
-    z = torch.from_numpy(((w - w_mean) / w_std).astype(np.float32))
+    basis = whitening_basis(w, config.n_basis) if config.whiten else None
+    units = TargetUnits(w_mean, w_std, basis).to_units
+    z = torch.from_numpy(units(w).astype(np.float32))
     if val_envs:
         val_phi = features(np.stack([e.map.occupied() for e in val_envs]))
         vw, vowner = _weights(val_envs, emb)
-        val_z, val_owner = torch.from_numpy(((vw - w_mean) / w_std).astype(np.float32)), torch.from_numpy(vowner)
+        val_z, val_owner = torch.from_numpy(units(vw).astype(np.float32)), torch.from_numpy(vowner)
     log(f"{len(envs)} training maps ({len(train_envs)} before symmetries, {len(every)} with the scenes' "
         f"symmetries), {len(w)} trajectories, "
         f"phi {phi.shape[1]}-d, w {w.shape[1]}-d; features and embedding in {time.perf_counter() - t0:.1f} s")
@@ -545,7 +657,7 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
         info = {"train_ids": [e.id for e in train_envs], "val_ids": [e.id for e in val_envs or []],
                 "history": [{"epoch": k + 1, **r} for k, r in enumerate(history)],
                 "train_seconds": time.perf_counter() - t0, "torch": torch.__version__}
-        return OCTNet(config, ref_occ, [e.id for e in envs], w_mean, w_std, net, info, floor)
+        return OCTNet(config, ref_occ, [e.id for e in envs], w_mean, w_std, net, info, floor, basis)
 
     save = (lambda history: model(history).save(checkpoint)) if checkpoint else None
     history, periods = train_loop(step, config.epochs * per_epoch, per_epoch, name="OCTNet", evaluate=evaluate,
