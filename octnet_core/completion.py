@@ -1,7 +1,11 @@
 """Completing observed tracks: where will *this* person go.
 
-OCTNet's p(w | phi) is a mixture of diagonal Gaussians over RBF weights (a Laplace component is
-replaced by the Gaussian of its mean and variance, see :meth:`~octnet_core.octnet.OCTNet.mixture`).
+OCTNet's p(w | phi) is a mixture of Gaussians over RBF weights (a Laplace component is replaced by
+the Gaussian of its mean and variance, see :meth:`~octnet_core.octnet.OCTNet.mixture`): diagonal
+in cells for a model in standardised units, and for a whitened one (``whiten``, the shipped
+default) diagonal on the weights' principal axes, so that within a coordinate a component's
+weights are correlated and the observed points move the whole curve, not only the RBF weights
+next to them.
 A person's recent positions are linear observations of those weights, ``y_i = Phi(tau_i) w + e``
 with ``e ~ N(0, sigma^2)``, so conditioning is closed-form: each component's Gaussian is
 conditioned on the points and the components are reweighted by their marginal likelihood

@@ -27,6 +27,8 @@ def test_shipped_default_model_loads_and_records_how_it_was_trained():
     assert info["command"].startswith("octnet train ") and f" --method {DEFAULT_METHOD} " in info["command"]
     assert DEFAULT_METHOD.startswith("octnet-")  # the mission's method is the default
     assert model.config.symmetry_search and " --symmetry-search" in info["command"]  # a real building at any angle
+    # targets on the weights' principal axes: independent components vary a curve as trajectories vary
+    assert model.config.whiten and " --whiten" in info["command"] and model.w_basis.shape == (20, 20)
     # corridors as wide as a real building's at the node's 0.25 m cells
     assert info["zoom"]["factors"] == [2, 3, 4] and " --zoom 2 3 4" in info["command"]
     zoomed = [i for i in info["train_ids"] if "#x" in i]
