@@ -389,8 +389,9 @@ class OCTNet:
         ``temperature`` is given. Normal components are exact; a Laplace component of scale b is
         replaced by the Normal of the same mean and variance (sd = sqrt(2) b): the completions'
         closed-form conditioning (:mod:`octnet_core.completion`) needs Gaussians, and rejection
-        against the map still decides what is valid. Low-rank components (``mdn.rank`` > 0) give
-        their marginal standard deviations: the correlations are dropped here. ``search``
+        against the map still decides what is valid. Low-rank components (``mdn.rank`` > 0), and a
+        whitened model's without ``factored``, give their marginal standard deviations: the
+        correlations are dropped there. ``search``
         overrides the model's ``symmetry_search`` (None: the model's own).
 
         ``factored``: keep a whitened model's correlations. The third item is then the
