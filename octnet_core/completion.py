@@ -390,7 +390,7 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
     m_basis = emb.n_basis
     p = _prepare(frame, observations, size, s, offsets)
     b = len(observations)
-    # (B, Q), (B, Q, 2M) cells, (B, Q, 2M) deviations, in cells or (a whitened model) of the bases' units
+    # (B, Q), (B, Q, 2M) cells, (B, Q, 2M) independent deviations in units, (2, M, M) units -> cells
     logp, mu, sd, bases = model.mixture(p.windows, search=s.conditioned_symmetry_search, factored=True)
     if logp.shape[1] > TOP_COMPONENTS:  # the rest carry little prior mass: not worth conditioning
         top = np.argsort(-logp, axis=1)[:, :TOP_COMPONENTS]
@@ -399,10 +399,9 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
     q = logp.shape[1]
     tau, t_last, ok_h = _aligned_taus(emb, mu, p) if ALIGN else _grid_taus(p, q)  # (B, H, Q, n), (B, H, Q) x 2
     phi = emb.basis(tau.reshape(-1)).reshape(*tau.shape, m_basis)  # (B, H, Q, n, M)
-    # the observation matrices of each coordinate's independent units: phi itself in cells, phi @ basis^T
-    # for a whitened model (its components' weights in cells are correlated: the observed points then
-    # move the whole curve as trajectories move together)
-    seen = [phi, phi] if bases is None else [phi @ bases[d].T for d in range(2)]
+    # the observation matrices of each coordinate's independent units, phi @ basis^T (for a whitened
+    # model a component's weights in cells are correlated: the observed points move the whole curve)
+    seen = [phi @ bases[d].T for d in range(2)]
     noise = np.where(p.mask, s.observation_noise / frame.cell_size, MASKED_SD) ** 2  # (B, n) cells^2
     var = sd ** 2  # (B, Q, 2M) units
     loglik = np.zeros(t_last.shape)
@@ -493,8 +492,8 @@ def _posterior_curves(emb, frame: MapFrame, p: _Prepared, bb: np.ndarray, prob: 
     Matheron's rule: a prior draw of the component, corrected by the residual of a simulated
     observation (``solved``: the Cholesky factors of the observations' covariances, per
     coordinate); the curve is followed from the hypothesised tau of the last point. ``sd`` and
-    ``seen`` (the observation matrices) are of the independent units: cells, or with ``bases``
-    ``(2, M, M)`` a whitened model's, whose draws and corrections are turned into cells by them.
+    ``seen`` (the observation matrices) are of the components' independent units, which ``bases``
+    ``(2, M, M)`` turn into cells.
     """
     m_basis = emb.n_basis
     pick = np.empty(len(bb), np.intp)
@@ -504,18 +503,16 @@ def _posterior_curves(emb, frame: MapFrame, p: _Prepared, bb: np.ndarray, prob: 
     h_f, q_f = pick // q, pick % q
     spread = sd[bb, q_f] * rng.standard_normal((len(bb), 2 * m_basis))  # (D, 2M) units
     w = mu[bb, q_f].copy()
+    ph = phi[bb, h_f, q_f]  # (D, n, M) the points' rows, cells
     for d in range(2):
         sl = slice(d * m_basis, (d + 1) * m_basis)
-        w[:, sl] += spread[:, sl] if bases is None else spread[:, sl] @ bases[d]
-    for d in range(2):
-        sl = slice(d * m_basis, (d + 1) * m_basis)
-        ph = phi[bb, h_f, q_f]  # (D, n, M) the points' rows, cells
+        w[:, sl] += spread[:, sl] @ bases[d]  # the prior draw
         y_sim = np.einsum("dnm,dm->dn", ph, w[:, sl]) + np.sqrt(noise[bb]) * rng.standard_normal(ph.shape[:2])
         r = np.where(p.mask[bb], p.local[bb, :, d] - y_sim, 0.0)
         chol = solved[d][bb, h_f, q_f]
         gain = backward(chol, forward(chol, r))  # C^-1 r, (D, n)
         step = sd[bb, q_f][:, sl] ** 2 * np.einsum("dnm,dn->dm", seen[d][bb, h_f, q_f], gain)  # S Phi_u^T C^-1 r
-        w[:, sl] += step if bases is None else step @ bases[d]
+        w[:, sl] += step @ bases[d]
     start = t_last[bb, h_f, q_f][:, None]
     taus = start + (1.0 - start) * np.linspace(0.0, 1.0, CURVE_POINTS)[None]
     return frame.to_world(emb.evaluate(w, taus) + p.offsets[bb, None, :])

@@ -75,7 +75,7 @@ class RBFEmbedding:
         m = self.n_basis
         if tau.ndim == 2:  # a tau row per curve
             k = self.basis(tau.reshape(-1)).reshape(*tau.shape, m)  # (B, P, M)
-            return np.stack([np.einsum("bpm,bm->bp", k, w[:, :m]), np.einsum("bpm,bm->bp", k, w[:, m:])], axis=-1)
+            return np.einsum("bpm,bcm->bpc", k, w.reshape(len(w), 2, m))  # the x block, then the y block
         k = self.basis(tau)  # (P, M)
         return np.stack([w[:, :m] @ k.T, w[:, m:] @ k.T], axis=-1)
 

@@ -142,10 +142,11 @@ class TargetUnits:
         a = weights_back(rows, turn, size, embedding, shift=False) @ self.encode  # (A, 2M, 2M): z' = z @ a
         return np.sqrt((sd * sd) @ (a * a))
 
-    def coordinate_bases(self) -> np.ndarray | None:
-        """``(2, M, M)``: coordinate d's weights are ``mean_d + z_d @ bases[d]``; None for standardised units."""
+    def coordinate_bases(self) -> np.ndarray:
+        """``(2, M, M)``: coordinate d's weights are ``mean_d + z_d @ bases[d]`` (diagonal for standardised units)."""
         if self.basis is None:
-            return None
+            m = len(self.mean) // 2
+            return np.stack([np.diag(self.std[:m]), np.diag(self.std[m:])])
         return np.stack([self.basis, self.basis])
 
 
@@ -397,8 +398,8 @@ class OCTNet:
         ``factored``: keep a whitened model's correlations. The third item is then the
         components' independent deviations in network units ``(K, Q, 2M)`` and a fourth,
         :meth:`TargetUnits.coordinate_bases` ``(2, M, M)``, maps them to cells (coordinate d of a
-        component is ``mean_d + (sd_d * eps) @ bases[d]``, eps standard normal). A model in
-        standardised units gives None there and its deviations in cells, as without ``factored``.
+        component is ``mean_d + (sd_d * eps) @ bases[d]``, eps standard normal; diagonal bases for
+        a model in standardised units).
         """
         phi, choice = self.searched_features(blocked, search)
         with torch.no_grad():
@@ -410,18 +411,17 @@ class OCTNet:
         mean = self.units.to_cells(mu.double().numpy())
         if choice is not None:
             mean = weights_back(mean, choice, size, self.embedding)
-        bases = self.units.coordinate_bases() if factored else None
-        if bases is not None:
+        if factored:
             sd = self.network.marginal_scale(params).double().numpy() * temp * (np.sqrt(2.0) if laplace else 1.0)
             if choice is not None:
                 sd = self.units.turned_spread(sd, choice, size, self.embedding)
-            return logp, mean, sd, bases
+            return logp, mean, sd, self.units.coordinate_bases()
         sd = self.units.spread_in_cells(self.network.marginal_scale(params).double().numpy() * temp)
         if laplace:
             sd = sd * np.sqrt(2.0)
         if choice is not None:  # a symmetry permutes and mirrors coordinates: sds stay diagonal
             sd = np.abs(weights_back(sd, choice, size, self.embedding, shift=False))
-        return (logp, mean, sd, None) if factored else (logp, mean, sd)
+        return logp, mean, sd
 
     def save(self, path: str | Path) -> tuple[Path, Path]:
         """Write ``path.safetensors`` and ``path.json``."""

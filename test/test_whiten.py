@@ -105,3 +105,13 @@ def test_a_whitened_model_keeps_its_correlations_for_completions(whitened, synth
     out = complete(whitened, frame, [obs], CompletionSettings(), seed=0)[0]
     assert out.paths.shape == (20, 13, 2) and np.allclose(out.paths[:, 0], obs.xy[-1])
     assert frame.first_blocked(out.paths).min() == 12  # every segment free
+
+
+def test_a_standardised_model_factors_into_diagonal_bases(tiny_model, synthetic_envs):
+    window = synthetic_envs[11].map.occupied()[None]
+    plain = tiny_model.mixture(window, search=True)
+    logp, mean, sd, bases = tiny_model.mixture(window, search=True, factored=True)
+    assert np.allclose(mean, plain[1]) and np.allclose(bases[0], np.diag(tiny_model.w_std[:20]))
+    for d in range(2):
+        sl = slice(20 * d, 20 * (d + 1))
+        assert np.allclose(np.sqrt((sd[..., sl] ** 2) @ bases[d] ** 2), plain[2][..., sl])
