@@ -40,10 +40,13 @@ longest free beginning, stopping (holding their last free pose) where they would
 obstacle or unknown space. Every returned completion lies in free space, or, for a person
 observed inside what the map calls blocked (a head annotated over a shop facade), no deeper in
 blocked cells than the person already was (at most ``MAX_TOLERANCE``), or than
-``obstacle_tolerance`` (default 0).
+``obstacle_tolerance`` (default 0). Finished tracks of the building (``history``) show where the
+map is wrong in the same way: the blocked cells they walked through, and those within
+``WALKED_RADIUS`` of them, count as free (:meth:`History.opened`).
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -75,6 +78,8 @@ DRAWS_PER_ROUND = 4  # candidates per wanted completion and round
 MAX_TOLERANCE = 1.0  # metres: completions never go deeper into an obstacle than this
 INSIDE_MARGIN = 0.0  # metres beyond its own observed depth a person seen inside blocked cells may go
 MASKED_SD = 1e4  # cells: the noise of a padded (absent) observation, which then carries no information
+WALKED_RADIUS = 0.25  # metres (a body radius): blocked cells this near a finished track's points inside blocked
+#                      cells count as free for completions (people walked there: the map is wrong there)
 
 
 @dataclass(frozen=True)
@@ -251,6 +256,8 @@ def complete(model, frame: MapFrame, observations: list[Observation],
     if not hasattr(model, "mixture"):
         raise OctnetError(f"completions condition a Gaussian mixture; the {model.method} model has none "
                           "(use an OCTNet model)")
+    if history is not None and len(history):
+        frame = history.opened(frame)
     rng = np.random.default_rng(seed)
     out: list[Completion] = []
     for i in range(0, len(observations), CHUNK):  # chunks of observations, each one batch
@@ -262,12 +269,14 @@ class History:
     """Finished tracks of people seen in this building, ready to be followed from any position.
 
     Built once from tracks ``(T_i, 2)`` metres: every point with its track, its arc length along
-    the track and the track's heading there.
+    the track and the track's heading there. Where the tracks ran through cells the map calls
+    blocked (a door closed when the map was made, a low obstacle, annotated heads over a facade),
+    the map is wrong: :meth:`opened` frees those cells for completions.
     """
 
     MAX_TURN = math.radians(45.0)  # a track counts only where it heads within this of the person
 
-    def __init__(self, tracks: list[np.ndarray]):
+    def __init__(self, tracks: list[np.ndarray], previous: "History | None" = None):
         self.tracks = [np.asarray(t, float) for t in tracks if len(t) >= 2]
         step = [np.diff(t, axis=0) for t in self.tracks]
         arcs = [np.concatenate([[0.0], np.cumsum(np.linalg.norm(d, axis=1))]) for d in step]
@@ -278,6 +287,47 @@ class History:
         self.total = np.concatenate([np.full(len(a), a[-1]) for a in arcs] + [np.zeros(0)])
         d = np.concatenate([np.concatenate([e, e[-1:]]) for e in step] + [np.zeros((0, 2))])
         self.heading = np.arctan2(d[:, 1], d[:, 0])
+        # per track (the same array objects as ``previous``'s keep theirs): the blocked cells it walked
+        # through on the frame ``_walked_on``; and the last opened frame
+        self._walked_on: MapFrame | None = previous._walked_on if previous is not None else None
+        self._walked: dict[int, tuple[np.ndarray, np.ndarray]] = dict(previous._walked) if previous is not None else {}
+        self._opened: tuple[MapFrame, MapFrame] | None = None
+
+    def opened(self, frame: MapFrame) -> MapFrame:
+        """Return ``frame`` with the blocked cells these tracks walked through counted free.
+
+        Every track segment is sampled every half map cell; the blocked cells within
+        ``WALKED_RADIUS`` of a sample that lies in a blocked cell become free (samples in free cells
+        open nothing, so a track along a wall leaves the wall). The same frame as given when no
+        track enters a blocked cell. Kept for the next call with the same frame, and each track's
+        cells for a History built with this one as ``previous`` (a node adding one finished track
+        computes that track's cells only).
+        """
+        if self._opened is not None and self._opened[0] is frame:
+            return self._opened[1]
+        if self._walked_on is not frame:
+            self._walked_on, self._walked = frame, {}
+        todo = [t for t in self.tracks if self._walked.get(id(t), (None,))[0] is not t]
+        for t, cells in zip(todo, _walked_cells(frame, todo)):
+            self._walked[id(t)] = (t, cells)
+        live = {id(t) for t in self.tracks}
+        self._walked = {k: v for k, v in self._walked.items() if k in live}  # forget dropped tracks
+        flat = np.unique(np.concatenate([self._walked[id(t)][1] for t in self.tracks] + [np.zeros(0, np.intp)]))
+        out = frame
+        if len(flat):
+            h, w = frame.blocked.shape
+            cells = np.stack([flat % w, flat // w], axis=1)  # (n, 2) col, row
+            r = WALKED_RADIUS / frame.map.resolution
+            k = np.arange(-math.floor(r), math.floor(r) + 1)
+            off = np.stack(np.meshgrid(k, k), axis=-1).reshape(-1, 2)
+            off = off[np.hypot(off[:, 0], off[:, 1]) <= r]
+            near = (cells[:, None] + off[None]).reshape(-1, 2)
+            near = near[(near[:, 0] >= 0) & (near[:, 0] < w) & (near[:, 1] >= 0) & (near[:, 1] < h)]
+            blocked = frame.blocked.copy()
+            blocked[near[:, 1], near[:, 0]] = False
+            out = dataclasses.replace(frame, blocked=blocked)
+        self._opened = (frame, out)
+        return out
 
     def __len__(self) -> int:
         return len(self.tracks)
@@ -304,6 +354,29 @@ class History:
         out = [resample_by_length(self.tracks[self.owner[j]], CURVE_POINTS, self.arc[j],
                                   min(self.total[j], self.arc[j] + length)) for j in first]  # a handful of tracks
         return np.array(out).reshape(-1, CURVE_POINTS, 2)
+
+
+def _walked_cells(frame: MapFrame, tracks: list[np.ndarray]) -> list[np.ndarray]:
+    """Per track ``(T_i, 2)`` metres: ``(n_i,)`` flat indices (row * W + col) of the blocked map cells it walked.
+
+    Each segment sampled every half map cell, all tracks at once; each track's cells once.
+    """
+    segs = [np.stack([t[:-1], t[1:]], axis=1) for t in tracks]  # (T_i - 1, 2, 2)
+    if not segs:
+        return []
+    seg = np.concatenate(segs)
+    owner = np.repeat(np.arange(len(tracks)), [len(x) for x in segs])
+    n = np.ceil(np.linalg.norm(seg[:, 1] - seg[:, 0], axis=-1) / (0.5 * frame.map.resolution))
+    n = np.clip(n, 1, 10_000).astype(np.intp)  # steps per segment: n_i + 1 points on segment i
+    which = np.repeat(np.arange(len(seg)), n + 1)
+    f = (np.arange(len(which)) - np.repeat(np.cumsum(n + 1) - (n + 1), n + 1)) / n[which]  # 0..1 per segment
+    g = frame.map.world_to_grid(seg[which, 0] + (seg[which, 1] - seg[which, 0]) * f[:, None])
+    h, w = frame.blocked.shape
+    inside = blocked_at(frame.blocked, g) & (g[:, 0] >= 0) & (g[:, 0] < w) & (g[:, 1] >= 0) & (g[:, 1] < h)
+    cells = np.floor(g[inside]).astype(np.intp)
+    flat = cells[:, 1] * w + cells[:, 0]
+    by = owner[which[inside]]
+    return [np.unique(flat[by == i]) for i in range(len(tracks))]
 
 
 @dataclass(frozen=True)

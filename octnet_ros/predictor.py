@@ -413,7 +413,8 @@ class Predictor(Node):
         with self._cond:
             version, finished = self._finished_version, list(self._finished)
         if self._history is None or self._history[0] != version:  # the finished tracks changed: index them again
-            self._history = (version, History(finished))
+            # (the tracks kept from the last History keep the map cells they walked through)
+            self._history = (version, History(finished, previous=self._history[1] if self._history else None))
         history = self._history[1]
         for stamp, obs, received in batch:  # one at a time: each person's completions go out as soon as ready
             try:

@@ -291,3 +291,35 @@ def test_finished_tracks_of_the_building_lead_the_completions_their_way(model):
     back = History([t[::-1] for t in turned])
     assert len(back.continuations(obs.xy[-1], 0.0, 1.0, 6.0)) == 0
     assert len(History(turned).continuations(obs.xy[-1], 0.0, 1.0, 6.0)) == 30
+
+
+def test_finished_tracks_through_a_blocked_cell_open_it_for_completions(model):
+    """People seen walking through what the map calls a wall (a door shut when it was mapped) show it open."""
+    from octnet_core.completion import WALKED_RADIUS, History
+
+    data = np.full((120, 300), 100, np.int8)
+    data[40:80, 5:295] = 0  # the 4 m corridor of _hall, y 4..8 m
+    data[40:80, 199:202] = 100  # and a wall across it at x = 20 m, no door in the map
+    m = OccupancyMap(data, 0.1)
+    frame = MapFrame.build(m)
+    through = [np.stack([np.linspace(14.0, 26.0, 31), np.full(31, 6.0 + 0.1 * i)], 1) for i in range(-3, 4)]
+    along = [np.stack([np.linspace(5.0, 19.0, 30), np.full(30, 4.05)], 1)]  # hugs the corridor's edge
+    opened = History(along + through).opened(frame)
+    freed = frame.blocked & ~opened.blocked
+    rows, cols = np.nonzero(freed)
+    assert (cols >= 199).all() and (cols <= 201).all(), "only the wall's cells open, nothing along the corridor"
+    assert rows.min() * 0.1 >= 5.7 - WALKED_RADIUS - 0.1 and (rows.max() + 1) * 0.1 <= 6.3 + WALKED_RADIUS + 0.1
+    assert History(along).opened(frame) is frame  # a track that never enters a blocked cell opens nothing
+    # a History built on from this one gives the same (its tracks' cells kept), and one more track adds its own
+    h = History(along + through)
+    h.opened(frame)
+    more = History(along + through + [np.stack([np.linspace(14.0, 26.0, 31), np.full(31, 7.5)], 1)], previous=h)
+    assert (more.opened(frame).blocked <= opened.blocked).all() and (more.opened(frame).blocked != opened.blocked).any()
+    assert (History(along + through, previous=more).opened(frame).blocked == opened.blocked).all()
+
+    walker = _walker(x0=15.0, y=6.0, v=1.2)  # reaches x 18.4 m, 1.6 m before the wall, heading to it
+    alone = complete(model, frame, [walker], seed=0)[0]
+    led = complete(model, frame, [walker], seed=0, history=History(through))[0]
+    assert alone.paths[..., 0].max() < 20.0 and alone.cut.any()  # the map's wall stops them
+    assert (led.paths[:, -1, 0] > 20.5).mean() > 0.5 and not led.cut.any()  # the walked door lets them on
+    assert not opened.blocked[tuple(np.floor(m.world_to_grid(led.paths)[..., ::-1]).astype(int).reshape(-1, 2).T)].any()
