@@ -369,7 +369,7 @@ def _overrides(items: list[str] | None) -> dict[str, str]:
 
 def cmd_evaluate(args) -> int:
     from .datasets import load_environments
-    from .evaluation import ModelMethod, evaluate, markdown_table
+    from .evaluation import ModelMethod, evaluate, markdown_table, tails_table
 
     json_path = check_output(args.json, "--json") if args.json is not None else None
     methods = [s.strip() for s in args.methods.split(",") if s.strip()]
@@ -408,6 +408,8 @@ def cmd_evaluate(args) -> int:
     print(f"{len(envs)} maps, {args.num} trajectories per map at {args.points} tau, seed {args.seed}; "
           "distances in cells; ground truth at its raw waypoints\n")
     print(markdown_table(results))
+    print("\nTails over the maps (MTD hausdorff per map):\n")
+    print(tails_table(results))
     if json_path is not None:
         with Staged() as staged:
             staged.path(json_path).write_text(json.dumps(results, indent=1))

@@ -71,9 +71,11 @@ def evaluate(method: Method | str, envs: list[Environment], n: int = 50, n_point
     """Score a method on maps under the protocol.
 
     Mean over maps of each score, plus accept_rate, seconds per map and how many maps produced
-    no trajectory at all (those are left out of the distance means and counted in 'failed_maps').
+    no trajectory at all (those are left out of the distance means and counted in 'failed_maps');
+    'per_map': one dict per map (id, MTD and coverage under Hausdorff, trajectories returned,
+    whether all were valid; NaN distances where none) for the tails (:func:`tails_table`).
     """
-    rows = []
+    rows, per_map = [], []
     failed = 0
     seconds, gen_seconds = [], []
     generated = fallback = fallback_maps = full = 0
@@ -93,6 +95,8 @@ def evaluate(method: Method | str, envs: list[Environment], n: int = 50, n_point
             if len(g.trajectories) == 0:
                 failed += 1
                 seconds.append(time.perf_counter() - t)
+                per_map.append({"id": env.id, "mtd_hausdorff": float("nan"), "coverage_hausdorff": float("nan"),
+                                "n_generated": 0, "all_valid": False})
                 continue
             s = score(list(g.trajectories), env.trajectories, metrics)
             s["accept_rate"] = g.accept_rate
@@ -101,6 +105,10 @@ def evaluate(method: Method | str, envs: list[Environment], n: int = 50, n_point
             full += len(g.trajectories) == n and g.fallback == 0
         seconds.append(time.perf_counter() - t)
         rows.append(s)
+        per_map.append({"id": env.id, "mtd_hausdorff": float(s.get("mtd_hausdorff", float("nan"))),
+                        "coverage_hausdorff": float(s.get("coverage_hausdorff", float("nan"))),
+                        "n_generated": int(s.get("n_generated", n)),
+                        "all_valid": bool(method == "floor" or (len(g.trajectories) == n and g.fallback == 0))})
         if progress:
             progress(env.id)
     # diversity is NaN on a map with fewer than two trajectories: averaged over the maps that have it
@@ -113,7 +121,28 @@ def evaluate(method: Method | str, envs: list[Environment], n: int = 50, n_point
     out["fallback_rate"] = fallback / generated if generated else 0.0  # of the returned trajectories
     out["fallback_maps"] = int(fallback_maps)
     out["full_maps"] = int(full)  # maps that got all n trajectories, every one valid
+    out["per_map"] = per_map
     return out
+
+
+def tails_table(results: dict[str, dict], worst: int = 3) -> str:
+    """Format the per-map tails of :func:`evaluate` results as a markdown table.
+
+    One row per method: MTD-H over the maps (median, 90th percentile, largest) and the ``worst``
+    maps by MTD-H with theirs; maps with no trajectory count as the worst (MTD inf).
+    """
+    lines = ["| method | MTD-H median | 90th percentile | largest | worst maps (MTD-H) |", "|---|---|---|---|---|"]
+    for name, r in results.items():
+        rows = r.get("per_map") or []
+        if not rows:
+            continue
+        v = np.array([x["mtd_hausdorff"] for x in rows], float)
+        v = np.where(np.isnan(v), np.inf, v)
+        order = np.argsort(-v, kind="stable")[:worst]
+        worst_maps = ", ".join(f"{rows[i]['id']} ({v[i]:.2f})" for i in order)
+        p90 = np.percentile(v, 90, method="higher")  # no interpolation: a map without trajectories is inf
+        lines.append(f"| {name} | {np.median(v):.2f} | {p90:.2f} | {v.max():.2f} | {worst_maps} |")
+    return "\n".join(lines)
 
 
 def markdown_table(results: dict[str, dict[str, float]], metrics=METRICS) -> str:

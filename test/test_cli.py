@@ -110,14 +110,25 @@ def test_generate_cuts_paths_at_unknown_unless_told(trained, dataset, tmp_path):
         assert (d["samples_cut_at_unknown"] > 0) == (value == "on"), d
 
 
-def test_evaluate_prints_a_markdown_table(trained, dataset, capsys):
+def test_evaluate_prints_a_markdown_table_and_its_tails(trained, dataset, capsys, tmp_path):
     rc = main(["evaluate", "--model", str(trained), "--dataset", str(dataset), "--ids", str(dataset / "val.txt"),
-               "--num", "5", "--points", "10", "--methods", "octnet,nearest-map,floor"])
+               "--num", "5", "--points", "10", "--methods", "octnet,nearest-map,floor", "--json",
+               str(tmp_path / "e.json")])
     assert rc == 0
     out = capsys.readouterr().out
     assert "| method | MTD hausdorff | MTD frechet | MTD dtw |" in out
+    head, tails = out.split("Tails over the maps")
+    assert "| method | MTD-H median | 90th percentile | largest | worst maps (MTD-H) |" in tails
+    ids = [ln.strip() for ln in (dataset / "val.txt").read_text().splitlines() if ln.strip() and ln[0] != "#"]
+    results = json.loads((tmp_path / "e.json").read_text())
     for name in ("octnet (model)", "nearest-map (shipped)", "floor"):
-        assert f"| {name} |" in out
+        assert f"| {name} |" in head and f"| {name} |" in tails
+        per_map = results[name]["per_map"]  # one row per map, whose mean is the table's figure
+        assert [r["id"] for r in per_map] == ids
+        assert np.isclose(np.nanmean([r["mtd_hausdorff"] for r in per_map]), results[name]["mtd_hausdorff"])
+        mtd = [np.inf if np.isnan(r["mtd_hausdorff"]) else r["mtd_hausdorff"] for r in per_map]  # none: the worst
+        worst = per_map[int(np.argmax(mtd))]
+        assert f"{worst['id']} ({max(mtd):.2f})" in tails.split(f"| {name} |")[1].splitlines()[0]
 
 
 def test_plot_draws_a_generate_json(trained, dataset, tmp_path):
