@@ -9,6 +9,8 @@ predictor:
     map_durability: transient_local  # transient_local (nav2 map_server, slam_toolbox) or volatile (read-only)
     model_cell_size: 0.25         # metres per model cell (a 40-cell window is 10 m); 0.0 = matched per map: the cell size
                                   # that gives the map's free space the median clearance of the model's training maps
+    coarse_scale: 2.0             # also tile the map at this multiple of model_cell_size and pool those windows'
+                                  # samples (an open hall wider than a window); 0 or 1 = one scale only (0..10)
     window_stride: 20             # step between overlapping 40x40-cell windows, model cells (1..40)
     min_free_fraction: 0.05       # windows with less free space are skipped (0..1)
     occupied_threshold: 65        # OccupancyGrid value at or above which a cell is occupied (nav2's); -1 is never free

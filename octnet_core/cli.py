@@ -256,6 +256,10 @@ def _search_flag(parser, tiled: bool = False) -> None:
                         help="on a map tiled as the node tiles it: a sampled path that runs on into unknown "
                              "space or off the map is cut where it leaves the known free space instead of "
                              "rejected (default: on, the node's cut_at_unknown)")
+    parser.add_argument("--coarse-scale", type=float, metavar="X",
+                        help="on a map tiled as the node tiles it: also tile it at X times the model cell size "
+                             "and pool those windows' samples (0 or 1: one scale; default: the node's "
+                             "coarse_scale, 2)")
 
 
 def cmd_generate(args) -> int:
@@ -326,6 +330,7 @@ def _tiled_settings(args) -> dict:
     for name in ("unknown_as_open", "cut_at_unknown"):  # on|off flags of the same names
         flag = getattr(args, name)
         out[name] = getattr(node, name) if flag is None else flag == "on"
+    out["coarse_scale"] = node.coarse_scale if args.coarse_scale is None else args.coarse_scale
     return out
 
 
@@ -350,7 +355,8 @@ def _tiled(model, m, key: str, args):
     return (Generation(p.paths, p.attempts, p.valid, 0),
             {"windows": p.n_windows, "cell_size": p.cell_size, "per_window": args.per_window,
              "window_samples": len(p.trajectories), "routes": p.n_routes, "windows_read_both": p.n_read_both,
-             "samples_cut_at_unknown": p.n_cut})
+             "samples_cut_at_unknown": p.n_cut, "coarse_windows": p.n_coarse_windows,
+             "coarse_cell_size": p.coarse_cell_size})
 
 
 # --- evaluate ---------------------------------------------------------------------------------
@@ -436,7 +442,10 @@ def cmd_evaluate_tracks(args) -> int:
         p = predict(model, m, settings, args.seed, observed=observed)
         # as the node: the published paths (routes) and the heat map of every valid sample
         paths, samples, weights = p.paths, list(p.trajectories), p.weights
-        note = (f"{p.n_windows} windows of {p.cell_size:g} m cells, {len(samples)} samples, {p.n_routes} routes, "
+        coarse = f" and {p.n_coarse_windows} of {p.coarse_cell_size:g} m" if p.n_coarse_windows else ""
+        note = (f"{p.n_windows - p.n_coarse_windows} windows of {p.cell_size:g} m cells{coarse}, "
+                f"{len(samples)} samples, "
+                f"{p.n_routes} routes, "
                 f"{p.n_read_both} windows with unknown cells read both ways, {p.n_cut} samples cut at unknown space")
         if observed:
             note += f", {len(observed)} observed tracks ({p.n_observed} runs through windows)"

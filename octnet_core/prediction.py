@@ -63,6 +63,10 @@ class PredictionSettings:
         DEFAULT_CELL_SIZE, 0.0, 10.0, f"metres per model cell (default {DEFAULT_CELL_SIZE}: people-sized, a window "
         "is 10 m); 0: matched to each map, so that its free space has the median clearance of the model's "
         "training maps (breaks on free exteriors and open halls)")
+    coarse_scale: float = setting(2.0, 0.0, 10.0, "also tile the map at this multiple of the model cell size and "
+                                  "pool those windows' samples with the others (a building's scale is unknown: an "
+                                  "open hall wider than a window shows both its walls only in a coarser one); "
+                                  "0 or 1: one scale only")
     window_stride: int = setting(20, 1, 40, "step between overlapping model windows, in model cells")
     min_free_fraction: float = setting(0.05, 0.0, 1.0, "windows with a smaller free fraction are skipped")
     trajectories_per_window: int = setting(20, 1, 1000, "trajectories sampled in each model window (on average, "
@@ -128,6 +132,28 @@ class Prediction:
     n_observed: int = 0  # of the trajectories, runs of observed tracks (the last ones)
     n_read_both: int = 0  # windows whose unknown cells were also read as open (unknown_as_open)
     n_cut: int = 0  # samples cut where they ran on into unknown space or off the map (cut_at_unknown)
+    coarse_cell_size: float = 0.0  # metres per model cell of the coarse tiling (coarse_scale; 0: none)
+    n_coarse_windows: int = 0  # of the n_windows, those of the coarse tiling (their indices come last)
+
+
+@dataclass(frozen=True)
+class _Scale:
+    """One tiling's samples.
+
+    ``world`` ``(K, P, 2)`` metres (the model's samples, then the observed runs, ``n_obs`` of
+    them), window ``(K,)``, weights ``(K,)`` or None, ends leaving their window ``(K, 2)``.
+    """
+
+    world: np.ndarray
+    which: np.ndarray
+    weights: np.ndarray | None
+    open_ends: np.ndarray
+    n_obs: int
+    n_windows: int
+    attempts: int
+    valid: int
+    n_read_both: int
+    n_cut: int
 
 
 def samples_per_window(win, mean: int) -> np.ndarray:
@@ -148,7 +174,9 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
             observed: list[np.ndarray] | None = None) -> Prediction:
     """Predict trajectories over a whole map.
 
-    Sample trajectories over the whole of ``m`` (any size, resolution and origin).
+    Sample trajectories over the whole of ``m`` (any size, resolution and origin): tiled at the
+    model cell size and, with ``coarse_scale`` > 1, tiled again at that multiple of it (a
+    building's scale is unknown to the model), the samples of both tilings one set.
     ``cancelled()`` true stops the sampling early (see :func:`~octnet_core.sampler.sample_windows`).
 
     ``observed``: finished tracks of people seen in this map (``(T_i, 2)`` metres, its frame), past
@@ -160,7 +188,6 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     times a window nobody was seen in; the runs join the routes like samples.
     """
     t0 = time.perf_counter()
-    size = model.window_shape[0]
     if s.align_to_walls:
         turn = wall_angle(m, s.occupied_threshold)
         if abs(turn) >= MIN_TURN:  # the same map, on a grid along its walls (same map frame)
@@ -174,6 +201,37 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
             cell = matched_cell_size(m, ref, s.occupied_threshold)
         except ValueError:
             raise NoFreeSpaceError("the map has no free space (not one free cell)") from None
+    parts = [_sample_scale(model, m, cell, s, seed, cancelled, observed)]
+    coarse = cell * s.coarse_scale if s.coarse_scale > 1 else 0.0
+    if coarse and not (cancelled is not None and cancelled()):  # a prediction cut short stops here
+        try:
+            parts.append(_sample_scale(model, m, coarse, s, None if seed is None else seed + 1, cancelled, observed))
+        except NoFreeSpaceError:  # too small a map for one coarse window: the model's cell size alone
+            coarse = 0.0
+    # one set: every tiling's model samples, then every tiling's observed runs; the windows numbered on
+    first = np.cumsum([0] + [q.n_windows for q in parts])[:-1]
+    model_rows = [np.arange(len(q.world) - q.n_obs) for q in parts]
+    run_rows = [np.arange(len(q.world) - q.n_obs, len(q.world)) for q in parts]
+    pieces = [(q, f, r) for rows in (model_rows, run_rows) for q, f, r in zip(parts, first, rows)]
+    world = np.concatenate([q.world[r] for q, _, r in pieces])
+    which = np.concatenate([q.which[r] + f for q, f, r in pieces]).astype(np.intp)
+    open_ends = np.concatenate([q.open_ends[r] for q, _, r in pieces])
+    weights = None if all(q.weights is None for q in parts) else np.concatenate(
+        [(q.weights if q.weights is not None else np.ones(len(q.world)))[r] for q, _, r in pieces])
+    routes = join_routes(list(world), s.route_join_distance, s.max_route_length, window=which,
+                         open_ends=open_ends)
+    keep = representative(routes, s.max_paths, seed=0 if seed is None else seed)
+    n_windows = sum(q.n_windows for q in parts)
+    return Prediction(world, which, sum(q.attempts for q in parts), sum(q.valid for q in parts), n_windows,
+                      1000 * (time.perf_counter() - t0), cell, [routes[i] for i in keep], len(routes), weights,
+                      sum(q.n_obs for q in parts), sum(q.n_read_both for q in parts), sum(q.n_cut for q in parts),
+                      coarse, n_windows - parts[0].n_windows)
+
+
+def _sample_scale(model: TrajectoryModel, m: OccupancyMap, cell: float, s: PredictionSettings, seed: int | None,
+                  cancelled: Callable[[], bool] | None, observed: list[np.ndarray] | None) -> _Scale:
+    """Tile ``m`` (already along its walls) into windows of ``cell``-metre model cells and sample them all."""
+    size = model.window_shape[0]
     grid = resample_blocked(m, cell, s.occupied_threshold)
     win = tile(grid, size, s.window_stride, s.min_free_fraction, cell)
     if len(win.offsets) == 0:
@@ -203,12 +261,9 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     world = window_to_world(m, win, which, pts) if len(pts) else pts
     edge = np.minimum(pts, size - pts).min(axis=-1) if len(pts) else np.zeros((0, n))  # (K, P) cells to the border
     open_ends = edge[:, [0, -1]] < EDGE_CELLS  # a path leaves its window there
-    routes = join_routes(list(world), s.route_join_distance, s.max_route_length, window=which,
-                         open_ends=open_ends)
-    keep = representative(routes, s.max_paths, seed=0 if seed is None else seed)
     n_cut = 0 if r.spans is None else int(((r.spans[:, 0] > 0) | (r.spans[:, 1] < 1)).sum())
-    return Prediction(world, which, r.attempts, r.n_valid, len(win.offsets), 1000 * (time.perf_counter() - t0),
-                      cell, [routes[i] for i in keep], len(routes), weights, n_obs, n_read_both, n_cut)
+    return _Scale(world, np.asarray(which, np.intp), weights, open_ends, n_obs, len(win.offsets), r.attempts,
+                  r.n_valid, n_read_both, n_cut)
 
 
 def _leavable(m: OccupancyMap, win, walkable: np.ndarray, cell: float, s: PredictionSettings) -> np.ndarray | None:

@@ -347,8 +347,9 @@ class Predictor(Node):
         self.heatmap_pub.publish(density_to_grid(data, res, m.origin, frame, stamp))
         self._last_digest = digest
         self.get_logger().info(
-            f"prediction: map {i.width}x{i.height} at {i.resolution:g} m, {p.n_windows} windows of "
-            f"{p.cell_size:g} m cells, "
+            f"prediction: map {i.width}x{i.height} at {i.resolution:g} m, {p.n_windows - p.n_coarse_windows} "
+            f"windows of {p.cell_size:g} m cells"
+            + (f" and {p.n_coarse_windows} of {p.coarse_cell_size:g} m" if p.n_coarse_windows else "") + ", "
             f"{len(p.trajectories)} valid samples joined into {p.n_routes} routes, {len(p.paths)} published, "
             f"{p.valid}/{p.attempts} accepted/attempted, {len(observed)} finished tracks learnt from, "
             f"{p.n_read_both} windows with unknown cells read both ways, seed {seed}, "

@@ -52,7 +52,7 @@ def test_attempt_budget_per_window_and_hopeless_windows_stop_early(tiny_model, s
         data[10:13, c + 10:c + 13] = 0
     m = OccupancyMap(data, 0.5)
     s = PredictionSettings(model_cell_size=0.5, window_stride=40, min_free_fraction=0.005, trajectories_per_window=5,
-                           max_attempts=2000)
+                           max_attempts=2000, coarse_scale=0.0)
     p = predict(tiny_model, m, s, seed=0)
     assert p.n_windows == 3
     assert set(p.window.tolist()) == {0}  # paths only where they fit
@@ -93,7 +93,8 @@ def test_the_cli_path_and_the_node_path_give_identical_trajectories(tiny_model, 
         g = sample_map(tiny_model, m, 10, n_points=30, seed=4, max_attempts=20000)
         p = predict(tiny_model, m, PredictionSettings(model_cell_size=0.25, trajectories_per_window=10,
                                                       points_per_trajectory=30, max_attempts=20000,
-                                                      body_radius=0.0, symmetry_average=0.0), seed=4)
+                                                      body_radius=0.0, symmetry_average=0.0, coarse_scale=0.0),
+                    seed=4)
         assert p.n_windows == 1
         assert np.array_equal(g.trajectories, p.trajectories)
         assert (g.attempts, g.valid) == (p.attempts, p.valid)
@@ -150,3 +151,41 @@ def test_paths_keep_body_radius_clear_of_blocked_cells(tiny_model):
     # it is at least 0.5 m - sqrt(2) x 0.25 m from any blocked source cell inside those
     assert nearest_wall(0.5) >= 0.5 - np.sqrt(2) * 0.25
     assert nearest_wall(0.0) < 0.5 - np.sqrt(2) * 0.25
+
+
+def _drawn_twice(env):
+    """Draw the training-like map ``env`` with each cell as 2 x 2 cells of 0.25 m (80 x 80, a 20 m square)."""
+    return OccupancyMap(np.kron(env.map.data, np.ones((2, 2), np.int8)), 0.25)
+
+
+def test_a_coarse_tiling_is_pooled_with_the_model_cell_size(tiny_model, synthetic_envs):
+    """coarse_scale 2: the map is also tiled at twice the cell size; both tilings' samples form one set."""
+    m = _drawn_twice(synthetic_envs[0])  # at 0.5 m cells it is the training map itself
+    kw = dict(model_cell_size=0.25, body_radius=0.0, align_to_walls=False, trajectories_per_window=6)
+    one = predict(tiny_model, m, PredictionSettings(coarse_scale=0.0, **kw), seed=3)
+    both = predict(tiny_model, m, PredictionSettings(**kw), seed=3)
+    assert PredictionSettings().coarse_scale == 2.0 and one.n_coarse_windows == 0 and one.coarse_cell_size == 0.0
+    assert both.coarse_cell_size == 0.5 and both.n_coarse_windows == 1  # 40 cells of 0.5 m cover the map
+    assert both.n_windows == one.n_windows + 1
+    fine = both.window < one.n_windows
+    assert np.array_equal(both.trajectories[fine], one.trajectories)  # the fine tiling as without the coarse
+    coarse = both.trajectories[~fine]
+    assert len(coarse) and (both.window[~fine] == one.n_windows).all()
+    assert not m.cells_blocked(m.world_to_grid(coarse)).any()  # checked on the map like the others
+    # a map too small for a coarse window with enough free space: the fine tiling alone
+    small = OccupancyMap(synthetic_envs[0].map.data, 0.25)  # 10 m: its coarse window is 3/4 padding
+    share = float((~small.blocked()).mean())
+    p = predict(tiny_model, small, PredictionSettings(min_free_fraction=0.6 * share, **kw), seed=3)
+    assert p.n_coarse_windows == 0 and p.n_windows == 1
+
+
+def test_observed_runs_come_after_every_tilings_samples(tiny_model, synthetic_envs):
+    m = _drawn_twice(synthetic_envs[0])
+    walked = [np.asarray(t) * 0.5 for t in synthetic_envs[0].trajectories[:5]]  # the map's cells -> metres
+    p = predict(tiny_model, m, PredictionSettings(model_cell_size=0.25, body_radius=0.0, align_to_walls=False),
+                seed=0, observed=walked)
+    assert p.n_coarse_windows == 1 and p.n_observed > 0
+    assert (p.window[:-p.n_observed] == p.n_windows - 1).any()  # the coarse window's samples before the runs
+    assert np.allclose(p.weights[:-p.n_observed], 1.0) and (p.weights[-p.n_observed:] > 0).all()
+    assert (p.window[-p.n_observed:] == p.n_windows - 1).any()  # the coarse window learnt from them too
+    assert (p.window[-p.n_observed:] < p.n_windows - 1).any()  # and the fine ones

@@ -302,7 +302,8 @@ def test_a_large_rotated_map_is_tiled_and_every_pose_is_free(ros_env, listener):
         assert all(p.header.frame_id == "map" for p in paths)
     finally:
         log = _stop(pred)
-    found = re.search(r"map 2000x2000 at 0.05 m, (\d+) windows of 0.25 m cells, (\d+) valid samples joined into "
+    found = re.search(r"map 2000x2000 at 0.05 m, (\d+) windows of 0.25 m cells(?: and \d+ of 0.5 m)?, (\d+) valid "
+                      r"samples joined into "
                       r"(\d+) routes, 100 published", log)
     assert found and int(found[3]) > 100, log
 

@@ -71,7 +71,7 @@ def test_predict_reads_unknown_both_ways_and_never_walks_into_it(tiny_model):
     data = np.where(walls, 100, 0).astype(np.int8)
     data[walls & ~opened] = -1
     m = OccupancyMap(data, 0.25)
-    kw = dict(body_radius=0.0, align_to_walls=False)
+    kw = dict(body_radius=0.0, align_to_walls=False, coarse_scale=0.0)  # one window
     assert PredictionSettings().unknown_as_open
     on = predict(tiny_model, m, PredictionSettings(**kw), seed=2)
     off = predict(tiny_model, m, PredictionSettings(unknown_as_open=False, **kw), seed=2)
