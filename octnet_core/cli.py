@@ -444,9 +444,8 @@ def cmd_evaluate_tracks(args) -> int:
         paths, samples, weights = p.paths, list(p.trajectories), p.weights
         coarse = f" and {p.n_coarse_windows} of {p.coarse_cell_size:g} m" if p.n_coarse_windows else ""
         note = (f"{p.n_windows - p.n_coarse_windows} windows of {p.cell_size:g} m cells{coarse}, "
-                f"{len(samples)} samples, "
-                f"{p.n_routes} routes, "
-                f"{p.n_read_both} windows with unknown cells read both ways, {p.n_cut} samples cut at unknown space")
+                f"{len(samples)} samples, {p.n_routes} routes, {p.n_read_both} windows with unknown cells read both "
+                f"ways, {p.n_cut} samples cut at unknown space")
         if observed:
             note += f", {len(observed)} observed tracks ({p.n_observed} runs through windows)"
     except NoFreeSpaceError as e:

@@ -57,10 +57,11 @@ from .errors import OctnetError
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap, blocked_at
 from .orientation import MIN_TURN, aligned, wall_angle
 from .prediction import check_ranges, setting
+from .heatmap import crossed_cells
 from .tracks import resample_by_length
 from scipy import ndimage
 
-from .windows import DEFAULT_CELL_SIZE, resample_blocked
+from .windows import DEFAULT_CELL_SIZE, disc, resample_blocked
 
 HISTORY_POINTS = 8  # observed points conditioned on at most (the latest, spread over the history)
 TAU_LAST = np.linspace(0.1, 0.9, 9)  # hypotheses: tau of the last observed point
@@ -312,19 +313,17 @@ class History:
             self._walked[id(t)] = (t, cells)
         live = {id(t) for t in self.tracks}
         self._walked = {k: v for k, v in self._walked.items() if k in live}  # forget dropped tracks
-        flat = np.unique(np.concatenate([self._walked[id(t)][1] for t in self.tracks] + [np.zeros(0, np.intp)]))
+        flat = np.unique(np.concatenate([self._walked[id(t)][1] for t in self.tracks] + [np.zeros(0, np.int64)]))
         out = frame
         if len(flat):
             h, w = frame.blocked.shape
-            cells = np.stack([flat % w, flat // w], axis=1)  # (n, 2) col, row
-            r = WALKED_RADIUS / frame.map.resolution
-            k = np.arange(-math.floor(r), math.floor(r) + 1)
-            off = np.stack(np.meshgrid(k, k), axis=-1).reshape(-1, 2)
-            off = off[np.hypot(off[:, 0], off[:, 1]) <= r]
-            near = (cells[:, None] + off[None]).reshape(-1, 2)
-            near = near[(near[:, 0] >= 0) & (near[:, 0] < w) & (near[:, 1] >= 0) & (near[:, 1] < h)]
+            shape = disc(WALKED_RADIUS / frame.map.resolution)  # the cells within the radius, about each
+            off = np.argwhere(shape) - shape.shape[0] // 2  # (k, 2) row, col
+            rows = (flat // w)[:, None] + off[None, :, 0]
+            cols = (flat % w)[:, None] + off[None, :, 1]
+            ok = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
             blocked = frame.blocked.copy()
-            blocked[near[:, 1], near[:, 0]] = False
+            blocked[rows[ok], cols[ok]] = False
             out = dataclasses.replace(frame, blocked=blocked)
         self._opened = (frame, out)
         return out
@@ -357,26 +356,13 @@ class History:
 
 
 def _walked_cells(frame: MapFrame, tracks: list[np.ndarray]) -> list[np.ndarray]:
-    """Per track ``(T_i, 2)`` metres: ``(n_i,)`` flat indices (row * W + col) of the blocked map cells it walked.
-
-    Each segment sampled every half map cell, all tracks at once; each track's cells once.
-    """
-    segs = [np.stack([t[:-1], t[1:]], axis=1) for t in tracks]  # (T_i - 1, 2, 2)
-    if not segs:
+    """Per track ``(T_i, 2)`` metres: ``(n_i,)`` flat indices (row * W + col) of the blocked map cells it walked."""
+    if not tracks:
         return []
-    seg = np.concatenate(segs)
-    owner = np.repeat(np.arange(len(tracks)), [len(x) for x in segs])
-    n = np.ceil(np.linalg.norm(seg[:, 1] - seg[:, 0], axis=-1) / (0.5 * frame.map.resolution))
-    n = np.clip(n, 1, 10_000).astype(np.intp)  # steps per segment: n_i + 1 points on segment i
-    which = np.repeat(np.arange(len(seg)), n + 1)
-    f = (np.arange(len(which)) - np.repeat(np.cumsum(n + 1) - (n + 1), n + 1)) / n[which]  # 0..1 per segment
-    g = frame.map.world_to_grid(seg[which, 0] + (seg[which, 1] - seg[which, 0]) * f[:, None])
-    h, w = frame.blocked.shape
-    inside = blocked_at(frame.blocked, g) & (g[:, 0] >= 0) & (g[:, 0] < w) & (g[:, 1] >= 0) & (g[:, 1] < h)
-    cells = np.floor(g[inside]).astype(np.intp)
-    flat = cells[:, 1] * w + cells[:, 0]
-    by = owner[which[inside]]
-    return [np.unique(flat[by == i]) for i in range(len(tracks))]
+    owner, cell = crossed_cells(frame.map, tracks)  # sorted by track
+    inside = frame.blocked.ravel()[cell]
+    owner, cell = owner[inside], cell[inside]
+    return np.split(cell, np.searchsorted(owner, np.arange(1, len(tracks))))
 
 
 @dataclass(frozen=True)

@@ -18,18 +18,30 @@ from .maps import OccupancyMap
 def visits(m: OccupancyMap, polylines: list[np.ndarray], weights: np.ndarray | None = None) -> np.ndarray:
     """Return ``(H, W)`` counts: how many polylines (metres) pass through each cell, each once.
 
-    With ``weights`` ``(len(polylines),)``, a polyline counts its weight instead of 1. Every
-    segment is sampled every half cell; all polylines are handled in one batch.
+    With ``weights`` ``(len(polylines),)``, a polyline counts its weight instead of 1 (the cells
+    of :func:`crossed_cells`).
     """
     h, w = m.shape
-    if weights is not None:
-        weights = np.asarray(weights, float)[[i for i, p in enumerate(polylines) if len(p)]]
-    polylines = [np.asarray(p, float).reshape(-1, 2) for p in polylines if len(p)]
-    if not polylines:
-        return np.zeros((h, w))
+    owner, cell = crossed_cells(m, polylines)
+    wk = None if weights is None else np.asarray(weights, float)[owner]
+    return np.bincount(cell, weights=wk, minlength=h * w).astype(float).reshape(h, w)
+
+
+def crossed_cells(m: OccupancyMap, polylines: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Return the cells of ``m`` each polyline (metres) passes through: (polyline ``(K,)``, flat cell ``(K,)``).
+
+    Flat cells are ``row * W + col``; each (polyline, cell) pair once, sorted by polyline (indices
+    into ``polylines``; empty ones have none). Every segment is sampled every half cell, the
+    vertices too; all polylines in one batch.
+    """
+    h, w = m.shape
+    keep = [i for i, p in enumerate(polylines) if len(p)]
+    if not keep:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    polylines = [np.asarray(polylines[i], float).reshape(-1, 2) for i in keep]
     lens = np.array([len(p) for p in polylines])
     g = m.world_to_grid(np.concatenate(polylines))  # (N, 2) cells
-    pid = np.repeat(np.arange(len(polylines)), lens)
+    pid = np.repeat(np.asarray(keep), lens)
     seg = g[1:] - g[:-1]
     inner = pid[1:] == pid[:-1]  # segments within one polyline
     n = np.where(inner, np.maximum(1, np.ceil(2 * np.linalg.norm(seg, axis=1))).astype(np.int64), 0)
@@ -39,9 +51,8 @@ def visits(m: OccupancyMap, polylines: list[np.ndarray], weights: np.ndarray | N
     owner = np.concatenate([pid[start], pid])
     c, r = np.floor(pts[:, 0]).astype(np.int64), np.floor(pts[:, 1]).astype(np.int64)
     ok = (c >= 0) & (c < w) & (r >= 0) & (r < h)
-    keys = np.unique(owner[ok] * (h * w) + r[ok] * w + c[ok])  # each polyline counts a cell once
-    wk = None if weights is None else weights[keys // (h * w)]
-    return np.bincount(keys % (h * w), weights=wk, minlength=h * w).astype(float).reshape(h, w)
+    keys = np.unique(owner[ok] * (h * w) + r[ok] * w + c[ok])  # each polyline's cell once
+    return keys // (h * w), keys % (h * w)
 
 
 def heat_map(m: OccupancyMap, polylines: list[np.ndarray], blur: float = 0.5,

@@ -180,11 +180,19 @@ def inflate(blocked: np.ndarray, radius: float, border: bool = True) -> np.ndarr
     grid counts as blocked (``border`` false: as free). nav2's inflation, as a hard limit: a
     person is not a point.
     """
-    r = int(math.floor(radius))
-    if r < 1:
+    if radius < 1:
         return blocked
+    return ndimage.binary_dilation(blocked, disc(radius), border_value=int(border))
+
+
+def disc(radius: float) -> np.ndarray:
+    """Return ``(2r + 1, 2r + 1)`` bool, r = floor(radius): the cells within ``radius`` cells of the centre one.
+
+    Centre to centre; a radius below one cell is the centre alone.
+    """
+    r = max(0, int(math.floor(radius)))
     yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
-    return ndimage.binary_dilation(blocked, xx ** 2 + yy ** 2 <= radius ** 2, border_value=int(border))
+    return xx ** 2 + yy ** 2 <= max(radius, 0.0) ** 2
 
 
 def windows_like(grid: np.ndarray, windows: Windows, pad: bool = True) -> np.ndarray:
