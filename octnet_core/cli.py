@@ -109,7 +109,8 @@ SETTING_FLAGS = {"steps": "--steps", "per_map": "--nearest-per-map", "epochs": "
                  "exclude_self": "--exclude-self", "feature_floor_quantile": "--feature-floor-quantile",
                  "scene_symmetries": "--scene-symmetries", "symmetry_search": "--symmetry-search",
                  "symmetry_average": "--symmetry-average",
-                 "exclude_own_scene": "--exclude-own-scene", "scene_weight": "--scene-weight", "whiten": "--whiten"}
+                 "exclude_own_scene": "--exclude-own-scene", "scene_weight": "--scene-weight", "whiten": "--whiten",
+                 "hausdorff_length_scale": "--hausdorff-length-scale"}
 
 
 def cmd_train(args) -> int:
@@ -744,6 +745,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="octnet: draw each window from the mixtures of all 8 of its symmetries at once, each "
                         "weighted by its largest S_H to this power (a sampling setting saved with the model; "
                         "0: off, the default)")
+    t.add_argument("--hausdorff-length-scale", type=_positive_float,
+                   help="octnet: l_H of the features S_H = exp(-delta_H^2 / (2 l_H)), delta_H in model cells "
+                        "(default: the paper's 50)")
     t.add_argument("--feature-floor-quantile", type=float,
                    help="octnet: lift the features of maps unlike every reference to this quantile of the training "
                         "maps' similarity to their nearest other reference (0: off) (default: the method's)")

@@ -29,7 +29,7 @@ def trained(dataset):
     rc = main(["train", "--dataset", str(dataset), "--ids", str(dataset / "train.txt"), "--val-ids",
                str(dataset / "val.txt"), "--dist", "laplace", "--components", "3", "--width", "64",
                "--depth", "1", "--maps-per-batch", "4", "--lr", "0.003", "--epochs", "40",
-               "--trajectories-per-map", "0", "--out", str(out), "--quiet"])
+               "--trajectories-per-map", "0", "--hausdorff-length-scale", "40", "--out", str(out), "--quiet"])
     assert rc == 0
     return out
 
@@ -38,6 +38,7 @@ def test_train_writes_safetensors_and_json(trained):
     assert trained.with_suffix(".safetensors").exists()
     meta = json.loads(trained.with_suffix(".json").read_text())
     assert meta["config"]["mdn"]["distribution"] == "laplace" and meta["method"] == "octnet-laplace"
+    assert meta["config"]["hausdorff_length_scale"] == 40.0  # --hausdorff-length-scale reaches the config
     assert len(meta["info"]["train_ids"]) == 10
 
 
