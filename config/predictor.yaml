@@ -56,4 +56,6 @@ predictor:
                                   # the candidates follow them on
     history_radius: 1.0           # metres
     completion_rounds: 4          # rounds of candidates before completions meeting an obstacle are cut there
+    walk_on: true                 # one completion walks straight on at the person's heading and speed, turning
+                                  # only round obstacles
     conditioned_symmetry_search: false  # also search the person's window's 8 symmetries (8x the features, ~2x the time)

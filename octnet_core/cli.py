@@ -499,6 +499,8 @@ def _completion_settings(args):
     kw = {k: getattr(args, k) for k in ("conditioned_per_track", "conditioned_horizon_s", "conditioned_step_s",
                                          "kinematic_share", "heading_sd", "log_speed_sd", "obstacle_tolerance")
           if getattr(args, k, None) is not None}
+    if getattr(args, "walk_on", None) is not None:
+        kw["walk_on"] = args.walk_on == "on"
     return CompletionSettings(**kw)
 
 
@@ -576,9 +578,9 @@ def cmd_evaluate_completions(args) -> int:
 
     seen = f", {len(observed)} finished tracks of this building observed" if observed else ""
     rows = {f"{method} completions (K = {k}{seen})": scored(ours),
-            f"{method} posterior alone (kinematic_share 0, K = {k})":
-                scored(complete(model, frame, cases.observations, dataclasses.replace(s, kinematic_share=0.0),
-                                args.seed)),
+            f"{method} posterior alone (kinematic_share 0, K = {k})":  # the map's draws only: no walk_on either
+                scored(complete(model, frame, cases.observations,
+                                dataclasses.replace(s, kinematic_share=0.0, walk_on=False), args.seed)),
             f"{method} prior without conditioning (its {k} samples nearest the last position)":
                 scored(prior_completions(model, frame, cases.observations, s, args.seed)),
             "constant velocity (K = 1)": constant_velocity(cases),
@@ -856,6 +858,8 @@ def build_parser() -> argparse.ArgumentParser:
         c.add_argument("--log-speed-sd", type=float, help="spread of the log speed (default 0.25)")
         c.add_argument("--obstacle-tolerance", type=float, help="metres a completion may reach into blocked cells "
                                                                 "(imprecise maps; default 0: free space only)")
+        c.add_argument("--walk-on", choices=("on", "off"), help="one completion walks straight on at the person's "
+                       "heading and speed, turning only round obstacles (default on)")
         c.add_argument("--seed", type=int, default=0, help="random seed")
 
     cp = sub.add_parser("complete", formatter_class=fmt, help="complete observed tracks of people on a map",

@@ -79,6 +79,7 @@ DRAWS_PER_ROUND = 4  # candidates per wanted completion and round
 MAX_TOLERANCE = 1.0  # metres: completions never go deeper into an obstacle than this
 INSIDE_MARGIN = 0.0  # metres beyond its own observed depth a person seen inside blocked cells may go
 MASKED_SD = 1e4  # cells: the noise of a padded (absent) observation, which then carries no information
+WALK_ON_TURN = math.radians(10.0)  # walk_on: the turns tried at each step, in steps of this up to 90 degrees
 WALKED_RADIUS = 0.25  # metres (a body radius): blocked cells this near a finished track's points inside blocked
 #                      cells count as free for completions (people walked there: the map is wrong there)
 
@@ -113,6 +114,10 @@ class CompletionSettings:
                                     "person's last position counts for its completions")
     completion_rounds: int = setting(4, 1, 100, "rounds of candidates (4 x conditioned_per_track each) before "
                                      "completions that meet an obstacle are cut there instead")
+    walk_on: bool = setting(True, description="one of each person's completions walks straight on at the "
+                            "observed heading and speed, turning at each step only as far as the map makes it "
+                            "(the least turn, in steps of WALK_ON_TURN up to 90 degrees, that keeps the step "
+                            "free; it stops where none does); false: all are drawn")
     conditioned_symmetry_search: bool = setting(False, description="encode each person's window in its 8 "
                                                 "symmetries too (the prior's symmetry_search): 8x the features, "
                                                 "about twice a completion's time, measured no better")
@@ -530,6 +535,7 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
                 kept[k].append(poses[good[:need[k]]])
             rest = rows[(first_bad[rows] < len(times) - 1) | ~plausible[rows]]
             spare[k] += [(bool(plausible[j]), int(first_bad[j]), poses[j]) for j in rest[:want]]
+    on, on_cut = walk_on(frame, p.last, p.heading, p.speed, times, p.tolerance) if s.walk_on else (None, None)
     out = []
     for k in range(b):
         good = np.concatenate(kept[k]) if kept[k] else np.zeros((0, len(times), 2))
@@ -539,6 +545,9 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
         cut_paths = [hold_from(pz, j + 1) for _, j, pz in order]
         paths = np.concatenate([good, np.array(cut_paths).reshape(-1, len(times), 2)])
         cut = np.arange(len(paths)) >= len(good)
+        if s.walk_on:  # in place of the last (a cut one where there are any)
+            paths = np.concatenate([paths[:-1], on[k][None]])
+            cut = np.append(cut[:-1], on_cut[k])
         out.append(Completion(paths, times, cut, float(p.speed[k])))
     return out
 
@@ -671,6 +680,45 @@ def walk(curves: np.ndarray, start: np.ndarray, speed: np.ndarray, times: np.nda
     pos = (1 - f) * c[rows, j] + f * c[rows, j + 1]
     beyond = np.maximum(target - arc[:, -1:], 0.0)[..., None]  # metres past the curve's end
     return np.where(beyond > 0, c[:, -1:, :] + tail[:, None, :] * beyond, pos)
+
+
+def walk_on(frame: MapFrame, start: np.ndarray, heading: np.ndarray, speed: np.ndarray, times: np.ndarray,
+            tolerance: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Walk people straight on, turning only where the map makes them.
+
+    From ``start`` ``(B, 2)`` metres at ``heading`` ``(B,)`` radians and ``speed`` ``(B,)`` m/s,
+    each step to the next of ``times`` ``(P + 1,)`` s goes the way nearest the observed heading
+    (0, then +-WALK_ON_TURN, +-2 WALK_ON_TURN, ... up to 90 degrees; left first on a tie) whose
+    segment is free (as :meth:`MapFrame.first_blocked` says, with ``tolerance`` ``(B,)`` metres):
+    around an obstacle and on the same way again past it. Where no way is free the person stops.
+    -> (poses ``(B, P + 1, 2)``, stopped ``(B,)`` bool).
+    """
+    b, n = len(start), len(times) - 1
+    heading = np.asarray(heading, float)
+    tol = np.broadcast_to(np.asarray(tolerance, float), (b,))
+    along = (speed[:, None] * times[None])[..., None] * np.stack([np.cos(heading), np.sin(heading)], -1)[:, None]
+    poses = start[:, None] + along  # (B, P + 1, 2): straight on, where nothing is in the way
+    first = frame.first_blocked(poses, tol)  # (B,) the first step that meets an obstacle (P: none)
+    stopped = np.zeros(b, bool)
+    rows = np.flatnonzero(first < n)  # only these turn, step by step from there
+    if not len(rows):
+        return poses, stopped
+    n_turns = int(math.floor(math.pi / 2 / WALK_ON_TURN + 1e-9))
+    turns = np.concatenate([[0.0], (np.arange(1, n_turns + 1)[:, None] * WALK_ON_TURN * np.array([1, -1])).ravel()])
+    unit = np.stack([np.cos(heading[rows, None] + turns), np.sin(heading[rows, None] + turns)], -1)  # (R, A, 2)
+    dt = np.diff(times)
+    for j in range(int(first[rows].min()) + 1, n + 1):  # at most P steps, the people and turns at once
+        r = rows[first[rows] < j]
+        u = unit[first[rows] < j]
+        prev = poses[r, j - 1]
+        ends = prev[:, None] + (speed[r] * dt[j - 1])[:, None, None] * u  # (R', A, 2)
+        seg = np.stack([np.repeat(prev, len(turns), 0), ends.reshape(-1, 2)], 1)
+        free = (frame.first_blocked(seg, np.repeat(tol[r], len(turns))) == 1).reshape(len(r), len(turns))
+        go = free.any(axis=1) & ~stopped[r]
+        nxt = np.where(go[:, None], ends[np.arange(len(r)), free.argmax(axis=1)], prev)  # the least turn that is free
+        stopped[r] |= ~go
+        poses[r, j] = nxt
+    return poses, stopped
 
 
 def hold_from(poses: np.ndarray, j: int) -> np.ndarray:

@@ -6,12 +6,14 @@
 #     as observed finished tracks (--observed), then a table and a plot (scripts/plot_learning.py).
 #   bash scripts/people.sh [MODELS_DIR] [OUT_DIR]   (MODELS_DIR: the models of scripts/real_scenes.sh)
 #   PARTS="learning" bash scripts/people.sh ...      (any of: completions learning observed; default all three)
+#   COMPLETION_FLAGS="--walk-on off" bash scripts/people.sh ...   (extra evaluate-completions flags)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 MODELS=${1:-runs/real_scenes}
 OUT=${2:-runs/people}
 R=../shared/datasets/realtracks-dev
 PARTS=${PARTS:-completions learning observed}
+read -r -a CFLAGS <<< "${COMPLETION_FLAGS:-}"
 has() { [[ " $PARTS " == *" $1 "* ]]; }
 mkdir -p "$OUT"
 for s in eth hotel zara01 zara02; do
@@ -19,7 +21,7 @@ for s in eth hotel zara01 zara02; do
   noise=()
   for o in $others; do noise+=(--noise-from $R/$o/tracks.csv); done
   has completions && OMP_NUM_THREADS=1 .venv/bin/octnet evaluate-completions --map $R/$s/map.yaml --tracks $R/$s/tracks.csv --split test \
-    --model "$MODELS/$model" "${noise[@]}" --json "$OUT/completions_$s.json" | tee "$OUT/completions_$s.md"
+    --model "$MODELS/$model" "${noise[@]}" ${CFLAGS[@]+"${CFLAGS[@]}"} --json "$OUT/completions_$s.json" | tee "$OUT/completions_$s.md"
   has learning && for f in 0 0.1 0.3 1; do
     obs=(--observed $R/$s/tracks.csv --observed-split reference --observed-fraction $f)
     OMP_NUM_THREADS=1 .venv/bin/octnet evaluate-tracks --map $R/$s/map.yaml --tracks $R/$s/tracks.csv --split test \
@@ -34,7 +36,7 @@ has observed && for s in eth hotel zara01 zara02; do
   noise=()
   for o in $others; do noise+=(--noise-from $R/$o/tracks.csv); done
   OMP_NUM_THREADS=1 .venv/bin/octnet evaluate-completions --map $R/$s/map.yaml --tracks $R/$s/tracks.csv --split test \
-    --model "$MODELS/$model" "${noise[@]}" --observed $R/$s/tracks.csv --observed-split reference \
+    --model "$MODELS/$model" "${noise[@]}" ${CFLAGS[@]+"${CFLAGS[@]}"} --observed $R/$s/tracks.csv --observed-split reference \
     --json "$OUT/completions_${s}_observed.json" > "$OUT/completions_${s}_observed.md"
 done
 exit 0

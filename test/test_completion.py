@@ -6,7 +6,7 @@ import pytest
 
 from octnet_core.cli import main
 from octnet_core.completion import (CompletionSettings, MapFrame, Observation, _complete_chunk, complete,
-                                    prior_completions, walk)
+                                    prior_completions, walk, walk_on)
 from octnet_core.completion_eval import (constant_velocity, fit_velocity_noise, min_ade_fde, noisy_velocity,
                                          track_cases)
 from octnet_core.heatmap import heat_map, visits
@@ -128,6 +128,33 @@ def test_a_person_inside_an_obstacle_may_walk_out_of_it():
     assert (frame.depth_at(out.paths) <= tol + 0.1 + 1e-9).all()
 
 
+def test_one_completion_walks_on_around_an_obstacle(model):
+    """walk_on: the last completion keeps the person's heading, turning only round a pillar, then on the same way."""
+    m = _hall()
+    data = m.data.copy()
+    data[55:65, 100:104] = 100  # a pillar across the walker's line, x 10.0..10.4 m, y 5.5..6.5 m
+    m = OccupancyMap(data, 0.1)
+    frame = MapFrame.build(m)
+    obs = _walker()  # last seen at x 7.36 m, y 6 m, heading +x at 1.2 m/s: 5.76 m more in 4.8 s
+    out = complete(model, frame, [obs], seed=0)[0]
+    on = out.paths[-1]
+    assert frame.first_blocked(on[None])[0] == 12 and not out.cut[-1]  # free all the way
+    step = np.linalg.norm(np.diff(on, axis=0), axis=1)
+    assert np.allclose(step, 1.2 * 0.4)  # at the person's speed
+    assert on[-1, 0] > 11.0 and abs(on[-1, 1] - 6.0) > 0.5  # past the pillar, beside its line
+    assert np.allclose(np.diff(on[-3:], axis=0)[:, 1], 0.0)  # and on the observed heading again
+    assert np.allclose(walk_on(frame, obs.xy[-1:], np.zeros(1), np.array([1.2]), out.times)[0][0], on)
+    off = complete(model, frame, [obs], CompletionSettings(walk_on=False), seed=0)[0]
+    assert np.array_equal(off.paths[:-1], out.paths[:-1])  # in place of the last completion only
+    # boxed in (nothing free within 90 degrees of the heading): the person stops
+    box = np.zeros((40, 40), np.int8)
+    box[:, 25] = 100
+    box[[18, 22], :] = 100  # and a wall 0.2 m to either side
+    poses, stopped = walk_on(MapFrame.build(OccupancyMap(box, 0.1), align_to_walls=False), np.array([[2.4, 2.0]]),
+                             np.zeros(1), np.array([1.2]), out.times)
+    assert stopped[0] and np.allclose(poses[0], [2.4, 2.0])
+
+
 def test_other_models_say_completions_need_a_mixture():
     from octnet_core.errors import OctnetError
     from octnet_core.methods import shipped_model_path
@@ -223,6 +250,11 @@ def test_complete_and_evaluate_completions_commands(tmp_path, capsys):
     data = json.loads(out.read_text())
     assert list(data["people"]) == ["3"] and np.array(data["people"]["3"]["paths"]).shape == (20, 13, 2)
     assert (tmp_path / "c.png").stat().st_size > 1000
+    off = tmp_path / "off.json"
+    assert main(["complete", "--map", str(yaml), "--track", str(csv), "--person", "3", "--out", str(off),
+                 "--walk-on", "off"]) == 0
+    on_paths, off_paths = (np.array(json.loads(f.read_text())["people"]["3"]["paths"]) for f in (out, off))
+    assert np.allclose(on_paths[:-1], off_paths[:-1]) and not np.allclose(on_paths[-1], off_paths[-1])
     assert main(["complete", "--map", str(yaml), "--track", str(csv), "--person", "99", "--out", str(out)]) == 2
     assert "no person '99'" in capsys.readouterr().err
     js = tmp_path / "e.json"
