@@ -60,6 +60,7 @@ from .prediction import check_ranges, setting
 from .heatmap import crossed_cells
 from .tracks import resample_by_length
 from scipy import ndimage
+from scipy.special import ndtri
 
 from .windows import DEFAULT_CELL_SIZE, disc, resample_blocked
 
@@ -79,6 +80,7 @@ DRAWS_PER_ROUND = 4  # candidates per wanted completion and round
 MAX_TOLERANCE = 1.0  # metres: completions never go deeper into an obstacle than this
 INSIDE_MARGIN = 0.0  # metres beyond its own observed depth a person seen inside blocked cells may go
 MASKED_SD = 1e4  # cells: the noise of a padded (absent) observation, which then carries no information
+QMC = True  # the own-motion candidates' noise from a shifted Sobol net (False: independent draws)
 WALK_ON_TURN = math.radians(10.0)  # walk_on: the turns tried at each step, in steps of this up to 90 degrees
 WALKED_RADIUS = 0.25  # metres (a body radius): blocked cells this near a finished track's points inside blocked
 #                      cells count as free for completions (people walked there: the map is wrong there)
@@ -495,6 +497,11 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
     n_follow = np.array([len(f) for f in followed], float)
     follow_share = n_follow / np.maximum(s.history_weight + n_follow, 1e-12)
     kept: list[list[np.ndarray]] = [[] for _ in range(b)]
+    # each person's own-motion candidates take their heading and speed noise from a Sobol net shifted
+    # at random (randomised quasi-Monte Carlo: every candidate is still a draw of the same Normals, and
+    # the first n of them cover those Normals evenly, which a best-of-K set needs); the rest draw freely
+    shift = rng.random((b, 2))
+    used_net = np.zeros(b, np.intp)  # net points each person has used, over the rounds
     spare: list[list[tuple]] = [[] for _ in range(b)]  # (plausible, free segments, poses) of the others
     for _ in range(s.completion_rounds):
         need = np.array([want - sum(len(x) for x in kept[k]) for k in range(b)])
@@ -510,7 +517,14 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
         for k in np.flatnonzero(n_follow):  # the people some finished track passes (B <= CHUNK)
             rows = np.flatnonzero((bb == k) & follow)
             world[rows] = followed[k][rng.integers(len(followed[k]), size=len(rows))]
-        a = p.heading[bb[kin]] + s.heading_sd * rng.standard_normal(int(kin.sum()))
+        zs = rng.standard_normal((len(bb), 2))
+        if QMC:
+            for k in range(b):
+                rows = np.flatnonzero(kin & (bb == k))
+                u = (_sobol()[used_net[k]:used_net[k] + len(rows)] + shift[k]) % 1.0
+                zs[rows[:len(u)]] = ndtri(np.clip(u, 1e-9, 1 - 1e-9))
+                used_net[k] += len(rows)
+        a = p.heading[bb[kin]] + s.heading_sd * zs[kin, 0]
         line = np.stack([np.cos(a), np.sin(a)], axis=-1)[:, None] * np.linspace(0.0, 1.0, CURVE_POINTS)[None, :, None]
         world[kin] = p.last[bb[kin], None] + line
         mapped = np.flatnonzero(~follow & ~kin)  # only these need the posterior
@@ -518,7 +532,7 @@ def _complete_chunk(model, frame: MapFrame, observations: list[Observation], s: 
             world[mapped] = _posterior_curves(emb, frame, p, bb[mapped], prob, q, mu, sd, bases, phi, seen,
                                               noise, solved, t_last, rng)
         kin = kin | follow  # observed people's paths need no heading check: they are what people did
-        speed = p.speed[bb] * np.exp(s.log_speed_sd * rng.standard_normal(len(bb)))
+        speed = p.speed[bb] * np.exp(s.log_speed_sd * zs[:, 1])
         poses = walk(world, p.last[bb], speed, times)
         first_bad = frame.first_blocked(poses, p.tolerance[bb])
         # the map's candidates are weighed by the person's own motion (a product of the two): a
@@ -680,6 +694,14 @@ def walk(curves: np.ndarray, start: np.ndarray, speed: np.ndarray, times: np.nda
     pos = (1 - f) * c[rows, j] + f * c[rows, j + 1]
     beyond = np.maximum(target - arc[:, -1:], 0.0)[..., None]  # metres past the curve's end
     return np.where(beyond > 0, c[:, -1:, :] + tail[:, None, :] * beyond, pos)
+
+
+@functools.lru_cache(maxsize=1)
+def _sobol() -> np.ndarray:
+    """``(4096, 2)``: the first points of the 2-D Sobol sequence (unscrambled; each person shifts them)."""
+    from scipy.stats import qmc
+
+    return qmc.Sobol(2, scramble=False).random_base2(12)
 
 
 def walk_on(frame: MapFrame, start: np.ndarray, heading: np.ndarray, speed: np.ndarray, times: np.ndarray,

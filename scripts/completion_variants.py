@@ -39,6 +39,7 @@ def main() -> None:
     ap.add_argument("--stride", type=int, default=5)
     ap.add_argument("--models", default="runs/i11/models")
     ap.add_argument("--scenes", default="eth,hotel,zara01,zara02")
+    ap.add_argument("--seed", type=int, default=0, help="the completions' seed")
     ap.add_argument("settings", nargs="*")
     args = ap.parse_args()
     kw = dict(a.split("=", 1) for a in args.settings)
@@ -46,6 +47,7 @@ def main() -> None:
     C.TOP_COMPONENTS = int(kw.pop("top", str(C.TOP_COMPONENTS)))
     C.INSIDE_MARGIN = float(kw.pop("inside_margin", str(C.INSIDE_MARGIN)))
     C.MAX_TOLERANCE = float(kw.pop("max_tolerance", str(C.MAX_TOLERANCE)))
+    C.QMC = kw.pop("qmc", "1") == "1"
     types = {f.name: f.type for f in dataclasses.fields(CompletionSettings)}
     def value(k: str, v: str):
         if types[k] in (bool, "bool"):
@@ -63,7 +65,7 @@ def main() -> None:
         model = load_model(Path(args.models) / MODEL[sc])
         frame = MapFrame.build(m)
         t0 = time.perf_counter()
-        done = complete(model, frame, cases.observations, s, seed=0)
+        done = complete(model, frame, cases.observations, s, seed=args.seed)
         ms = 1000 * (time.perf_counter() - t0) / len(done)
         k = s.conditioned_per_track
         pred = np.stack([np.resize(at_times(c.paths, c.times, ft), (k, len(ft), 2))

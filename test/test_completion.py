@@ -155,6 +155,23 @@ def test_one_completion_walks_on_around_an_obstacle(model):
     assert stopped[0] and np.allclose(poses[0], [2.4, 2.0])
 
 
+def test_own_motion_completions_cover_their_heading_and_speed_evenly(model):
+    """The own-motion candidates' noise is a shifted Sobol net: 16 of them, one in each 16th of each Normal."""
+    from scipy.stats import norm
+
+    frame = MapFrame.build(OccupancyMap(np.zeros((300, 300), np.int8), 0.1))  # 30 m of open floor
+    s = CompletionSettings(conditioned_per_track=16, kinematic_share=1.0, walk_on=False)
+    obs = _walker(x0=8.0, y=15.0, v=1.0)
+    for seed in range(3):
+        c = complete(model, frame, [obs], s, seed=seed)[0]
+        assert not c.cut.any()  # all free: the first 16 drawn are the ones kept
+        go = c.paths[:, 1] - c.paths[:, 0]
+        z_heading = np.arctan2(go[:, 1], go[:, 0]) / s.heading_sd
+        z_speed = np.log(np.linalg.norm(go, axis=1) / (0.4 * c.speed)) / s.log_speed_sd
+        for z in (z_heading, z_speed):
+            assert sorted(np.floor(16 * norm.cdf(z)).astype(int)) == list(range(16))
+
+
 def test_other_models_say_completions_need_a_mixture():
     from octnet_core.errors import OctnetError
     from octnet_core.methods import shipped_model_path
