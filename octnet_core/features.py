@@ -28,6 +28,9 @@ def distance_transforms(occupied: np.ndarray) -> np.ndarray:
     return out
 
 
+FEW_QUERIES = 16  # hausdorff_matrix: up to this many query grids, each is gathered on its own
+
+
 def hausdorff_matrix(query_occ: np.ndarray, query_dt: np.ndarray,
                      ref_occ: np.ndarray, ref_dt: np.ndarray, max_elements: int = 16_000_000) -> np.ndarray:
     """Compute symmetrised Hausdorff distances between query and reference grids.
@@ -38,7 +41,9 @@ def hausdorff_matrix(query_occ: np.ndarray, query_dt: np.ndarray,
 
     One-sided ``h(Q -> R) = max over Q's occupied cells of R's distance transform``; as distance
     transforms are >= 0 this is ``max(mask_Q * DT_R)``, computed for blocks of (query, reference)
-    pairs bounded by ``max_elements`` cells at a time.
+    pairs bounded by ``max_elements`` cells at a time; for a few query grids, per query: the
+    reference distance transforms gathered at the query's occupied cells, and each reference's
+    first occupied cell in the order of the query's distance transform, largest first.
     """
     k, n = query_occ.shape[0], ref_occ.shape[0]
     h, w = query_occ.shape[1:]
@@ -49,13 +54,22 @@ def hausdorff_matrix(query_occ: np.ndarray, query_dt: np.ndarray,
     rd = np.minimum(ref_dt.reshape(n, -1), diag)
     out = np.empty((k, n), dtype=np.float64)
     cells = h * w
-    rb = max(1, min(n, max_elements // cells))
-    qb = max(1, max_elements // (rb * cells))
-    for qs in range(0, k, qb):
-        for rs in range(0, n, rb):
-            q_to_r = (qo[qs:qs + qb, None, :] * rd[None, rs:rs + rb, :]).max(axis=-1)
-            r_to_q = (ro[None, rs:rs + rb, :] * qd[qs:qs + qb, None, :]).max(axis=-1)
-            out[qs:qs + qb, rs:rs + rb] = 0.5 * (q_to_r + r_to_q)
+    if k <= FEW_QUERIES:  # one window (a completion): gathers instead of (K, N, H*W) products, ~3x faster
+        ref_bool = ref_occ.reshape(n, -1)
+        for i in range(k):
+            occ = np.flatnonzero(query_occ[i].reshape(-1))
+            q_to_r = rd[:, occ].max(axis=1) if len(occ) else np.zeros(n, np.float32)
+            order = np.argsort(-qd[i], kind="stable")  # the query's distances, largest first
+            r_to_q = qd[i][order][ref_bool[:, order].argmax(axis=1)]  # at each reference's farthest cell
+            out[i] = 0.5 * (q_to_r + r_to_q)
+    else:
+        rb = max(1, min(n, max_elements // cells))
+        qb = max(1, max_elements // (rb * cells))
+        for qs in range(0, k, qb):
+            for rs in range(0, n, rb):
+                q_to_r = (qo[qs:qs + qb, None, :] * rd[None, rs:rs + rb, :]).max(axis=-1)
+                r_to_q = (ro[None, rs:rs + rb, :] * qd[qs:qs + qb, None, :]).max(axis=-1)
+                out[qs:qs + qb, rs:rs + rb] = 0.5 * (q_to_r + r_to_q)
     q_empty = ~query_occ.reshape(k, -1).any(axis=1)[:, None]
     r_empty = ~ref_occ.reshape(n, -1).any(axis=1)[None, :]
     out = np.where(q_empty | r_empty, diag, out)
