@@ -456,7 +456,15 @@ class Predictor(Node):
         super().destroy_node()
 
 
+#: seconds a Python thread holds the GIL before another waiting one may take it (Python's default is
+#: 5 ms): a track arrives on the executor thread and is completed on a worker, so each hand-over
+#: between them can wait that long; 0.5 ms cut one person's completion latency by 3-5 ms in
+#: bench/bench_completion.py, with the same prediction time (docs/RESULTS.md)
+SWITCH_INTERVAL_S = 0.0005
+
+
 def main(args: list[str] | None = None) -> int:
+    sys.setswitchinterval(SWITCH_INTERVAL_S)  # this process runs the node alone
     return run(Predictor, "predictor", args)
 
 
