@@ -48,21 +48,21 @@ def hausdorff_matrix(query_occ: np.ndarray, query_dt: np.ndarray,
     k, n = query_occ.shape[0], ref_occ.shape[0]
     h, w = query_occ.shape[1:]
     diag = np.float32(np.hypot(h, w))
-    qo = query_occ.reshape(k, -1).astype(np.float32)
-    ro = ref_occ.reshape(n, -1).astype(np.float32)
     qd = np.minimum(query_dt.reshape(k, -1), diag)  # empty maps' inf -> diag, overridden below
-    rd = np.minimum(ref_dt.reshape(n, -1), diag)
     out = np.empty((k, n), dtype=np.float64)
     cells = h * w
     if k <= FEW_QUERIES:  # one window (a completion): gathers instead of (K, N, H*W) products, ~3x faster
-        ref_bool = ref_occ.reshape(n, -1)
+        ref_bool, ref_flat = ref_occ.reshape(n, -1), ref_dt.reshape(n, -1)  # views: nothing per reference cell
         for i in range(k):
             occ = np.flatnonzero(query_occ[i].reshape(-1))
-            q_to_r = rd[:, occ].max(axis=1) if len(occ) else np.zeros(n, np.float32)
+            q_to_r = np.minimum(ref_flat[:, occ].max(axis=1), diag) if len(occ) else np.zeros(n, np.float32)
             order = np.argsort(-qd[i], kind="stable")  # the query's distances, largest first
             r_to_q = qd[i][order][ref_bool[:, order].argmax(axis=1)]  # at each reference's farthest cell
             out[i] = 0.5 * (q_to_r + r_to_q)
     else:
+        qo = query_occ.reshape(k, -1).astype(np.float32)
+        ro = ref_occ.reshape(n, -1).astype(np.float32)
+        rd = np.minimum(ref_dt.reshape(n, -1), diag)
         rb = max(1, min(n, max_elements // cells))
         qb = max(1, max_elements // (rb * cells))
         for qs in range(0, k, qb):
