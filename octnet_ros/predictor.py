@@ -458,8 +458,8 @@ class Predictor(Node):
 
 #: seconds a Python thread holds the GIL before another waiting one may take it (Python's default is
 #: 5 ms): a track arrives on the executor thread and is completed on a worker, so each hand-over
-#: between them can wait that long; 0.5 ms cut one person's completion latency by 3-5 ms in
-#: bench/bench_completion.py, with the same prediction time (docs/RESULTS.md)
+#: between them can wait that long; 0.5 ms cut one person's completion latency by 2.6-10 ms in
+#: four paired runs of bench/bench_completion.py, the prediction time unchanged (docs/RESULTS.md)
 SWITCH_INTERVAL_S = 0.0005
 
 
