@@ -54,7 +54,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import OctnetError
-from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap, blocked_at
+from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
 from .orientation import MIN_TURN, aligned, wall_angle
 from .prediction import check_ranges, setting
 from .heatmap import crossed_cells
@@ -228,26 +228,78 @@ class MapFrame:
         """Model grid cells ``(..., 2)`` -> map-frame metres ``(..., 2)``."""
         return self.grid_map.grid_to_world(cells * (self.cell_size / self.grid_map.resolution))
 
+    @functools.cached_property
+    def _padded_blocked(self) -> np.ndarray:
+        """``(H + 2, W + 2)`` bool: :attr:`blocked` in a border of blocked cells (off the map is blocked)."""
+        return np.pad(self.blocked, 1, constant_values=True)
+
+    @functools.cached_property
+    def _padded_depth(self) -> np.ndarray:
+        """``(H + 2, W + 2)`` uint8: :attr:`depth` in a border of 255 (off the map: never free)."""
+        return np.pad(self.depth, 1, constant_values=255)
+
+    @functools.cached_property
+    def clearance(self) -> np.ndarray:
+        """``(H + 2, W + 2)`` uint8, padded as :attr:`_padded_blocked`: cells to the nearest blocked cell.
+
+        From each cell's centre to the nearest blocked cell's (off the map is blocked; 0 on blocked
+        cells, 255 at most). Computed on first use and kept (a byte per cell); lets :meth:`first_blocked` pass whole
+        segments in the open without looking along them.
+        """
+        d = ndimage.distance_transform_edt(~self._padded_blocked)
+        return np.minimum(np.floor(d), 255).astype(np.uint8)
+
+    def _in_the_open(self, g: np.ndarray, length: np.ndarray) -> np.ndarray:
+        """``(D, P)`` bool: the segments that surely touch no blocked cell, by their ends' :attr:`clearance`.
+
+        Segments between grid points ``(D, P + 1, 2)`` (cells, finite), ``length`` ``(D, P)`` cells.
+        """
+        h, w = self.blocked.shape
+        cells = np.floor(g)
+        col = np.clip(cells[..., 0], -1, w).astype(np.intp) + 1
+        row = np.clip(cells[..., 1], -1, h).astype(np.intp) + 1
+        room = self.clearance[row, col] - 2 ** 0.5  # (D, P + 1)
+        return room[:, :-1] + room[:, 1:] > length
+
     def first_blocked(self, poses: np.ndarray, tolerance: np.ndarray | float = 0.0) -> np.ndarray:
         """Return ``(D,)``: the first segment of each pose sequence ``(D, P + 1, 2)`` metres touching a blocked cell.
 
         Segments are checked every half map cell; ``P`` where none does. A blocked cell within
-        ``tolerance`` ``(D,)`` metres of free space counts as free (see :func:`complete`).
+        ``tolerance`` ``(D,)`` metres of free space counts as free (see :func:`complete`). Off the
+        map, and a segment with a non-finite end, is blocked.
+
+        A segment in the open is passed first, exactly: a point within ``r`` cells of a pose lies in
+        a cell whose centre is within ``r + sqrt 2`` of the pose's cell's centre, so a segment of
+        ``L`` cells whose ends have clearances ``c0, c1`` with ``c0 + c1 - 2 sqrt 2 > L`` touches no
+        blocked cell; only the others are looked along.
         """
-        res = self.map.resolution
         tolerance = np.broadcast_to(np.asarray(tolerance, float), poses.shape[:1])
         d, n = poses.shape[0], poses.shape[1] - 1
         if d == 0:
             return np.zeros(0, np.intp)
-        seg = np.diff(poses, axis=1)  # (D, P, 2)
-        sub = int(min(64, max(1, math.ceil(np.linalg.norm(seg, axis=-1).max() / (0.5 * res)))))
-        f = (np.arange(sub) + 1.0) / sub
-        pts = poses[:, :-1, None, :] + seg[:, :, None, :] * f[None, None, :, None]  # (D, P, sub, 2)
-        if (tolerance > 0).any():
-            bad = self.depth_at(pts) > tolerance[:, None, None]
-        else:  # free space only: the blocked grid itself
-            bad = blocked_at(self.blocked, self.map.world_to_grid(pts))
-        hit = bad.any(axis=2)  # (D, P)
+        finite = np.isfinite(poses).all(axis=-1)  # (D, P + 1)
+        # (D, P + 1, 2) cells: the map's transform is linear, so points between poses are interpolated in cells
+        g = self.map.world_to_grid(np.where(finite[..., None], poses, 0.0))
+        seg = np.diff(g, axis=1)  # (D, P, 2) cells
+        length = np.sqrt((seg * seg).sum(-1))  # (D, P)
+        h, w = self.blocked.shape  # cells off the map land on the border of the padded grids
+        finite_seg = finite[:, :-1] & finite[:, 1:]
+        hit = ~finite_seg
+        look = np.flatnonzero(finite_seg & ~self._in_the_open(g, length))  # segments not surely free
+        if len(look):
+            sub = int(min(64, max(1, math.ceil(length.reshape(-1)[look].max() / 0.5))))
+            f = (np.arange(sub) + 1.0) / sub
+            start = g[:, :-1].reshape(-1, 2)[look]
+            pts = np.floor(start[:, None, :] + seg.reshape(-1, 2)[look][:, None, :] * f[None, :, None])  # (S, sub, 2)
+            col = np.clip(pts[..., 0], -1, w).astype(np.intp) + 1
+            row = np.clip(pts[..., 1], -1, h).astype(np.intp) + 1
+            if (tolerance > 0).any():
+                depth = self._padded_depth[row, col]
+                tol = tolerance[look // n][:, None]
+                bad = (depth >= 255) | (depth * self.map.resolution > tol)
+            else:  # free space only: the blocked grid itself
+                bad = self._padded_blocked[row, col]
+            hit.reshape(-1)[look] = bad.any(axis=1)
         return np.where(hit.any(axis=1), hit.argmax(axis=1), n)
 
 

@@ -7,6 +7,9 @@ Distances are in cells.
 """
 from __future__ import annotations
 
+import functools
+from dataclasses import dataclass
+
 import numpy as np
 from scipy import ndimage
 
@@ -28,52 +31,66 @@ def distance_transforms(occupied: np.ndarray) -> np.ndarray:
     return out
 
 
-FEW_QUERIES = 16  # hausdorff_matrix: up to this many query grids, each is gathered on its own
+@dataclass(frozen=True)
+class ReferenceCells:
+    """The reference grids laid out for gathers (built once per reference set, reused per query).
+
+    ``dt_by_cell`` ``(H*W, N)`` float32: the references' distance transforms, cell-major, so that a
+    query's occupied cells gather whole rows; ``cells`` ``(C,)`` the flat indices of every occupied
+    reference cell, reference by reference; ``starts`` ``(N,)`` where each reference's run begins;
+    ``empty`` ``(N,)`` bool, the references with no occupied cell.
+    """
+
+    dt_by_cell: np.ndarray
+    cells: np.ndarray
+    starts: np.ndarray
+    empty: np.ndarray
+
+    @classmethod
+    def of(cls, ref_occ: np.ndarray, ref_dt: np.ndarray) -> "ReferenceCells":
+        """``(N, H, W)`` bool occupied grids and their ``(N, H, W)`` distance transforms."""
+        n = ref_occ.shape[0]
+        flat = ref_occ.reshape(n, -1)
+        counts = flat.sum(axis=1)
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.intp)
+        cells = (np.flatnonzero(flat) % flat.shape[1]).astype(np.intp)
+        if len(cells) == 0:  # no reference has an occupied cell: reduceat needs one element
+            cells = np.zeros(1, np.intp)
+        starts = np.minimum(starts, len(cells) - 1)  # empty references at the end (overridden anyway)
+        return cls(np.ascontiguousarray(ref_dt.reshape(n, -1).T), cells, starts, counts == 0)
 
 
 def hausdorff_matrix(query_occ: np.ndarray, query_dt: np.ndarray,
-                     ref_occ: np.ndarray, ref_dt: np.ndarray, max_elements: int = 16_000_000) -> np.ndarray:
+                     ref_occ: np.ndarray, ref_dt: np.ndarray,
+                     reference_cells: ReferenceCells | None = None) -> np.ndarray:
     """Compute symmetrised Hausdorff distances between query and reference grids.
 
     Symmetrised (mean of the two one-sided) Hausdorff distances ``(K, N)`` between K query grids and
     N reference grids, all ``(H, W)`` of one shape, cells. Distance to an empty map is the grid's
     diagonal (the largest possible), 0 between two empty maps.
 
-    One-sided ``h(Q -> R) = max over Q's occupied cells of R's distance transform``; as distance
-    transforms are >= 0 this is ``max(mask_Q * DT_R)``, computed for blocks of (query, reference)
-    pairs bounded by ``max_elements`` cells at a time; for a few query grids, per query: the
-    reference distance transforms gathered at the query's occupied cells, and each reference's
-    first occupied cell in the order of the query's distance transform, largest first.
+    One-sided ``h(Q -> R) = max over Q's occupied cells of R's distance transform``. Per query
+    grid, vectorised over the references by gathers: the references' distance transforms at the
+    query's occupied cells give ``h(Q -> R)``; the query's distance transform at every occupied
+    reference cell, maxima taken per reference (``np.maximum.reduceat``), gives ``h(R -> Q)``.
+    Memory per query: its occupied cells x N floats. ``reference_cells``: the references laid
+    out for this (:class:`ReferenceCells`), built here when not given. (Masked products over whole
+    (query, reference, cell) blocks, the earlier way, gave the same figures 3x slower.)
     """
     k, n = query_occ.shape[0], ref_occ.shape[0]
     h, w = query_occ.shape[1:]
     diag = np.float32(np.hypot(h, w))
     qd = np.minimum(query_dt.reshape(k, -1), diag)  # empty maps' inf -> diag, overridden below
+    rc = reference_cells if reference_cells is not None else ReferenceCells.of(ref_occ, ref_dt)
     out = np.empty((k, n), dtype=np.float64)
-    cells = h * w
-    if k <= FEW_QUERIES:  # one window (a completion): gathers instead of (K, N, H*W) products, ~3x faster
-        ref_bool, ref_flat = ref_occ.reshape(n, -1), ref_dt.reshape(n, -1)  # views: nothing per reference cell
-        for i in range(k):
-            occ = np.flatnonzero(query_occ[i].reshape(-1))
-            q_to_r = np.minimum(ref_flat[:, occ].max(axis=1), diag) if len(occ) else np.zeros(n, np.float32)
-            order = np.argsort(-qd[i], kind="stable")  # the query's distances, largest first
-            r_to_q = qd[i][order][ref_bool[:, order].argmax(axis=1)]  # at each reference's farthest cell
-            out[i] = 0.5 * (q_to_r + r_to_q)
-    else:
-        qo = query_occ.reshape(k, -1).astype(np.float32)
-        ro = ref_occ.reshape(n, -1).astype(np.float32)
-        rd = np.minimum(ref_dt.reshape(n, -1), diag)
-        rb = max(1, min(n, max_elements // cells))
-        qb = max(1, max_elements // (rb * cells))
-        for qs in range(0, k, qb):
-            for rs in range(0, n, rb):
-                q_to_r = (qo[qs:qs + qb, None, :] * rd[None, rs:rs + rb, :]).max(axis=-1)
-                r_to_q = (ro[None, rs:rs + rb, :] * qd[qs:qs + qb, None, :]).max(axis=-1)
-                out[qs:qs + qb, rs:rs + rb] = 0.5 * (q_to_r + r_to_q)
+    for i in range(k):  # K C-level gathers, each over all N references
+        occ = np.flatnonzero(query_occ[i].reshape(-1))
+        q_to_r = np.minimum(rc.dt_by_cell[occ].max(axis=0), diag) if len(occ) else np.zeros(n, np.float32)
+        r_to_q = np.maximum.reduceat(qd[i][rc.cells], rc.starts)  # at each reference's farthest cell
+        out[i] = 0.5 * (q_to_r + r_to_q)
     q_empty = ~query_occ.reshape(k, -1).any(axis=1)[:, None]
-    r_empty = ~ref_occ.reshape(n, -1).any(axis=1)[None, :]
-    out = np.where(q_empty | r_empty, diag, out)
-    return np.where(q_empty & r_empty, 0.0, out)
+    out = np.where(q_empty | rc.empty[None, :], diag, out)
+    return np.where(q_empty & rc.empty[None, :], 0.0, out)
 
 
 def similarity(delta: np.ndarray, length_scale: float = DEFAULT_LENGTH_SCALE) -> np.ndarray:
@@ -99,6 +116,11 @@ class HausdorffEncoder:
     def shape(self) -> tuple[int, int]:
         return self.reference.shape[1:]  # type: ignore[return-value]
 
+    @functools.cached_property
+    def _reference_cells(self) -> ReferenceCells:
+        """The references laid out for the gathers (built on first use, kept: as large as their distance transforms)."""
+        return ReferenceCells.of(self.reference, self._ref_dt)
+
     def distances(self, occupied: np.ndarray) -> np.ndarray:
         """``(K, H, W)`` or ``(H, W)`` bool -> ``(K, N)`` symmetrised Hausdorff distances, cells."""
         q = np.asarray(occupied, dtype=bool)
@@ -107,7 +129,7 @@ class HausdorffEncoder:
         if q.shape[1:] != self.shape:
             raise ValueError(f"query maps are {q.shape[1]}x{q.shape[2]} cells; the reference maps are "
                              f"{self.shape[0]}x{self.shape[1]}")
-        return hausdorff_matrix(q, distance_transforms(q), self.reference, self._ref_dt)
+        return hausdorff_matrix(q, distance_transforms(q), self.reference, self._ref_dt, self._reference_cells)
 
     def encode(self, occupied: np.ndarray) -> np.ndarray:
         """``(K, H, W)`` or ``(H, W)`` bool -> ``(K, N)`` float32 features phi."""

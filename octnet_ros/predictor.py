@@ -398,6 +398,7 @@ class Predictor(Node):
             m = grid_to_map(map_msg, self.get_parameter("max_cells").value)
             frame = MapFrame.build(m, ps.model_cell_size or DEFAULT_CELL_SIZE, ps.align_to_walls,
                                    ps.occupied_threshold)
+            frame.clearance  # computed here, once per map, before a track waits for it
         except OctnetError:  # the prediction worker warns about a bad map
             frame = None
         self._frame = (map_msg, map_msg.header.frame_id or "map", frame)

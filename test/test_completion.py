@@ -112,6 +112,39 @@ def test_walk_follows_a_curve_at_a_speed_and_goes_straight_on_past_its_end():
     assert np.allclose(poses[0], [[5, 1], [6, 1], [7, 1], [8, 1], [9, 1]])
 
 
+def test_first_blocked_passes_segments_in_the_open_exactly_and_looks_along_the_rest():
+    """Segments passed by their ends' clearance are free at 400 looks each.
+
+    The whole check agrees with 400 looks per segment but where a look every half cell misses a corner.
+    """
+    rng = np.random.default_rng(5)
+    m = _hall()
+    data = m.data.copy()
+    data[rng.random(data.shape) < 0.003] = 100  # scattered single-cell obstacles: thin things to miss
+    m = OccupancyMap(data, 0.1, origin=(-1.0, 2.0, 0.3))  # turned: cells are not the map's axes
+    frame = MapFrame.build(m, align_to_walls=False)
+    start = m.grid_to_world(np.stack([rng.uniform(-20, 320, 300), rng.uniform(30, 90, 300)], axis=1))
+    steps = rng.normal(0, 0.4, (300, 7, 2)) * rng.uniform(0.2, 3.0, (300, 1, 1))  # some walk off the map
+    poses = np.concatenate([start[:, None], start[:, None] + np.cumsum(steps, axis=1)], axis=1)  # (300, 8, 2)
+    f = np.linspace(0, 1, 401)
+    pts = poses[:, :-1, None] + np.diff(poses, axis=1)[:, :, None] * f[None, None, :, None]  # (300, 7, 401, 2)
+    g = m.world_to_grid(poses)
+    passed = frame._in_the_open(g, np.linalg.norm(np.diff(g, axis=1), axis=-1))
+    assert 0.2 < passed.mean() < 0.95
+    assert not m.cells_blocked(m.world_to_grid(pts))[passed].any()  # exact: nothing blocked on them
+    for tolerance in (0.0, rng.uniform(0, 0.3, 300)):
+        if np.ndim(tolerance):
+            bad = frame.depth_at(pts[:, :, 1:]) > tolerance[:, None, None]
+        else:
+            bad = m.cells_blocked(m.world_to_grid(pts[:, :, 1:]))
+        hit = bad.any(axis=2)
+        expect = np.where(hit.any(axis=1), hit.argmax(axis=1), 7)
+        got = frame.first_blocked(poses, tolerance)
+        assert (got == expect).mean() > 0.97 and 0.2 < (got == 7).mean() < 0.9
+    poses[5, 3] = np.nan
+    assert frame.first_blocked(poses)[5] <= 2  # a segment with a non-finite end is blocked
+
+
 def test_a_person_inside_an_obstacle_may_walk_out_of_it():
     """Annotated heads over a shop facade: a track inside blocked cells still gets completions."""
     m = _hall()

@@ -47,19 +47,19 @@ def test_similarity_formula():
     assert np.isclose(similarity(np.array([10.0]), 50.0)[0], np.exp(-1.0))
 
 
-def test_a_few_queries_and_a_batch_give_the_same_distances():
-    """Up to FEW_QUERIES query grids are gathered one by one; more go in blocks: the same figures."""
-    from octnet_core.features import FEW_QUERIES
-
+def test_a_batch_and_one_query_at_a_time_give_the_pairwise_distances():
+    """Empty references (first, inside, last: the last's run of cells starts past the end) and an empty query."""
     rng = np.random.default_rng(2)
     refs = rng.random((30, 16, 16)) < rng.uniform(0.02, 0.5, (30, 1, 1))
-    refs[7] = False  # an empty reference
-    queries = rng.random((FEW_QUERIES + 4, 16, 16)) < rng.uniform(0.02, 0.5, (FEW_QUERIES + 4, 1, 1))
-    queries[3] = False  # an empty query
+    refs[0] = refs[7] = refs[-1] = False
+    queries = rng.random((20, 16, 16)) < rng.uniform(0.02, 0.5, (20, 1, 1))
+    queries[3] = False
     enc = HausdorffEncoder(refs)
     batch = enc.distances(queries)
-    one_by_one = np.concatenate([enc.distances(q) for q in queries])
-    assert np.array_equal(batch, one_by_one)
-    full = [i for i in range(len(queries)) if queries[i].any()][:3]
-    assert np.allclose(one_by_one[full][:, [0, 1, 2]], [[_brute(queries[i], refs[j]) for j in (0, 1, 2)] for i in full],
-                       atol=1e-5)
+    assert np.array_equal(batch, np.concatenate([enc.distances(q) for q in queries]))
+    full = [i for i in range(len(queries)) if queries[i].any()]
+    some = [j for j in range(len(refs)) if refs[j].any()][::3]
+    expect = [[_brute(queries[i], refs[j]) for j in some] for i in full]
+    assert np.allclose(batch[np.ix_(full, some)], expect, atol=1e-5)
+    assert np.allclose(batch[3, [0, 7, 29]], 0.0) and np.allclose(batch[full][:, [0, 7, 29]], np.hypot(16, 16))
+    assert np.allclose(batch[3, some], np.hypot(16, 16))
