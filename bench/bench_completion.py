@@ -141,7 +141,7 @@ def over_dds(yaml: Path, repeats: int) -> None:
             stop_node(pub)
         # the node's own figure per track: observed_tracks callback -> its last Path published
         own = [float(ln.rsplit(" ", 2)[-2]) / 1000 for ln in log.splitlines()
-               if "observed track completed: received ->" in ln]
+               if "observed track completed: " in ln and "received -> " in ln]
         n1, n50 = repeats, 50 * max(3, repeats // 10)
         if len(own) >= n1 + n50 + repeats:
             own = own[-(n1 + n50 + repeats):]
@@ -149,6 +149,12 @@ def over_dds(yaml: Path, repeats: int) -> None:
             print(f"    1 person                              {pct(own[:n1])}")
             print(f"    50 people at once (each)              {pct(own[n1:n1 + n50])}")
             print(f"    1 person while re-predicting          {pct(own[n1 + n50:])}")
+        parts = np.array([[float(ln.split(w)[1].split()[0]) for w in ("waited ", "completed in ", "published in ")]
+                          for ln in log.splitlines() if "observed track completed: waited" in ln])
+        if len(parts) >= n1 + n50 + repeats:
+            one = np.median(parts[-(n1 + n50 + repeats):][:n1], axis=0)
+            print(f"    1 person, p50 of its parts: waited {one[0]:.1f} ms, completed in {one[1]:.1f} ms, "
+                  f"published in {one[2]:.1f} ms")
         learnt = [line for line in log.splitlines() if "finished tracks learnt from" in line]
         print(f"  predictions during the run: {len(learnt)}; the last: ...{learnt[-1][-160:] if learnt else ''}")
 

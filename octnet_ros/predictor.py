@@ -419,15 +419,20 @@ class Predictor(Node):
             self._history = (version, History(finished, previous=self._history[1] if self._history else None))
         history = self._history[1]
         for stamp, obs, received in batch:  # one at a time: each person's completions go out as soon as ready
+            began = time.perf_counter()
             try:
                 c = complete(self.model, frame, [obs], s, None if seed < 0 else seed + self._marker_id,
                              history=history)[0]
             except OctnetError as e:  # a model that cannot condition (not a mixture): say so, keep serving
                 self.get_logger().warning(f"cannot complete {len(batch)} observed track(s): {e}")
                 return
+            done = time.perf_counter()
             self._publish_completions(c, frame_id, stamp)
-            self.get_logger().debug(f"observed track completed: received -> {len(c.paths)} paths published "
-                                    f"{1000 * (time.perf_counter() - received):.2f} ms")
+            now = time.perf_counter()  # the last figure is the total (bench/bench_completion.py reads it)
+            self.get_logger().debug(f"observed track completed: waited {1000 * (began - received):.2f} ms, "
+                                    f"completed in {1000 * (done - began):.2f} ms, published in "
+                                    f"{1000 * (now - done):.2f} ms; received -> {len(c.paths)} paths published "
+                                    f"{1000 * (now - received):.2f} ms")
             self.conditioned_markers_pub.publish(completion_markers(c.paths, frame_id, stamp, width, self._marker_id,
                                                                     float(c.times[-1])))
             self._marker_id = (self._marker_id + len(c.paths)) % 1_000_000
