@@ -31,17 +31,36 @@ def distance_transforms(occupied: np.ndarray) -> np.ndarray:
     return out
 
 
+def squared_cells(dt: np.ndarray, diag: float) -> np.ndarray:
+    """Euclidean distance transforms (cells; +inf for an empty grid) -> their squares, whole numbers.
+
+    Squared distances between cell centres are integers: stored as uint16 (uint32 for grids whose
+    squared diagonal passes 65,535), half the bytes of the float32 distances, and exact (the
+    distances come back to the bit as ``sqrt`` of them in float64, cast to float32, as scipy's
+    are). Clipped to the squared ``diag`` (the empty grid's +inf).
+    """
+    top = int(round(diag * diag))
+    sq = np.rint(np.square(np.minimum(dt.astype(np.float64), diag)))
+    return sq.astype(np.uint16 if top <= np.iinfo(np.uint16).max else np.uint32)
+
+
+def _root(sq: np.ndarray) -> np.ndarray:
+    """Squared distances (whole numbers) -> the distances, float32, as scipy's distance transform gives them."""
+    return np.sqrt(sq.astype(np.float64)).astype(np.float32)
+
+
 @dataclass(frozen=True)
 class ReferenceCells:
     """The reference grids laid out for gathers (built once per reference set, reused per query).
 
-    ``dt_by_cell`` ``(H*W, N)`` float32: the references' distance transforms, cell-major, so that a
-    query's occupied cells gather whole rows; ``cells`` ``(C,)`` the flat indices of every occupied
-    reference cell, reference by reference; ``starts`` ``(N,)`` where each reference's run begins;
-    ``empty`` ``(N,)`` bool, the references with no occupied cell.
+    ``sq_by_cell`` ``(H*W, N)``: the references' squared distance transforms
+    (:func:`squared_cells`), cell-major, so that a query's occupied cells gather whole rows;
+    ``cells`` ``(C,)`` the flat indices of every occupied reference cell, reference by reference;
+    ``starts`` ``(N,)`` where each reference's run begins; ``empty`` ``(N,)`` bool, the
+    references with no occupied cell.
     """
 
-    dt_by_cell: np.ndarray
+    sq_by_cell: np.ndarray
     cells: np.ndarray
     starts: np.ndarray
     empty: np.ndarray
@@ -49,7 +68,7 @@ class ReferenceCells:
     @classmethod
     def of(cls, ref_occ: np.ndarray, ref_dt: np.ndarray) -> "ReferenceCells":
         """``(N, H, W)`` bool occupied grids and their ``(N, H, W)`` distance transforms."""
-        n = ref_occ.shape[0]
+        n, h, w = ref_occ.shape
         flat = ref_occ.reshape(n, -1)
         counts = flat.sum(axis=1)
         starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.intp)
@@ -57,7 +76,8 @@ class ReferenceCells:
         if len(cells) == 0:  # no reference has an occupied cell: reduceat needs one element
             cells = np.zeros(1, np.intp)
         starts = np.minimum(starts, len(cells) - 1)  # empty references at the end (overridden anyway)
-        return cls(np.ascontiguousarray(ref_dt.reshape(n, -1).T), cells, starts, counts == 0)
+        sq = squared_cells(ref_dt.reshape(n, -1), float(np.hypot(h, w)))
+        return cls(np.ascontiguousarray(sq.T), cells, starts, counts == 0)
 
 
 def hausdorff_matrix(query_occ: np.ndarray, query_dt: np.ndarray,
@@ -67,26 +87,28 @@ def hausdorff_matrix(query_occ: np.ndarray, query_dt: np.ndarray,
 
     Symmetrised (mean of the two one-sided) Hausdorff distances ``(K, N)`` between K query grids and
     N reference grids, all ``(H, W)`` of one shape, cells. Distance to an empty map is the grid's
-    diagonal (the largest possible), 0 between two empty maps.
+    diagonal (the largest possible), 0 between two empty maps. The distance transforms are
+    Euclidean ones of the grids (:func:`distance_transforms`).
 
     One-sided ``h(Q -> R) = max over Q's occupied cells of R's distance transform``. Per query
-    grid, vectorised over the references by gathers: the references' distance transforms at the
-    query's occupied cells give ``h(Q -> R)``; the query's distance transform at every occupied
-    reference cell, maxima taken per reference (``np.maximum.reduceat``), gives ``h(R -> Q)``.
-    Memory per query: its occupied cells x N floats. ``reference_cells``: the references laid
-    out for this (:class:`ReferenceCells`), built here when not given. (Masked products over whole
-    (query, reference, cell) blocks, the earlier way, gave the same figures 3x slower.)
+    grid, vectorised over the references by gathers, on squared distances (whole numbers, exact,
+    half the bytes: :func:`squared_cells`): the references' at the query's occupied cells give
+    ``h(Q -> R)``; the query's at every occupied reference cell, maxima taken per reference
+    (``np.maximum.reduceat``), give ``h(R -> Q)``. Memory per query: its occupied cells x N.
+    ``reference_cells``: the references laid out for this (:class:`ReferenceCells`), built here
+    when not given. (Masked products over whole (query, reference, cell) blocks of float32
+    distances, the earlier way, gave the same figures 3x slower.)
     """
     k, n = query_occ.shape[0], ref_occ.shape[0]
     h, w = query_occ.shape[1:]
     diag = np.float32(np.hypot(h, w))
-    qd = np.minimum(query_dt.reshape(k, -1), diag)  # empty maps' inf -> diag, overridden below
+    qsq = squared_cells(query_dt.reshape(k, -1), float(np.hypot(h, w)))  # empty maps' inf -> diag^2
     rc = reference_cells if reference_cells is not None else ReferenceCells.of(ref_occ, ref_dt)
     out = np.empty((k, n), dtype=np.float64)
     for i in range(k):  # K C-level gathers, each over all N references
         occ = np.flatnonzero(query_occ[i].reshape(-1))
-        q_to_r = np.minimum(rc.dt_by_cell[occ].max(axis=0), diag) if len(occ) else np.zeros(n, np.float32)
-        r_to_q = np.maximum.reduceat(qd[i][rc.cells], rc.starts)  # at each reference's farthest cell
+        q_to_r = _root(rc.sq_by_cell[occ].max(axis=0)) if len(occ) else np.zeros(n, np.float32)
+        r_to_q = _root(np.maximum.reduceat(qsq[i][rc.cells], rc.starts))  # at each reference's farthest cell
         out[i] = 0.5 * (q_to_r + r_to_q)
     q_empty = ~query_occ.reshape(k, -1).any(axis=1)[:, None]
     out = np.where(q_empty | rc.empty[None, :], diag, out)

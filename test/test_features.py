@@ -63,3 +63,14 @@ def test_a_batch_and_one_query_at_a_time_give_the_pairwise_distances():
     assert np.allclose(batch[np.ix_(full, some)], expect, atol=1e-5)
     assert np.allclose(batch[3, [0, 7, 29]], 0.0) and np.allclose(batch[full][:, [0, 7, 29]], np.hypot(16, 16))
     assert np.allclose(batch[3, some], np.hypot(16, 16))
+
+
+def test_large_grids_keep_exact_distances():
+    """Squared distances pass uint16 on grids over 185 cells a side: they are kept in uint32, exact."""
+    refs = np.zeros((3, 200, 200), bool)
+    refs[0, 0, 0] = refs[1, 0, 5] = refs[2, 3, 0] = refs[2, 10, 10] = True  # far from the queries' cells
+    queries = np.zeros((2, 200, 200), bool)
+    queries[0, 199, 199] = queries[1, 190, 199] = queries[1, 199, 150] = True
+    d = HausdorffEncoder(refs).distances(queries)
+    assert d.max() > 256  # past sqrt(65535)
+    assert np.allclose(d, [[_brute(q, r) for r in refs] for q in queries], atol=1e-4)
