@@ -760,6 +760,14 @@ def _sobol() -> np.ndarray:
     return qmc.Sobol(2, scramble=False).random_base2(12)
 
 
+def warm_up() -> None:
+    """Load now what the first completion would load: the Sobol net (importing scipy.stats, 0.4-0.8 s here).
+
+    A node calls it once at start, so that the first person it sees is completed as fast as the rest.
+    """
+    _sobol()
+
+
 def walk_on(frame: MapFrame, start: np.ndarray, heading: np.ndarray, speed: np.ndarray, times: np.ndarray,
             tolerance: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Walk people straight on, turning only where the map makes them.

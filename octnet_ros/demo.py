@@ -77,6 +77,8 @@ def main(argv: list[str] | None = None) -> int:
             found = straight_walkers(read_map_server_yaml(args.map), 1, seed=0, speed=1.0)
             walker = found[0] if found else None
             t_obs = None
+            while walker is not None and obs_pub.get_subscription_count() < 1 and time.time() < deadline:
+                rclpy.spin_once(node, timeout_sec=0.01)  # matched first: the time printed is the node's
             while walker is not None and len(completions) < 20 and time.time() < deadline:
                 if t_obs is None or time.perf_counter() - t_obs > 2.0:  # resent until it is matched
                     completions.clear()

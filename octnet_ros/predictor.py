@@ -34,7 +34,7 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from octnet_core.completion import CompletionSettings, History, MapFrame, complete
+from octnet_core.completion import CompletionSettings, History, MapFrame, complete, warm_up
 from octnet_core.errors import OctnetError
 from octnet_core.heatmap import density_grid
 from octnet_core.maps import same_building
@@ -369,6 +369,7 @@ class Predictor(Node):
 
     # --- completion worker ------------------------------------------------------------------
     def _complete_work(self) -> None:
+        warm_up()  # before any track waits for it
         while True:
             with self._obs_cond:  # wake for tracks, and for a new map (its frame is built before any track needs it)
                 while not self._obs_queue and not self._stop and (self._obs_map is None or self._frame_is_current()):
