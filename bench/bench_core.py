@@ -2,6 +2,8 @@
 
 (a) encoding one 40x40 map against N reference maps: distance transforms vs a naive loop of
     scipy.spatial.distance.directed_hausdorff over every pair, for N in {64, 256, 1024};
+(a2) K windows against 512 references: the gathers vs masked products over blocks (the earlier way,
+    kept here as the baseline), for K in {1, 16, 240};
 (b) generating 50 valid trajectories for one map with the shipped model;
 (c) training time per epoch (a short run of the default recipe on synthetic maps, or on
     --dataset if given).
@@ -57,6 +59,44 @@ def bench_encoding() -> None:
         print(f"| {n} | {1000 * fast:.2f} | {1000 * slow:.1f} | {slow / fast:.0f}x |")
 
 
+def masked_products(query_occ: np.ndarray, query_dt: np.ndarray, ref_occ: np.ndarray, ref_dt: np.ndarray,
+                    max_elements: int = 16_000_000) -> np.ndarray:
+    """Symmetrised Hausdorff distances the earlier way (the baseline): max of mask x distance products in blocks."""
+    k, n = query_occ.shape[0], ref_occ.shape[0]
+    h, w = query_occ.shape[1:]
+    diag = np.float32(np.hypot(h, w))
+    qo, ro = query_occ.reshape(k, -1).astype(np.float32), ref_occ.reshape(n, -1).astype(np.float32)
+    qd, rd = np.minimum(query_dt.reshape(k, -1), diag), np.minimum(ref_dt.reshape(n, -1), diag)
+    out = np.empty((k, n))
+    rb = max(1, min(n, max_elements // (h * w)))
+    qb = max(1, max_elements // (rb * h * w))
+    for qs in range(0, k, qb):
+        for rs in range(0, n, rb):
+            q_to_r = (qo[qs:qs + qb, None, :] * rd[None, rs:rs + rb, :]).max(axis=-1)
+            r_to_q = (ro[None, rs:rs + rb, :] * qd[qs:qs + qb, None, :]).max(axis=-1)
+            out[qs:qs + qb, rs:rs + rb] = 0.5 * (q_to_r + r_to_q)
+    return out
+
+
+def bench_batches() -> None:
+    from octnet_core.features import distance_transforms
+
+    rng = np.random.default_rng(1)
+    refs = rng.random((512, 40, 40)) < rng.uniform(0.3, 0.7, (512, 1, 1))
+    enc = HausdorffEncoder(refs)
+    enc.distances(refs[:1])  # lays the references out for the gathers (once per model)
+    print("\n(a2) K 40x40 windows against 512 references (best of 3): the gathers on squared distances")
+    print("| K | gathers (ms) | masked products in blocks, the earlier way (ms) | speed-up |")
+    print("|---|---|---|---|")
+    for k in (1, 16, 240):
+        q = rng.random((k, 40, 40)) < rng.uniform(0.3, 0.7, (k, 1, 1))
+        qdt = distance_transforms(q)
+        fast = _best(lambda: enc.distances(q), 3)
+        slow = _best(lambda: masked_products(q, qdt, enc.reference, enc._ref_dt), 3)
+        assert np.array_equal(enc.distances(q), masked_products(q, qdt, enc.reference, enc._ref_dt))
+        print(f"| {k} | {1000 * fast:.1f} | {1000 * slow:.1f} | {slow / fast:.1f}x |")
+
+
 def bench_generation() -> None:
     from octnet_core.maps import read_map
     from octnet_core.methods import load_model, sample_map, shipped_model_path
@@ -105,6 +145,7 @@ def main() -> None:
     ap.add_argument("--dataset", help="Occ-Traj120 folder for (c) (default: synthetic maps)")
     args = ap.parse_args()
     bench_encoding()
+    bench_batches()
     bench_generation()
     bench_training(args.dataset)
 
