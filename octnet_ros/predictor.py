@@ -114,6 +114,9 @@ class Predictor(Node):
         # cores (a 2000x2000 map: 590 ms with one thread, 600-1100 ms with two, in-process)
         torch.set_num_threads(1)
         self.model = load_model(path)
+        # what the first completion would load (0.4-0.8 s), here, before the node serves: not on the
+        # completion worker, where a SIGINT during the import would wait for it to finish
+        warm_up()
         if hasattr(self.model.config, "symmetry_search"):
             self.model.config = dataclasses.replace(self.model.config,
                                                     symmetry_search=self.get_parameter("symmetry_search").value)
@@ -369,7 +372,6 @@ class Predictor(Node):
 
     # --- completion worker ------------------------------------------------------------------
     def _complete_work(self) -> None:
-        warm_up()  # before any track waits for it
         while True:
             with self._obs_cond:  # wake for tracks, and for a new map (its frame is built before any track needs it)
                 while not self._obs_queue and not self._stop and (self._obs_map is None or self._frame_is_current()):
