@@ -107,7 +107,8 @@ SETTING_FLAGS = {"steps": "--steps", "per_map": "--nearest-per-map", "epochs": "
                  "bn_recalibrate": "--no-bn-recalibrate", "scale_floor": "--scale-floor",
                  "temperature": "--temperature", "seed": "--seed",
                  "exclude_self": "--exclude-self", "feature_floor_quantile": "--feature-floor-quantile",
-                 "scene_symmetries": "--scene-symmetries", "symmetry_search": "--symmetry-search",
+                 "scene_symmetries": "--scene-symmetries", "map_symmetries": "--map-symmetries",
+                 "symmetry_search": "--symmetry-search",
                  "symmetry_average": "--symmetry-average",
                  "exclude_own_scene": "--exclude-own-scene", "scene_weight": "--scene-weight", "whiten": "--whiten",
                  "hausdorff_length_scale": "--hausdorff-length-scale"}
@@ -740,6 +741,10 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--scene-symmetries", action="store_const", const=True,
                    help="octnet: train on the --scene windows in all 8 symmetries (rotations by 90 degrees and "
                         "mirrors; one drawn at random each time a window is in a batch), not as references")
+    t.add_argument("--map-symmetries", action="store_const", const=True,
+                   help="octnet: train on every training map in all 8 symmetries as --scene-symmetries does for "
+                        "scene windows (one drawn at random each time a map is in a batch; the references stay "
+                        "the maps as given)")
     t.add_argument("--symmetry-search", action="store_const", const=True,
                    help="octnet, nearest-map: draw for each window in whichever of its 8 symmetries is most like a "
                         "reference, turned back (a sampling setting saved with the model; off by default)")

@@ -52,6 +52,7 @@ class OCTNetConfig:
     conditional: bool = True  # False: phi is a constant (the unconditional baseline)
     exclude_self: bool = False  # train on each map's similarities to the *other* references (measured worse)
     scene_symmetries: bool = False  # each step sees a scene window (id '<scene>@..') in one of its 8 symmetries
+    map_symmetries: bool = False  # ... and every training map likewise (its versions seen by training, not references)
     # train each scene window on its similarities to references of *other* scenes and Occ-Traj120 only,
     # floor-lifted: the features a window of a building never seen gets
     exclude_own_scene: bool = False
@@ -575,11 +576,12 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
     emb = RBFEmbedding(config.n_basis, config.basis_length_scale, config.ridge)
     ref_occ = np.stack([e.map.occupied() for e in envs])  # the references: the training maps as given
     # each training map's versions (rows of ``every``): itself, and for scene windows with
-    # scene_symmetries, its 7 other symmetries (seen by training, not references)
+    # scene_symmetries (every map with map_symmetries), its 7 other symmetries (seen by training,
+    # not references)
     every, versions = list(envs), [[i] for i in range(len(envs))]
-    if config.scene_symmetries and not config.augment:
+    if (config.scene_symmetries or config.map_symmetries) and not config.augment:
         for i, e in enumerate(envs):
-            if scene_of(e.id):
+            if config.map_symmetries or scene_of(e.id):
                 versions[i] += list(range(len(every), len(every) + 7))
                 every += augment([e])[1:]
     encoder = HausdorffEncoder(ref_occ, config.hausdorff_length_scale)
@@ -614,8 +616,8 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
         val_phi = features(np.stack([e.map.occupied() for e in val_envs]))
         vw, vowner = _weights(val_envs, emb)
         val_z, val_owner = torch.from_numpy(units(vw).astype(np.float32)), torch.from_numpy(vowner)
-    log(f"{len(envs)} training maps ({len(train_envs)} before symmetries, {len(every)} with the scenes' "
-        f"symmetries), {len(w)} trajectories, "
+    log(f"{len(envs)} training maps ({len(train_envs)} before symmetries, {len(every)} with the versions "
+        f"seen by training), {len(w)} trajectories, "
         f"phi {phi.shape[1]}-d, w {w.shape[1]}-d; features and embedding in {time.perf_counter() - t0:.1f} s")
 
     net = MDN(config.mdn, phi.shape[1], w.shape[1])

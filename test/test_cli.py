@@ -42,6 +42,14 @@ def test_train_writes_safetensors_and_json(trained):
     assert len(meta["info"]["train_ids"]) == 10
 
 
+def test_map_symmetries_flag_reaches_the_config(dataset, tmp_path):
+    out = tmp_path / "ms"
+    rc = main(["train", "--dataset", str(dataset), "--ids", str(dataset / "train.txt"), "--components", "2",
+               "--width", "16", "--depth", "1", "--maps-per-batch", "4", "--epochs", "1", "--map-symmetries",
+               "--out", str(out), "--quiet"])
+    assert rc == 0 and json.loads(out.with_suffix(".json").read_text())["config"]["map_symmetries"] is True
+
+
 def test_generate_for_listed_dataset_maps_in_cells(trained, dataset, tmp_path, capsys):
     out = tmp_path / "g.json"
     rc = main(["generate", "--model", str(trained), "--dataset", str(dataset), "--ids", str(dataset / "gen.txt"),

@@ -1,4 +1,5 @@
 """OCTNet: fit, draws, persistence (strict), determinism, divergence."""
+import dataclasses
 import json
 
 import numpy as np
@@ -183,7 +184,12 @@ def test_scene_windows_train_in_all_symmetries_but_stay_one_reference_each(synth
     lines = []
     model = fit_octnet(synthetic_envs[3:6] + scenes, None, cfg, progress=False, log=lines.append)
     assert len(model.reference_ids) == 6 and model.in_dim == 6
-    assert "27 with the scenes' symmetries" in lines[0]  # 3 maps + 3 scene windows x 8
+    assert "27 with the versions seen by training" in lines[0]  # 3 maps + 3 scene windows x 8
+    lines.clear()  # --map-symmetries: every map's 8 versions are seen, the references stay the 6 maps
+    model = fit_octnet(synthetic_envs[3:6] + scenes, None, dataclasses.replace(cfg, map_symmetries=True),
+                       progress=False, log=lines.append)
+    assert len(model.reference_ids) == 6 and model.in_dim == 6
+    assert "48 with the versions seen by training" in lines[0]
 
 
 def test_scene_weight_trains_on_a_share_of_the_scene_windows_each_pass(synthetic_envs):
