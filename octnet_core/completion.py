@@ -252,16 +252,23 @@ class MapFrame:
         d = ndimage.distance_transform_cdt(~self._padded_blocked, metric="chessboard")
         return np.minimum(d, 255).astype(np.uint8)
 
-    def _in_the_open(self, g: np.ndarray, length: np.ndarray) -> np.ndarray:
-        """``(D, P)`` bool: the segments that surely touch no blocked cell, by their ends' :attr:`clearance`.
+    def _padded_index(self, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Grid points ``(..., 2)`` (cells, finite) -> (row, col) ``(...)`` into the padded grids.
 
-        Segments between grid points ``(D, P + 1, 2)`` (cells, finite), ``length`` ``(D, P)`` cells.
+        Points off the map land on the padded grids' border.
         """
         h, w = self.blocked.shape
         cells = np.floor(g)
         col = np.clip(cells[..., 0], -1, w).astype(np.intp) + 1
         row = np.clip(cells[..., 1], -1, h).astype(np.intp) + 1
-        room = self.clearance[row, col] - 2 ** 0.5  # (D, P + 1)
+        return row, col
+
+    def _in_the_open(self, g: np.ndarray, length: np.ndarray) -> np.ndarray:
+        """``(D, P)`` bool: the segments that surely touch no blocked cell, by their ends' :attr:`clearance`.
+
+        Segments between grid points ``(D, P + 1, 2)`` (cells, finite), ``length`` ``(D, P)`` cells.
+        """
+        room = self.clearance[self._padded_index(g)] - 2 ** 0.5  # (D, P + 1)
         return room[:, :-1] + room[:, 1:] > length
 
     def first_blocked(self, poses: np.ndarray, tolerance: np.ndarray | float = 0.0) -> np.ndarray:
@@ -286,7 +293,6 @@ class MapFrame:
         g = self.map.world_to_grid(np.where(finite[..., None], poses, 0.0))
         seg = np.diff(g, axis=1)  # (D, P, 2) cells
         length = np.sqrt((seg * seg).sum(-1))  # (D, P)
-        h, w = self.blocked.shape  # cells off the map land on the border of the padded grids
         finite_seg = finite[:, :-1] & finite[:, 1:]
         hit = ~finite_seg
         look = np.flatnonzero(finite_seg & ~self._in_the_open(g, length))  # segments not surely free
@@ -294,15 +300,13 @@ class MapFrame:
             sub = int(min(64, max(1, math.ceil(length.reshape(-1)[look].max() / 0.5))))
             f = (np.arange(sub) + 1.0) / sub
             start = g[:, :-1].reshape(-1, 2)[look]
-            pts = np.floor(start[:, None, :] + seg.reshape(-1, 2)[look][:, None, :] * f[None, :, None])  # (S, sub, 2)
-            col = np.clip(pts[..., 0], -1, w).astype(np.intp) + 1
-            row = np.clip(pts[..., 1], -1, h).astype(np.intp) + 1
-            if (tolerance > 0).any():
-                depth = self._padded_depth[row, col]
+            at = self._padded_index(start[:, None, :] + seg.reshape(-1, 2)[look][:, None, :] * f[None, :, None])
+            if (tolerance > 0).any():  # (S, sub) looks along the S segments
+                depth = self._padded_depth[at]
                 tol = tolerance[look // n][:, None]
                 bad = (depth >= 255) | (depth * self.map.resolution > tol)
             else:  # free space only: the blocked grid itself
-                bad = self._padded_blocked[row, col]
+                bad = self._padded_blocked[at]
             hit.reshape(-1)[look] = bad.any(axis=1)
         return np.where(hit.any(axis=1), hit.argmax(axis=1), n)
 

@@ -97,12 +97,12 @@ def hausdorff_matrix(query_occ: np.ndarray, query_dt: np.ndarray,
     (``np.maximum.reduceat``), give ``h(R -> Q)``. Memory per query: its occupied cells x N.
     ``reference_cells``: the references laid out for this (:class:`ReferenceCells`), built here
     when not given. (Masked products over whole (query, reference, cell) blocks of float32
-    distances, the earlier way, gave the same figures 3x slower.)
+    distances, the earlier way, give the same figures 1.6-2.8x slower: ``bench/bench_core.py``.)
     """
     k, n = query_occ.shape[0], ref_occ.shape[0]
     h, w = query_occ.shape[1:]
-    diag = np.float32(np.hypot(h, w))
-    qsq = squared_cells(query_dt.reshape(k, -1), float(np.hypot(h, w)))  # empty maps' inf -> diag^2
+    diag = float(np.hypot(h, w))
+    qsq = squared_cells(query_dt.reshape(k, -1), diag)  # empty maps' inf -> diag^2
     rc = reference_cells if reference_cells is not None else ReferenceCells.of(ref_occ, ref_dt)
     out = np.empty((k, n), dtype=np.float64)
     for i in range(k):  # K C-level gathers, each over all N references
@@ -111,7 +111,7 @@ def hausdorff_matrix(query_occ: np.ndarray, query_dt: np.ndarray,
         r_to_q = _root(np.maximum.reduceat(qsq[i][rc.cells], rc.starts))  # at each reference's farthest cell
         out[i] = 0.5 * (q_to_r + r_to_q)
     q_empty = ~query_occ.reshape(k, -1).any(axis=1)[:, None]
-    out = np.where(q_empty | rc.empty[None, :], diag, out)
+    out = np.where(q_empty | rc.empty[None, :], np.float32(diag), out)
     return np.where(q_empty & rc.empty[None, :], 0.0, out)
 
 
