@@ -111,7 +111,7 @@ SETTING_FLAGS = {"steps": "--steps", "per_map": "--nearest-per-map", "epochs": "
                  "symmetry_search": "--symmetry-search",
                  "symmetry_average": "--symmetry-average",
                  "exclude_own_scene": "--exclude-own-scene", "scene_weight": "--scene-weight", "whiten": "--whiten",
-                 "hausdorff_length_scale": "--hausdorff-length-scale"}
+                 "hausdorff_length_scale": "--hausdorff-length-scale", "feature_regions": "--feature-regions"}
 
 
 def cmd_train(args) -> int:
@@ -755,6 +755,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--hausdorff-length-scale", type=_positive_float,
                    help="octnet: l_H of the features S_H = exp(-delta_H^2 / (2 l_H)), delta_H in model cells "
                         "(default: the paper's 50)")
+    t.add_argument("--feature-regions", type=_positive_int,
+                   help="octnet: phi also holds S_H per block of an R x R partition of the window (where in the "
+                        "window it is like each reference; 1: the paper's phi, the default)")
     t.add_argument("--feature-floor-quantile", type=float,
                    help="octnet: lift the features of maps unlike every reference to this quantile of the training "
                         "maps' similarity to their nearest other reference (0: off) (default: the method's)")

@@ -56,7 +56,8 @@ class ReferenceCells:
     ``sq_by_cell`` ``(H*W, N)``: the references' squared distance transforms
     (:func:`squared_cells`), cell-major, so that a query's occupied cells gather whole rows;
     ``cells`` ``(C,)`` the flat indices of every occupied reference cell, reference by reference;
-    ``starts`` ``(N,)`` where each reference's run begins; ``empty`` ``(N,)`` bool, the
+    ``starts`` where the run of each reference *with* an occupied cell begins (strictly rising, so
+    that ``np.maximum.reduceat`` gives exactly each run's maximum); ``empty`` ``(N,)`` bool, the
     references with no occupied cell.
     """
 
@@ -71,11 +72,8 @@ class ReferenceCells:
         n, h, w = ref_occ.shape
         flat = ref_occ.reshape(n, -1)
         counts = flat.sum(axis=1)
-        starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.intp)
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.intp)[counts > 0]
         cells = (np.flatnonzero(flat) % flat.shape[1]).astype(np.intp)
-        if len(cells) == 0:  # no reference has an occupied cell: reduceat needs one element
-            cells = np.zeros(1, np.intp)
-        starts = np.minimum(starts, len(cells) - 1)  # empty references at the end (overridden anyway)
         sq = squared_cells(ref_dt.reshape(n, -1), float(np.hypot(h, w)))
         return cls(np.ascontiguousarray(sq.T), cells, starts, counts == 0)
 
@@ -108,11 +106,83 @@ def hausdorff_matrix(query_occ: np.ndarray, query_dt: np.ndarray,
     for i in range(k):  # K C-level gathers, each over all N references
         occ = np.flatnonzero(query_occ[i].reshape(-1))
         q_to_r = _root(rc.sq_by_cell[occ].max(axis=0)) if len(occ) else np.zeros(n, np.float32)
-        r_to_q = _root(np.maximum.reduceat(qsq[i][rc.cells], rc.starts))  # at each reference's farthest cell
+        r_to_q = np.zeros(n, np.float32)  # empty references: overridden below
+        if len(rc.starts):  # at each reference's farthest cell
+            r_to_q[~rc.empty] = _root(np.maximum.reduceat(qsq[i][rc.cells], rc.starts))
         out[i] = 0.5 * (q_to_r + r_to_q)
     q_empty = ~query_occ.reshape(k, -1).any(axis=1)[:, None]
     out = np.where(q_empty | rc.empty[None, :], np.float32(diag), out)
     return np.where(q_empty & rc.empty[None, :], 0.0, out)
+
+
+def region_labels(shape: tuple[int, int], regions: int) -> np.ndarray:
+    """``(H*W,)`` int: the block of a ``regions`` x ``regions`` partition of an ``(H, W)`` grid each cell lies in.
+
+    Blocks are numbered row-major (``row_block * regions + col_block``); cell-major flat order.
+    """
+    h, w = shape
+    rr, cc = np.mgrid[0:h, 0:w]
+    return ((rr * regions // h) * regions + cc * regions // w).reshape(-1).astype(np.intp)
+
+
+@dataclass(frozen=True)
+class RegionCells:
+    """The reference grids' occupied cells sorted by (reference, region), for per-region maxima.
+
+    ``cells`` ``(C,)`` flat cell indices, grouped by reference then region; ``starts`` where each
+    non-empty (reference, region) group begins (strictly rising, as :class:`ReferenceCells`');
+    ``empty`` ``(N, R)`` bool, the groups with no cell; ``labels`` ``(H*W,)`` each cell's region
+    (:func:`region_labels`).
+    """
+
+    cells: np.ndarray
+    starts: np.ndarray
+    empty: np.ndarray
+    labels: np.ndarray
+
+    @classmethod
+    def of(cls, ref_occ: np.ndarray, regions: int) -> "RegionCells":
+        n, h, w = ref_occ.shape
+        labels = region_labels((h, w), regions)
+        ref, cell = np.nonzero(ref_occ.reshape(n, -1))
+        group = ref * regions * regions + labels[cell]
+        order = np.argsort(group, kind="stable")
+        counts = np.bincount(group, minlength=n * regions * regions)
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.intp)[counts > 0]
+        return cls(cell[order].astype(np.intp), starts, (counts == 0).reshape(n, -1), labels)
+
+
+def regional_hausdorff(query_occ: np.ndarray, query_dt: np.ndarray, reference_cells: ReferenceCells,
+                       region_cells: RegionCells) -> np.ndarray:
+    """Symmetrised Hausdorff distances between K query grids and N references, region by region ``(K, R, N)``, cells.
+
+    For region r of a partition of the grid (:func:`region_labels`), ``h_r(Q -> R)`` is the
+    largest of R's distance transform over Q's occupied cells *in r*, and ``h_r(R -> Q)`` the
+    largest of Q's over R's occupied cells in r (both grids' whole distance transforms: a wall
+    just outside r still counts); a side with no occupied cell in r gives 0. ``delta_r`` is their
+    mean. Each is at most the whole grids' one-sided distance, which is their largest over r.
+    Gathers as :func:`hausdorff_matrix`; memory per query: its occupied cells x N.
+    """
+    k = query_occ.shape[0]
+    h, w = query_occ.shape[1:]
+    rc, gc = reference_cells, region_cells
+    n, r = gc.empty.shape
+    qsq = squared_cells(query_dt.reshape(k, -1), float(np.hypot(h, w)))
+    out = np.empty((k, r, n), dtype=np.float64)
+    for i in range(k):  # K C-level gathers, each over all N references and R regions
+        occ = np.flatnonzero(query_occ[i].reshape(-1))
+        lab = gc.labels[occ]
+        order = np.argsort(lab, kind="stable")
+        occ, lab = occ[order], lab[order]
+        q_to_r = np.zeros((r, n), np.float32)
+        if len(occ):
+            present, first = np.unique(lab, return_index=True)
+            q_to_r[present] = _root(np.maximum.reduceat(rc.sq_by_cell[occ], first, axis=0))
+        r_to_q = np.zeros((n, r), np.float32)
+        if len(gc.starts):
+            r_to_q[~gc.empty] = _root(np.maximum.reduceat(qsq[i][gc.cells], gc.starts))
+        out[i] = 0.5 * (q_to_r + r_to_q.T)
+    return out
 
 
 def similarity(delta: np.ndarray, length_scale: float = DEFAULT_LENGTH_SCALE) -> np.ndarray:
@@ -124,15 +194,31 @@ class HausdorffEncoder:
     """Encodes binary maps as their S_H similarities to a fixed set of reference maps.
 
     Reference distance transforms are computed once; :meth:`encode` is batched over query maps.
+    With ``regions`` R > 1, :meth:`encode` also gives the S_H of each block of an R x R partition
+    of the grid (:func:`regional_hausdorff`): phi is then ``(K, N * (1 + R^2))``, the whole grids'
+    S_H first, then one block of N per region, row-major (:attr:`blocks` blocks of N).
     """
 
-    def __init__(self, reference_occupied: np.ndarray, length_scale: float = DEFAULT_LENGTH_SCALE):
+    def __init__(self, reference_occupied: np.ndarray, length_scale: float = DEFAULT_LENGTH_SCALE,
+                 regions: int = 1):
         ref = np.asarray(reference_occupied, dtype=bool)
         if ref.ndim != 3 or ref.shape[0] < 1:
             raise ValueError(f"reference maps must be (N, H, W) with N >= 1, got {ref.shape}")
+        if not (isinstance(regions, (int, np.integer)) and 1 <= regions <= min(ref.shape[1:])):
+            raise ValueError(f"regions must be a whole number from 1 to the grid's side, got {regions!r}")
         self.reference = ref
         self.length_scale = float(length_scale)
+        self.regions = int(regions)
         self._ref_dt = distance_transforms(ref)
+
+    @property
+    def blocks(self) -> int:
+        """How many blocks of N features :meth:`encode` gives: 1, or 1 + R^2 with regions."""
+        return 1 if self.regions == 1 else 1 + self.regions ** 2
+
+    @functools.cached_property
+    def _region_cells(self) -> RegionCells:
+        return RegionCells.of(self.reference, self.regions)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -143,16 +229,28 @@ class HausdorffEncoder:
         """The references laid out for the gathers (built on first use, kept: as large as their distance transforms)."""
         return ReferenceCells.of(self.reference, self._ref_dt)
 
-    def distances(self, occupied: np.ndarray) -> np.ndarray:
-        """``(K, H, W)`` or ``(H, W)`` bool -> ``(K, N)`` symmetrised Hausdorff distances, cells."""
+    def _queries(self, occupied: np.ndarray) -> np.ndarray:
         q = np.asarray(occupied, dtype=bool)
         if q.ndim == 2:
             q = q[None]
         if q.shape[1:] != self.shape:
             raise ValueError(f"query maps are {q.shape[1]}x{q.shape[2]} cells; the reference maps are "
                              f"{self.shape[0]}x{self.shape[1]}")
+        return q
+
+    def distances(self, occupied: np.ndarray) -> np.ndarray:
+        """``(K, H, W)`` or ``(H, W)`` bool -> ``(K, N)`` symmetrised Hausdorff distances, cells."""
+        q = self._queries(occupied)
         return hausdorff_matrix(q, distance_transforms(q), self.reference, self._ref_dt, self._reference_cells)
 
     def encode(self, occupied: np.ndarray) -> np.ndarray:
-        """``(K, H, W)`` or ``(H, W)`` bool -> ``(K, N)`` float32 features phi."""
-        return similarity(self.distances(occupied), self.length_scale).astype(np.float32)
+        """``(K, H, W)`` or ``(H, W)`` bool -> ``(K, N * blocks)`` float32 features phi (``(K, N)`` without regions)."""
+        q = self._queries(occupied)
+        dt = distance_transforms(q)
+        phi = similarity(hausdorff_matrix(q, dt, self.reference, self._ref_dt, self._reference_cells),
+                         self.length_scale).astype(np.float32)
+        if self.regions == 1:
+            return phi
+        regional = regional_hausdorff(q, dt, self._reference_cells, self._region_cells)  # (K, R, N)
+        local = similarity(regional, self.length_scale).astype(np.float32).reshape(len(q), -1)
+        return np.concatenate([phi, local], axis=1)

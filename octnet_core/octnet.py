@@ -67,8 +67,13 @@ class OCTNetConfig:
     # True, the weights' principal axes (one basis shared by x and y), whitened, so that independent
     # components vary a curve along the directions trajectories vary together (see OCTNet.w_basis)
     whiten: bool = False
+    # phi also holds S_H per block of a feature_regions x feature_regions partition of the window
+    # (features.regional_hausdorff): where in the window it is like each reference; 1: the paper's phi
+    feature_regions: int = 1
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.feature_regions, int) and 1 <= self.feature_regions <= 10):
+            raise ValueError(f"feature_regions must be a whole number from 1 to 10, got {self.feature_regions!r}")
         for name in ("epochs", "maps_per_batch"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -172,7 +177,8 @@ class OCTNet:
         if (self.w_basis is None) == self.config.whiten:
             raise ValueError("w_basis must be given exactly when config.whiten is set")
         self.units = TargetUnits(self.w_mean, self.w_std, self.w_basis)
-        self.encoder = HausdorffEncoder(self.reference_occupied, self.config.hausdorff_length_scale)
+        self.encoder = HausdorffEncoder(self.reference_occupied, self.config.hausdorff_length_scale,
+                                        self.config.feature_regions)
         self.network.eval()
 
     @property
@@ -193,7 +199,8 @@ class OCTNet:
     def features(self, occupied: np.ndarray) -> np.ndarray:
         """Compute the features phi of grids.
 
-        Grids ``(K, H, W)`` bool -> phi ``(K, N)`` float32: S_H against each reference map, or
+        Grids ``(K, H, W)`` bool -> phi ``(K, in_dim)`` float32: S_H against each reference map
+        (``(K, N)``; with ``feature_regions`` the regions' S_H follow, :class:`HausdorffEncoder`), or
         zeros for an unconditional model. A row whose largest entry is below ``feature_floor``
         is scaled up so that it is ``feature_floor``: a training map is one of the references
         (its own S_H is 1), and the floor is a low quantile of how similar each training map is
@@ -205,12 +212,19 @@ class OCTNet:
         occupied = check_windows(occupied, self.window_shape)
         if not self.config.conditional:
             return np.zeros((len(occupied), self.in_dim), np.float32)
-        return lifted(self.encoder.encode(occupied), self.feature_floor)
+        return self._lifted(self.encoder.encode(occupied))
+
+    def _lifted(self, phi: np.ndarray) -> np.ndarray:
+        return lifted(phi, self.feature_floor, self.encoder.blocks)
+
+    @property
+    def n_references(self) -> int:
+        return len(self.reference_ids)
 
     @property
     def in_dim(self) -> int:
-        """The network's input size: one S_H per reference."""
-        return len(self.reference_ids)
+        """The network's input size: one S_H per reference (and per region with ``feature_regions``)."""
+        return len(self.reference_ids) * self.encoder.blocks
 
     @property
     def averages_symmetries(self) -> bool:
@@ -240,8 +254,8 @@ class OCTNet:
         power = self.config.symmetry_average if symmetry_average is None else float(symmetry_average)
         check_symmetry_average(power, self.config.mdn.rank)
         average = power > 0 and self.config.conditional
-        versions = self._raw_versions(blocked, True if average else None)  # (V, K, N): V = 8 searched, else 1
-        _, n_win, n_ref = versions.shape
+        versions = self._raw_versions(blocked, True if average else None)  # (V, K, in_dim): V = 8 searched, else 1
+        n_win, n_ref = versions.shape[1], self.n_references
         if average:
             same = None
             if open_reading is not None:
@@ -255,9 +269,9 @@ class OCTNet:
                 versions = np.concatenate([versions, second])  # (16, K, N)
             params, choice = self._averaged_params(versions, power, same), None
         else:
-            raw, choice = _chosen(versions)
+            raw, choice = _chosen(versions, n_ref)
             with torch.no_grad():
-                params = self.network(torch.from_numpy(lifted(raw, self.feature_floor)))
+                params = self.network(torch.from_numpy(self._lifted(raw)))
         gen = torch_generator(seed)
         temp = self.config.temperature if temperature is None else float(temperature)
         mix = self.config.mixture_temperature
@@ -277,8 +291,9 @@ class OCTNet:
             # rest on the network's reading of this window, nor on the search's choice, for
             # windows where the first one fails
             k = min(NEAREST_REFERENCES, n_ref)
-            top = np.argsort(-versions[0], axis=1, kind="stable")[:, :k]  # (K, k)
-            share = np.take_along_axis(versions[0], top, axis=1).astype(np.float64) + 1e-12
+            whole = versions[0][:, :n_ref]  # the whole windows' S_H
+            top = np.argsort(-whole, axis=1, kind="stable")[:, :k]  # (K, k)
+            share = np.take_along_axis(whole, top, axis=1).astype(np.float64) + 1e-12
             cdf = np.cumsum(share / share.sum(axis=1, keepdims=True), axis=1)  # (K, k)
             rng = np.random.default_rng(seed)
             ref_params: list[torch.Tensor] = []  # (K * k, ...) each, filled for the windows asked for
@@ -319,7 +334,7 @@ class OCTNet:
         v, k, _ = versions.shape
         q, d = self.config.mdn.n_components, 2 * self.config.n_basis
         size, mix = self.window_shape[0], self.config.mixture_temperature
-        best = versions.max(axis=2).astype(np.float64) + 1e-12  # (8, K)
+        best = versions[..., :self.n_references].max(axis=2).astype(np.float64) + 1e-12  # (8, K)
         log_alpha = power * np.log(best)
         log_alpha -= np.logaddexp.reduce(log_alpha, axis=0)  # (8, K)
         # filled one version at a time, so that only one version's network output exists at once
@@ -336,7 +351,7 @@ class OCTNet:
                 continue
             n = len(rows)
             with torch.no_grad():
-                logits, mu, scale = self.network(torch.from_numpy(lifted(versions[s][rows], self.feature_floor)))[:3]
+                logits, mu, scale = self.network(torch.from_numpy(self._lifted(versions[s][rows])))[:3]
             logp[rows, s] = mix * (torch.log_softmax(logits.double() / mix, -1).numpy() + log_alpha[s][rows, None])
             m = self.units.to_cells(mu.double().numpy().reshape(1, n * q, d))
             mu_z[rows, s] = self.units.to_units(weights_back(m, turn, size, self.embedding)[0]).reshape(n, q, d)
@@ -346,21 +361,21 @@ class OCTNet:
                 torch.from_numpy(sd_z.reshape(k, v * q, d)))
 
     def reference_features(self, rows: np.ndarray) -> np.ndarray:
-        """``(R, N)`` float32 phi of the reference maps ``rows`` themselves (what the network was trained on).
+        """``(R, in_dim)`` float32 phi of the reference maps ``rows`` themselves (what the network was trained on).
 
         A reference's own entry is 1, so the floor (at most 1) never lifts these rows. Rows are
         computed when first asked for and kept (all N of them cost about a second).
         """
         rows = np.asarray(rows, dtype=np.intp)
         if "_reference_phi" not in self.__dict__:
-            self._reference_phi = np.full((self.in_dim, self.in_dim), np.nan, np.float32)
+            self._reference_phi = np.full((self.n_references, self.in_dim), np.nan, np.float32)
         todo = np.unique(rows[np.isnan(self._reference_phi[rows, 0])])
         if len(todo):
             self._reference_phi[todo] = self.encoder.encode(self.reference_occupied[todo])
         return self._reference_phi[rows]
 
     def _raw_versions(self, occupied: np.ndarray, search: bool | None = None) -> np.ndarray:
-        """Unlifted S_H ``(V, K, N)`` of each window in its 8 symmetries with the search (V = 8), else as is (V = 1).
+        """Unlifted phi ``(V, K, in_dim)`` of each window in its 8 symmetries with the search (V = 8), else as is (1).
 
         ``search`` None: the model's ``symmetry_search``.
         """
@@ -373,14 +388,14 @@ class OCTNet:
 
     def searched_features(self, occupied: np.ndarray, search: bool | None = None
                           ) -> tuple[np.ndarray, np.ndarray | None]:
-        """Return phi ``(K, N)`` of each window's version most like a reference, and which ``(K,)``.
+        """Return phi ``(K, in_dim)`` of each window's version most like a reference, and which ``(K,)``.
 
         With ``symmetry_search`` (or ``search``, where given) each window is encoded in all 8
         symmetries and the one whose largest S_H is highest is kept (the identity on ties); the
         choice is None without it (phi is :meth:`features`).
         """
-        raw, choice = _chosen(self._raw_versions(occupied, search))
-        return lifted(raw, self.feature_floor), choice
+        raw, choice = _chosen(self._raw_versions(occupied, search), self.n_references)
+        return self._lifted(raw), choice
 
     def mixture(self, blocked: np.ndarray, temperature: float | None = None, search: bool | None = None,
                 factored: bool = False) -> tuple:
@@ -441,7 +456,8 @@ class OCTNet:
         d = 2 * config.n_basis
         packed = f.array("reference_occupied", (len(ids), h, (w + 7) // 8))
         ref = np.unpackbits(packed, axis=-1)[..., :w].astype(bool)
-        net = MDN(config.mdn, len(ids), d)
+        blocks = 1 if config.feature_regions == 1 else 1 + config.feature_regions ** 2
+        net = MDN(config.mdn, len(ids) * blocks, d)
         f.load_state(net)
         floor = float(f.field("feature_floor", (int, float))) if "feature_floor" in f.meta else 0.0
         if not 0.0 <= floor <= 1.0:
@@ -469,24 +485,31 @@ def check_symmetry_average(power: float, rank: int) -> None:
                          "turn the low-rank factors too")
 
 
-def _chosen(versions: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-    """``(V, K, N)`` S_H of K windows' versions -> the ``(K, N)`` of each one's version with the largest S_H.
+def _chosen(versions: np.ndarray, n_ref: int) -> tuple[np.ndarray, np.ndarray | None]:
+    """``(V, K, F)`` phi of K windows' versions -> the ``(K, F)`` of each one's version with the largest S_H.
 
-    Also returns which version ``(K,)`` (the identity, version 0, on ties), or None for V = 1.
+    The largest over the first ``n_ref`` features (the whole windows' S_H). Also returns which
+    version ``(K,)`` (the identity, version 0, on ties), or None for V = 1.
     """
     if len(versions) == 1:
         return versions[0], None
-    choice = versions.max(axis=2).argmax(axis=0)
+    choice = versions[..., :n_ref].max(axis=2).argmax(axis=0)
     return chosen_windows(versions, choice), choice
 
 
-def lifted(phi: np.ndarray, floor: float) -> np.ndarray:
-    """Return ``(K, N)`` features, each row whose largest entry is below ``floor`` scaled up to it."""
+def lifted(phi: np.ndarray, floor: float, blocks: int = 1) -> np.ndarray:
+    """Return ``(K, F)`` features, each row whose largest entry is below ``floor`` scaled up to it.
+
+    With ``blocks`` > 1, each of the row's ``blocks`` equal blocks (the whole window's S_H and
+    each region's) is lifted on its own.
+    """
     if not floor > 0:
         return phi
-    top = phi.max(axis=1, keepdims=True)
+    k, f = phi.shape
+    b = phi.reshape(k, blocks, f // blocks)
+    top = b.max(axis=2, keepdims=True)
     scale = np.where((top > 0) & (top < floor), floor / np.where(top > 0, top, 1.0), 1.0)
-    return (phi * scale).astype(phi.dtype)
+    return (b * scale).astype(phi.dtype).reshape(k, f)
 
 
 def nearest_other_similarity(phi_refs: np.ndarray, source: np.ndarray) -> np.ndarray:
@@ -494,7 +517,8 @@ def nearest_other_similarity(phi_refs: np.ndarray, source: np.ndarray) -> np.nda
     return np.where(source[:, None] == source[None, :], 0.0, phi_refs).max(axis=1)
 
 
-def _without_own_scene(phi: torch.Tensor, rows: list[str], refs: list[str], floor: float) -> torch.Tensor:
+def _without_own_scene(phi: torch.Tensor, rows: list[str], refs: list[str], floor: float,
+                       blocks: int = 1) -> torch.Tensor:
     """Zero each scene window's entries for references of its own scene (ids ``<scene>@..``), then lift it.
 
     ``phi`` ``(R, N)`` of training rows ``rows`` against references ``refs`` (ids); other rows are
@@ -505,9 +529,9 @@ def _without_own_scene(phi: torch.Tensor, rows: list[str], refs: list[str], floo
     same = (row_scene[:, None] == ref_scene[None, :]) & (row_scene[:, None] != "")
     if not same.any():
         return phi
-    masked = phi.masked_fill(torch.from_numpy(same), 0.0).numpy()
+    masked = phi.masked_fill(torch.from_numpy(np.tile(same, (1, blocks))), 0.0).numpy()  # every block alike
     hit = same.any(axis=1)
-    masked[hit] = lifted(masked[hit], floor)
+    masked[hit] = lifted(masked[hit], floor, blocks)
     return torch.from_numpy(masked)
 
 
@@ -584,12 +608,13 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
             if config.map_symmetries or scene_of(e.id):
                 versions[i] += list(range(len(every), len(every) + 7))
                 every += augment([e])[1:]
-    encoder = HausdorffEncoder(ref_occ, config.hausdorff_length_scale)
+    encoder = HausdorffEncoder(ref_occ, config.hausdorff_length_scale, config.feature_regions)
+    blocks = encoder.blocks
 
-    def features(occ: np.ndarray) -> torch.Tensor:  # (K, N); a constant for the unconditional baseline
+    def features(occ: np.ndarray) -> torch.Tensor:  # (K, N * blocks); a constant for the unconditional baseline
         if not config.conditional:
-            return torch.zeros((len(occ), len(ref_occ)))
-        return torch.from_numpy(lifted(encoder.encode(occ), floor))
+            return torch.zeros((len(occ), len(ref_occ) * blocks))
+        return torch.from_numpy(lifted(encoder.encode(occ), floor, blocks))
 
     floor = 0.0
     phi = features(ref_occ)  # a training map's own entry is 1: the floor never lifts it
@@ -603,10 +628,10 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
         # a training map is one of the references, so its own entry is S_H = 1; no new map has
         # that. Zero it (and its symmetric copies'), so training sees the features a new map gets.
         same = np.zeros(tuple(phi.shape), bool)
-        same[:len(envs), :len(ref_occ)] = source[:, None] == source[None, :]
+        same[:len(envs)] = np.tile(source[:, None] == source[None, :], (1, blocks))  # every block alike
         phi = phi.masked_fill(torch.from_numpy(same), 0.0)
     if config.exclude_own_scene and config.conditional:
-        phi = _without_own_scene(phi, [e.id for e in every], [e.id for e in envs], floor)
+        phi = _without_own_scene(phi, [e.id for e in every], [e.id for e in envs], floor, blocks)
     w, owner = _weights(every, emb)
     w_mean, w_std = w.mean(axis=0), w.std(axis=0) + 1e-6
     basis = whitening_basis(w, config.n_basis) if config.whiten else None

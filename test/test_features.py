@@ -1,7 +1,7 @@
 import numpy as np
 from scipy.spatial.distance import directed_hausdorff
 
-from octnet_core.features import HausdorffEncoder, similarity
+from octnet_core.features import HausdorffEncoder, region_labels, similarity
 
 
 def _brute(a: np.ndarray, b: np.ndarray) -> float:
@@ -58,7 +58,7 @@ def test_a_batch_and_one_query_at_a_time_give_the_pairwise_distances():
     batch = enc.distances(queries)
     assert np.array_equal(batch, np.concatenate([enc.distances(q) for q in queries]))
     full = [i for i in range(len(queries)) if queries[i].any()]
-    some = [j for j in range(len(refs)) if refs[j].any()][::3]
+    some = [j for j in range(len(refs)) if refs[j].any()][::3] + [28]  # 28: the last run, before an empty one
     expect = [[_brute(queries[i], refs[j]) for j in some] for i in full]
     assert np.allclose(batch[np.ix_(full, some)], expect, atol=1e-5)
     assert np.allclose(batch[3, [0, 7, 29]], 0.0) and np.allclose(batch[full][:, [0, 7, 29]], np.hypot(16, 16))
@@ -74,3 +74,49 @@ def test_large_grids_keep_exact_distances():
     d = HausdorffEncoder(refs).distances(queries)
     assert d.max() > 256  # past sqrt(65535)
     assert np.allclose(d, [[_brute(q, r) for r in refs] for q in queries], atol=1e-4)
+
+
+def _one_sided(a: np.ndarray, b: np.ndarray) -> float:
+    """Return the largest distance from a cell of a to b's nearest; 0 for no cell in a, the diagonal for none in b."""
+    pa, pb = np.argwhere(a).astype(float), np.argwhere(b).astype(float)
+    if not len(pa):
+        return 0.0
+    if not len(pb):
+        return float(np.hypot(*a.shape))
+    return directed_hausdorff(pa, pb)[0]
+
+
+def test_regional_features_are_each_blocks_hausdorff_similarity_to_every_reference():
+    """With regions, phi is the whole grids' S_H, then per block the S_H of the cells in it (walls beyond count)."""
+    rng = np.random.default_rng(4)
+    refs = rng.random((9, 13, 11)) < rng.uniform(0.03, 0.4, (9, 1, 1))
+    refs[2] = refs[-1] = False  # empty references, one last
+    refs[-2] = False
+    refs[-2, :4, :3] = True  # cells in one block only, the last run before the empty one
+    queries = rng.random((6, 13, 11)) < rng.uniform(0.03, 0.4, (6, 1, 1))
+    queries[1] = False
+    queries[4] = False
+    queries[4, 10:, 8:] = True
+    enc = HausdorffEncoder(refs, 50.0, regions=3)
+    assert enc.blocks == 10
+    phi = enc.encode(queries)
+    assert phi.shape == (6, 90) and phi.dtype == np.float32
+    assert np.array_equal(phi[:, :9], HausdorffEncoder(refs).encode(queries))  # the whole grids' block unchanged
+    lab = region_labels((13, 11), 3).reshape(13, 11)
+    assert sorted(np.unique(lab)) == list(range(9)) and lab[0, 0] == 0 and lab[12, 10] == 8 and lab[0, 10] == 2
+    for i, q in enumerate(queries):
+        for r in range(9):
+            d = [0.5 * (_one_sided(q & (lab == r), f) + _one_sided(f & (lab == r), q)) for f in refs]
+            assert np.allclose(phi[i, 9 * (r + 1):9 * (r + 2)], similarity(np.array(d)), atol=1e-6), (i, r)
+    assert np.array_equal(np.concatenate([enc.encode(q) for q in queries]), phi)
+
+
+def test_regions_must_fit_the_grid():
+    refs = np.ones((2, 5, 5), bool)
+    for bad in (0, 6, 2.5):
+        try:
+            HausdorffEncoder(refs, regions=bad)
+        except ValueError as e:
+            assert "regions" in str(e)
+        else:
+            raise AssertionError(f"regions={bad} must be rejected")

@@ -149,6 +149,31 @@ def test_model_paths():
     assert model_paths("a/m") == model_paths("a/m.json") == model_paths("a/m.safetensors")
 
 
+def test_a_model_with_regional_features_trains_saves_loads_and_averages_symmetries(synthetic_envs, tmp_path):
+    cfg = OCTNetConfig(mdn=MDNConfig(n_components=3, width=64, depth=1), epochs=40, maps_per_batch=4, lr=3e-3,
+                       feature_regions=2)  # the tiny_model fixture's recipe, with regions
+    model = fit_octnet(synthetic_envs[:10], synthetic_envs[10:], cfg, progress=False, log=lambda _: None)
+    assert model.n_references == 10 and model.in_dim == 50 and model.network.in_dim == 50
+    env = synthetic_envs[10]
+    phi = model.features(env.map.occupied()[None])
+    assert phi.shape == (1, 50) and np.isfinite(model.info["history"][-1]["val_nll"])
+    model.save(tmp_path / "r")
+    back = load_model(tmp_path / "r")
+    assert back.config.feature_regions == 2 and back.in_dim == 50
+    assert np.array_equal(back.features(env.map.occupied()[None]), phi)
+    a, b = sample_map(model, env.map, 10, seed=5), sample_map(back, env.map, 10, seed=5)
+    assert len(a.trajectories) and np.allclose(a.trajectories, b.trajectories)
+    d = back.draws(env.map.occupied()[None], seed=1, symmetry_average=1.0)  # the 8 versions' weights: whole S_H
+    assert d(np.array([0]), 4).shape == (1, 4, 2 * cfg.n_basis) and d.alternative(np.array([0]), 3).shape == (1, 3, 40)
+    assert back.reference_features(np.array([0, 3])).shape == (2, 50)
+    try:
+        OCTNetConfig(feature_regions=0)
+    except ValueError as e:
+        assert "feature_regions" in str(e)
+    else:
+        raise AssertionError("feature_regions 0 must be rejected")
+
+
 def test_the_feature_floor_lifts_maps_unlike_every_reference(synthetic_envs, tmp_path):
     from octnet_core.mdn import MDNConfig
     from octnet_core.methods import load_model
@@ -157,6 +182,10 @@ def test_the_feature_floor_lifts_maps_unlike_every_reference(synthetic_envs, tmp
     phi = np.array([[0.02, 0.01, 0.0], [0.95, 0.5, 0.1], [0.0, 0.0, 0.0]], np.float32)
     out = lifted(phi, 0.9)
     assert np.allclose(out[0], [0.9, 0.45, 0.0]) and np.array_equal(out[1:], phi[1:])
+    two = lifted(np.concatenate([phi, phi[::-1] * [[1.0], [0.5], [1.0]]], axis=1), 0.9, blocks=2)  # each block alone
+    assert np.allclose(two[0], [0.9, 0.45, 0.0, 0.0, 0.0, 0.0])
+    assert np.allclose(two[1, 3:], [0.9, 0.25 * 0.9 / 0.475, 0.05 * 0.9 / 0.475])
+    assert np.allclose(two[2, 3:], [0.9, 0.45, 0.0])
     cfg = OCTNetConfig(mdn=MDNConfig(n_components=2, width=16, depth=1), epochs=2, maps_per_batch=4,
                        feature_floor_quantile=0.05)
     model = fit_octnet(synthetic_envs[:6], None, cfg, progress=False, log=lambda s: None)
