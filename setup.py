@@ -27,7 +27,7 @@ setup(
     zip_safe=False,
     entry_points={"console_scripts": [
         "octnet = octnet_core.cli:main",
-        "predictor = octnet_ros.predictor:main",
-        "map_publisher = octnet_ros.map_publisher:main",
+        "predictor = octnet_ros.predictor:console_main",
+        "map_publisher = octnet_ros.map_publisher:console_main",
     ]},
 )

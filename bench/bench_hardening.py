@@ -181,7 +181,9 @@ def main() -> None:
             try:
                 proc.wait(timeout=10)
                 stops.append(time.perf_counter() - t)
-                failed += proc.returncode != 0
+                if proc.returncode != 0:
+                    failed += 1
+                    print(f"run {run}: exit status {proc.returncode}; its output ends:\n{stop_node(proc)[-1500:]}")
             except subprocess.TimeoutExpired:  # ignored the signal for 10 s
                 stops.append(math.inf)
             stop_node(proc)

@@ -7,7 +7,7 @@ The ``map_publisher`` node: publishes a map_server YAML + image as nav_msgs/Occu
 """
 from __future__ import annotations
 
-import sys
+from typing import NoReturn
 
 from nav_msgs.msg import OccupancyGrid
 from rcl_interfaces.msg import ParameterDescriptor
@@ -18,7 +18,7 @@ from octnet_core.maps import read_map_server_yaml
 
 from .conversions import map_to_grid
 from .qos import MAP_QOS
-from .runner import run
+from .runner import run, run_process
 
 
 class MapPublisher(Node):
@@ -40,5 +40,10 @@ def main(args: list[str] | None = None) -> int:
     return run(MapPublisher, "map_publisher", args)
 
 
+def console_main() -> NoReturn:
+    """Run the node as the whole process (``ros2 run octnet_ros map_publisher``, ``python -m``); exit at once."""
+    run_process(MapPublisher, "map_publisher")
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()

@@ -24,6 +24,7 @@ import threading
 import time
 import traceback
 import typing
+from typing import NoReturn
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,7 +48,7 @@ from .conversions import (clear_markers, completion_markers, density_to_grid, gr
                           path_points, path_to_observation, timed_path, trajectories_to_markers, trajectory_to_path)
 from .qos import (CONDITIONED_MARKERS_QOS, CONDITIONED_QOS, HEATMAP_QOS, MARKERS_QOS, OBSERVED_QOS, PATHS_QOS,
                   map_qos)
-from .runner import run
+from .runner import run, run_process
 
 
 @dataclass(frozen=True)
@@ -477,5 +478,11 @@ def main(args: list[str] | None = None) -> int:
     return run(Predictor, "predictor", args)
 
 
+def console_main() -> NoReturn:
+    """Run the node as the whole process (``ros2 run octnet_ros predictor``, ``python -m``), then exit at once."""
+    sys.setswitchinterval(SWITCH_INTERVAL_S)  # this process runs the node alone
+    run_process(Predictor, "predictor")
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()

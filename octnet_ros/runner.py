@@ -1,9 +1,11 @@
 """Spinning a node until SIGINT/SIGTERM, shared by the package's nodes."""
 from __future__ import annotations
 
+import ctypes
 import os
+import signal
 import sys
-from typing import Callable
+from typing import Callable, NoReturn
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
@@ -46,6 +48,12 @@ def _spin(make_node: Callable[[], Node], name: str) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # rclpy can fail to take a message whose context a SIGINT has just shut down (seen once in
+        # 30 bench runs: "Unable to convert call argument '0' to Python object" in take_message):
+        # that is the shutdown itself; the same error while the context is up is a real fault
+        if rclpy.ok():
+            raise
     except (OctnetError, ParameterException) as e:
         print(f"{name}: error: {e}", file=sys.stderr)
         return 2
@@ -72,3 +80,42 @@ def _shut_down(node: Node | None) -> None:
         except KeyboardInterrupt:
             if attempt:
                 raise
+
+
+def exit_process(code: int) -> NoReturn:
+    """End a node's process with status ``code`` once :func:`run` has returned, skipping Python's teardown.
+
+    By then the node is destroyed (its workers joined) and rclpy is shut down; what is left is
+    the interpreter's finalisation of torch, scipy and rclpy's modules, which took 0.5-0.6 s of
+    every SIGINT (a bare ``import torch, scipy.stats, rclpy`` process: 0.52-0.62 s to exit; an
+    idle predictor 0.77-0.87 s, and 0.064-0.067 s without it). Python's and C's output buffers
+    are flushed first, so no log line is lost. A SIGINT from here on is ignored: the node is
+    already down, and a late one (see :func:`_shut_down`) must not turn its status 0 into 1.
+    """
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # not the main thread: nothing delivers SIGINT here
+        pass
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError, AttributeError):  # closed or missing stream: nothing to flush
+            pass
+    try:
+        ctypes.CDLL(None).fflush(None)  # every C stdio stream (rcutils' console output)
+    except (OSError, AttributeError):
+        pass
+    os._exit(code)
+
+
+def run_process(make_node: Callable[[], Node], name: str, args: list[str] | None = None) -> NoReturn:
+    """Run :func:`run` as the whole process and exit with its status (:func:`exit_process`).
+
+    A KeyboardInterrupt that lands after :func:`run`'s own handlers (a late SIGINT) counts as
+    the SIGINT it is: status 0.
+    """
+    try:
+        code = run(make_node, name, args)
+    except KeyboardInterrupt:
+        code = 0
+    exit_process(code)

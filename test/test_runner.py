@@ -35,3 +35,46 @@ def test_run_returns_0_when_the_interrupt_escapes_the_spin(monkeypatch):
 
     monkeypatch.setattr(runner, "_spin", late)
     assert runner.run(lambda: None, "node", ["node"]) == 0
+
+
+def test_exit_process_keeps_the_status_and_every_buffered_line():
+    """The node's process ends without Python's teardown, but with its exit status and all its output."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # buffered, as a node's output is
+    code = ("import ctypes, sys; from octnet_ros.runner import exit_process; "
+            "print('python line', end=''); sys.stderr.write('error line'); "
+            "ctypes.CDLL(None).printf(b' c line'); exit_process(3)")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=env)
+    assert p.returncode == 3
+    assert p.stdout.startswith("python line") and "c line" in p.stdout and p.stderr == "error line"
+
+
+def test_the_entry_points_exit_through_exit_process():
+    from pathlib import Path
+
+    from octnet_ros import map_publisher, predictor
+
+    setup = (Path(__file__).resolve().parents[1] / "setup.py").read_text()
+    assert "predictor = octnet_ros.predictor:console_main" in setup
+    assert "map_publisher = octnet_ros.map_publisher:console_main" in setup
+    assert predictor.console_main.__module__ == "octnet_ros.predictor" and map_publisher.console_main
+
+
+def test_an_executor_error_after_the_shutdown_began_is_the_shutdown(monkeypatch):
+    """An rclpy error taking a message of a context a SIGINT has just shut down gives status 0."""
+    shut = []
+    monkeypatch.setattr(runner.rclpy, "try_shutdown", lambda: shut.append(1))
+
+    def spin(node):
+        raise RuntimeError("Unable to convert call argument '0' to Python object")
+
+    monkeypatch.setattr(runner.rclpy, "spin", spin)
+    monkeypatch.setattr(runner.rclpy, "ok", lambda: False)
+    node = _Node(interrupts=0)
+    assert runner._spin(lambda: node, "node") == 0 and node.destroyed and shut == [1]
+    monkeypatch.setattr(runner.rclpy, "ok", lambda: True)  # the context is up: a real fault, raised
+    with pytest.raises(RuntimeError):
+        runner._spin(lambda: _Node(interrupts=0), "node")
