@@ -115,6 +115,11 @@ def hausdorff_matrix(query_occ: np.ndarray, query_dt: np.ndarray,
     return np.where(q_empty & rc.empty[None, :], 0.0, out)
 
 
+def feature_blocks(regions: int) -> int:
+    """How many blocks of N features phi has with ``regions`` per side: 1 (the whole window), or 1 + R^2."""
+    return 1 if regions == 1 else 1 + regions ** 2
+
+
 def region_labels(shape: tuple[int, int], regions: int) -> np.ndarray:
     """``(H*W,)`` int: the block of a ``regions`` x ``regions`` partition of an ``(H, W)`` grid each cell lies in.
 
@@ -214,7 +219,7 @@ class HausdorffEncoder:
     @property
     def blocks(self) -> int:
         """How many blocks of N features :meth:`encode` gives: 1, or 1 + R^2 with regions."""
-        return 1 if self.regions == 1 else 1 + self.regions ** 2
+        return feature_blocks(self.regions)
 
     @functools.cached_property
     def _region_cells(self) -> RegionCells:

@@ -18,7 +18,7 @@ import torch
 from .datasets import Environment, augment
 from .embedding import RBFEmbedding
 from .errors import DatasetError, ModelFileError
-from .features import HausdorffEncoder
+from .features import HausdorffEncoder, feature_blocks
 from .interface import Draws, check_windows, torch_generator
 from .mdn import MDN, MDNConfig
 from .persistence import ModelFile, module_arrays, write_model
@@ -456,8 +456,7 @@ class OCTNet:
         d = 2 * config.n_basis
         packed = f.array("reference_occupied", (len(ids), h, (w + 7) // 8))
         ref = np.unpackbits(packed, axis=-1)[..., :w].astype(bool)
-        blocks = 1 if config.feature_regions == 1 else 1 + config.feature_regions ** 2
-        net = MDN(config.mdn, len(ids) * blocks, d)
+        net = MDN(config.mdn, len(ids) * feature_blocks(config.feature_regions), d)
         f.load_state(net)
         floor = float(f.field("feature_floor", (int, float))) if "feature_floor" in f.meta else 0.0
         if not 0.0 <= floor <= 1.0:

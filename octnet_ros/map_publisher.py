@@ -41,8 +41,8 @@ def main(args: list[str] | None = None) -> int:
 
 
 def console_main() -> NoReturn:
-    """Run the node as the whole process (``ros2 run octnet_ros map_publisher``, ``python -m``); exit at once."""
-    run_process(MapPublisher, "map_publisher")
+    """Run :func:`main` as the whole process (``ros2 run octnet_ros map_publisher``, ``python -m``); exit at once."""
+    run_process(main)
 
 
 if __name__ == "__main__":

@@ -24,7 +24,6 @@ import threading
 import time
 import traceback
 import typing
-from typing import NoReturn
 from dataclasses import dataclass
 
 import numpy as np
@@ -478,10 +477,9 @@ def main(args: list[str] | None = None) -> int:
     return run(Predictor, "predictor", args)
 
 
-def console_main() -> NoReturn:
-    """Run the node as the whole process (``ros2 run octnet_ros predictor``, ``python -m``), then exit at once."""
-    sys.setswitchinterval(SWITCH_INTERVAL_S)  # this process runs the node alone
-    run_process(Predictor, "predictor")
+def console_main() -> typing.NoReturn:
+    """Run :func:`main` as the whole process (``ros2 run octnet_ros predictor``, ``python -m``), then exit at once."""
+    run_process(main)
 
 
 if __name__ == "__main__":

@@ -48,15 +48,15 @@ def _spin(make_node: Callable[[], Node], name: str) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except (OctnetError, ParameterException) as e:
+        print(f"{name}: error: {e}", file=sys.stderr)
+        return 2
     except RuntimeError:
         # rclpy can fail to take a message whose context a SIGINT has just shut down (seen once in
         # 30 bench runs: "Unable to convert call argument '0' to Python object" in take_message):
         # that is the shutdown itself; the same error while the context is up is a real fault
         if rclpy.ok():
             raise
-    except (OctnetError, ParameterException) as e:
-        print(f"{name}: error: {e}", file=sys.stderr)
-        return 2
     finally:
         _shut_down(node)
     return 0
@@ -88,7 +88,7 @@ def exit_process(code: int) -> NoReturn:
     By then the node is destroyed (its workers joined) and rclpy is shut down; what is left is
     the interpreter's finalisation of torch, scipy and rclpy's modules, which took 0.5-0.6 s of
     every SIGINT (a bare ``import torch, scipy.stats, rclpy`` process: 0.52-0.62 s to exit; an
-    idle predictor 0.77-0.87 s, and 0.064-0.067 s without it). Python's and C's output buffers
+    idle predictor 0.77-0.87 s, and 0.034-0.067 s without it). Python's and C's output buffers
     are flushed first, so no log line is lost. A SIGINT from here on is ignored: the node is
     already down, and a late one (see :func:`_shut_down`) must not turn its status 0 into 1.
     """
@@ -108,14 +108,14 @@ def exit_process(code: int) -> NoReturn:
     os._exit(code)
 
 
-def run_process(make_node: Callable[[], Node], name: str, args: list[str] | None = None) -> NoReturn:
-    """Run :func:`run` as the whole process and exit with its status (:func:`exit_process`).
+def run_process(main: Callable[[], int]) -> NoReturn:
+    """Run a node's ``main`` (which calls :func:`run`) as the whole process and exit with its status.
 
-    A KeyboardInterrupt that lands after :func:`run`'s own handlers (a late SIGINT) counts as
-    the SIGINT it is: status 0.
+    Exits through :func:`exit_process`. A KeyboardInterrupt that lands after :func:`run`'s own
+    handlers (a late SIGINT) counts as the SIGINT it is: status 0.
     """
     try:
-        code = run(make_node, name, args)
+        code = main()
     except KeyboardInterrupt:
         code = 0
     exit_process(code)
