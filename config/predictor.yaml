@@ -17,6 +17,10 @@ predictor:
     trajectories_per_window: 20   # trajectories sampled in each window
     samples_by_free_area: false   # true: per window in proportion to its share of the free area (20 on average)
     body_radius: 0.25             # metres every path keeps from blocked and unknown cells (half a shoulder width); 0 = may touch
+    refine_steps: 5               # nudge drawn paths off the walls in this many steps before they are checked; 0 = as drawn
+    refine_clearance: 2.0         # model cells a nudged path's points should keep from walls (beyond body_radius)
+    refine_reach: 0.0             # model cells a drawn path may reach into walls and still be nudged (0: only paths in
+                                  # free space move, none is rescued; -1 = every path)
     points_per_trajectory: 50     # poses per published nav_msgs/Path
     seed: 0                       # seed of the first prediction (-1: random); each later prediction adds 1
     max_attempts: 2000            # candidates drawn per window at most

@@ -19,6 +19,7 @@ from .errors import OctnetError
 from .methods import METHODS as TRAINABLE
 from .outputs import Staged, check_output
 from .prediction import PredictionSettings
+from .refine import DEFAULT_CLEARANCE, DEFAULT_REACH, DEFAULT_STEPS, MAX_STEPS as MAX_REFINE_STEPS, Refinement
 from .windows import DEFAULT_CELL_SIZE
 
 EXIT_USAGE = 2
@@ -291,7 +292,8 @@ def cmd_generate(args) -> int:
         if units == "cells" and m.shape == model.window_shape:  # an Occ-Traj120 map: one window at its own cells
             r = sample_map(model, m, args.num, args.points, seed=args.seed, max_attempts=args.max_attempts or 20000,
                            temperature=args.temperature,
-                           fallback_draws=FALLBACK_DRAWS if entry.fallback and args.fallback else 0)
+                           fallback_draws=FALLBACK_DRAWS if entry.fallback and args.fallback else 0,
+                           refine=_refinement(args))
             extra = {}
         else:  # tiled as the node tiles it, with the node's settings: the same prior for the same seed
             r, extra = _tiled(model, m, key, args)
@@ -333,7 +335,29 @@ def _tiled_settings(args) -> dict:
         flag = getattr(args, name)
         out[name] = getattr(node, name) if flag is None else flag == "on"
     out["coarse_scale"] = node.coarse_scale if args.coarse_scale is None else args.coarse_scale
+    out.update(refine_steps=args.refine_steps, refine_clearance=args.refine_clearance, refine_reach=args.refine_reach)
     return out
+
+
+def _refine_flags(p: argparse.ArgumentParser) -> None:
+    """Add the sampler's nudge flags (``octnet_core.refine``; in model cells; the node's defaults)."""
+    p.add_argument("--refine-steps", type=_int_in(0, MAX_REFINE_STEPS), default=DEFAULT_STEPS,
+                   help="nudge candidates off the walls in this many steps before the validity check "
+                        "(octnet_core.refine; every method alike; 0: the paper's sampler, curves as drawn)")
+    p.add_argument("--refine-clearance", type=_nonneg_float, default=DEFAULT_CLEARANCE,
+                   help="model cells from a wall's face the nudged points should keep (0: no nudge)")
+    p.add_argument("--refine-reach", type=_float_where(lambda v: v >= 0 or v == -1, "a number >= 0, or -1"),
+                   default=DEFAULT_REACH,
+                   help="model cells a candidate may reach into walls (or out of its window) and still be nudged; "
+                        "a deeper one is rejected as drawn (0: only curves in free space move; -1: every candidate)")
+
+
+def _refinement(args) -> Refinement | None:
+    """Return the nudge of the ``--refine-*`` flags (None: off)."""
+    if not (args.refine_steps and args.refine_clearance):
+        return None
+    return Refinement(args.refine_steps, args.refine_clearance,
+                      reach=float("inf") if args.refine_reach < 0 else args.refine_reach)
 
 
 def _tiled(model, m, key: str, args):
@@ -408,7 +432,8 @@ def cmd_evaluate(args) -> int:
         else:
             model = models[name]
             source = Path(paths[name]).name if name in paths else ("default model" if name == "octnet" else "shipped")
-            method = ModelMethod(model, "", temperature=args.temperature, max_attempts=args.max_attempts)
+            method = ModelMethod(model, "", temperature=args.temperature, max_attempts=args.max_attempts,
+                                 refine=_refinement(args))
             label = f"{name} ({source}" + (", paper's fallback)" if method.fallback_draws else ")")
             method.name = label
         results[label] = evaluate(method, envs, args.num, args.points, args.seed)
@@ -803,6 +828,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="candidates drawn per map at most (default 20000); tiled maps: per window (default: the "
                         "node's 2000)")
     g.add_argument("--temperature", type=_positive_float, help="sampling temperature (OCTNet; none: the model's)")
+    _refine_flags(g)
     g.add_argument("--fallback", action="store_true",
                    help="gan/cvae: fill a shortfall with the least-overlap candidates of 3,000 more draws (the "
                         "paper's protocol); those are NOT valid. Without it, fewer valid trajectories than asked "
@@ -829,6 +855,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="candidates drawn per map at most (the protocol spends them all on a hard map)")
     e.add_argument("--temperature", type=_positive_float, help="sampling temperature of OCTNet models (none: each "
                    "model's)")
+    _refine_flags(e)
     e.add_argument("--json", help="also write the figures as JSON")
     e.set_defaults(func=cmd_evaluate)
 
@@ -843,6 +870,7 @@ def build_parser() -> argparse.ArgumentParser:
     et.add_argument("--method", choices=TRAINABLE, help="which method's shipped model (default: the default model)")
     et.add_argument("--model", help="model path (default: the shipped model of --method)")
     _search_flag(et, tiled=True)
+    _refine_flags(et)
     et.add_argument("--blur", type=_positive_float, default=0.5, help="heat maps' Gaussian blur, metres")
     et.add_argument("--seed", type=int, default=0, help="random seed (prediction, baselines, ties)")
     et.add_argument("--json", help="also write the figures as JSON")

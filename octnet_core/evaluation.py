@@ -15,6 +15,7 @@ from .embedding import resample
 from .maps import OccupancyMap
 from .interface import TrajectoryModel
 from .methods import Generation, method_named, sample_map
+from .refine import DEFAULT_REFINEMENT, Refinement
 from .metrics import METRICS, distance_matrix, score
 
 FALLBACK_DRAWS = 3000  # the paper's fallback: least-overlap candidates among this many more draws
@@ -34,15 +35,15 @@ class ModelMethod:
     """
 
     def __init__(self, model: TrajectoryModel, name: str | None = None, temperature: float | None = None,
-                 max_attempts: int = 20000):
-        self.model, self.name = model, name or model.method
+                 max_attempts: int = 20000, refine: Refinement | None = DEFAULT_REFINEMENT):
+        self.model, self.name, self.refine = model, name or model.method, refine
         self.temperature, self.max_attempts = temperature, max_attempts
         self.fallback_draws = FALLBACK_DRAWS if method_named(model.method).fallback else 0
 
     def sample(self, m, n, n_points, seed) -> Generation:
         # the protocol spends each map's whole budget: no early stop on a map that is hard to fit
         return sample_map(self.model, m, n, n_points, seed, self.max_attempts, self.temperature, self.fallback_draws,
-                          give_up_after=1.0)
+                          give_up_after=1.0, refine=self.refine)
 
 
 def floor_scores(env: Environment, n: int, n_points: int, seed: int, metrics=METRICS) -> dict[str, float]:

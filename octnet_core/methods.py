@@ -20,6 +20,7 @@ from .errors import ModelFileError
 from .interface import TrajectoryModel, check_windows
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
 from .persistence import read_model
+from .refine import DEFAULT_REFINEMENT, Refinement
 from .sampler import GIVE_UP_AFTER, overlap_fraction, sample_windows
 
 
@@ -153,18 +154,20 @@ class Generation:
 
 def sample_map(model: TrajectoryModel, m: OccupancyMap, n: int, n_points: int = 50, seed: int | None = 0,
                max_attempts: int = 20000, temperature: float | None = None, fallback_draws: int = 0,
-               occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD, give_up_after: float = GIVE_UP_AFTER
-               ) -> Generation:
+               occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD, give_up_after: float = GIVE_UP_AFTER,
+               refine: Refinement | None = DEFAULT_REFINEMENT) -> Generation:
     """Sample valid trajectories for one map of the model's window shape.
 
     Up to ``n`` valid trajectories of ``model`` for ``m``, a map of the model's window shape:
     the sampler's loop with one window. With ``fallback_draws`` > 0 (the paper's protocol for
     the GAN and CVAE), a shortfall is filled by the least-overlap candidates of that many more
-    draws; those are not valid. ``give_up_after``: as in the sampler (the node's rule by default).
+    draws; those are not valid. ``give_up_after``: as in the sampler (the node's rule by default); ``refine``:
+    candidates nudged off walls first (:mod:`octnet_core.refine`; None: as drawn; not the fallback's).
     """
     blocked = check_windows(m.blocked(occupied_threshold), model.window_shape)
     draws = model.draws(blocked, seed, temperature)
-    s = sample_windows(draws, model.embedding, blocked, n, n_points, max_attempts, give_up_after=give_up_after)
+    s = sample_windows(draws, model.embedding, blocked, n, n_points, max_attempts, give_up_after=give_up_after,
+                       refine=refine)
     weights, fb = s.weights, 0
     if len(weights) < n and fallback_draws > 0:
         w = draws(np.zeros(1, np.intp), fallback_draws)[0]

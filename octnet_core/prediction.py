@@ -22,6 +22,7 @@ from .interface import Draws, TrajectoryModel
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
 from .orientation import MIN_TURN, aligned, wall_angle
 from .routes import join_routes, representative
+from .refine import DEFAULT_CLEARANCE, DEFAULT_REACH, DEFAULT_STEPS, Refinement
 from .sampler import sample_windows
 from .symmetry import averaged_draws
 from .windows import (DEFAULT_CELL_SIZE, free_shares, inflate, matched_cell_size, resample_blocked, tile,
@@ -76,6 +77,14 @@ class PredictionSettings:
     body_radius: float = setting(0.25, 0.0, 10.0, "metres every predicted path keeps from blocked and unknown "
                                  "cells (half a person's shoulder width; a person is not a point); 0: paths may "
                                  "touch them")
+    refine_steps: int = setting(DEFAULT_STEPS, 0, 100, "nudge drawn paths off the walls in this many steps "
+                                "before they are checked (points nearer than refine_clearance move away, the curve "
+                                "is refit); 0: paths as the model draws them")
+    refine_clearance: float = setting(DEFAULT_CLEARANCE, 0.0, 40.0, "model cells a nudged path's points should keep "
+                                      "from walls (beyond body_radius; 0: no nudge)")
+    refine_reach: float = setting(DEFAULT_REACH, -1.0, 40.0, "model cells a drawn path may reach into walls (or out "
+                                  "of its window) and still be nudged; a deeper one is rejected as drawn (0: only "
+                                  "paths in free space move); -1: every path is nudged")
     points_per_trajectory: int = setting(50, 2, 2000, "poses per published path")
     max_attempts: int = setting(2000, 1, 1_000_000, "candidates drawn per window at most")
     occupied_threshold: int = setting(DEFAULT_OCCUPIED_THRESHOLD, 1, 100, "a cell at or above this value is "
@@ -251,8 +260,12 @@ def _sample_scale(model: TrajectoryModel, m: OccupancyMap, cell: float, s: Predi
     # a sample must keep body_radius clear of blocked cells; the features see the map itself
     walkable = windows_like(inflate(grid, s.body_radius / cell), win) if s.body_radius > 0 else win.blocked
     soft = _leavable(m, win, walkable, cell, s) if s.cut_at_unknown else None
+    refine = None
+    if s.refine_steps and s.refine_clearance:
+        refine = Refinement(s.refine_steps, s.refine_clearance, reach=float("inf") if s.refine_reach < 0
+                            else s.refine_reach)
     r = sample_windows(draws, model.embedding, walkable, per_window, s.points_per_trajectory,
-                       s.max_attempts, cancelled=cancelled, soft=soft)
+                       s.max_attempts, cancelled=cancelled, soft=soft, refine=refine)
     n = s.points_per_trajectory
     pts = r.evaluate(model.embedding, n) if len(r.weights) else np.zeros((0, n, 2))
     which, weights, n_obs = r.window, None, 0

@@ -16,6 +16,7 @@ import numpy as np
 
 from .embedding import RBFEmbedding
 from .interface import Draws
+from .refine import Refinement, refined
 
 PREPASS_POINTS = 9  # a first, cheap check of every candidate at this many points
 MAX_SUBDIVISION = 64  # checked points per dense step at most (a curve moving faster is rejected)
@@ -191,7 +192,7 @@ def _blocked_any(pts: np.ndarray, owner: np.ndarray, padded: np.ndarray) -> np.n
 def sample_windows(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, per_window: int | np.ndarray,
                    n_points: int = 50, max_attempts: int = 2000, check_spacing: float = 0.1,
                    cancelled: Callable[[], bool] | None = None, give_up_after: float = GIVE_UP_AFTER,
-                   soft: np.ndarray | None = None) -> Samples:
+                   soft: np.ndarray | None = None, refine: Refinement | None = None) -> Samples:
     """Up to ``per_window`` valid candidates for each of K windows ``(K, H, W)`` bool blocked.
 
     ``per_window``: one number for every window, or ``(K,)``, one per window.
@@ -206,11 +207,16 @@ def sample_windows(draws: Draws, embedding: RBFEmbedding, blocked: np.ndarray, p
     ``soft`` ``(K, H, W)`` bool: blocked cells a curve may run on into (unknown, beyond the map);
     such a curve is cut where it leaves the free cells (:func:`curves_spans`) and the result has
     ``spans``. The proposals are still chosen (``settle_proposals``) by whole curves.
+
+    ``refine``: every candidate (the proposals' probes too) is first nudged off the walls
+    (:mod:`octnet_core.refine`; the walls are the blocked cells that are not ``soft``).
     """
     k = len(blocked)
     per_window = np.broadcast_to(np.asarray(per_window, dtype=np.intp), (k,))
     if (per_window < 0).any() or n_points < 2 or max_attempts < 1:
         raise ValueError("need per_window >= 0, n_points >= 2, max_attempts >= 1")
+    if refine is not None and refine.active:
+        draws = refined(draws, embedding, blocked if soft is None else blocked & ~soft, refine)
     draws = settle_proposals(draws, embedding, blocked, per_window > 0, n_points, check_spacing,
                              max_probe=max_attempts // 2)
     budget = np.full(k, max_attempts, dtype=np.intp)
