@@ -155,3 +155,23 @@ def test_the_default_sampler_nudges_and_steps_0_draws_as_the_paper(tiny_model, s
         p = predict(tiny_model, m, node, seed=1)
         g = sample_map(tiny_model, m, 10, n_points=30, seed=1, max_attempts=node.max_attempts, refine=cli)
         np.testing.assert_array_equal(p.trajectories, g.trajectories)
+
+
+def test_reach_nudges_exactly_the_candidates_that_lie_that_far_in():
+    """Reach 0: candidates with every read point in free space (and in the window) move; the others stay as drawn."""
+    rng = np.random.default_rng(3)
+    b = corridor(3)
+    b[1, 15:18, 12:16] = True  # a pillar
+    xs = rng.uniform(5.0, 35.0, size=60)
+    w = np.concatenate([vertical(x) for x in xs]) + rng.normal(0.0, 0.3, size=(60, 2 * EMB.n_basis))
+    owner = rng.integers(0, 3, size=60)
+    field = signed_distance(b)
+    r = Refinement(steps=5, reach=0.0)
+    pts = EMB.evaluate(w, r.points)
+    value, _ = field_at(field, owner, pts)
+    inside = ((pts >= 0.5) & (pts <= 39.5)).all(axis=(1, 2))
+    free = (value >= 0).all(axis=1) & inside
+    assert 0 < free.sum() < len(w)  # both kinds are in the batch
+    got = nudge(EMB, w, field, owner, r)
+    np.testing.assert_array_equal(got[~free], w[~free])
+    np.testing.assert_allclose(got[free], nudge(EMB, w[free], field, owner[free], Refinement(steps=5)), atol=1e-9)
