@@ -1,4 +1,4 @@
-"""Candidates nudged off the walls before the validity check (a sampler option, every model).
+"""Candidates nudged off the walls before the validity check (the sampler's default, every model).
 
 A drawn curve that grazes a wall is rejected whole, though a small push would make it a valid
 and likely path: people keep off walls. :func:`refined` wraps a model's :class:`~.interface.Draws`
@@ -34,16 +34,16 @@ FAR = 1e4  # the spacing between windows stacked for one distance transform (cel
 
 @dataclass(frozen=True)
 class Refinement:
-    """How candidates are nudged off walls: ``steps`` (0: not at all), cells, points per curve."""
+    """How candidates are nudged off walls (the defaults are the sampler's): ``steps`` (0: none), cells, points."""
 
-    steps: int = 0
-    clearance: float = 1.5  # cells from a blocked cell's face a point should keep
+    steps: int = DEFAULT_STEPS
+    clearance: float = DEFAULT_CLEARANCE  # cells from a blocked cell's face a point should keep
     max_step: float = 1.0  # cells a point moves at most in one step
     points: int = 32  # points per curve at which the walls are read (and which are moved)
     #: cells a candidate's deepest point may lie inside a blocked cell's face (or beyond its window)
     #: for it to be nudged; a deeper one stays as drawn (so is rejected). 0: only candidates in free
     #: space move (none is rescued); inf: every candidate
-    reach: float = float("inf")
+    reach: float = DEFAULT_REACH
 
     def __post_init__(self) -> None:
         if self.steps < 0 or not self.clearance > 0 or not self.max_step > 0 or self.points < 2 or \
@@ -56,7 +56,7 @@ class Refinement:
 
 
 #: what the sampler does unless told otherwise (the CLI's and the node's default)
-DEFAULT_REFINEMENT = Refinement(DEFAULT_STEPS, DEFAULT_CLEARANCE, reach=DEFAULT_REACH)
+DEFAULT_REFINEMENT = Refinement()
 
 
 def signed_distance(blocked: np.ndarray) -> np.ndarray:

@@ -58,7 +58,7 @@ def test_field_at_interpolates_and_differentiates():
 def test_a_curve_grazing_or_in_a_wall_is_moved_to_the_clearance(x):
     b = corridor()
     w = vertical(x)
-    out = nudge(EMB, w, signed_distance(b), np.zeros(1, np.intp), Refinement(steps=8, clearance=1.5))
+    out = nudge(EMB, w, signed_distance(b), np.zeros(1, np.intp), Refinement(steps=8, clearance=1.5, reach=np.inf))
     pts = EMB.evaluate(out, 100)[0]
     assert curves_valid(EMB, out[None], b)[0, 0]
     assert pts[:, 0].min() >= 11.5 - 0.05 and pts[:, 0].max() <= 28.5 + 0.05
@@ -76,11 +76,12 @@ def test_a_curve_beyond_its_window_is_pulled_back_in():
     b = np.zeros((1, 40, 40), bool)
     w = EMB.fit([np.stack([np.linspace(5.0, 20.0, 50), np.linspace(-3.0, 20.0, 50)], axis=1)])
     assert not curves_valid(EMB, w[None], b)[0, 0]
-    out = nudge(EMB, w, signed_distance(b), np.zeros(1, np.intp), Refinement(steps=8))
+    np.testing.assert_array_equal(nudge(EMB, w, signed_distance(b), np.zeros(1, np.intp), Refinement(steps=8)), w)
+    out = nudge(EMB, w, signed_distance(b), np.zeros(1, np.intp), Refinement(steps=8, reach=np.inf))
     assert curves_valid(EMB, out[None], b)[0, 0]
 
 
-def test_refined_draws_nudge_both_proposals_and_the_sampler_keeps_more():
+def test_refined_draws_nudge_both_proposals_and_the_sampler_keeps_them():
     b = corridor(2)
     b[1, :, 20:] = True  # the second window's corridor is 10..19
     calls = []
@@ -95,7 +96,7 @@ def test_refined_draws_nudge_both_proposals_and_the_sampler_keeps_more():
         return fn(active, n)
 
     d = Draws(fn, None, alt, np.array([True, True]))
-    r = Refinement(steps=8)
+    r = Refinement(steps=8, reach=np.inf)  # rescues curves in walls
     w = refined(d, EMB, b, r)
     for draw in (w.fn, w.alternative):
         out = draw(np.array([0, 1]), 3)
@@ -174,4 +175,5 @@ def test_reach_nudges_exactly_the_candidates_that_lie_that_far_in():
     assert 0 < free.sum() < len(w)  # both kinds are in the batch
     got = nudge(EMB, w, field, owner, r)
     np.testing.assert_array_equal(got[~free], w[~free])
-    np.testing.assert_allclose(got[free], nudge(EMB, w[free], field, owner[free], Refinement(steps=5)), atol=1e-9)
+    every = Refinement(steps=5, reach=np.inf)
+    np.testing.assert_allclose(got[free], nudge(EMB, w[free], field, owner[free], every), atol=1e-9)
