@@ -20,6 +20,7 @@ from .methods import METHODS as TRAINABLE
 from .outputs import Staged, check_output
 from .prediction import PredictionSettings
 from .refine import DEFAULT_CLEARANCE, DEFAULT_REACH, DEFAULT_STEPS, MAX_STEPS as MAX_REFINE_STEPS, Refinement
+from .refine import refinement
 from .windows import DEFAULT_CELL_SIZE
 
 EXIT_USAGE = 2
@@ -354,10 +355,7 @@ def _refine_flags(p: argparse.ArgumentParser) -> None:
 
 def _refinement(args) -> Refinement | None:
     """Return the nudge of the ``--refine-*`` flags (None: off)."""
-    if not (args.refine_steps and args.refine_clearance):
-        return None
-    return Refinement(args.refine_steps, args.refine_clearance,
-                      reach=float("inf") if args.refine_reach < 0 else args.refine_reach)
+    return refinement(args.refine_steps, args.refine_clearance, args.refine_reach)
 
 
 def _tiled(model, m, key: str, args):

@@ -22,7 +22,7 @@ from .interface import Draws, TrajectoryModel
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
 from .orientation import MIN_TURN, aligned, wall_angle
 from .routes import join_routes, representative
-from .refine import DEFAULT_CLEARANCE, DEFAULT_REACH, DEFAULT_STEPS, Refinement
+from .refine import DEFAULT_CLEARANCE, DEFAULT_REACH, DEFAULT_STEPS, refinement
 from .sampler import sample_windows
 from .symmetry import averaged_draws
 from .windows import (DEFAULT_CELL_SIZE, free_shares, inflate, matched_cell_size, resample_blocked, tile,
@@ -260,10 +260,7 @@ def _sample_scale(model: TrajectoryModel, m: OccupancyMap, cell: float, s: Predi
     # a sample must keep body_radius clear of blocked cells; the features see the map itself
     walkable = windows_like(inflate(grid, s.body_radius / cell), win) if s.body_radius > 0 else win.blocked
     soft = _leavable(m, win, walkable, cell, s) if s.cut_at_unknown else None
-    refine = None
-    if s.refine_steps and s.refine_clearance:
-        refine = Refinement(s.refine_steps, s.refine_clearance, reach=float("inf") if s.refine_reach < 0
-                            else s.refine_reach)
+    refine = refinement(s.refine_steps, s.refine_clearance, s.refine_reach)
     r = sample_windows(draws, model.embedding, walkable, per_window, s.points_per_trajectory,
                        s.max_attempts, cancelled=cancelled, soft=soft, refine=refine)
     n = s.points_per_trajectory

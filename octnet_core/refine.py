@@ -59,6 +59,13 @@ class Refinement:
 DEFAULT_REFINEMENT = Refinement()
 
 
+def refinement(steps: int, clearance: float, reach: float) -> Refinement | None:
+    """Return the nudge of the node's and the CLI's settings (model cells; ``reach`` < 0: every one; None: off)."""
+    if not (steps and clearance):
+        return None
+    return Refinement(steps, clearance, reach=float("inf") if reach < 0 else reach)
+
+
 def signed_distance(blocked: np.ndarray) -> np.ndarray:
     """Return the signed distance of every cell's centre to the walls' faces.
 
@@ -114,14 +121,17 @@ def nudge(embedding: RBFEmbedding, weights: np.ndarray, field: np.ndarray, owner
     if np.isfinite(r.reach) and len(w):  # a first look at every 4th point drops most candidates cheaply:
         few = np.unique(np.r_[np.arange(0, r.points, 4), r.points - 1])  # one too deep there is too deep
         pts = np.stack([w[:, :m] @ basis[few].T, w[:, m:] @ basis[few].T], axis=-1)
-        rows = rows[_reachable(pts, field, owner, size, r.reach)]
+        finite = np.isfinite(pts).all(axis=(1, 2))
+        pts = np.nan_to_num(pts, nan=0.0, posinf=0.0, neginf=0.0)
+        rows = rows[finite & (_depth(pts, field_at(field, owner, pts)[0], size) <= r.reach)]
     for step in range(r.steps):  # a few steps over the batch
         pts = np.stack([w[rows, :m] @ basis.T, w[rows, m:] @ basis.T], axis=-1)  # (B', P, 2)
-        if step == 0 and np.isfinite(r.reach):  # too deep in walls or too far out: left as drawn
-            keep = _reachable(pts, field, owner[rows], size, r.reach)
-            rows, pts = rows[keep], pts[keep]
+        finite = np.isfinite(pts).all(axis=(1, 2))
         pts = np.nan_to_num(pts, nan=0.0, posinf=0.0, neginf=0.0)
         value, grad = field_at(field, owner[rows], pts)
+        if step == 0 and np.isfinite(r.reach):  # too deep in walls or too far out: left as drawn
+            keep = finite & (_depth(pts, value, size) <= r.reach)
+            rows, pts, value, grad = rows[keep], pts[keep], value[keep], grad[keep]
         norm = np.linalg.norm(grad, axis=-1, keepdims=True)
         lack = np.clip(r.clearance - value, 0.0, r.max_step)[..., None]  # (B', P, 1) cells
         move = np.where(norm > 1e-9, lack * grad / np.maximum(norm, 1e-9), 0.0)
@@ -134,13 +144,10 @@ def nudge(embedding: RBFEmbedding, weights: np.ndarray, field: np.ndarray, owner
     return w
 
 
-def _reachable(pts: np.ndarray, field: np.ndarray, owner: np.ndarray, size: np.ndarray, reach: float) -> np.ndarray:
-    """Tell which curves ``(B, P, 2)`` are finite and at most ``reach`` cells inside walls or out -> ``(B,)`` bool."""
-    finite = np.isfinite(pts).all(axis=(1, 2))
-    pts = np.nan_to_num(pts, nan=0.0, posinf=0.0, neginf=0.0)
-    value, _ = field_at(field, owner, pts)
+def _depth(pts: np.ndarray, value: np.ndarray, size: np.ndarray) -> np.ndarray:
+    """Return ``(B,)`` cells the deepest of points ``(B, P, 2)`` (field ``value`` ``(B, P)``) is in walls or out."""
     out = np.maximum(0.5 - pts, pts - (size - 0.5)).max(axis=-1)  # (B, P) cells beyond the window
-    return finite & (np.maximum(-value, out).max(axis=1) <= reach)
+    return np.maximum(-value, out).max(axis=1)
 
 
 def refined(draws: Draws, embedding: RBFEmbedding, walls: np.ndarray, r: Refinement) -> Draws:
