@@ -113,7 +113,8 @@ SETTING_FLAGS = {"steps": "--steps", "per_map": "--nearest-per-map", "epochs": "
                  "symmetry_search": "--symmetry-search",
                  "symmetry_average": "--symmetry-average",
                  "exclude_own_scene": "--exclude-own-scene", "scene_weight": "--scene-weight", "whiten": "--whiten",
-                 "hausdorff_length_scale": "--hausdorff-length-scale", "feature_regions": "--feature-regions"}
+                 "hausdorff_length_scale": "--hausdorff-length-scale", "feature_regions": "--feature-regions",
+                 "feature_noise": "--feature-noise", "target_noise": "--target-noise"}
 
 
 def cmd_train(args) -> int:
@@ -789,6 +790,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"trajectories drawn per map and step (octnet: 0 = all of the map's) {d}")
     t.add_argument("--lr", type=_positive_float, help="learning rate (default: octnet 1e-3, gan 1e-4, cvae 1e-3)")
     t.add_argument("--weight-decay", type=float, help=f"octnet: Adam weight decay {d}")
+    t.add_argument("--feature-noise", type=_nonneg_float,
+                   help=f"octnet: std of Gaussian noise added to phi at every training step (S_H units; 0: off) {d}")
+    t.add_argument("--target-noise", type=_nonneg_float,
+                   help="octnet: std of Gaussian noise added to the targets at every training step (the network's "
+                        f"target units; 0: off) {d}")
     t.add_argument("--bn-eps", type=_positive_float, help=f"octnet: BatchNorm epsilon {d}")
     t.add_argument("--bn-momentum", type=_positive_float, help=f"octnet: BatchNorm momentum {d}")
     t.add_argument("--no-bn-recalibrate", dest="bn_recalibrate", action="store_const", const=False,

@@ -70,6 +70,11 @@ class OCTNetConfig:
     # phi also holds S_H per block of a feature_regions x feature_regions partition of the window
     # (features.regional_hausdorff): where in the window it is like each reference; 1: the paper's phi
     feature_regions: int = 1
+    # noise regularisation of the conditional density (Rothfuss et al. 2019, "Noise regularization for
+    # conditional density estimation"): every training step adds Gaussian noise of this std to phi (S_H
+    # units) and to the targets (the network's target units); 0: off, the default
+    feature_noise: float = 0.0
+    target_noise: float = 0.0
 
     def __post_init__(self) -> None:
         if not (isinstance(self.feature_regions, int) and 1 <= self.feature_regions <= 10):
@@ -84,6 +89,9 @@ class OCTNetConfig:
             raise ValueError(f"feature_floor_quantile must be in [0, 1], got {self.feature_floor_quantile}")
         if self.trajectories_per_map < 0 or self.weight_decay < 0:
             raise ValueError("trajectories_per_map and weight_decay must be >= 0")
+        for name in ("feature_noise", "target_noise"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         for name in ("lr", "hausdorff_length_scale", "temperature", "mixture_temperature"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
@@ -668,7 +676,12 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
             return None
         maps = np.array([versions[k][rng.integers(len(versions[k]))] for k in maps])  # 32 maps: not a hot loop
         rows, local = batches.rows(rng, maps, config.trajectories_per_map)
-        loss = net.nll(phi[torch.from_numpy(maps)], z[torch.from_numpy(rows)], torch.from_numpy(local))
+        x, y = phi[torch.from_numpy(maps)], z[torch.from_numpy(rows)]  # (B, N), (R, 2M)
+        if config.feature_noise > 0:  # drawn only when on: training without it is unchanged
+            x = x + config.feature_noise * torch.randn_like(x)
+        if config.target_noise > 0:
+            y = y + config.target_noise * torch.randn_like(y)
+        loss = net.nll(x, y, torch.from_numpy(local))
         return {"train_nll": gradient_step(loss, opt, net.parameters(), sched)}
 
     def evaluate() -> dict[str, float]:  # end of an epoch

@@ -78,6 +78,8 @@ def _cases(tmp_path):
         (gen + ["--out", out, "--plot", out], "same file"),
         (["evaluate", "--dataset", tmp_path, "--ids", a_file, "--json", a_dir], "is a folder"),
         (["train", "--dataset", tmp_path, "--out", a_file / "m"], "is a file, not a folder"),
+        (["train", "--dataset", tmp_path, "--feature-noise", "-1", "--out", tmp_path / "z"],
+         "expected a number >= 0, got -1"),
         (["train", "--dataset", tmp_path, "--zoom", "2", "1", "--out", tmp_path / "z"], "--zoom factors must be whole"),
         (["train", "--scene", EXAMPLE, a_file, "--zoom", "2", "--out", tmp_path / "z"], "--zoom draws the --dataset"),
         (["plot", "--map", EXAMPLE, "--trajectories", a_file, "--out", ""], "empty path"),

@@ -254,3 +254,19 @@ def test_scene_windows_train_on_features_without_their_own_scene():
     assert np.allclose(out[0], [0, 0, 0.6, 0.3]) and np.allclose(out[1], [0, 0, 0.6, 0.2])
     assert np.allclose(out[2], phi[2].numpy())  # an Occ-Traj120 map keeps its own entry
     assert _without_own_scene(phi, ["a", "b", "c"], ["a", "b", "c", "d"], 0.6) is phi
+
+
+def test_noise_regularisation_changes_training_only_when_on(synthetic_envs):
+    cfg = OCTNetConfig(mdn=MDNConfig(n_components=2, width=16, depth=1), epochs=3, maps_per_batch=4)
+
+    def last(c: OCTNetConfig) -> float:
+        m = fit_octnet(synthetic_envs[:6], synthetic_envs[10:], c, progress=False, log=lambda _: None)
+        return m.info["history"][-1]["val_nll"]
+
+    plain = last(cfg)
+    assert last(dataclasses.replace(cfg, feature_noise=0.0, target_noise=0.0)) == plain  # off: the same run
+    assert last(dataclasses.replace(cfg, feature_noise=0.05)) != plain
+    assert last(dataclasses.replace(cfg, target_noise=0.1)) != plain
+    for name in ("feature_noise", "target_noise"):
+        with pytest.raises(ValueError, match=name):
+            OCTNetConfig(**{name: -0.1})
