@@ -139,8 +139,8 @@ def nudge(embedding: RBFEmbedding, weights: np.ndarray, field: np.ndarray, owner
         move += np.clip(0.5 - pts, 0.0, r.max_step) - np.clip(pts - (size - 0.5), 0.0, r.max_step)
         if not move.any():
             break
-        dw = np.einsum("mp,bpd->bdm", refit, move)  # (B', 2, M)
-        w[rows] += dw.reshape(len(rows), 2 * m)
+        # (B' * 2, P) @ (P, M): one matrix product, rows x then y of each candidate -> (B', 2M)
+        w[rows] += (move.transpose(0, 2, 1).reshape(-1, r.points) @ refit.T).reshape(len(rows), 2 * m)
     return w
 
 
