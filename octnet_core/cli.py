@@ -19,8 +19,8 @@ from .errors import OctnetError
 from .methods import METHODS as TRAINABLE
 from .outputs import Staged, check_output
 from .prediction import PredictionSettings
-from .refine import DEFAULT_CLEARANCE, DEFAULT_REACH, DEFAULT_STEPS, MAX_STEPS as MAX_REFINE_STEPS, Refinement
-from .refine import refinement
+from .refine import (DEFAULT_CLEARANCE, DEFAULT_REACH, DEFAULT_STEPS, MAX_STEPS as MAX_REFINE_STEPS, Refinement,
+                     refinement)
 from .windows import DEFAULT_CELL_SIZE
 
 EXIT_USAGE = 2
