@@ -218,17 +218,23 @@ def _maps_for_generate(args):
     return [(i, (e := load_environment(args.dataset, i)).map, e.trajectories) for i in _ids_for(args)], "cells"
 
 
-def _model_for(method: str | None, path: str | None, search: str | None = None, average: float | None = None):
+def _model_for(method: str | None, path: str | None, search: str | None = None, average: float | None = None,
+               tiled: bool = False):
     """Load the model a command names.
 
     (model, method name): ``path`` if given (any model file), else the shipped model of
     ``method`` (no method: the shipped default). ``search`` ``on``/``off`` overrides the
     model's ``symmetry_search`` and ``average`` its ``symmetry_average`` where its config has
-    them (None: the model's own).
+    them (None: the model's own). ``tiled``: the command predicts on maps tiled as the node tiles
+    them, so ``search`` None is the node's default (``TILED_SYMMETRY_SEARCH``), not the model's.
     """
     import dataclasses
 
     from .methods import load_model, shipped_model_path
+    from .prediction import TILED_SYMMETRY_SEARCH
+
+    if tiled and search is None:
+        search = "on" if TILED_SYMMETRY_SEARCH else "off"
 
     model = load_model(path if path else shipped_model_path(method or "octnet"))
     found = model.method
@@ -245,7 +251,8 @@ def _search_flag(parser, tiled: bool = False) -> None:
     """Add the symmetry flags; ``tiled``: also the flags of a prediction on a tiled map."""
     parser.add_argument("--symmetry-search", choices=("on", "off"),
                         help="draw for each window in whichever of its 8 symmetries is most like a reference "
-                             "(octnet, nearest-map; default: the model's own setting)")
+                             "(octnet, nearest-map; where --symmetry-average is 0; default: on a map tiled as "
+                             "the node tiles it, the node's on; on an Occ-Traj120 window, the model's own setting)")
     parser.add_argument("--symmetry-average", type=_nonneg_float, metavar="POWER",
                         help="octnet: draw each window from all 8 of its symmetries' mixtures at once, each "
                              "weighted by its largest S_H to POWER (0: off, --symmetry-search decides; default: "
@@ -361,9 +368,15 @@ def _refinement(args) -> Refinement | None:
 
 def _tiled(model, m, key: str, args):
     """Predict on a map of any size as the node does (``--cell-size``, ``--per-window``, ``--body-radius``)."""
-    from .methods import Generation
-    from .prediction import NoFreeSpaceError, PredictionSettings, predict
+    import copy
+    import dataclasses
 
+    from .methods import Generation
+    from .prediction import TILED_SYMMETRY_SEARCH, NoFreeSpaceError, PredictionSettings, predict
+
+    if args.symmetry_search is None and hasattr(model.config, "symmetry_search"):  # the node's default, not the model's
+        model = copy.copy(model)  # the same arrays, its own config
+        model.config = dataclasses.replace(model.config, symmetry_search=TILED_SYMMETRY_SEARCH)
     try:
         settings = PredictionSettings(model_cell_size=args.cell_size, trajectories_per_window=args.per_window,
                                       points_per_trajectory=args.points, body_radius=args.body_radius,
@@ -461,7 +474,7 @@ def cmd_evaluate_tracks(args) -> int:
     held = read_tracks(args.tracks, args.split)
     other = {"test": "reference", "reference": "test"}.get(args.split)
     reference = [t.xy for t in read_tracks(args.tracks, other)] if other else None
-    model, method = _model_for(args.method, args.model, args.symmetry_search, args.symmetry_average)
+    model, method = _model_for(args.method, args.model, args.symmetry_search, args.symmetry_average, tiled=True)
     observed = _observed_tracks(args)
     settings = PredictionSettings(**_tiled_settings(args))
     try:
@@ -541,7 +554,7 @@ def cmd_complete(args) -> int:
         tracks = [t for t in tracks if t.person == args.person]
         if not tracks:
             raise OctnetError(f"{args.track}: no person '{args.person}'")
-    model, method = _model_for(args.method, args.model, args.symmetry_search, args.symmetry_average)
+    model, method = _model_for(args.method, args.model, args.symmetry_search, args.symmetry_average, tiled=True)
     s = _completion_settings(args)
     frame = MapFrame.build(m)
     t0 = time.perf_counter()
@@ -584,7 +597,7 @@ def cmd_evaluate_completions(args) -> int:
         heading_sd, log_speed_sd = fit_velocity_noise(track_cases([t for f in args.noise_from for t in read_tracks(f)]))
     else:
         heading_sd, log_speed_sd = CompletionSettings.heading_sd, CompletionSettings.log_speed_sd
-    model, method = _model_for(args.method, args.model, args.symmetry_search, args.symmetry_average)
+    model, method = _model_for(args.method, args.model, args.symmetry_search, args.symmetry_average, tiled=True)
     s = _completion_settings(args)
     s = dataclasses.replace(s, heading_sd=heading_sd if args.heading_sd is None else s.heading_sd,
                             log_speed_sd=log_speed_sd if args.log_speed_sd is None else s.log_speed_sd)
@@ -771,7 +784,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "the maps as given)")
     t.add_argument("--symmetry-search", action="store_const", const=True,
                    help="octnet, nearest-map: draw for each window in whichever of its 8 symmetries is most like a "
-                        "reference, turned back (a sampling setting saved with the model; off by default)")
+                        "reference, turned back (a sampling setting saved with the model, for windows drawn as "
+                        "its references are; off by default; maps tiled as the node tiles them search anyway)")
     t.add_argument("--symmetry-average", type=_nonneg_float,
                    help="octnet: draw each window from the mixtures of all 8 of its symmetries at once, each "
                         "weighted by its largest S_H to this power (a sampling setting saved with the model; "

@@ -31,6 +31,11 @@ from .windows import (DEFAULT_CELL_SIZE, free_shares, inflate, matched_cell_size
 
 OBSERVED_MIN_CELLS = 4.0  # an observed track's run through a window counts if at least this long (model cells)
 EDGE_CELLS = 3.0  # a path's end this close to its window's border (model cells) leaves the window there
+#: on a map tiled as the node tiles it, where symmetry_average is 0: draw each window in the symmetry
+#: most like a reference (a real map's windows have no canonical orientation). The node's
+#: ``symmetry_search`` default and the CLI's on tiled maps; a model's own ``symmetry_search`` is for
+#: windows drawn as its references are (Occ-Traj120's).
+TILED_SYMMETRY_SEARCH = True
 
 
 class NoFreeSpaceError(OctnetError):

@@ -39,7 +39,7 @@ from octnet_core.errors import OctnetError
 from octnet_core.heatmap import density_grid
 from octnet_core.maps import same_building
 from octnet_core.methods import default_model_path, load_model
-from octnet_core.prediction import PredictionSettings, predict, setting
+from octnet_core.prediction import TILED_SYMMETRY_SEARCH, PredictionSettings, predict, setting
 from octnet_core.windows import DEFAULT_CELL_SIZE
 
 from .cdr import encoding_matches, markers_cdr, path_cdr
@@ -56,10 +56,11 @@ class NodeSettings:
 
     model_path: str = setting("", description="model JSON/safetensors stem; empty: the shipped default model",
                               read_only=True)
-    symmetry_search: bool = setting(True, description="draw for each window in whichever of its 8 symmetries is "
+    symmetry_search: bool = setting(TILED_SYMMETRY_SEARCH,
+                                    description="draw for each window in whichever of its 8 symmetries is "
                                     "most like a reference, for every model that can (OCTNet, nearest map), "
-                                    "where symmetry_average is 0; false with symmetry_average 0: 2-3x faster "
-                                    "predictions", read_only=True)
+                                    "where symmetry_average is 0 (whatever the model's own setting); false with "
+                                    "symmetry_average 0: 2-3x faster predictions", read_only=True)
     map_durability: str = setting("transient_local", description="QoS durability of the map subscription: "
                                   "transient_local (map_server, slam_toolbox) or volatile", read_only=True)
     seed: int = setting(0, -1, 2**31 - 1, "random seed of the first prediction (-1: random); each later "

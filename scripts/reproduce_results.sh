@@ -30,7 +30,7 @@ mkdir -p $M
 if [ "${RETRAIN:-0}" = 1 ]; then
   # the shipped default's command (README, "Default model")
   $O train --method octnet-normal --dataset $D --ids $TR --val-ids $VA --dropout 0 --temperature 0.5 \
-    --feature-floor-quantile 0.05 --symmetry-search --zoom 2 3 4 --quiet --out $M/octnet-normal
+    --feature-floor-quantile 0.05 --whiten --zoom 2 3 4 --quiet --out $M/octnet-normal
   $O train --method unconditional --dataset $D --ids $TR --val-ids $VA --dropout 0 --temperature 0.5 --quiet --out $M/unconditional
   $O train --method octnet-laplace --dataset $D --ids $TR --val-ids $VA --dropout 0 --temperature 0.5 --quiet --out $M/octnet-laplace
   $O train --method gan --dataset $D --ids $TR --quiet --out $M/gan

@@ -278,6 +278,46 @@ def test_generate_tiles_other_maps_as_the_node_does(tmp_path):
     assert all(a.shape == b.shape and np.abs(a - b).max() < 1e-4 for a, b in zip(got, p.paths))
 
 
+def test_tiled_maps_search_as_the_node_does_whatever_the_models_own_setting(tmp_path):
+    """With the symmetry average off, a tiled map searches the symmetries (the node's default).
+
+    The shipped model's own setting, for Occ-Traj120 windows, is off; ``--symmetry-search off`` turns it off.
+    """
+    import dataclasses
+
+    from octnet_core.methods import default_model_path, load_model
+    from octnet_core.prediction import TILED_SYMMETRY_SEARCH, PredictionSettings, predict
+
+    data = np.full((300, 300), 100, np.int8)
+    data[40:260, 60:120] = 0  # an L of 3 m corridors at 0.05 m: not the same in every symmetry
+    data[200:260, 60:280] = 0
+    data[40:100, 200:280] = 0
+    write_map_server_yaml(OccupancyMap(data, 0.05, (0.0, 0.0, 0.0)), tmp_path / "ell.yaml")
+    from octnet_core.cli import _model_for
+
+    model = load_model(default_model_path())
+    assert TILED_SYMMETRY_SEARCH and not model.config.symmetry_search
+    # evaluate-tracks, complete, evaluate-completions load it so; evaluate and generate --dataset as it is
+    assert _model_for(None, None, tiled=True)[0].config.symmetry_search
+    assert not _model_for(None, None)[0].config.symmetry_search
+    m = read_map(tmp_path / "ell.yaml")
+    s = PredictionSettings(symmetry_average=0.0)
+    routes = {}
+    for search in (True, False):
+        model.config = dataclasses.replace(model.config, symmetry_search=search)
+        routes[search] = predict(model, m, s, 3).paths
+    assert len(routes[True]) != len(routes[False]) or any(
+        a.shape != b.shape or np.abs(a - b).max() > 1e-3 for a, b in zip(routes[True], routes[False]))
+    for flag, search in ((None, True), ("off", False)):
+        out = tmp_path / f"{flag}.json"
+        argv = ["generate", "--map", str(tmp_path / "ell.yaml"), "--symmetry-average", "0", "--seed", "3",
+                "--out", str(out)] + (["--symmetry-search", flag] if flag else [])
+        assert main(argv) == 0
+        got = [np.asarray(t) for t in json.loads(out.read_text())["maps"]["ell.yaml"]["trajectories"]]
+        assert len(got) == len(routes[search]) > 0
+        assert all(a.shape == b.shape and np.abs(a - b).max() < 1e-4 for a, b in zip(got, routes[search]))
+
+
 def test_symmetry_search_is_saved_by_train_and_overridden_per_command(dataset, tmp_path, capsys):
     from octnet_core.methods import load_model
 

@@ -26,7 +26,10 @@ def test_shipped_default_model_loads_and_records_how_it_was_trained():
     assert sorted(occtraj) == sorted(split)
     assert info["command"].startswith("octnet train ") and f" --method {DEFAULT_METHOD} " in info["command"]
     assert DEFAULT_METHOD.startswith("octnet-")  # the mission's method is the default
-    assert model.config.symmetry_search and " --symmetry-search" in info["command"]  # a real building at any angle
+    # the search is off for windows drawn as the references are (chosen on the development split); it was a
+    # sampling setting of the recorded command, switched off afterwards and said so in the record
+    assert not model.config.symmetry_search
+    assert any("symmetry_search true -> false" in note for note in info["changed_after_training"])
     # targets on the weights' principal axes: independent components vary a curve as trajectories vary
     assert model.config.whiten and " --whiten" in info["command"] and model.w_basis.shape == (20, 20)
     # corridors as wide as a real building's at the node's 0.25 m cells
