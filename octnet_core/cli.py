@@ -112,7 +112,8 @@ SETTING_FLAGS = {"steps": "--steps", "per_map": "--nearest-per-map", "epochs": "
                  "scene_symmetries": "--scene-symmetries", "map_symmetries": "--map-symmetries",
                  "symmetry_search": "--symmetry-search",
                  "symmetry_average": "--symmetry-average",
-                 "exclude_own_scene": "--exclude-own-scene", "scene_weight": "--scene-weight", "whiten": "--whiten",
+                 "exclude_own_scene": "--exclude-own-scene", "scene_weight": "--scene-weight",
+                 "zoom_weight": "--zoom-weight", "whiten": "--whiten",
                  "hausdorff_length_scale": "--hausdorff-length-scale", "feature_regions": "--feature-regions",
                  "feature_noise": "--feature-noise", "target_noise": "--target-noise"}
 
@@ -775,6 +776,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "and Occ-Traj120 only, floor-lifted (the features a building never seen gets)")
     t.add_argument("--scene-weight", type=float, help="octnet: share of the --scene windows trained on in each "
                    "pass, drawn anew each pass (1: all, as often as an Occ-Traj120 map; less measured worse)")
+    t.add_argument("--zoom-weight", type=float, help="octnet: share of the --zoom windows trained on in each "
+                   "pass, drawn anew each pass; all stay references (1: all, as often as an Occ-Traj120 map)")
     t.add_argument("--scene-symmetries", action="store_const", const=True,
                    help="octnet: train on the --scene windows in all 8 symmetries (rotations by 90 degrees and "
                         "mirrors; one drawn at random each time a window is in a batch), not as references")

@@ -58,6 +58,9 @@ class OCTNetConfig:
     exclude_own_scene: bool = False
     # per pass, this share of the scene windows (id '<scene>@..') is trained on (< 1 measured worse: RESULTS.md)
     scene_weight: float = 1.0
+    # per pass, this share of the windows of maps drawn larger (id '<id>#x<f>:..', --zoom) is trained on; every
+    # one stays a reference (1: all, as often as an Occ-Traj120 map)
+    zoom_weight: float = 1.0
     feature_floor_quantile: float = 0.0  # lift phi of maps unlike every reference (see OCTNet.features); 0: off
     symmetry_search: bool = False  # draw each window in the symmetry most like a reference (octnet_core.symmetry)
     # draw each window from all 8 of its symmetries' mixtures at once (test-time symmetry averaging), each
@@ -83,8 +86,9 @@ class OCTNetConfig:
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         check_symmetry_average(self.symmetry_average, self.mdn.rank)
-        if not 0.0 < self.scene_weight <= 1.0:
-            raise ValueError(f"scene_weight must be in (0, 1], got {self.scene_weight}")
+        for name in ("scene_weight", "zoom_weight"):
+            if not 0.0 < getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must be in (0, 1], got {getattr(self, name)}")
         if not 0.0 <= self.feature_floor_quantile <= 1.0:
             raise ValueError(f"feature_floor_quantile must be in [0, 1], got {self.feature_floor_quantile}")
         if self.trajectories_per_map < 0 or self.weight_decay < 0:
@@ -655,10 +659,11 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
     net = MDN(config.mdn, phi.shape[1], w.shape[1])
     opt = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     batches = MapBatches(owner, len(every))
-    is_scene = np.array([bool(scene_of(e.id)) for e in envs])
-    scene_rows = np.flatnonzero(is_scene)
-    n_scene = int(round(config.scene_weight * len(scene_rows)))  # scene windows per pass
-    per_epoch = -(-(len(envs) - len(scene_rows) + n_scene) // config.maps_per_batch)
+    # scene windows and windows of maps drawn larger: a share of each per pass, drawn anew each pass
+    shares = [(np.flatnonzero([bool(scene_of(e.id)) for e in envs]), config.scene_weight),
+              (np.flatnonzero(["#x" in e.id for e in envs]), config.zoom_weight)]
+    shares = [(rows, int(round(weight * len(rows)))) for rows, weight in shares]
+    per_epoch = -(-(len(envs) - sum(len(rows) - n for rows, n in shares)) // config.maps_per_batch)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=config.epochs * per_epoch)
     perm = np.zeros(0, np.intp)
 
@@ -668,8 +673,9 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
         if s == 0:  # a new epoch: the maps in a new order
             net.train()
             keep = np.arange(len(envs))
-            if n_scene < len(scene_rows):  # a different share of the scene windows each pass
-                keep = np.concatenate([np.flatnonzero(~is_scene), rng.choice(scene_rows, n_scene, replace=False)])
+            for rows, n in shares:
+                if n < len(rows):  # a different share of these windows each pass
+                    keep = np.concatenate([keep[~np.isin(keep, rows)], rng.choice(rows, n, replace=False)])
             perm = rng.permutation(keep)
         maps = perm[s * config.maps_per_batch:(s + 1) * config.maps_per_batch]
         if len(maps) < 2:  # BatchNorm needs two rows

@@ -241,6 +241,26 @@ def test_scene_weight_trains_on_a_share_of_the_scene_windows_each_pass(synthetic
         OCTNetConfig(scene_weight=0.0)
 
 
+def test_zoom_weight_trains_on_a_share_of_the_zoomed_windows_each_pass(synthetic_envs):
+    from octnet_core.datasets import Environment
+    from octnet_core.mdn import MDNConfig
+    from octnet_core.octnet import OCTNetConfig, fit_octnet
+
+    zoomed = [Environment(dataclasses.replace(e.map, name=f"{e.id}#x2:0,0"), e.trajectories)
+              for e in synthetic_envs[:4]]
+    assert all(z.id.endswith("#x2:0,0") for z in zoomed)
+    steps = {}
+    for weight in (1.0, 0.5):
+        cfg = OCTNetConfig(mdn=MDNConfig(n_components=2, width=16, depth=1), epochs=2, maps_per_batch=2,
+                           zoom_weight=weight)
+        model = fit_octnet(synthetic_envs[4:8] + zoomed, None, cfg, progress=False, log=lambda _: None)
+        steps[weight] = model.info["history"][0]["step"]  # steps in the first pass
+        assert len(model.reference_ids) == 8  # every zoomed window stays a reference
+    assert steps == {1.0: 4, 0.5: 3}  # (4 maps + 4 or 2 zoomed windows) / 2 per batch
+    with pytest.raises(ValueError, match="zoom_weight"):
+        OCTNetConfig(zoom_weight=1.5)
+
+
 def test_scene_windows_train_on_features_without_their_own_scene():
     """--exclude-own-scene: a scene window's entries for its own scene's windows are zeroed, the row floor-lifted."""
     import torch
