@@ -221,44 +221,26 @@ def test_scene_windows_train_in_all_symmetries_but_stay_one_reference_each(synth
     assert "48 with the versions seen by training" in lines[0]
 
 
-def test_scene_weight_trains_on_a_share_of_the_scene_windows_each_pass(synthetic_envs):
-    from octnet_core.datasets import Environment
-    from octnet_core.maps import OccupancyMap
-    from octnet_core.mdn import MDNConfig
-    from octnet_core.octnet import OCTNetConfig, fit_octnet
-
-    scenes = [Environment(OccupancyMap(e.map.data, 0.25, (0.0, 0.0, 0.0), f"street@{k},0"), e.trajectories)
-              for k, e in enumerate(synthetic_envs[:4])]
-    steps = {}
-    for weight in (1.0, 0.5):
-        cfg = OCTNetConfig(mdn=MDNConfig(n_components=2, width=16, depth=1), epochs=2, maps_per_batch=2,
-                           scene_weight=weight)
-        model = fit_octnet(synthetic_envs[4:8] + scenes, None, cfg, progress=False, log=lambda _: None)
-        steps[weight] = model.info["history"][0]["step"]  # steps in the first pass
-        assert len(model.reference_ids) == 8  # every scene window stays a reference
-    assert steps == {1.0: 4, 0.5: 3}  # (4 maps + 4 or 2 scene windows) / 2 per batch
-    with pytest.raises(ValueError, match="scene_weight"):
-        OCTNetConfig(scene_weight=0.0)
-
-
-def test_zoom_weight_trains_on_a_share_of_the_zoomed_windows_each_pass(synthetic_envs):
+@pytest.mark.parametrize("field, name", [("scene_weight", "street@{k},0"), ("zoom_weight", "{id}#x2:{k},0")])
+def test_window_weights_train_on_a_share_of_those_windows_each_pass(synthetic_envs, field, name):
+    """--scene-weight (scene windows, '<scene>@..') and --zoom-weight (maps drawn larger, '<id>#x<f>:..')."""
     from octnet_core.datasets import Environment
     from octnet_core.mdn import MDNConfig
     from octnet_core.octnet import OCTNetConfig, fit_octnet
 
-    zoomed = [Environment(dataclasses.replace(e.map, name=f"{e.id}#x2:0,0"), e.trajectories)
-              for e in synthetic_envs[:4]]
-    assert all(z.id.endswith("#x2:0,0") for z in zoomed)
+    extra = [Environment(dataclasses.replace(e.map, name=name.format(k=k, id=e.id)), e.trajectories)
+             for k, e in enumerate(synthetic_envs[:4])]
     steps = {}
     for weight in (1.0, 0.5):
         cfg = OCTNetConfig(mdn=MDNConfig(n_components=2, width=16, depth=1), epochs=2, maps_per_batch=2,
-                           zoom_weight=weight)
-        model = fit_octnet(synthetic_envs[4:8] + zoomed, None, cfg, progress=False, log=lambda _: None)
+                           **{field: weight})
+        model = fit_octnet(synthetic_envs[4:8] + extra, None, cfg, progress=False, log=lambda _: None)
         steps[weight] = model.info["history"][0]["step"]  # steps in the first pass
-        assert len(model.reference_ids) == 8  # every zoomed window stays a reference
-    assert steps == {1.0: 4, 0.5: 3}  # (4 maps + 4 or 2 zoomed windows) / 2 per batch
-    with pytest.raises(ValueError, match="zoom_weight"):
-        OCTNetConfig(zoom_weight=1.5)
+        assert len(model.reference_ids) == 8  # every such window stays a reference
+    assert steps == {1.0: 4, 0.5: 3}  # (4 maps + 4 or 2 of those windows) / 2 per batch
+    for bad in (0.0, 1.5):
+        with pytest.raises(ValueError, match=field):
+            OCTNetConfig(**{field: bad})
 
 
 def test_scene_windows_train_on_features_without_their_own_scene():
