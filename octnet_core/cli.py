@@ -777,7 +777,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--scene-weight", type=float, help="octnet: share of the --scene windows trained on in each "
                    "pass, drawn anew each pass (1: all, as often as an Occ-Traj120 map; less measured worse)")
     t.add_argument("--zoom-weight", type=float, help="octnet: share of the --zoom windows trained on in each "
-                   "pass, drawn anew each pass; all stay references (1: all, as often as an Occ-Traj120 map)")
+                   "pass, drawn anew each pass; all stay references (1: all, as often as an Occ-Traj120 map; up to 4: "
+                   "each several times a pass)")
     t.add_argument("--scene-symmetries", action="store_const", const=True,
                    help="octnet: train on the --scene windows in all 8 symmetries (rotations by 90 degrees and "
                         "mirrors; one drawn at random each time a window is in a batch), not as references")

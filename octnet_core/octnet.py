@@ -27,6 +27,7 @@ from .symmetry import chosen_windows, encode_versions, weights_back
 from .training import Log, MapBatches, gradient_step, train_loop
 
 
+MAX_ZOOM_WEIGHT = 4.0  # zoom_weight at most: each zoomed window 4 times a pass
 NEAREST_REFERENCES = 5  # reference maps whose mixtures make a window's second proposal (OCTNet.draws)
 
 
@@ -59,7 +60,7 @@ class OCTNetConfig:
     # per pass, this share of the scene windows (id '<scene>@..') is trained on (< 1 measured worse: RESULTS.md)
     scene_weight: float = 1.0
     # per pass, this share of the windows of maps drawn larger (id '<id>#x<f>:..', --zoom) is trained on; every
-    # one stays a reference (1: all, as often as an Occ-Traj120 map)
+    # one stays a reference (1: all, as often as an Occ-Traj120 map; above 1, each several times a pass)
     zoom_weight: float = 1.0
     feature_floor_quantile: float = 0.0  # lift phi of maps unlike every reference (see OCTNet.features); 0: off
     symmetry_search: bool = False  # draw each window in the symmetry most like a reference (octnet_core.symmetry)
@@ -86,9 +87,10 @@ class OCTNetConfig:
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         check_symmetry_average(self.symmetry_average, self.mdn.rank)
-        for name in ("scene_weight", "zoom_weight"):
-            if not 0.0 < getattr(self, name) <= 1.0:
-                raise ValueError(f"{name} must be in (0, 1], got {getattr(self, name)}")
+        if not 0.0 < self.scene_weight <= 1.0:
+            raise ValueError(f"scene_weight must be in (0, 1], got {self.scene_weight}")
+        if not 0.0 < self.zoom_weight <= MAX_ZOOM_WEIGHT:
+            raise ValueError(f"zoom_weight must be in (0, {MAX_ZOOM_WEIGHT:g}], got {self.zoom_weight}")
         if not 0.0 <= self.feature_floor_quantile <= 1.0:
             raise ValueError(f"feature_floor_quantile must be in [0, 1], got {self.feature_floor_quantile}")
         if self.trajectories_per_map < 0 or self.weight_decay < 0:
@@ -674,8 +676,10 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
             net.train()
             keep = np.arange(len(envs))
             for rows, n in shares:
-                if n < len(rows):  # a different share of these windows each pass
-                    keep = np.concatenate([keep[~np.isin(keep, rows)], rng.choice(rows, n, replace=False)])
+                if n != len(rows) and len(rows):  # a different share of these windows each pass
+                    whole, rest = divmod(n, len(rows))  # above 1: every one `whole` times, and a share again
+                    keep = np.concatenate([keep[~np.isin(keep, rows)], np.tile(rows, whole),
+                                           rng.choice(rows, rest, replace=False)])
             perm = rng.permutation(keep)
         maps = perm[s * config.maps_per_batch:(s + 1) * config.maps_per_batch]
         if len(maps) < 2:  # BatchNorm needs two rows

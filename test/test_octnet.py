@@ -221,8 +221,10 @@ def test_scene_windows_train_in_all_symmetries_but_stay_one_reference_each(synth
     assert "48 with the versions seen by training" in lines[0]
 
 
-@pytest.mark.parametrize("field, name", [("scene_weight", "street@{k},0"), ("zoom_weight", "{id}#x2:{k},0")])
-def test_window_weights_train_on_a_share_of_those_windows_each_pass(synthetic_envs, field, name):
+@pytest.mark.parametrize("field, name, weights, bad", [
+    ("scene_weight", "street@{k},0", {1.0: 4, 0.5: 3}, (0.0, 1.5)),
+    ("zoom_weight", "{id}#x2:{k},0", {1.0: 4, 0.5: 3, 2.0: 6, 1.5: 5}, (0.0, 4.5))])
+def test_window_weights_train_on_a_share_of_those_windows_each_pass(synthetic_envs, field, name, weights, bad):
     """--scene-weight (scene windows, '<scene>@..') and --zoom-weight (maps drawn larger, '<id>#x<f>:..')."""
     from octnet_core.datasets import Environment
     from octnet_core.mdn import MDNConfig
@@ -231,16 +233,16 @@ def test_window_weights_train_on_a_share_of_those_windows_each_pass(synthetic_en
     extra = [Environment(dataclasses.replace(e.map, name=name.format(k=k, id=e.id)), e.trajectories)
              for k, e in enumerate(synthetic_envs[:4])]
     steps = {}
-    for weight in (1.0, 0.5):
+    for weight in weights:
         cfg = OCTNetConfig(mdn=MDNConfig(n_components=2, width=16, depth=1), epochs=2, maps_per_batch=2,
                            **{field: weight})
         model = fit_octnet(synthetic_envs[4:8] + extra, None, cfg, progress=False, log=lambda _: None)
         steps[weight] = model.info["history"][0]["step"]  # steps in the first pass
         assert len(model.reference_ids) == 8  # every such window stays a reference
-    assert steps == {1.0: 4, 0.5: 3}  # (4 maps + 4 or 2 of those windows) / 2 per batch
-    for bad in (0.0, 1.5):
+    assert steps == weights  # (4 maps + 4 x weight of those windows) / 2 per batch
+    for value in bad:
         with pytest.raises(ValueError, match=field):
-            OCTNetConfig(**{field: bad})
+            OCTNetConfig(**{field: value})
 
 
 def test_scene_windows_train_on_features_without_their_own_scene():
