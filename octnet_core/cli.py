@@ -135,6 +135,11 @@ def cmd_train(args) -> int:
             check_zoom_factors(args.zoom)
         except ValueError as e:
             raise OctnetError(f"--{e}") from None
+    for flag, value, needs, what in (("--zoom-weight", args.zoom_weight, args.zoom, "--zoom"),
+                                     ("--scene-weight", args.scene_weight, args.scene, "--scene")):
+        if value is not None and not needs:
+            print(f"octnet: warning: {flag} weighs the {what} windows, and there are none without {what}",
+                  file=sys.stderr)
     ids = _ids_for(args) if args.dataset else []
     val_ids = read_ids(args.val_ids) if args.val_ids else []
     overlap = set(ids) & set(val_ids)
