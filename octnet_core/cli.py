@@ -239,18 +239,30 @@ def _model_for(method: str | None, path: str | None, search: str | None = None, 
     from .methods import load_model, shipped_model_path
     from .prediction import TILED_SYMMETRY_SEARCH
 
-    if tiled and search is None:
+    if tiled and search is None:  # the node's default, not the model's
         search = "on" if TILED_SYMMETRY_SEARCH else "off"
 
     model = load_model(path if path else shipped_model_path(method or "octnet"))
     found = model.method
     if method and path and found.split("-")[0] != method.split("-")[0]:
         raise OctnetError(f"--model {path} is a '{found}' model, not '{method}'")
-    if search is not None and hasattr(model.config, "symmetry_search"):
-        model.config = dataclasses.replace(model.config, symmetry_search=search == "on")
+    if search is not None:
+        model = _searching(model, search == "on")
     if average is not None and hasattr(model.config, "symmetry_average"):
         model.config = dataclasses.replace(model.config, symmetry_average=float(average))
     return model, method or found
+
+
+def _searching(model, search: bool):
+    """Return ``model`` drawing with ``symmetry_search`` = ``search`` (a copy, the same arrays, where it differs)."""
+    import copy
+    import dataclasses
+
+    if not hasattr(model.config, "symmetry_search") or model.config.symmetry_search == search:
+        return model
+    model = copy.copy(model)
+    model.config = dataclasses.replace(model.config, symmetry_search=search)
+    return model
 
 
 def _search_flag(parser, tiled: bool = False) -> None:
@@ -284,6 +296,7 @@ def cmd_generate(args) -> int:
     from .evaluation import FALLBACK_DRAWS
     from .methods import method_named, sample_map
     from .plotting import plot_map
+    from .prediction import TILED_SYMMETRY_SEARCH
 
     out_path = check_output(args.out, "--out")
     plot_path = check_output(args.plot, "--plot") if args.plot is not None else None
@@ -294,6 +307,8 @@ def cmd_generate(args) -> int:
                           "per map; ask for fewer")
     maps, units = _maps_for_generate(args)
     model, method = _model_for(args.method, args.model, args.symmetry_search, args.symmetry_average)
+    # maps tiled as the node tiles them search as the node does unless --symmetry-search says otherwise
+    tiled_model = model if args.symmetry_search is not None else _searching(model, TILED_SYMMETRY_SEARCH)
     entry = method_named(model.method)
     if args.fallback and not entry.fallback:
         print(f"octnet: warning: --fallback is the paper's protocol for gan and cvae; ignored for {method}",
@@ -311,7 +326,7 @@ def cmd_generate(args) -> int:
                            refine=_refinement(args))
             extra = {}
         else:  # tiled as the node tiles it, with the node's settings: the same prior for the same seed
-            r, extra = _tiled(model, m, key, args)
+            r, extra = _tiled(tiled_model, m, key, args)
         ms = 1000 * (time.perf_counter() - t)
         out["maps"][key] = {"trajectories": [np.round(t, 4).tolist() for t in r.trajectories],
                             "accept_rate": round(r.accept_rate, 4), "fallback": r.fallback, **extra}
@@ -374,15 +389,9 @@ def _refinement(args) -> Refinement | None:
 
 def _tiled(model, m, key: str, args):
     """Predict on a map of any size as the node does (``--cell-size``, ``--per-window``, ``--body-radius``)."""
-    import copy
-    import dataclasses
-
     from .methods import Generation
-    from .prediction import TILED_SYMMETRY_SEARCH, NoFreeSpaceError, PredictionSettings, predict
+    from .prediction import NoFreeSpaceError, PredictionSettings, predict
 
-    if args.symmetry_search is None and hasattr(model.config, "symmetry_search"):  # the node's default, not the model's
-        model = copy.copy(model)  # the same arrays, its own config
-        model.config = dataclasses.replace(model.config, symmetry_search=TILED_SYMMETRY_SEARCH)
     try:
         settings = PredictionSettings(model_cell_size=args.cell_size, trajectories_per_window=args.per_window,
                                       points_per_trajectory=args.points, body_radius=args.body_radius,

@@ -22,7 +22,7 @@ from .features import HausdorffEncoder, feature_blocks
 from .interface import Draws, check_windows, torch_generator
 from .mdn import MDN, MDNConfig
 from .persistence import ModelFile, module_arrays, write_model
-from .scenes import scene_of
+from .scenes import is_zoomed, scene_of
 from .symmetry import chosen_windows, encode_versions, weights_back
 from .training import Log, MapBatches, gradient_step, train_loop
 
@@ -663,7 +663,7 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
     batches = MapBatches(owner, len(every))
     # scene windows and windows of maps drawn larger: a share of each per pass, drawn anew each pass
     shares = [(np.flatnonzero([bool(scene_of(e.id)) for e in envs]), config.scene_weight),
-              (np.flatnonzero(["#x" in e.id for e in envs]), config.zoom_weight)]
+              (np.flatnonzero([is_zoomed(e.id) for e in envs]), config.zoom_weight)]
     shares = [(rows, int(round(weight * len(rows)))) for rows, weight in shares]
     per_epoch = -(-(len(envs) - sum(len(rows) - n for rows, n in shares)) // config.maps_per_batch)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=config.epochs * per_epoch)
@@ -676,7 +676,7 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
             net.train()
             keep = np.arange(len(envs))
             for rows, n in shares:
-                if n != len(rows) and len(rows):  # a different share of these windows each pass
+                if n != len(rows):  # a different share of these windows each pass (none: n = 0 = len)
                     whole, rest = divmod(n, len(rows))  # above 1: every one `whole` times, and a share again
                     keep = np.concatenate([keep[~np.isin(keep, rows)], np.tile(rows, whole),
                                            rng.choice(rows, rest, replace=False)])

@@ -32,6 +32,14 @@ def scene_of(map_id: str) -> str:
     return map_id.split("@")[0] if "@" in map_id else ""
 
 
+def is_zoomed(map_id: str) -> bool:
+    """Return whether ``map_id`` is a window of a map drawn larger, ``<id>#x<f>:<col>,<row>``.
+
+    The ids :func:`zoomed_environments` gives.
+    """
+    return "#x" in map_id
+
+
 @dataclass(frozen=True)
 class Scene:
     """A real scene: its map, its tracks and a name (the map file's folder)."""

@@ -288,6 +288,7 @@ def test_tiled_maps_search_as_the_node_does_whatever_the_models_own_setting(tmp_
     """
     import dataclasses
 
+    from octnet_core.cli import _model_for
     from octnet_core.methods import default_model_path, load_model
     from octnet_core.prediction import TILED_SYMMETRY_SEARCH, PredictionSettings, predict
 
@@ -296,8 +297,6 @@ def test_tiled_maps_search_as_the_node_does_whatever_the_models_own_setting(tmp_
     data[200:260, 60:280] = 0
     data[40:100, 200:280] = 0
     write_map_server_yaml(OccupancyMap(data, 0.05, (0.0, 0.0, 0.0)), tmp_path / "ell.yaml")
-    from octnet_core.cli import _model_for
-
     model = load_model(default_model_path())
     assert TILED_SYMMETRY_SEARCH and not model.config.symmetry_search
     # evaluate-tracks, complete, evaluate-completions load it so; evaluate and generate --dataset as it is

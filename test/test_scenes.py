@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from octnet_core.scenes import zoomed_environments
+from octnet_core.scenes import is_zoomed, zoomed_environments
 
 
 def test_a_zoomed_window_is_the_map_drawn_larger_with_its_trajectories(synthetic_envs):
@@ -25,6 +25,9 @@ def test_a_zoomed_window_is_the_map_drawn_larger_with_its_trajectories(synthetic
             assert not z.map.occupied()[row, col].any()
     # the same seed draws the same windows
     assert [e.id for e in zoomed_environments(envs, (2, 3), seed=0)] == [e.id for e in out]
+    # --zoom-weight finds them by their ids; the maps themselves, their symmetries and scene windows are not
+    assert all(is_zoomed(z.id) for z in out)
+    assert not any(is_zoomed(i) for i in [e.id for e in envs] + [f"{envs[0].id}#3", "eth@20,0"])
 
 
 def test_several_zoomed_windows_per_map_are_distinct(synthetic_envs):
