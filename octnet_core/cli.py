@@ -85,6 +85,7 @@ def _float_where(ok: Callable[[float], bool], what: str) -> Callable[[str], floa
 
 _nonneg_float = _float_where(lambda v: v >= 0, "a number >= 0")
 _positive_float = _float_where(lambda v: v > 0, "a positive number")
+_image_dropout = _float_where(lambda v: 0 <= v <= 0.9, "a number from 0 to 0.9")  # OCTNetConfig.image_dropout's range
 
 
 def _ids_for(args) -> list[str]:
@@ -115,7 +116,8 @@ SETTING_FLAGS = {"steps": "--steps", "per_map": "--nearest-per-map", "epochs": "
                  "exclude_own_scene": "--exclude-own-scene", "scene_weight": "--scene-weight",
                  "zoom_weight": "--zoom-weight", "whiten": "--whiten",
                  "hausdorff_length_scale": "--hausdorff-length-scale", "feature_regions": "--feature-regions",
-                 "feature_noise": "--feature-noise", "target_noise": "--target-noise"}
+                 "feature_noise": "--feature-noise", "target_noise": "--target-noise",
+                 "image_features": "--image-features", "image_dropout": "--image-dropout"}
 
 
 def cmd_train(args) -> int:
@@ -140,6 +142,9 @@ def cmd_train(args) -> int:
         if value is not None and not needs:
             print(f"octnet: warning: {flag} weighs the {what} windows, and there are none without {what}",
                   file=sys.stderr)
+    if args.image_dropout and not args.image_features:
+        print("octnet: warning: --image-dropout drops the image of --image-features, and there is none without it",
+              file=sys.stderr)
     ids = _ids_for(args) if args.dataset else []
     val_ids = read_ids(args.val_ids) if args.val_ids else []
     overlap = set(ids) & set(val_ids)
@@ -814,6 +819,13 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--feature-regions", type=_positive_int,
                    help="octnet: phi also holds S_H per block of an R x R partition of the window (where in the "
                         "window it is like each reference; 1: the paper's phi, the default)")
+    t.add_argument("--image-features", type=_nonneg_int,
+                   help="octnet: the network also sees the window's cells through a learned convolutional encoder "
+                        "with this many outputs, beside phi, for windows like a reference (0: phi alone, the "
+                        "paper's and the default)")
+    t.add_argument("--image-dropout", type=_image_dropout,
+                   help="octnet, with --image-features: the share of maps trained on phi alone each step (so that "
+                        "windows unlike every reference, read on phi alone, are trained for) (default 0)")
     t.add_argument("--feature-floor-quantile", type=float,
                    help="octnet: lift the features of maps unlike every reference to this quantile of the training "
                         "maps' similarity to their nearest other reference (0: off) (default: the method's)")

@@ -10,15 +10,24 @@ with a factor head F (Q*D*rank; ``torch.distributions.LowRankMultivariateNormal`
 one trajectory are strongly correlated (a smooth curve moves many neighbouring RBF weights
 together), which independent components can only express by shrinking every scale, so their
 draws are wiggly where the truth is smooth.
+
+Also beyond the paper, ``image_dim`` > 0 gives the network the window itself as well: the last
+H*W inputs are the window's cells (1 = blocked), encoded by a learned convolutional encoder (the
+baselines' :class:`~octnet_core.conditional.MapEncoder`) into ``image_dim`` numbers that join phi
+at the first layer, times the input just before the cells (1: use the image, 0: do not; the
+network sees that flag too).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import nn
 from torch.distributions import Categorical, Independent, Laplace, LowRankMultivariateNormal, MixtureSameFamily, Normal
+
+from .conditional import MapEncoder
 
 DISTRIBUTIONS = {"normal": Normal, "laplace": Laplace}
 
@@ -59,15 +68,28 @@ class MDNConfig:
 
 
 class MDN(nn.Module):
-    """phi ``(B, in_dim)`` -> mixture over w ``(B, out_dim)``."""
+    """phi ``(B, in_dim)`` -> mixture over w ``(B, out_dim)``.
 
-    def __init__(self, config: MDNConfig, in_dim: int, out_dim: int):
+    With ``image_dim`` > 0 the last ``1 + H * W`` of the ``in_dim`` inputs are a flag (1: use the
+    image) and the window's cells (``image_shape`` ``(H, W)``, row-major, 1 = blocked); the cells
+    are encoded by a convolutional encoder into ``image_dim`` features, multiplied by the flag.
+    """
+
+    def __init__(self, config: MDNConfig, in_dim: int, out_dim: int, image_shape: tuple[int, int] | None = None,
+                 image_dim: int = 0):
         super().__init__()
-        if in_dim < 1 or out_dim < 1:
-            raise ValueError(f"the network needs in_dim and out_dim >= 1, got {in_dim}, {out_dim}")
+        pixels = 1 + int(np.prod(image_shape)) if image_dim else 0  # the flag and the cells
+        if image_dim < 0 or image_dim and (image_shape is None or min(image_shape) < 8):
+            raise ValueError(f"image_dim must be >= 0, and > 0 only with an image_shape of at least 8 x 8 cells, "
+                             f"got {image_dim}, {image_shape}")
+        if in_dim - pixels < 1 or out_dim < 1:
+            raise ValueError(f"the network needs in_dim (beyond the image's {pixels} inputs) and out_dim >= 1, "
+                             f"got {in_dim}, {out_dim}")
         c = config
         self.config, self.in_dim, self.out_dim = c, in_dim, out_dim
-        layers: list[nn.Module] = [nn.Linear(in_dim, c.width), nn.ReLU(),
+        self.image_shape, self.pixels = (tuple(image_shape) if image_dim else None), pixels
+        self.image = MapEncoder(image_dim) if image_dim else None
+        layers: list[nn.Module] = [nn.Linear(in_dim - pixels + (1 + image_dim if image_dim else 0), c.width), nn.ReLU(),
                                    nn.BatchNorm1d(c.width, eps=c.bn_eps, momentum=c.bn_momentum)]
         for _ in range(c.depth):
             layers += [nn.Linear(c.width, c.width), nn.ReLU(), nn.Dropout(c.dropout)]
@@ -82,12 +104,21 @@ class MDN(nn.Module):
                 self.factor.weight.mul_(0.1)
                 self.factor.bias.zero_()
 
+    def hidden(self, phi: torch.Tensor) -> torch.Tensor:
+        """``(B, in_dim)`` inputs -> ``(B, width)``, the last hidden layer (the image encoded first, if any)."""
+        if self.image is not None:
+            h, w = self.image_shape
+            flag = phi[:, -self.pixels:1 - self.pixels]  # (B, 1)
+            cells = phi[:, 1 - self.pixels:].reshape(-1, 1, h, w)
+            phi = torch.cat([phi[:, :1 - self.pixels], flag * self.image(cells)], 1)
+        return self.body(phi)
+
     def forward(self, phi: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """-> (logits ``(B, Q)``, means ``(B, Q, D)``, scales ``(B, Q, D)``[, factors ``(B, Q, D, rank)``]).
 
         The factors only with ``rank`` > 0; every method taking these parameters takes either form.
         """
-        h = self.body(phi)
+        h = self.hidden(phi)
         q, d = self.config.n_components, self.out_dim
         mu = self.mu(h).view(-1, q, d)
         # clamp before exp: keeps a diverging step finite and is inactive in normal training

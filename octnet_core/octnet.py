@@ -27,6 +27,7 @@ from .symmetry import chosen_windows, encode_versions, weights_back
 from .training import Log, MapBatches, gradient_step, train_loop
 
 
+MAX_IMAGE_FEATURES = 1024  # image_features at most
 MAX_ZOOM_WEIGHT = 4.0  # zoom_weight at most: each zoomed window 4 times a pass
 NEAREST_REFERENCES = 5  # reference maps whose mixtures make a window's second proposal (OCTNet.draws)
 
@@ -79,8 +80,25 @@ class OCTNetConfig:
     # units) and to the targets (the network's target units); 0: off, the default
     feature_noise: float = 0.0
     target_noise: float = 0.0
+    # the network also sees the window's cells through a learned convolutional encoder of this many
+    # outputs, beside phi (the baselines' map encoder); 0: phi alone, the paper's. The image is used only for
+    # windows that phi finds like a reference (largest S_H at least the feature floor); for the others
+    # (lifted: a real building's windows) the network goes on phi alone
+    image_features: int = 0
+    # per training step, this share of the maps is trained without their image (phi alone), so that the network
+    # learns both readings; 0: always with it
+    image_dropout: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.image_features, int) and 0 <= self.image_features <= MAX_IMAGE_FEATURES):
+            raise ValueError(f"image_features must be a whole number from 0 to {MAX_IMAGE_FEATURES}, "
+                             f"got {self.image_features!r}")
+        if self.image_features and not self.conditional:
+            raise ValueError("image_features needs a conditional model (the unconditional baseline sees no map)")
+        if self.image_features and (self.exclude_self or self.exclude_own_scene):
+            raise ValueError("image_features cannot be combined with exclude_self or exclude_own_scene")
+        if not 0.0 <= self.image_dropout <= 0.9:
+            raise ValueError(f"image_dropout must be in [0, 0.9], got {self.image_dropout}")
         if not (isinstance(self.feature_regions, int) and 1 <= self.feature_regions <= 10):
             raise ValueError(f"feature_regions must be a whole number from 1 to 10, got {self.feature_regions!r}")
         for name in ("epochs", "maps_per_batch"):
@@ -226,10 +244,23 @@ class OCTNet:
         occupied = check_windows(occupied, self.window_shape)
         if not self.config.conditional:
             return np.zeros((len(occupied), self.in_dim), np.float32)
-        return self._lifted(self.encoder.encode(occupied))
+        return self._lifted(self._encode(occupied))
+
+    def _encode(self, occupied: np.ndarray) -> np.ndarray:
+        """Unlifted inputs ``(K, in_dim)`` of grids ``(K, H, W)`` bool.
+
+        S_H, then with ``image_features`` the image flag and the cells (:func:`with_cells`).
+        """
+        return with_cells(self.encoder.encode(occupied), occupied, self.config.image_features, self.feature_floor,
+                          self.n_references)
+
+    @property
+    def _pixels(self) -> int:
+        """How many inputs follow S_H: the image flag and the H * W cells, or none."""
+        return 1 + int(np.prod(self.window_shape)) if self.config.image_features else 0
 
     def _lifted(self, phi: np.ndarray) -> np.ndarray:
-        return lifted(phi, self.feature_floor, self.encoder.blocks)
+        return lifted(phi, self.feature_floor, self.encoder.blocks, self._pixels)
 
     @property
     def n_references(self) -> int:
@@ -237,8 +268,12 @@ class OCTNet:
 
     @property
     def in_dim(self) -> int:
-        """The network's input size: one S_H per reference (and per region with ``feature_regions``)."""
-        return len(self.reference_ids) * self.encoder.blocks
+        """The network's input size.
+
+        One S_H per reference (and per region with ``feature_regions``), then with
+        ``image_features`` the image flag and the window's H * W cells.
+        """
+        return len(self.reference_ids) * self.encoder.blocks + self._pixels
 
     @property
     def averages_symmetries(self) -> bool:
@@ -385,7 +420,7 @@ class OCTNet:
             self._reference_phi = np.full((self.n_references, self.in_dim), np.nan, np.float32)
         todo = np.unique(rows[np.isnan(self._reference_phi[rows, 0])])
         if len(todo):
-            self._reference_phi[todo] = self.encoder.encode(self.reference_occupied[todo])
+            self._reference_phi[todo] = self._encode(self.reference_occupied[todo])
         return self._reference_phi[rows]
 
     def _raw_versions(self, occupied: np.ndarray, search: bool | None = None) -> np.ndarray:
@@ -397,8 +432,8 @@ class OCTNet:
         if not self.config.conditional:
             return np.zeros((1, len(occupied), self.in_dim), np.float32)
         if not (self.config.symmetry_search if search is None else search):
-            return self.encoder.encode(occupied)[None]
-        return encode_versions(self.encoder.encode, occupied)
+            return self._encode(occupied)[None]
+        return encode_versions(self._encode, occupied)
 
     def searched_features(self, occupied: np.ndarray, search: bool | None = None
                           ) -> tuple[np.ndarray, np.ndarray | None]:
@@ -470,7 +505,9 @@ class OCTNet:
         d = 2 * config.n_basis
         packed = f.array("reference_occupied", (len(ids), h, (w + 7) // 8))
         ref = np.unpackbits(packed, axis=-1)[..., :w].astype(bool)
-        net = MDN(config.mdn, len(ids) * feature_blocks(config.feature_regions), d)
+        pixels = 1 + h * w if config.image_features else 0  # the image flag and the cells
+        net = MDN(config.mdn, len(ids) * feature_blocks(config.feature_regions) + pixels, d, (h, w),
+                  config.image_features)
         f.load_state(net)
         floor = float(f.field("feature_floor", (int, float))) if "feature_floor" in f.meta else 0.0
         if not 0.0 <= floor <= 1.0:
@@ -510,19 +547,36 @@ def _chosen(versions: np.ndarray, n_ref: int) -> tuple[np.ndarray, np.ndarray | 
     return chosen_windows(versions, choice), choice
 
 
-def lifted(phi: np.ndarray, floor: float, blocks: int = 1) -> np.ndarray:
+def lifted(phi: np.ndarray, floor: float, blocks: int = 1, pixels: int = 0) -> np.ndarray:
     """Return ``(K, F)`` features, each row whose largest entry is below ``floor`` scaled up to it.
 
     With ``blocks`` > 1, each of the row's ``blocks`` equal blocks (the whole window's S_H and
-    each region's) is lifted on its own.
+    each region's) is lifted on its own. The last ``pixels`` columns (the image flag and the
+    window's cells, with ``image_features``) are left as they are.
     """
     if not floor > 0:
         return phi
+    if pixels:
+        return np.concatenate([lifted(phi[:, :-pixels], floor, blocks), phi[:, -pixels:]], axis=1)
     k, f = phi.shape
     b = phi.reshape(k, blocks, f // blocks)
     top = b.max(axis=2, keepdims=True)
     scale = np.where((top > 0) & (top < floor), floor / np.where(top > 0, top, 1.0), 1.0)
     return (b * scale).astype(phi.dtype).reshape(k, f)
+
+
+def with_cells(phi: np.ndarray, occupied: np.ndarray, image_features: int, floor: float, n_ref: int) -> np.ndarray:
+    """Append the image inputs to unlifted S_H.
+
+    ``(K, F)`` S_H (the first ``n_ref`` the whole windows') and grids ``(K, H, W)`` bool ->
+    ``(K, F + 1 + H * W)`` float32 with ``image_features`` (else phi): the flag, 1 where the
+    window's largest S_H is at least ``floor`` (like a reference: the network may read its image)
+    and 0 where the floor lifts it, then the cells (1 = occupied).
+    """
+    if not image_features:
+        return phi
+    flag = (phi[:, :n_ref].max(axis=1, initial=0.0) >= floor).astype(phi.dtype)[:, None]
+    return np.concatenate([phi, flag, occupied.reshape(len(occupied), -1).astype(phi.dtype)], axis=1)
 
 
 def nearest_other_similarity(phi_refs: np.ndarray, source: np.ndarray) -> np.ndarray:
@@ -585,7 +639,7 @@ def _recalibrate_batchnorm(net: MDN, phi: torch.Tensor) -> None:
         bn.reset_running_stats()
         bn.momentum = None  # cumulative average: one full batch gives the exact statistics
     net.train()
-    net.body(phi)
+    net.hidden(phi)
     for bn, m in zip(bns, saved):
         bn.momentum = m
 
@@ -623,11 +677,13 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
                 every += augment([e])[1:]
     encoder = HausdorffEncoder(ref_occ, config.hausdorff_length_scale, config.feature_regions)
     blocks = encoder.blocks
+    pixels = 1 + ref_occ[0].size if config.image_features else 0  # the image flag and the window's cells follow phi
 
-    def features(occ: np.ndarray) -> torch.Tensor:  # (K, N * blocks); a constant for the unconditional baseline
+    def features(occ: np.ndarray) -> torch.Tensor:  # (K, N * blocks [+ H * W]); a constant for the unconditional
         if not config.conditional:
             return torch.zeros((len(occ), len(ref_occ) * blocks))
-        return torch.from_numpy(lifted(encoder.encode(occ), floor, blocks))
+        raw = with_cells(encoder.encode(occ), occ, config.image_features, floor, len(ref_occ))
+        return torch.from_numpy(lifted(raw, floor, blocks, pixels))
 
     floor = 0.0
     phi = features(ref_occ)  # a training map's own entry is 1: the floor never lifts it
@@ -658,7 +714,12 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
         f"seen by training), {len(w)} trajectories, "
         f"phi {phi.shape[1]}-d, w {w.shape[1]}-d; features and embedding in {time.perf_counter() - t0:.1f} s")
 
-    net = MDN(config.mdn, phi.shape[1], w.shape[1])
+    net = MDN(config.mdn, phi.shape[1], w.shape[1], ref_occ.shape[1:], config.image_features)
+    without_image = phi
+    if config.image_dropout > 0 and pixels:
+        dropped = phi[np.arange(round(config.image_dropout / (1 - config.image_dropout) * len(phi))) % len(phi)]
+        dropped[:, -pixels] = 0.0
+        without_image = torch.cat([phi, dropped])
     opt = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     batches = MapBatches(owner, len(every))
     # scene windows and windows of maps drawn larger: a share of each per pass, drawn anew each pass
@@ -688,15 +749,21 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
         rows, local = batches.rows(rng, maps, config.trajectories_per_map)
         x, y = phi[torch.from_numpy(maps)], z[torch.from_numpy(rows)]  # (B, N), (R, 2M)
         if config.feature_noise > 0:  # drawn only when on: training without it is unchanged
-            x = x + config.feature_noise * torch.randn_like(x)
+            noise = config.feature_noise * torch.randn_like(x)
+            if pixels:  # on S_H only, not on the cells
+                noise[:, -pixels:] = 0.0
+            x = x + noise
+        if config.image_dropout > 0 and pixels:  # these maps go on phi alone this step
+            x = x.clone()
+            x[torch.from_numpy(rng.random(len(x)) < config.image_dropout), -pixels] = 0.0
         if config.target_noise > 0:
             y = y + config.target_noise * torch.randn_like(y)
         loss = net.nll(x, y, torch.from_numpy(local))
         return {"train_nll": gradient_step(loss, opt, net.parameters(), sched)}
 
     def evaluate() -> dict[str, float]:  # end of an epoch
-        if config.bn_recalibrate:
-            _recalibrate_batchnorm(net, phi)  # over every version of every training map
+        if config.bn_recalibrate:  # over every version of every training map (and as many without the image
+            _recalibrate_batchnorm(net, without_image)  # as image_dropout trains on)
         net.eval()
         if not val_envs:
             return {}

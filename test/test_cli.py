@@ -46,11 +46,12 @@ def test_map_symmetries_and_noise_flags_reach_the_config(dataset, tmp_path, caps
     out = tmp_path / "ms"
     rc = main(["train", "--dataset", str(dataset), "--ids", str(dataset / "train.txt"), "--components", "2",
                "--width", "16", "--depth", "1", "--maps-per-batch", "4", "--epochs", "1", "--map-symmetries",
-               "--feature-noise", "0.03", "--target-noise", "0.1", "--zoom-weight", "0.5", "--out", str(out),
-               "--quiet"])
+               "--feature-noise", "0.03", "--target-noise", "0.1", "--zoom-weight", "0.5", "--image-features", "8",
+               "--image-dropout", "0.25", "--out", str(out), "--quiet"])
     config = json.loads(out.with_suffix(".json").read_text())["config"]
     assert rc == 0 and config["map_symmetries"] is True
     assert config["feature_noise"] == 0.03 and config["target_noise"] == 0.1  # the noise flags too
+    assert config["image_features"] == 8 and config["image_dropout"] == 0.25
     assert config["zoom_weight"] == 0.5  # saved, though without --zoom it has nothing to weigh: said so
     assert "--zoom-weight weighs the --zoom windows, and there are none without --zoom" in capsys.readouterr().err
 

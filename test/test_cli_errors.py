@@ -81,6 +81,8 @@ def _cases(tmp_path):
         (["train", "--dataset", tmp_path, "--feature-noise", "-1", "--out", tmp_path / "z"],
          "expected a number >= 0, got -1"),
         (["train", "--dataset", tmp_path, "--zoom", "2", "1", "--out", tmp_path / "z"], "--zoom factors must be whole"),
+        (["train", "--dataset", tmp_path, "--image-features", "8", "--image-dropout", "0.95", "--out", tmp_path / "z"],
+         "expected a number from 0 to 0.9, got 0.95"),
         (["train", "--scene", EXAMPLE, a_file, "--zoom", "2", "--out", tmp_path / "z"], "--zoom draws the --dataset"),
         (["plot", "--map", EXAMPLE, "--trajectories", a_file, "--out", ""], "empty path"),
     ]

@@ -174,6 +174,45 @@ def test_a_model_with_regional_features_trains_saves_loads_and_averages_symmetri
         raise AssertionError("feature_regions 0 must be rejected")
 
 
+def test_a_model_that_sees_the_window_cells_trains_saves_loads_and_averages_symmetries(synthetic_envs, tmp_path):
+    cfg = OCTNetConfig(mdn=MDNConfig(n_components=3, width=64, depth=1), epochs=40, maps_per_batch=4, lr=3e-3,
+                       image_features=16, image_dropout=0.5, feature_floor_quantile=0.05, feature_noise=0.01)
+    model = fit_octnet(synthetic_envs[:10], synthetic_envs[10:], cfg, progress=False, log=lambda _: None)
+    assert model.n_references == 10 and model.in_dim == 10 + 1 + 40 * 40 and model.network.in_dim == model.in_dim
+    env = synthetic_envs[10]
+    occ = env.map.occupied()[None]
+    phi = model.features(occ)
+    assert phi[0, :10].max() >= model.feature_floor and phi[0, 10] == 1.0  # like a reference: its image is read
+    assert np.array_equal(phi[0, 11:], occ[0].reshape(-1))  # the cells follow S_H and the flag, as they are
+    empty = np.zeros((1, 40, 40), bool)
+    empty[0, 0, 0] = True  # unlike every reference: S_H lifted to the floor, the image not read, the cells kept
+    lift = model.features(empty)
+    assert np.isclose(lift[0, :10].max(), model.feature_floor) and lift[0, 10] == 0.0
+    assert np.array_equal(lift[0, 11:], empty[0].reshape(-1))
+    # the network reads the cells where the flag is 1, and only there
+    other = phi.copy()
+    other[0, 11:] = 1.0 - other[0, 11:]
+    net = model.network
+    with torch.no_grad():
+        assert not torch.allclose(net(torch.from_numpy(phi))[1], net(torch.from_numpy(other))[1])
+        phi[0, 10] = other[0, 10] = 0.0
+        assert torch.equal(net(torch.from_numpy(phi))[1], net(torch.from_numpy(other))[1])
+    phi = model.features(occ)
+    assert np.isfinite(model.info["history"][-1]["val_nll"])
+    model.save(tmp_path / "c")
+    back = load_model(tmp_path / "c")
+    assert back.config.image_features == 16 and np.array_equal(back.features(occ), phi)
+    a, b = sample_map(model, env.map, 10, seed=5), sample_map(back, env.map, 10, seed=5)
+    assert len(a.trajectories) and np.allclose(a.trajectories, b.trajectories)
+    d = back.draws(occ, seed=1, symmetry_average=1.0)
+    assert d(np.array([0]), 4).shape == (1, 4, 40) and d.alternative(np.array([0]), 3).shape == (1, 3, 40)
+    assert back.reference_features(np.array([0, 3])).shape == (2, 10 + 1 + 1600)
+    for bad in ({"image_features": -1}, {"image_features": 16, "conditional": False},
+                {"image_features": 16, "exclude_self": True}, {"image_dropout": 0.95}):
+        with pytest.raises(ValueError, match="image_"):
+            OCTNetConfig(**bad)
+
+
 def test_the_feature_floor_lifts_maps_unlike_every_reference(synthetic_envs, tmp_path):
     from octnet_core.mdn import MDNConfig
     from octnet_core.methods import load_model
