@@ -145,6 +145,11 @@ def cmd_train(args) -> int:
     if args.image_dropout and not args.image_features:
         print("octnet: warning: --image-dropout drops the image of --image-features, and there is none without it",
               file=sys.stderr)
+    if args.image_features and not (args.phi_model or args.image_dropout):
+        raise OctnetError("--image-features needs --phi-model MODEL (a model without them, trained on the same maps, "
+                          "for the windows unlike the training maps) or --image-dropout")
+    if args.phi_model and not args.image_features:
+        raise OctnetError("--phi-model is for --image-features")
     ids = _ids_for(args) if args.dataset else []
     val_ids = read_ids(args.val_ids) if args.val_ids else []
     overlap = set(ids) & set(val_ids)
@@ -172,8 +177,15 @@ def cmd_train(args) -> int:
         train += _zoomed_environments(args.zoom, config.seed, train, log, args.zoom_windows)
     train += _scene_environments(args, train[0].map.shape if train else (40, 40), log)
     progress = not args.quiet and sys.stderr.isatty()
+    extra = {}
+    if args.phi_model:
+        from .methods import load_model
+
+        extra["phi_model"] = load_model(args.phi_model)
+        if not hasattr(extra["phi_model"], "feature_floor"):
+            raise OctnetError(f"--phi-model {args.phi_model}: not an OCTNet model")
     model = entry.fit_function(train, val, config, progress=progress, log=log,
-                               checkpoint=args.out if args.checkpoint else None)
+                               checkpoint=args.out if args.checkpoint else None, **extra)
     model.info["method"] = method
     if args.zoom:
         model.info["zoom"] = {"factors": args.zoom, "seed": config.seed, "windows_per_map": args.zoom_windows}
@@ -823,6 +835,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="octnet: the network also sees the window's cells through a learned convolutional encoder "
                         "with this many outputs, beside phi, for windows like a reference (0: phi alone, the "
                         "paper's and the default)")
+    t.add_argument("--phi-model", metavar="MODEL",
+                   help="octnet, with --image-features: windows less like a reference than the training maps are "
+                        "to one another (a real building's) are drawn by this model's network, an OCTNet without "
+                        "image features trained on the same maps (checked)")
     t.add_argument("--image-dropout", type=_image_dropout,
                    help="octnet, with --image-features: the share of maps trained on phi alone each step (so that "
                         "windows unlike every reference, read on phi alone, are trained for) (default 0)")

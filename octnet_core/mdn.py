@@ -14,8 +14,8 @@ draws are wiggly where the truth is smooth.
 Also beyond the paper, ``image_dim`` > 0 gives the network the window itself as well: the last
 H*W inputs are the window's cells (1 = blocked), encoded by a learned convolutional encoder (the
 baselines' :class:`~octnet_core.conditional.MapEncoder`) into ``image_dim`` numbers that join phi
-at the first layer, times the input just before the cells (1: use the image, 0: do not; the
-network sees that flag too).
+at the first layer, times the input just before the cells (1: use the image, 0: do not).
+:class:`GatedMDN` sends the rows whose flag is 0 to a second network that reads phi alone.
 """
 from __future__ import annotations
 
@@ -89,7 +89,7 @@ class MDN(nn.Module):
         self.config, self.in_dim, self.out_dim = c, in_dim, out_dim
         self.image_shape, self.pixels = (tuple(image_shape) if image_dim else None), pixels
         self.image = MapEncoder(image_dim) if image_dim else None
-        layers: list[nn.Module] = [nn.Linear(in_dim - pixels + (1 + image_dim if image_dim else 0), c.width), nn.ReLU(),
+        layers: list[nn.Module] = [nn.Linear(in_dim - pixels + image_dim, c.width), nn.ReLU(),
                                    nn.BatchNorm1d(c.width, eps=c.bn_eps, momentum=c.bn_momentum)]
         for _ in range(c.depth):
             layers += [nn.Linear(c.width, c.width), nn.ReLU(), nn.Dropout(c.dropout)]
@@ -110,7 +110,7 @@ class MDN(nn.Module):
             h, w = self.image_shape
             flag = phi[:, -self.pixels:1 - self.pixels]  # (B, 1)
             cells = phi[:, 1 - self.pixels:].reshape(-1, 1, h, w)
-            phi = torch.cat([phi[:, :1 - self.pixels], flag * self.image(cells)], 1)
+            phi = torch.cat([phi[:, :-self.pixels], flag * self.image(cells)], 1)
         return self.body(phi)
 
     def forward(self, phi: torch.Tensor) -> tuple[torch.Tensor, ...]:
@@ -212,3 +212,52 @@ def low_rank_log_prob(params: tuple[torch.Tensor, ...], w: torch.Tensor, owner: 
     maha = (res * res * dinv).sum(-1) - (v * v).sum(-1)
     comp = -0.5 * (d * math.log(2.0 * math.pi) + logdet + maha)
     return torch.logsumexp(torch.log_softmax(logits, -1) + comp, -1)
+
+
+class GatedMDN(nn.Module):
+    """Two networks behind one input: ``seen`` reads phi and the window's cells, ``unseen`` phi alone.
+
+    Rows of ``(B, in_dim)`` inputs (``seen``'s: S_H, the image flag, the cells) whose image flag is 1
+    (windows as like a reference as the training maps are) go to ``seen``, the others (a real
+    building's windows, mostly) to ``unseen``, with the flag and the cells cut off; the
+    outputs are put back in row order, so the gate is invisible to every user of the parameters.
+    Both networks must have the same mixture (``MDNConfig``) and outputs.
+    """
+
+    def __init__(self, seen: MDN, unseen: MDN):
+        super().__init__()
+        if seen.image is None or unseen.image is not None:
+            raise ValueError("a gated network needs a seen network with an image and an unseen one without")
+        if seen.config != unseen.config or seen.out_dim != unseen.out_dim \
+                or unseen.in_dim != seen.in_dim - seen.pixels:
+            raise ValueError(f"the unseen network must have the seen one's mixture and outputs and read its phi: "
+                             f"{unseen.config} -> {unseen.out_dim} from {unseen.in_dim} against {seen.config} -> "
+                             f"{seen.out_dim} from {seen.in_dim - seen.pixels}")
+        self.seen, self.unseen = seen, unseen
+        self.config, self.in_dim, self.out_dim, self.pixels = seen.config, seen.in_dim, seen.out_dim, seen.pixels
+
+    def forward(self, phi: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """As :meth:`MDN.forward`, each row from the network its image flag picks."""
+        use = phi[:, -self.pixels] > 0.5  # (B,) the image flag
+        if bool(use.all()):
+            return self.seen(phi)
+        if not bool(use.any()):
+            return self.unseen(phi[:, :-self.pixels])
+        a, b = self.seen(phi[use]), self.unseen(phi[~use, :-self.pixels])
+        out = tuple(torch.empty((len(phi), *t.shape[1:]), dtype=t.dtype) for t in a)
+        for o, x, y in zip(out, a, b):
+            o[use], o[~use] = x, y
+        return out
+
+    def hidden(self, phi: torch.Tensor) -> torch.Tensor:
+        """Return the seen network's last hidden layer (each network's BatchNorm was calibrated on its own)."""
+        return self.seen.hidden(phi)
+
+    def mixture(self, *args, **kwargs) -> MixtureSameFamily:
+        return self.seen.mixture(*args, **kwargs)
+
+    marginal_scale = staticmethod(MDN.marginal_scale)
+    nll = MDN.nll
+
+    def draw(self, *args, **kwargs) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.seen.draw(*args, **kwargs)

@@ -7,6 +7,7 @@ The unconditional baseline is the same model with phi held constant (``condition
 """
 from __future__ import annotations
 
+import copy
 import functools
 import time
 from dataclasses import dataclass, field
@@ -20,7 +21,7 @@ from .embedding import RBFEmbedding
 from .errors import DatasetError, ModelFileError
 from .features import HausdorffEncoder, feature_blocks
 from .interface import Draws, check_windows, torch_generator
-from .mdn import MDN, MDNConfig
+from .mdn import MDN, GatedMDN, MDNConfig
 from .persistence import ModelFile, module_arrays, write_model
 from .scenes import is_zoomed, scene_of
 from .symmetry import chosen_windows, encode_versions, weights_back
@@ -82,11 +83,15 @@ class OCTNetConfig:
     target_noise: float = 0.0
     # the network also sees the window's cells through a learned convolutional encoder of this many
     # outputs, beside phi (the baselines' map encoder); 0: phi alone, the paper's. The image is used only for
-    # windows that phi finds like a reference (largest S_H at least the feature floor); for the others
-    # (lifted: a real building's windows) the network goes on phi alone
+    # windows as like a reference as the training maps are to one another (largest S_H at least
+    # OCTNet.image_gate); the others (a real building's windows) go on phi alone (fit_octnet's phi_model)
     image_features: int = 0
+    # image_gate is this quantile of the training maps' (as given: not zoomed, not scene windows) similarity to
+    # their nearest other reference
+    image_gate_quantile: float = 0.05
     # per training step, this share of the maps is trained without their image (phi alone), so that the network
-    # learns both readings; 0: always with it
+    # learns both readings (measured worse than a second network for those windows, fit_octnet's ``phi_model``);
+    # 0: always with it
     image_dropout: float = 0.0
 
     def __post_init__(self) -> None:
@@ -97,6 +102,8 @@ class OCTNetConfig:
             raise ValueError("image_features needs a conditional model (the unconditional baseline sees no map)")
         if self.image_features and (self.exclude_self or self.exclude_own_scene):
             raise ValueError("image_features cannot be combined with exclude_self or exclude_own_scene")
+        if not 0.0 <= self.image_gate_quantile <= 1.0:
+            raise ValueError(f"image_gate_quantile must be in [0, 1], got {self.image_gate_quantile}")
         if not 0.0 <= self.image_dropout <= 0.9:
             raise ValueError(f"image_dropout must be in [0, 0.9], got {self.image_dropout}")
         if not (isinstance(self.feature_regions, int) and 1 <= self.feature_regions <= 10):
@@ -197,12 +204,15 @@ class OCTNet:
     reference_ids: list[str]
     w_mean: np.ndarray  # (2M,) cells
     w_std: np.ndarray  # (2M,) cells
-    network: MDN
+    network: MDN | GatedMDN  # gated with image_features and a second network for windows unlike every reference
     info: dict = field(default_factory=dict)  # training record: ids, times, losses
     feature_floor: float = 0.0  # the largest entry of phi is lifted to at least this (0: never)
     # (M, M) with ``whiten``: a coordinate's weights are ``w_x = w_mean_x + z_x @ w_basis`` (y alike), rows
     # the principal axes scaled by their standard deviations; None: ``w = w_mean + z * w_std``
     w_basis: np.ndarray | None = None
+    # with image_features: windows whose largest S_H is at least this are drawn with their image, the others
+    # (by GatedMDN's second network, if any) on phi alone
+    image_gate: float = 0.0
 
     def __post_init__(self) -> None:
         self.embedding = RBFEmbedding(self.config.n_basis, self.config.basis_length_scale, self.config.ridge)
@@ -251,7 +261,7 @@ class OCTNet:
 
         S_H, then with ``image_features`` the image flag and the cells (:func:`with_cells`).
         """
-        return with_cells(self.encoder.encode(occupied), occupied, self.config.image_features, self.feature_floor,
+        return with_cells(self.encoder.encode(occupied), occupied, self.config.image_features, self.image_gate,
                           self.n_references)
 
     @property
@@ -494,8 +504,9 @@ class OCTNet:
                   "w_mean": self.w_mean.astype(np.float64), "w_std": self.w_std.astype(np.float64)}
         if self.w_basis is not None:
             arrays["w_basis"] = self.w_basis.astype(np.float64)
+        extra = {"image_gate": self.image_gate} if self.config.image_features else {}
         return write_model(path, self.method, self.config, self.window_shape, arrays, self.info,
-                           reference_ids=self.reference_ids, feature_floor=self.feature_floor)
+                           reference_ids=self.reference_ids, feature_floor=self.feature_floor, **extra)
 
     @classmethod
     def from_file(cls, f: ModelFile) -> "OCTNet":
@@ -506,16 +517,21 @@ class OCTNet:
         packed = f.array("reference_occupied", (len(ids), h, (w + 7) // 8))
         ref = np.unpackbits(packed, axis=-1)[..., :w].astype(bool)
         pixels = 1 + h * w if config.image_features else 0  # the image flag and the cells
-        net = MDN(config.mdn, len(ids) * feature_blocks(config.feature_regions) + pixels, d, (h, w),
-                  config.image_features)
+        n_phi = len(ids) * feature_blocks(config.feature_regions)
+        net = MDN(config.mdn, n_phi + pixels, d, (h, w), config.image_features)
+        if config.image_features and any(k.startswith("net.unseen.") for k in f.arrays):
+            net = GatedMDN(net, MDN(config.mdn, n_phi, d))
         f.load_state(net)
         floor = float(f.field("feature_floor", (int, float))) if "feature_floor" in f.meta else 0.0
         if not 0.0 <= floor <= 1.0:
             raise ModelFileError(f"{f.json_path}: 'feature_floor' must be in [0, 1], got {floor}")
         basis = f.array("w_basis", (config.n_basis, config.n_basis)) if config.whiten else None
+        gate = float(f.field("image_gate", (int, float))) if "image_gate" in f.meta else floor
+        if not 0.0 <= gate <= 1.0:
+            raise ModelFileError(f"{f.json_path}: 'image_gate' must be in [0, 1], got {gate}")
         try:
             model = cls(config, ref, ids, f.array("w_mean", (d,)), f.array("w_std", (d,)), net,
-                        f.meta.get("info", {}), floor, basis)
+                        f.meta.get("info", {}), floor, basis, gate)
         except ValueError as e:
             raise ModelFileError(f"{f.weights_path}: {e}") from None
         if model.method != f.method:
@@ -565,17 +581,17 @@ def lifted(phi: np.ndarray, floor: float, blocks: int = 1, pixels: int = 0) -> n
     return (b * scale).astype(phi.dtype).reshape(k, f)
 
 
-def with_cells(phi: np.ndarray, occupied: np.ndarray, image_features: int, floor: float, n_ref: int) -> np.ndarray:
+def with_cells(phi: np.ndarray, occupied: np.ndarray, image_features: int, gate: float, n_ref: int) -> np.ndarray:
     """Append the image inputs to unlifted S_H.
 
     ``(K, F)`` S_H (the first ``n_ref`` the whole windows') and grids ``(K, H, W)`` bool ->
     ``(K, F + 1 + H * W)`` float32 with ``image_features`` (else phi): the flag, 1 where the
-    window's largest S_H is at least ``floor`` (like a reference: the network may read its image)
-    and 0 where the floor lifts it, then the cells (1 = occupied).
+    window's largest S_H is at least ``gate`` (as like a reference as the training maps are to
+    one another: the network may read its image) and 0 elsewhere, then the cells (1 = occupied).
     """
     if not image_features:
         return phi
-    flag = (phi[:, :n_ref].max(axis=1, initial=0.0) >= floor).astype(phi.dtype)[:, None]
+    flag = (phi[:, :n_ref].max(axis=1, initial=0.0) >= gate).astype(phi.dtype)[:, None]
     return np.concatenate([phi, flag, occupied.reshape(len(occupied), -1).astype(phi.dtype)], axis=1)
 
 
@@ -626,6 +642,25 @@ def _weights(envs: list[Environment], emb: RBFEmbedding) -> tuple[np.ndarray, np
     return emb.fit(trajs), owner
 
 
+def _check_phi_model(phi_model: "OCTNet", config: OCTNetConfig, ids: list[str], floor: float, w_mean: np.ndarray,
+                     w_std: np.ndarray, basis: np.ndarray | None) -> None:
+    """ModelFileError unless ``phi_model`` can take the windows this training's gate turns away (:func:`fit_octnet`)."""
+    c = phi_model.config
+    if not isinstance(phi_model, OCTNet) or c.image_features or not c.conditional:
+        raise ModelFileError("the phi model must be a conditional OCTNet without image features")
+    if c.mdn != config.mdn:
+        raise ModelFileError(f"the phi model's mixture differs: {c.mdn} against {config.mdn}")
+    fields = ("n_basis", "basis_length_scale", "ridge", "hausdorff_length_scale", "feature_regions", "whiten")
+    same = {**{k: getattr(c, k) == getattr(config, k) for k in fields},
+            "reference maps": phi_model.reference_ids == ids,
+            "feature floor": np.isclose(phi_model.feature_floor, floor),
+            "target units": np.allclose(phi_model.w_mean, w_mean) and np.allclose(phi_model.w_std, w_std)
+            and (basis is None or np.allclose(phi_model.w_basis, basis))}
+    if not all(same.values()):
+        raise ModelFileError(f"the phi model was not trained on these maps as this model is: its "
+                             f"{', '.join(k for k, v in same.items() if not v)} differ")
+
+
 @torch.no_grad()
 def _recalibrate_batchnorm(net: MDN, phi: torch.Tensor) -> None:
     """Recompute BatchNorm statistics exactly over the training maps.
@@ -646,13 +681,23 @@ def _recalibrate_batchnorm(net: MDN, phi: torch.Tensor) -> None:
 
 def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None = None,
                config: OCTNetConfig = OCTNetConfig(), progress: bool = True, log: Log = print,
-               checkpoint: str | Path | None = None) -> OCTNet:
+               checkpoint: str | Path | None = None, phi_model: "OCTNet | None" = None) -> OCTNet:
     """Train OCTNet.
 
     Train OCTNet on ``train_envs`` (maps of one shape with trajectories in cells); validation
     NLL on ``val_envs`` after every epoch; with ``checkpoint``, the model so far is written there
     after every epoch.
+
+    ``phi_model``, with ``image_features``: a model without them, trained on the same maps (the
+    same references, feature floor and target units: checked), whose network takes the windows
+    the image gate turns away (image flag 0, :class:`~octnet_core.mdn.GatedMDN`); the network
+    trained here takes the others. Without it, ``image_dropout`` must be > 0 (one network reads both).
     """
+    if config.image_features and phi_model is None and not config.image_dropout > 0:
+        raise ValueError("image_features needs a model for the windows the image gate turns away (phi_model) or "
+                         "image_dropout > 0")
+    if phi_model is not None and not config.image_features:
+        raise ValueError("a phi_model is for image_features only")
     if not train_envs:
         raise DatasetError("no training environments")
     shapes = {e.map.shape for e in train_envs + (val_envs or [])}
@@ -679,20 +724,24 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
     blocks = encoder.blocks
     pixels = 1 + ref_occ[0].size if config.image_features else 0  # the image flag and the window's cells follow phi
 
-    def features(occ: np.ndarray) -> torch.Tensor:  # (K, N * blocks [+ H * W]); a constant for the unconditional
-        if not config.conditional:
+    def features(occ: np.ndarray, gate: float) -> torch.Tensor:  # (K, N * blocks [+ 1 + H * W]); a constant for
+        if not config.conditional:  # the unconditional baseline
             return torch.zeros((len(occ), len(ref_occ) * blocks))
-        raw = with_cells(encoder.encode(occ), occ, config.image_features, floor, len(ref_occ))
+        raw = with_cells(encoder.encode(occ), occ, config.image_features, gate, len(ref_occ))
         return torch.from_numpy(lifted(raw, floor, blocks, pixels))
 
-    floor = 0.0
-    phi = features(ref_occ)  # a training map's own entry is 1: the floor never lifts it
+    floor, gate = 0.0, 0.0
+    phi = features(ref_occ, gate)  # a training map's own entry is 1: neither the floor nor the gate acts on it
     source = np.array([e.id.split("#")[0] for e in envs])
-    if config.feature_floor_quantile > 0 and config.conditional:
-        phi_refs = phi[:, :len(ref_occ)].numpy()
-        floor = float(np.quantile(nearest_other_similarity(phi_refs, source), config.feature_floor_quantile))
+    if config.conditional:
+        nearest = nearest_other_similarity(phi[:, :len(ref_occ)].numpy(), source)  # (N,)
+        if config.feature_floor_quantile > 0:
+            floor = float(np.quantile(nearest, config.feature_floor_quantile))
+        if config.image_features:  # from the maps as given, where there are any
+            plain = np.array([not (is_zoomed(e.id) or scene_of(e.id)) for e in envs])
+            gate = float(np.quantile(nearest[plain] if plain.any() else nearest, config.image_gate_quantile))
     if len(every) > len(envs):  # the other symmetries of the scene windows, lifted like any new map
-        phi = torch.cat([phi, features(np.stack([e.map.occupied() for e in every[len(envs):]]))])
+        phi = torch.cat([phi, features(np.stack([e.map.occupied() for e in every[len(envs):]]), gate)])
     if config.exclude_self and config.conditional:
         # a training map is one of the references, so its own entry is S_H = 1; no new map has
         # that. Zero it (and its symmetric copies'), so training sees the features a new map gets.
@@ -704,10 +753,13 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
     w, owner = _weights(every, emb)
     w_mean, w_std = w.mean(axis=0), w.std(axis=0) + 1e-6
     basis = whitening_basis(w, config.n_basis) if config.whiten else None
+    if phi_model is not None:
+        _check_phi_model(phi_model, config, [e.id for e in envs], floor, w_mean, w_std, basis)
     units = TargetUnits(w_mean, w_std, basis).to_units
     z = torch.from_numpy(units(w).astype(np.float32))
     if val_envs:
-        val_phi = features(np.stack([e.map.occupied() for e in val_envs]))
+        # the image flag 1 throughout: the held-out NLL is the network trained here, whatever the gate
+        val_phi = features(np.stack([e.map.occupied() for e in val_envs]), 0.0)
         vw, vowner = _weights(val_envs, emb)
         val_z, val_owner = torch.from_numpy(units(vw).astype(np.float32)), torch.from_numpy(vowner)
     log(f"{len(envs)} training maps ({len(train_envs)} before symmetries, {len(every)} with the versions "
@@ -774,7 +826,10 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
         info = {"train_ids": [e.id for e in train_envs], "val_ids": [e.id for e in val_envs or []],
                 "history": [{"epoch": k + 1, **r} for k, r in enumerate(history)],
                 "train_seconds": time.perf_counter() - t0, "torch": torch.__version__}
-        return OCTNet(config, ref_occ, [e.id for e in envs], w_mean, w_std, net, info, floor, basis)
+        if phi_model is not None:
+            info["phi_model"] = phi_model.info.get("command") or "a model without image features"
+        out = net if phi_model is None else GatedMDN(net, copy.deepcopy(phi_model.network))
+        return OCTNet(config, ref_occ, [e.id for e in envs], w_mean, w_std, out, info, floor, basis, gate)
 
     save = (lambda history: model(history).save(checkpoint)) if checkpoint else None
     history, periods = train_loop(step, config.epochs * per_epoch, per_epoch, name="OCTNet", evaluate=evaluate,

@@ -5,6 +5,7 @@ import sys
 
 import numpy as np
 import pytest
+from safetensors.numpy import load_file
 
 from conftest import ROOT
 from octnet_core.cli import main
@@ -54,6 +55,25 @@ def test_map_symmetries_and_noise_flags_reach_the_config(dataset, tmp_path, caps
     assert config["image_features"] == 8 and config["image_dropout"] == 0.25
     assert config["zoom_weight"] == 0.5  # saved, though without --zoom it has nothing to weigh: said so
     assert "--zoom-weight weighs the --zoom windows, and there are none without --zoom" in capsys.readouterr().err
+
+
+def test_train_with_the_image_and_a_phi_model_for_the_other_windows(trained, dataset, tmp_path, capsys):
+    same = ["train", "--dataset", str(dataset), "--ids", str(dataset / "train.txt"), "--dist", "laplace",
+            "--components", "3", "--width", "64", "--depth", "1", "--maps-per-batch", "4", "--lr", "0.003",
+            "--epochs", "2", "--trajectories-per-map", "0", "--hausdorff-length-scale", "40", "--quiet"]  # trained's
+    out = tmp_path / "img"
+    assert main(same + ["--image-features", "8", "--phi-model", str(trained), "--out", str(out)]) == 0
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["config"]["image_features"] == 8 and 0 < meta["image_gate"] <= 1 and "phi_model" in meta["info"]
+    assert any(k.startswith("net.unseen.") for k in load_file(str(out.with_suffix(".safetensors"))))
+    capsys.readouterr()
+    for extra, text in ((["--image-features", "8"], "--image-features needs --phi-model"),
+                        (["--phi-model", str(trained)], "--phi-model is for --image-features"),
+                        (["--image-features", "8", "--phi-model", str(trained), "--components", "4"],
+                         "the phi model's mixture differs")):
+        assert main(same + extra + ["--out", str(tmp_path / "no")]) == 2
+        err = capsys.readouterr().err
+        assert text in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
 
 
 def test_generate_for_listed_dataset_maps_in_cells(trained, dataset, tmp_path, capsys):

@@ -213,6 +213,39 @@ def test_a_model_that_sees_the_window_cells_trains_saves_loads_and_averages_symm
             OCTNetConfig(**bad)
 
 
+def test_a_gated_model_reads_the_image_like_the_training_maps_and_phi_alone_elsewhere(tiny_model, synthetic_envs,
+                                                                                       tmp_path):
+    from octnet_core.mdn import GatedMDN
+
+    cfg = dataclasses.replace(tiny_model.config, image_features=16)  # the fixture's recipe, with the image
+    with pytest.raises(ValueError, match="phi_model"):  # without a second network nothing draws the others
+        fit_octnet(synthetic_envs[:10], None, cfg, progress=False, log=lambda _: None)
+    model = fit_octnet(synthetic_envs[:10], synthetic_envs[10:], cfg, progress=False, log=lambda _: None,
+                       phi_model=tiny_model)
+    assert isinstance(model.network, GatedMDN) and 0 < model.image_gate <= 1
+    n = model.n_references
+    similar = np.stack([e.map.occupied() for e in synthetic_envs[:2]])  # training maps: S_H 1, above the gate
+    empty = np.zeros((1, 40, 40), bool)
+    empty[0, 0, 0] = True  # unlike every training map: below the gate
+    x = model.features(np.concatenate([similar, empty]))
+    assert x[:, n].tolist() == [1.0, 1.0, 0.0]
+    with torch.no_grad():
+        out = model.network(torch.from_numpy(x))
+        seen = model.network.seen(torch.from_numpy(x[:2]))
+        alone = tiny_model.network(torch.from_numpy(tiny_model.features(empty)))
+    for o, a, b in zip(out, seen, alone):  # each row from its own network, in row order
+        assert torch.allclose(o[:2], a) and torch.allclose(o[2:], b)
+    model.save(tmp_path / "g")
+    back = load_model(tmp_path / "g")
+    assert isinstance(back.network, GatedMDN) and back.image_gate == model.image_gate
+    env = synthetic_envs[10]
+    a, b = sample_map(model, env.map, 10, seed=5), sample_map(back, env.map, 10, seed=5)
+    assert len(a.trajectories) and np.allclose(a.trajectories, b.trajectories)
+    other = fit_octnet(synthetic_envs[:9], None, tiny_model.config, progress=False, log=lambda _: None)
+    with pytest.raises(ModelFileError, match="reference maps"):  # trained on other maps: refused before training
+        fit_octnet(synthetic_envs[:10], None, cfg, progress=False, log=lambda _: None, phi_model=other)
+
+
 def test_the_feature_floor_lifts_maps_unlike_every_reference(synthetic_envs, tmp_path):
     from octnet_core.mdn import MDNConfig
     from octnet_core.methods import load_model
