@@ -29,8 +29,11 @@ M=runs/models
 mkdir -p $M
 if [ "${RETRAIN:-0}" = 1 ]; then
   # the shipped default's command (README, "Default model")
-  $O train --method octnet-normal --dataset $D --ids $TR --val-ids $VA --dropout 0 --temperature 0.5 \
-    --feature-floor-quantile 0.05 --whiten --zoom 2 3 4 --quiet --out $M/octnet-normal
+  # phi alone (the network for windows unlike the training maps), then the network that also reads the image
+  OCT=(--method octnet-normal --dataset $D --ids $TR --val-ids $VA --dropout 0 --temperature 0.5
+       --feature-floor-quantile 0.05 --whiten --zoom 2 3 4 --quiet)
+  $O train "${OCT[@]}" --out runs/models_phi/octnet-normal
+  $O train "${OCT[@]}" --image-features 128 --phi-model runs/models_phi/octnet-normal --out $M/octnet-normal
   $O train --method unconditional --dataset $D --ids $TR --val-ids $VA --dropout 0 --temperature 0.5 --quiet --out $M/unconditional
   $O train --method octnet-laplace --dataset $D --ids $TR --val-ids $VA --dropout 0 --temperature 0.5 --quiet --out $M/octnet-laplace
   $O train --method gan --dataset $D --ids $TR --quiet --out $M/gan

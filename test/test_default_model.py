@@ -10,6 +10,7 @@ import numpy as np
 from conftest import ROOT
 from octnet_core.cli import main
 from octnet_core.maps import read_map
+from octnet_core.mdn import GatedMDN
 from octnet_core.methods import DEFAULT_METHOD, default_model_path, load_model, method_of
 
 
@@ -26,10 +27,14 @@ def test_shipped_default_model_loads_and_records_how_it_was_trained():
     assert sorted(occtraj) == sorted(split)
     assert info["command"].startswith("octnet train ") and f" --method {DEFAULT_METHOD} " in info["command"]
     assert DEFAULT_METHOD.startswith("octnet-")  # the mission's method is the default
-    # the search is off for windows drawn as the references are (chosen on the development split); it was a
-    # sampling setting of the recorded command, switched off afterwards and said so in the record
-    assert not model.config.symmetry_search
-    assert any("symmetry_search true -> false" in note for note in info["changed_after_training"])
+    # the search is off for windows drawn as the references are (chosen on the development split)
+    assert not model.config.symmetry_search and " --symmetry-search" not in info["command"]
+    # windows like the training maps read their image too; the others go to the phi-only network of the
+    # model named by --phi-model, trained by the same recipe without the image (its command recorded)
+    assert model.config.image_features == 128 and " --image-features 128 --phi-model " in info["command"]
+    assert isinstance(model.network, GatedMDN) and 0.9 < model.image_gate < 1
+    assert info["phi_model"].startswith("octnet train ") and " --image-features" not in info["phi_model"]
+    assert " --whiten" in info["phi_model"] and " --zoom 2 3 4" in info["phi_model"]
     # targets on the weights' principal axes: independent components vary a curve as trajectories vary
     assert model.config.whiten and " --whiten" in info["command"] and model.w_basis.shape == (20, 20)
     # corridors as wide as a real building's at the node's 0.25 m cells
