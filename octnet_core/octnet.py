@@ -645,9 +645,9 @@ def _weights(envs: list[Environment], emb: RBFEmbedding) -> tuple[np.ndarray, np
 def _check_phi_model(phi_model: "OCTNet", config: OCTNetConfig, ids: list[str], floor: float, w_mean: np.ndarray,
                      w_std: np.ndarray, basis: np.ndarray | None) -> None:
     """ModelFileError unless ``phi_model`` can take the windows this training's gate turns away (:func:`fit_octnet`)."""
-    c = phi_model.config
-    if not isinstance(phi_model, OCTNet) or c.image_features or not c.conditional:
+    if not isinstance(phi_model, OCTNet) or phi_model.config.image_features or not phi_model.config.conditional:
         raise ModelFileError("the phi model must be a conditional OCTNet without image features")
+    c = phi_model.config
     if c.mdn != config.mdn:
         raise ModelFileError(f"the phi model's mixture differs: {c.mdn} against {config.mdn}")
     fields = ("n_basis", "basis_length_scale", "ridge", "hausdorff_length_scale", "feature_regions", "whiten")

@@ -244,6 +244,11 @@ def test_a_gated_model_reads_the_image_like_the_training_maps_and_phi_alone_else
     other = fit_octnet(synthetic_envs[:9], None, tiny_model.config, progress=False, log=lambda _: None)
     with pytest.raises(ModelFileError, match="reference maps"):  # trained on other maps: refused before training
         fit_octnet(synthetic_envs[:10], None, cfg, progress=False, log=lambda _: None, phi_model=other)
+    from octnet_core.methods import shipped_model_path
+
+    with pytest.raises(ModelFileError, match="conditional OCTNet without image features"):  # not an OCTNet
+        fit_octnet(synthetic_envs[:10], None, cfg, progress=False, log=lambda _: None,
+                   phi_model=load_model(shipped_model_path("cvae")))
 
 
 def test_the_feature_floor_lifts_maps_unlike_every_reference(synthetic_envs, tmp_path):
