@@ -181,9 +181,7 @@ def cmd_train(args) -> int:
     if args.phi_model:
         from .methods import load_model
 
-        extra["phi_model"] = load_model(args.phi_model)
-        if not hasattr(extra["phi_model"], "feature_floor"):
-            raise OctnetError(f"--phi-model {args.phi_model}: not an OCTNet model")
+        extra["phi_model"] = load_model(args.phi_model)  # fit_octnet checks that it can serve
     model = entry.fit_function(train, val, config, progress=progress, log=log,
                                checkpoint=args.out if args.checkpoint else None, **extra)
     model.info["method"] = method

@@ -249,10 +249,6 @@ class GatedMDN(nn.Module):
             o[use], o[~use] = x, y
         return out
 
-    def hidden(self, phi: torch.Tensor) -> torch.Tensor:
-        """Return the seen network's last hidden layer (each network's BatchNorm was calibrated on its own)."""
-        return self.seen.hidden(phi)
-
     def mixture(self, *args, **kwargs) -> MixtureSameFamily:
         return self.seen.mixture(*args, **kwargs)
 

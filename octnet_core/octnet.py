@@ -526,7 +526,8 @@ class OCTNet:
         if not 0.0 <= floor <= 1.0:
             raise ModelFileError(f"{f.json_path}: 'feature_floor' must be in [0, 1], got {floor}")
         basis = f.array("w_basis", (config.n_basis, config.n_basis)) if config.whiten else None
-        gate = float(f.field("image_gate", (int, float))) if "image_gate" in f.meta else floor
+        # a file without a gate (image models from before it) reads every window's image, as it was trained
+        gate = float(f.field("image_gate", (int, float))) if "image_gate" in f.meta else 0.0
         if not 0.0 <= gate <= 1.0:
             raise ModelFileError(f"{f.json_path}: 'image_gate' must be in [0, 1], got {gate}")
         try:
@@ -642,20 +643,26 @@ def _weights(envs: list[Environment], emb: RBFEmbedding) -> tuple[np.ndarray, np
     return emb.fit(trajs), owner
 
 
-def _check_phi_model(phi_model: "OCTNet", config: OCTNetConfig, ids: list[str], floor: float, w_mean: np.ndarray,
-                     w_std: np.ndarray, basis: np.ndarray | None) -> None:
-    """ModelFileError unless ``phi_model`` can take the windows this training's gate turns away (:func:`fit_octnet`)."""
+def _check_phi_model(phi_model: "OCTNet", config: OCTNetConfig, ids: list[str], floor: float | None = None,
+                     w_mean: np.ndarray | None = None, w_std: np.ndarray | None = None,
+                     basis: np.ndarray | None = None) -> None:
+    """ModelFileError unless ``phi_model`` can take the windows this training's gate turns away (:func:`fit_octnet`).
+
+    Without ``floor`` (before the features are computed) only what the config and the reference
+    ids tell; with it, also the floor and the target units.
+    """
     if not isinstance(phi_model, OCTNet) or phi_model.config.image_features or not phi_model.config.conditional:
         raise ModelFileError("the phi model must be a conditional OCTNet without image features")
     c = phi_model.config
     if c.mdn != config.mdn:
         raise ModelFileError(f"the phi model's mixture differs: {c.mdn} against {config.mdn}")
     fields = ("n_basis", "basis_length_scale", "ridge", "hausdorff_length_scale", "feature_regions", "whiten")
-    same = {**{k: getattr(c, k) == getattr(config, k) for k in fields},
-            "reference maps": phi_model.reference_ids == ids,
-            "feature floor": np.isclose(phi_model.feature_floor, floor),
-            "target units": np.allclose(phi_model.w_mean, w_mean) and np.allclose(phi_model.w_std, w_std)
-            and (basis is None or np.allclose(phi_model.w_basis, basis))}
+    same = {k: getattr(c, k) == getattr(config, k) for k in fields}
+    same["reference maps"] = phi_model.reference_ids == ids
+    if floor is not None:
+        same["feature floor"] = np.isclose(phi_model.feature_floor, floor)
+        same["target units"] = (np.allclose(phi_model.w_mean, w_mean) and np.allclose(phi_model.w_std, w_std)
+                                and (basis is None or np.allclose(phi_model.w_basis, basis)))
     if not all(same.values()):
         raise ModelFileError(f"the phi model was not trained on these maps as this model is: its "
                              f"{', '.join(k for k, v in same.items() if not v)} differ")
@@ -720,6 +727,8 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
             if config.map_symmetries or scene_of(e.id):
                 versions[i] += list(range(len(every), len(every) + 7))
                 every += augment([e])[1:]
+    if phi_model is not None:  # what can be checked before the features are computed (minutes on a full set)
+        _check_phi_model(phi_model, config, [e.id for e in envs])
     encoder = HausdorffEncoder(ref_occ, config.hausdorff_length_scale, config.feature_regions)
     blocks = encoder.blocks
     pixels = 1 + ref_occ[0].size if config.image_features else 0  # the image flag and the window's cells follow phi
@@ -767,6 +776,7 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
         f"phi {phi.shape[1]}-d, w {w.shape[1]}-d; features and embedding in {time.perf_counter() - t0:.1f} s")
 
     net = MDN(config.mdn, phi.shape[1], w.shape[1], ref_occ.shape[1:], config.image_features)
+    unseen = None if phi_model is None else copy.deepcopy(phi_model.network)  # once, not per checkpoint
     without_image = phi
     if config.image_dropout > 0 and pixels:
         dropped = phi[np.arange(round(config.image_dropout / (1 - config.image_dropout) * len(phi))) % len(phi)]
@@ -828,7 +838,7 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
                 "train_seconds": time.perf_counter() - t0, "torch": torch.__version__}
         if phi_model is not None:
             info["phi_model"] = phi_model.info.get("command") or "a model without image features"
-        out = net if phi_model is None else GatedMDN(net, copy.deepcopy(phi_model.network))
+        out = net if unseen is None else GatedMDN(net, unseen)
         return OCTNet(config, ref_occ, [e.id for e in envs], w_mean, w_std, out, info, floor, basis, gate)
 
     save = (lambda history: model(history).save(checkpoint)) if checkpoint else None

@@ -70,7 +70,9 @@ def test_train_with_the_image_and_a_phi_model_for_the_other_windows(trained, dat
     for extra, text in ((["--image-features", "8"], "--image-features needs --phi-model"),
                         (["--phi-model", str(trained)], "--phi-model is for --image-features"),
                         (["--image-features", "8", "--phi-model", str(trained), "--components", "4"],
-                         "the phi model's mixture differs")):
+                         "the phi model's mixture differs"),
+                        (["--image-features", "8", "--phi-model", str(ROOT / "octnet_core/data/models/cvae")],
+                         "the phi model must be a conditional OCTNet")):
         assert main(same + extra + ["--out", str(tmp_path / "no")]) == 2
         err = capsys.readouterr().err
         assert text in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
