@@ -1,9 +1,10 @@
 """Shared parts of the GAN and CVAE baselines.
 
-What the GAN and CVAE baselines share: the training set in weight space, a convolutional map
-encoder, dense layers, and the model class that draws RBF weights for windows and saves itself.
+What the GAN and CVAE baselines share: the training set in weight space, dense layers, and
+the model class that draws RBF weights for windows and saves itself.
 
-Both baselines condition on the binary map image (as in the paper), not on OCTNet's S_H features.
+Both baselines condition on the binary map image (as in the paper, through
+:class:`~octnet_core.map_encoder.MapEncoder`), not on OCTNet's S_H features.
 """
 from __future__ import annotations
 
@@ -93,25 +94,6 @@ def training_info(train_envs: list[Environment], history: list[dict], seconds: f
     return {"train_ids": [e.id for e in train_envs], "history": history,
             "reference_clearance": median_clearance(np.stack([e.map.occupied() for e in train_envs])),
             "train_seconds": seconds, "torch": torch.__version__}
-
-
-class MapEncoder(nn.Module):
-    """Convolutional encoder of binary map images.
-
-    Binary map image ``(B, 1, H, W)`` -> ``(B, out_dim)``: three stride-2 convolutions
-    (16, 32, 64 channels, LeakyReLU), pooled to 5x5, one linear layer.
-    """
-
-    def __init__(self, out_dim: int = 128):
-        super().__init__()
-        self.net = nn.Sequential(
-            nn.Conv2d(1, 16, 4, 2, 1), nn.LeakyReLU(0.2),
-            nn.Conv2d(16, 32, 4, 2, 1), nn.LeakyReLU(0.2),
-            nn.Conv2d(32, 64, 4, 2, 1), nn.LeakyReLU(0.2),
-            nn.AdaptiveAvgPool2d(5), nn.Flatten(), nn.Linear(64 * 25, out_dim))
-
-    def forward(self, images: torch.Tensor) -> torch.Tensor:
-        return self.net(images)
 
 
 def mlp(sizes: list[int], final_activation: bool = False) -> nn.Sequential:

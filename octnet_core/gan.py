@@ -14,8 +14,9 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from .conditional import MapEncoder, WeightGenerator, check_positive, mlp, start_training, training_info
+from .conditional import WeightGenerator, check_positive, mlp, start_training, training_info
 from .datasets import Environment
+from .map_encoder import MapEncoder
 from .training import Log, train_loop
 
 

@@ -13,12 +13,13 @@ draws are wiggly where the truth is smooth.
 
 Also beyond the paper, ``image_dim`` > 0 gives the network the window itself as well: the last
 H*W inputs are the window's cells (1 = blocked), encoded by a learned convolutional encoder (the
-baselines' :class:`~octnet_core.conditional.MapEncoder`) into ``image_dim`` numbers that join phi
+baselines' :class:`~octnet_core.map_encoder.MapEncoder`) into ``image_dim`` numbers that join phi
 at the first layer, times the input just before the cells (1: use the image, 0: do not).
 :class:`GatedMDN` sends the rows whose flag is 0 to a second network that reads phi alone.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -27,7 +28,7 @@ import torch
 from torch import nn
 from torch.distributions import Categorical, Independent, Laplace, LowRankMultivariateNormal, MixtureSameFamily, Normal
 
-from .conditional import MapEncoder
+from .map_encoder import MapEncoder
 
 DISTRIBUTIONS = {"normal": Normal, "laplace": Laplace}
 
@@ -214,6 +215,11 @@ def low_rank_log_prob(params: tuple[torch.Tensor, ...], w: torch.Tensor, owner: 
     return torch.logsumexp(torch.log_softmax(logits, -1) + comp, -1)
 
 
+def same_layers(a: MDNConfig, b: MDNConfig) -> bool:
+    """Whether networks of configs ``a`` and ``b`` have the same layers and outputs (their dropout aside)."""
+    return dataclasses.replace(a, dropout=0.0) == dataclasses.replace(b, dropout=0.0)
+
+
 class GatedMDN(nn.Module):
     """Two networks behind one input: ``seen`` reads phi and the window's cells, ``unseen`` phi alone.
 
@@ -221,14 +227,15 @@ class GatedMDN(nn.Module):
     (windows as like a reference as the training maps are) go to ``seen``, the others (a real
     building's windows, mostly) to ``unseen``, with the flag and the cells cut off; the
     outputs are put back in row order, so the gate is invisible to every user of the parameters.
-    Both networks must have the same mixture (``MDNConfig``) and outputs.
+    Both networks must have the same mixture and layers (``MDNConfig`` but for its dropout, which
+    has no parameters and acts only in training) and outputs.
     """
 
     def __init__(self, seen: MDN, unseen: MDN):
         super().__init__()
         if seen.image is None or unseen.image is not None:
             raise ValueError("a gated network needs a seen network with an image and an unseen one without")
-        if seen.config != unseen.config or seen.out_dim != unseen.out_dim \
+        if not same_layers(seen.config, unseen.config) or seen.out_dim != unseen.out_dim \
                 or unseen.in_dim != seen.in_dim - seen.pixels:
             raise ValueError(f"the unseen network must have the seen one's mixture and outputs and read its phi: "
                              f"{unseen.config} -> {unseen.out_dim} from {unseen.in_dim} against {seen.config} -> "

@@ -21,7 +21,7 @@ from .embedding import RBFEmbedding
 from .errors import DatasetError, ModelFileError
 from .features import HausdorffEncoder, feature_blocks
 from .interface import Draws, check_windows, torch_generator
-from .mdn import MDN, GatedMDN, MDNConfig
+from .mdn import MDN, GatedMDN, MDNConfig, same_layers
 from .persistence import ModelFile, module_arrays, write_model
 from .scenes import is_zoomed, scene_of
 from .symmetry import chosen_windows, encode_versions, weights_back
@@ -654,7 +654,7 @@ def _check_phi_model(phi_model: "OCTNet", config: OCTNetConfig, ids: list[str], 
     if not isinstance(phi_model, OCTNet) or phi_model.config.image_features or not phi_model.config.conditional:
         raise ModelFileError("the phi model must be a conditional OCTNet without image features")
     c = phi_model.config
-    if c.mdn != config.mdn:
+    if not same_layers(c.mdn, config.mdn):  # its dropout may differ: it acted in its own training only
         raise ModelFileError(f"the phi model's mixture differs: {c.mdn} against {config.mdn}")
     fields = ("n_basis", "basis_length_scale", "ridge", "hausdorff_length_scale", "feature_regions", "whiten")
     same = {k: getattr(c, k) == getattr(config, k) for k in fields}
@@ -749,8 +749,9 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
         if config.image_features:  # from the maps as given, where there are any
             plain = np.array([not (is_zoomed(e.id) or scene_of(e.id)) for e in envs])
             gate = float(np.quantile(nearest[plain] if plain.any() else nearest, config.image_gate_quantile))
-    if len(every) > len(envs):  # the other symmetries of the scene windows, lifted like any new map
-        phi = torch.cat([phi, features(np.stack([e.map.occupied() for e in every[len(envs):]]), gate)])
+    if len(every) > len(envs):  # the other symmetries (scene windows; every map with map_symmetries), lifted
+        # like any new map; their image is read whatever the gate (flag 1): they are training maps, turned
+        phi = torch.cat([phi, features(np.stack([e.map.occupied() for e in every[len(envs):]]), 0.0)])
     if config.exclude_self and config.conditional:
         # a training map is one of the references, so its own entry is S_H = 1; no new map has
         # that. Zero it (and its symmetric copies'), so training sees the features a new map gets.
@@ -760,8 +761,9 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
     if config.exclude_own_scene and config.conditional:
         phi = _without_own_scene(phi, [e.id for e in every], [e.id for e in envs], floor, blocks)
     w, owner = _weights(every, emb)
-    w_mean, w_std = w.mean(axis=0), w.std(axis=0) + 1e-6
-    basis = whitening_basis(w, config.n_basis) if config.whiten else None
+    given = w[owner < len(envs)]  # the target units from the maps as given, not their turned versions: a
+    w_mean, w_std = given.mean(axis=0), given.std(axis=0) + 1e-6  # phi model trained without them shares them
+    basis = whitening_basis(given, config.n_basis) if config.whiten else None
     if phi_model is not None:
         _check_phi_model(phi_model, config, [e.id for e in envs], floor, w_mean, w_std, basis)
     units = TargetUnits(w_mean, w_std, basis).to_units

@@ -104,3 +104,15 @@ def test_low_rank_nll_grouped_by_map_equals_torchs_density():
     with torch.no_grad():
         want = -net.mixture(*(t[owner] for t in net(phi))).log_prob(w).mean()
         assert torch.allclose(net.nll(phi, w, owner), want, atol=1e-5)
+
+
+def test_a_gated_network_takes_a_phi_network_of_other_dropout_only():
+    from octnet_core.mdn import GatedMDN
+
+    cfg = MDNConfig(n_components=3, width=16, depth=1, dropout=0.25)
+    seen = MDN(cfg, 6 + 1 + 64, 4, (8, 8), 5)  # phi 6, the flag, 8 x 8 cells
+    GatedMDN(seen, MDN(MDNConfig(n_components=3, width=16, depth=1, dropout=0.0), 6, 4))  # no parameters differ
+    for other in (MDNConfig(n_components=3, width=32, depth=1, dropout=0.25), MDNConfig(n_components=4, width=16,
+                                                                                           depth=1, dropout=0.25)):
+        with pytest.raises(ValueError, match="mixture and outputs"):
+            GatedMDN(seen, MDN(other, 6, 4))

@@ -241,6 +241,10 @@ def test_a_gated_model_reads_the_image_like_the_training_maps_and_phi_alone_else
     env = synthetic_envs[10]
     a, b = sample_map(model, env.map, 10, seed=5), sample_map(back, env.map, 10, seed=5)
     assert len(a.trajectories) and np.allclose(a.trajectories, b.trajectories)
+    # every map also turned (map_symmetries): the target units stay the maps' as given, so the phi model fits
+    turned = fit_octnet(synthetic_envs[:10], None, dataclasses.replace(cfg, map_symmetries=True, epochs=1),
+                        progress=False, log=lambda _: None, phi_model=tiny_model)
+    assert np.allclose(turned.w_mean, tiny_model.w_mean) and np.allclose(turned.w_std, tiny_model.w_std)
     other = fit_octnet(synthetic_envs[:9], None, tiny_model.config, progress=False, log=lambda _: None)
     with pytest.raises(ModelFileError, match="reference maps"):  # trained on other maps: refused before training
         fit_octnet(synthetic_envs[:10], None, cfg, progress=False, log=lambda _: None, phi_model=other)
