@@ -19,9 +19,8 @@ at the first layer, times the input just before the cells (1: use the image, 0: 
 """
 from __future__ import annotations
 
-import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
@@ -217,7 +216,7 @@ def low_rank_log_prob(params: tuple[torch.Tensor, ...], w: torch.Tensor, owner: 
 
 def same_layers(a: MDNConfig, b: MDNConfig) -> bool:
     """Whether networks of configs ``a`` and ``b`` have the same layers and outputs (their dropout aside)."""
-    return dataclasses.replace(a, dropout=0.0) == dataclasses.replace(b, dropout=0.0)
+    return replace(a, dropout=0.0) == replace(b, dropout=0.0)
 
 
 class GatedMDN(nn.Module):
