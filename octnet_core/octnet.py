@@ -733,14 +733,14 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
     blocks = encoder.blocks
     pixels = 1 + ref_occ[0].size if config.image_features else 0  # the image flag and the window's cells follow phi
 
-    def features(occ: np.ndarray, gate: float) -> torch.Tensor:  # (K, N * blocks [+ 1 + H * W]); a constant for
-        if not config.conditional:  # the unconditional baseline
-            return torch.zeros((len(occ), len(ref_occ) * blocks))
-        raw = with_cells(encoder.encode(occ), occ, config.image_features, gate, len(ref_occ))
+    def features(occ: np.ndarray) -> torch.Tensor:  # (K, N * blocks [+ 1 + H * W]); a constant for the
+        if not config.conditional:  # unconditional baseline. The image flag is 1 for every map trained or
+            return torch.zeros((len(occ), len(ref_occ) * blocks))  # scored here: the gate acts on new windows
+        raw = with_cells(encoder.encode(occ), occ, config.image_features, 0.0, len(ref_occ))
         return torch.from_numpy(lifted(raw, floor, blocks, pixels))
 
     floor, gate = 0.0, 0.0
-    phi = features(ref_occ, gate)  # a training map's own entry is 1: neither the floor nor the gate acts on it
+    phi = features(ref_occ)  # a training map's own entry is 1: the floor does not act on it
     source = np.array([e.id.split("#")[0] for e in envs])
     if config.conditional:
         nearest = nearest_other_similarity(phi[:, :len(ref_occ)].numpy(), source)  # (N,)
@@ -750,8 +750,8 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
             plain = np.array([not (is_zoomed(e.id) or scene_of(e.id)) for e in envs])
             gate = float(np.quantile(nearest[plain] if plain.any() else nearest, config.image_gate_quantile))
     if len(every) > len(envs):  # the other symmetries (scene windows; every map with map_symmetries), lifted
-        # like any new map; their image is read whatever the gate (flag 1): they are training maps, turned
-        phi = torch.cat([phi, features(np.stack([e.map.occupied() for e in every[len(envs):]]), 0.0)])
+        # like any new map; their image is read whatever the gate: they are training maps, turned
+        phi = torch.cat([phi, features(np.stack([e.map.occupied() for e in every[len(envs):]]))])
     if config.exclude_self and config.conditional:
         # a training map is one of the references, so its own entry is S_H = 1; no new map has
         # that. Zero it (and its symmetric copies'), so training sees the features a new map gets.
@@ -770,7 +770,7 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
     z = torch.from_numpy(units(w).astype(np.float32))
     if val_envs:
         # the image flag 1 throughout: the held-out NLL is the network trained here, whatever the gate
-        val_phi = features(np.stack([e.map.occupied() for e in val_envs]), 0.0)
+        val_phi = features(np.stack([e.map.occupied() for e in val_envs]))
         vw, vowner = _weights(val_envs, emb)
         val_z, val_owner = torch.from_numpy(units(vw).astype(np.float32)), torch.from_numpy(vowner)
     log(f"{len(envs)} training maps ({len(train_envs)} before symmetries, {len(every)} with the versions "
