@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import ctypes
+import faulthandler
 import os
 import signal
 import sys
@@ -25,6 +26,7 @@ def run(make_node: Callable[[], Node], name: str, args: list[str] | None = None)
     be read, a missing model file) prints one line and returns 2.
     """
     argv = list(args if args is not None else sys.argv)
+    dump_stacks_on(STACKS_SIGNAL)
     for flag, path in zip(argv, argv[1:]):
         if flag == "--params-file" and not os.access(path, os.R_OK):
             print(f"{name}: error: --params-file {path}: no such readable file", file=sys.stderr)
@@ -39,6 +41,19 @@ def run(make_node: Callable[[], Node], name: str, args: list[str] | None = None)
         return _spin(make_node, name)
     except KeyboardInterrupt:  # the SIGINT that ended the spin, delivered again by Python (see _shut_down)
         return 0
+
+
+#: ``kill -USR1 PID`` makes a running node print every thread's Python stack to stderr and go on: what
+#: a node that does not stop (or answer) is doing, without a debugger
+STACKS_SIGNAL = signal.SIGUSR1
+
+
+def dump_stacks_on(signum: int) -> None:
+    """Print every thread's stack to stderr when ``signum`` arrives (:mod:`faulthandler`; the node goes on)."""
+    try:
+        faulthandler.register(signum, file=sys.stderr, all_threads=True)
+    except (ValueError, RuntimeError, AttributeError, OSError):  # no usable stderr (or platform): no dumps
+        pass
 
 
 def _spin(make_node: Callable[[], Node], name: str) -> int:

@@ -68,7 +68,11 @@ def start_node(module: str, env: dict, *params: str, params_file: str | None = N
 
 
 def stop_node(p: subprocess.Popen, timeout: float = 10.0) -> str:
-    """SIGINT by PID, then return its output (SIGKILL only if it has not stopped in ``timeout`` s)."""
+    """SIGINT by PID, then return its output (SIGKILL only if it has not stopped in ``timeout`` s).
+
+    A node that has not stopped by then is first asked for its threads' stacks (SIGUSR1, see
+    ``octnet_ros.runner.STACKS_SIGNAL``), so its output says where it hung.
+    """
     if p.poll() is None:
         p.send_signal(signal.SIGINT)
     if getattr(p, "log_file", None) is None and p.stdout is not None:  # started elsewhere, with a pipe
@@ -81,8 +85,12 @@ def stop_node(p: subprocess.Popen, timeout: float = 10.0) -> str:
     try:
         p.wait(timeout=timeout)
     except subprocess.TimeoutExpired:
-        p.kill()
-        p.wait()
+        p.send_signal(signal.SIGUSR1)  # the stacks, into its log
+        try:
+            p.wait(timeout=2.0)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
     log = getattr(p, "log_file", None)
     if log is not None and not log.closed:
         log.seek(0)

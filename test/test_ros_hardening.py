@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 import re
+import signal
 import subprocess
 import sys
 import time
@@ -97,13 +98,37 @@ def test_one_sigint_stops_the_node_twenty_times_in_a_row(ros_env, listener):
             try:
                 pred.wait(timeout=10)
             except subprocess.TimeoutExpired:
-                pytest.fail(f"run {run}: the predictor ignored SIGINT for 10 s")
+                pytest.fail(f"run {run}: the predictor ignored SIGINT for 10 s; its output and stacks:\n"
+                            f"{stop_node(pred, timeout=0.1)[-6000:]}")
             times.append(time.perf_counter() - t)
             if pred.returncode != 0:
                 pytest.fail(f"run {run}: exit status {pred.returncode}; its output:\n{stop_node(pred)[-3000:]}")
         finally:
             stop_node(pred)
     assert max(times) < 2.0, f"SIGINT to exit took up to {max(times):.2f} s: {np.round(times, 2)}"
+
+
+def test_sigusr1_prints_every_threads_stack_and_the_node_goes_on(ros_env, listener):
+    """What a hung node is doing: ``kill -USR1 PID`` dumps its threads' stacks; it keeps serving and stops on SIGINT."""
+    from std_srvs.srv import Trigger
+
+    node = listener.node
+    map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
+    map_pub.publish(map_to_grid(read_map_server_yaml(EXAMPLE), "map", node.get_clock().now().to_msg()))
+    regen = node.create_client(Trigger, "/predictor/regenerate")
+    pred = start_node("octnet_ros.predictor", ros_env)
+    try:
+        assert listener.spin_until(regen.service_is_ready, 30, 0.05), "predictor did not come up"
+        pred.send_signal(signal.SIGUSR1)
+        listener.spin_until(lambda: False, 1.0, 0.05)
+        assert pred.poll() is None, "SIGUSR1 stopped the node"
+        answer = listener.call(regen, Trigger.Request())
+        assert answer is not None and answer.success, "no answer after SIGUSR1"
+    finally:
+        log = stop_node(pred)
+    assert pred.returncode == 0, log[-3000:]
+    assert log.count("most recent call first") >= 3, log[-3000:]  # the executor's thread and the two workers
+    assert "in _work" in log and "in _complete_work" in log, log[-3000:]
 
 
 def test_the_newest_map_of_a_flood_wins(ros_env, listener):
