@@ -78,3 +78,30 @@ def test_an_executor_error_after_the_shutdown_began_is_the_shutdown(monkeypatch)
     monkeypatch.setattr(runner.rclpy, "ok", lambda: True)  # the context is up: a real fault, raised
     with pytest.raises(RuntimeError):
         runner._spin(lambda: _Node(interrupts=0), "node")
+
+
+def test_stop_node_gets_the_stacks_of_a_process_that_ignores_sigint(tmp_path):
+    """A node that does not stop on SIGINT is asked for its stacks (SIGUSR1) before it is killed."""
+    import subprocess
+    import sys
+    import tempfile
+    import time
+
+    from octnet_ros.testing import stop_node
+
+    code = ("import signal, sys, time; from octnet_ros.runner import STACKS_SIGNAL, dump_stacks_on; "
+            "dump_stacks_on(STACKS_SIGNAL); signal.signal(signal.SIGINT, signal.SIG_IGN)\n"
+            "def stuck_here():\n    print('ready', flush=True)\n    time.sleep(60)\nstuck_here()")
+    log = tempfile.TemporaryFile(mode="w+")
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=log, stderr=subprocess.STDOUT, text=True)
+    p.log_file = log
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        log.seek(0)
+        if "ready" in log.read():
+            break
+        time.sleep(0.05)
+    t = time.monotonic()
+    out = stop_node(p, timeout=1.0)
+    assert p.returncode == -9 and time.monotonic() - t < 30  # killed, after its stacks
+    assert "most recent call first" in out and "in stuck_here" in out, out
