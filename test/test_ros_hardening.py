@@ -119,6 +119,10 @@ def test_sigusr1_prints_every_threads_stack_and_the_node_goes_on(ros_env, listen
     pred = start_node("octnet_ros.predictor", ros_env)
     try:
         assert listener.spin_until(regen.service_is_ready, 30, 0.05), "predictor did not come up"
+        # an answer comes from the spinning executor: the node's __init__ is over, its workers started
+        # (the service is visible from its creation in __init__, before them)
+        answer = listener.call(regen, Trigger.Request())
+        assert answer is not None, "no answer before SIGUSR1"
         pred.send_signal(signal.SIGUSR1)
         listener.spin_until(lambda: False, 1.0, 0.05)
         assert pred.poll() is None, "SIGUSR1 stopped the node"
