@@ -26,7 +26,7 @@ def run(make_node: Callable[[], Node], name: str, args: list[str] | None = None)
     be read, a missing model file) prints one line and returns 2.
     """
     argv = list(args if args is not None else sys.argv)
-    dump_stacks_on(STACKS_SIGNAL)
+    enable_stack_dumps()
     for flag, path in zip(argv, argv[1:]):
         if flag == "--params-file" and not os.access(path, os.R_OK):
             print(f"{name}: error: --params-file {path}: no such readable file", file=sys.stderr)
@@ -48,11 +48,11 @@ def run(make_node: Callable[[], Node], name: str, args: list[str] | None = None)
 STACKS_SIGNAL = signal.SIGUSR1
 
 
-def dump_stacks_on(signum: int) -> None:
-    """Print every thread's stack to stderr when ``signum`` arrives (:mod:`faulthandler`; the node goes on)."""
+def enable_stack_dumps() -> None:
+    """Print every thread's stack to stderr on :data:`STACKS_SIGNAL` (:mod:`faulthandler`; the node goes on)."""
     try:
-        faulthandler.register(signum, file=sys.stderr, all_threads=True)
-    except (ValueError, RuntimeError, AttributeError, OSError):  # no usable stderr (or platform): no dumps
+        faulthandler.register(STACKS_SIGNAL, file=sys.stderr, all_threads=True)
+    except (ValueError, RuntimeError, AttributeError, OSError):  # stderr closed, None or without a file: no dumps
         pass
 
 

@@ -70,33 +70,38 @@ def start_node(module: str, env: dict, *params: str, params_file: str | None = N
 def stop_node(p: subprocess.Popen, timeout: float = 10.0) -> str:
     """SIGINT by PID, then return its output (SIGKILL only if it has not stopped in ``timeout`` s).
 
-    A node that has not stopped by then is first asked for its threads' stacks (SIGUSR1, see
-    ``octnet_ros.runner.STACKS_SIGNAL``), so its output says where it hung.
+    A node that has not stopped by then is first asked for its threads' stacks
+    (``octnet_ros.runner.STACKS_SIGNAL``), so its output says where it hung.
     """
     if p.poll() is None:
         p.send_signal(signal.SIGINT)
     if getattr(p, "log_file", None) is None and p.stdout is not None:  # started elsewhere, with a pipe
-        try:
-            out, _ = p.communicate(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            out, _ = p.communicate()
-        return out or ""
-    try:
-        p.wait(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        p.send_signal(signal.SIGUSR1)  # the stacks, into its log
-        try:
-            p.wait(timeout=2.0)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
+        return _end(p, timeout, lambda t: p.communicate(timeout=t)[0]) or ""
+    _end(p, timeout, lambda t: p.wait(timeout=t))
     log = getattr(p, "log_file", None)
     if log is not None and not log.closed:
         log.seek(0)
         p.log_text = log.read()
         log.close()
     return getattr(p, "log_text", "")
+
+
+STACKS_WAIT_S = 2.0  # seconds a node that did not stop has to print its stacks before it is killed
+
+
+def _end(p: subprocess.Popen, timeout: float, finish):
+    """Return ``finish(timeout)`` (a wait that raises TimeoutExpired); past it, the stacks, then SIGKILL."""
+    try:
+        return finish(timeout)
+    except subprocess.TimeoutExpired:
+        from .runner import STACKS_SIGNAL  # only here: the runner imports rclpy, this module does not
+
+        p.send_signal(STACKS_SIGNAL)
+    try:
+        return finish(STACKS_WAIT_S)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        return finish(None)
 
 
 def peak_memory_mib(pid: int) -> float | None:

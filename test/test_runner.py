@@ -80,7 +80,7 @@ def test_an_executor_error_after_the_shutdown_began_is_the_shutdown(monkeypatch)
         runner._spin(lambda: _Node(interrupts=0), "node")
 
 
-def test_stop_node_gets_the_stacks_of_a_process_that_ignores_sigint(tmp_path):
+def test_stop_node_gets_the_stacks_of_a_process_that_ignores_sigint():
     """A node that does not stop on SIGINT is asked for its stacks (SIGUSR1) before it is killed."""
     import subprocess
     import sys
@@ -89,8 +89,8 @@ def test_stop_node_gets_the_stacks_of_a_process_that_ignores_sigint(tmp_path):
 
     from octnet_ros.testing import stop_node
 
-    code = ("import signal, sys, time; from octnet_ros.runner import STACKS_SIGNAL, dump_stacks_on; "
-            "dump_stacks_on(STACKS_SIGNAL); signal.signal(signal.SIGINT, signal.SIG_IGN)\n"
+    code = ("import signal, time; from octnet_ros.runner import enable_stack_dumps; "
+            "enable_stack_dumps(); signal.signal(signal.SIGINT, signal.SIG_IGN)\n"
             "def stuck_here():\n    print('ready', flush=True)\n    time.sleep(60)\nstuck_here()")
     log = tempfile.TemporaryFile(mode="w+")
     p = subprocess.Popen([sys.executable, "-c", code], stdout=log, stderr=subprocess.STDOUT, text=True)
