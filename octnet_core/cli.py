@@ -475,7 +475,7 @@ def cmd_evaluate(args) -> int:
             model = models[name]
             source = Path(paths[name]).name if name in paths else ("default model" if name == "octnet" else "shipped")
             method = ModelMethod(model, "", temperature=args.temperature, max_attempts=args.max_attempts,
-                                 refine=_refinement(args))
+                                 refine=_refinement(args), oversample=args.oversample)
             label = f"{name} ({source}" + (", paper's fallback)" if method.fallback_draws else ")")
             method.name = label
         results[label] = evaluate(method, envs, args.num, args.points, args.seed)
@@ -918,6 +918,10 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--temperature", type=_positive_float, help="sampling temperature of OCTNet models (none: each "
                    "model's)")
     _refine_flags(e)
+    e.add_argument("--oversample", type=_int_in(1, 100), default=1, metavar="R",
+                   help="draw up to --num x R valid trajectories per map and keep the --num most representative "
+                        "(k-means on their shapes, as the node keeps its published paths); 1: the first --num "
+                        "valid, the paper's protocol")
     e.add_argument("--json", help="also write the figures as JSON")
     e.set_defaults(func=cmd_evaluate)
 

@@ -35,15 +35,15 @@ class ModelMethod:
     """
 
     def __init__(self, model: TrajectoryModel, name: str | None = None, temperature: float | None = None,
-                 max_attempts: int = 20000, refine: Refinement | None = DEFAULT_REFINEMENT):
-        self.model, self.name, self.refine = model, name or model.method, refine
+                 max_attempts: int = 20000, refine: Refinement | None = DEFAULT_REFINEMENT, oversample: int = 1):
+        self.model, self.name, self.refine, self.oversample = model, name or model.method, refine, oversample
         self.temperature, self.max_attempts = temperature, max_attempts
         self.fallback_draws = FALLBACK_DRAWS if method_named(model.method).fallback else 0
 
     def sample(self, m, n, n_points, seed) -> Generation:
         # the protocol spends each map's whole budget: no early stop on a map that is hard to fit
         return sample_map(self.model, m, n, n_points, seed, self.max_attempts, self.temperature, self.fallback_draws,
-                          give_up_after=1.0, refine=self.refine)
+                          give_up_after=1.0, refine=self.refine, oversample=self.oversample)
 
 
 def floor_scores(env: Environment, n: int, n_points: int, seed: int, metrics=METRICS) -> dict[str, float]:

@@ -22,6 +22,7 @@ from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
 from .persistence import read_model
 from .refine import DEFAULT_REFINEMENT, Refinement
 from .sampler import GIVE_UP_AFTER, overlap_fraction, sample_windows
+from .routes import representative
 
 
 class UnknownSettings(ValueError):
@@ -155,7 +156,7 @@ class Generation:
 def sample_map(model: TrajectoryModel, m: OccupancyMap, n: int, n_points: int = 50, seed: int | None = 0,
                max_attempts: int = 20000, temperature: float | None = None, fallback_draws: int = 0,
                occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD, give_up_after: float = GIVE_UP_AFTER,
-               refine: Refinement | None = DEFAULT_REFINEMENT) -> Generation:
+               refine: Refinement | None = DEFAULT_REFINEMENT, oversample: int = 1) -> Generation:
     """Sample valid trajectories for one map of the model's window shape.
 
     Up to ``n`` valid trajectories of ``model`` for ``m``, a map of the model's window shape:
@@ -163,12 +164,20 @@ def sample_map(model: TrajectoryModel, m: OccupancyMap, n: int, n_points: int = 
     the GAN and CVAE), a shortfall is filled by the least-overlap candidates of that many more
     draws; those are not valid. ``give_up_after``: as in the sampler (the node's rule by default); ``refine``:
     candidates nudged off walls first (:mod:`octnet_core.refine`; None: as drawn; not the fallback's).
+    ``oversample`` R > 1: up to ``n`` x R valid candidates are drawn and the ``n`` most representative
+    of them kept (:func:`~octnet_core.routes.representative`, as the node keeps its published
+    paths); 1: the first ``n`` valid (the paper's protocol).
     """
+    if oversample < 1:
+        raise ValueError(f"oversample must be a whole number >= 1, got {oversample}")
     blocked = check_windows(m.blocked(occupied_threshold), model.window_shape)
     draws = model.draws(blocked, seed, temperature)
-    s = sample_windows(draws, model.embedding, blocked, n, n_points, max_attempts, give_up_after=give_up_after,
-                       refine=refine)
+    s = sample_windows(draws, model.embedding, blocked, n * oversample, n_points, max_attempts,
+                       give_up_after=give_up_after, refine=refine)
     weights, fb = s.weights, 0
+    if len(weights) > n:
+        shapes = model.embedding.evaluate(weights, n_points)  # (K, n_points, 2) cells
+        weights = weights[representative(list(shapes), n, seed=0 if seed is None else seed)]
     if len(weights) < n and fallback_draws > 0:
         w = draws(np.zeros(1, np.intp), fallback_draws)[0]
         pick = np.argsort(overlap_fraction(model.embedding, w, blocked[0]), kind="stable")[:n - len(weights)]

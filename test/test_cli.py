@@ -181,6 +181,7 @@ def test_plot_draws_a_generate_json(trained, dataset, tmp_path):
     (["generate", "--map", "missing.txt", "--out", "x.json"], "map file not found"),
     (["generate", "--num", "-1", "--map", "m.txt", "--out", "x.json"], "expected an integer in [0, 100,000]"),
     (["generate", "--points", "1", "--map", "m.txt", "--out", "x.json"], "expected an integer in [2, 10,000]"),
+    (["evaluate", "--oversample", "0", "--dataset", ".", "--ids", "i.txt"], "expected an integer in [1, 100]"),
     (["train", "--dataset", "nowhere", "--out", "m", "--epochs", "1"], "dataset folder not found"),
     (["train", "--dataset", ".", "--out", "m", "--dist", "cauchy"], "invalid choice"),
     (["generate", "--model", "nowhere/model", "--map", str(ROOT / "octnet_core/data/example_office.yaml"),

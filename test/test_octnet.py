@@ -24,6 +24,27 @@ def test_fit_sample_valid_and_learns_the_corridors(tiny_model, synthetic_envs):
     assert np.array_equal(r.trajectories, same.trajectories)  # seeded
 
 
+
+def test_oversample_keeps_representatives_of_more_valid_draws(tiny_model, synthetic_envs):
+    env = synthetic_envs[10]
+    many = sample_map(tiny_model, env.map, 60, n_points=30, seed=3)  # the same draws, all 60 kept
+    first = sample_map(tiny_model, env.map, 20, n_points=30, seed=3)
+    kept = sample_map(tiny_model, env.map, 20, n_points=30, seed=3, oversample=3)
+    assert len(many.trajectories) == 60 and kept.trajectories.shape == (20, 30, 2)
+    assert kept.valid >= 60 and kept.valid > first.valid  # three times the valid draws were made
+    flat = many.trajectories.reshape(60, -1)
+    index = [int(np.flatnonzero((np.abs(flat - t.ravel()) < 1e-9).all(axis=1))[0]) for t in kept.trajectories]
+    assert len(set(index)) == 20  # 20 different ones among the 60 valid draws, all valid
+    assert index != list(range(20))  # not simply the first 20
+    assert not env.map.cells_blocked(kept.trajectories).any()
+
+    def spread(t):  # mean distance of the curves' midpoints to their mean: representatives span the draws
+        mid = t[:, t.shape[1] // 2]
+        return np.linalg.norm(mid - mid.mean(0), axis=1).mean()
+    assert spread(kept.trajectories) >= 0.8 * spread(many.trajectories)
+    with pytest.raises(ValueError, match="oversample"):
+        sample_map(tiny_model, env.map, 20, oversample=0)
+
 def test_draws_are_seeded_per_window_batch(tiny_model, synthetic_envs):
     blocked = np.stack([e.map.blocked() for e in synthetic_envs[10:]])
     a = tiny_model.draws(blocked, 7)(np.array([0, 1]), 5)
