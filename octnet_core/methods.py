@@ -21,8 +21,8 @@ from .interface import TrajectoryModel, check_windows
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
 from .persistence import read_model
 from .refine import DEFAULT_REFINEMENT, Refinement
-from .sampler import GIVE_UP_AFTER, overlap_fraction, sample_windows
 from .routes import representative
+from .sampler import GIVE_UP_AFTER, overlap_fraction, sample_windows
 
 
 class UnknownSettings(ValueError):
@@ -177,7 +177,10 @@ def sample_map(model: TrajectoryModel, m: OccupancyMap, n: int, n_points: int = 
     weights, fb = s.weights, 0
     if len(weights) > n:
         shapes = model.embedding.evaluate(weights, n_points)  # (K, n_points, 2) cells
-        weights = weights[representative(list(shapes), n, seed=0 if seed is None else seed)]
+        keep = representative(list(shapes), n, seed=0 if seed is None else seed)
+        # k-means may leave a centre without members: the first candidates not kept fill the set
+        keep = np.sort(np.concatenate([keep, np.setdiff1d(np.arange(len(weights)), keep)[:n - len(keep)]]))
+        weights = weights[keep]
     if len(weights) < n and fallback_draws > 0:
         w = draws(np.zeros(1, np.intp), fallback_draws)[0]
         pick = np.argsort(overlap_fraction(model.embedding, w, blocked[0]), kind="stable")[:n - len(weights)]
