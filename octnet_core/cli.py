@@ -479,8 +479,12 @@ def cmd_evaluate(args) -> int:
             label = f"{name} ({source}" + (", paper's fallback)" if method.fallback_draws else ")")
             method.name = label
         results[label] = evaluate(method, envs, args.num, args.points, args.seed)
+        if name != "floor":
+            results[label]["oversample"] = args.oversample
         print(f"{name}: {time.perf_counter() - t:.0f} s", file=sys.stderr)
-    print(f"{len(envs)} maps, {args.num} trajectories per map at {args.points} tau, seed {args.seed}; "
+    kept = (f"the {args.num} most representative of up to {args.num * args.oversample} valid" if args.oversample > 1
+            else f"{args.num} trajectories")
+    print(f"{len(envs)} maps, {kept} per map at {args.points} tau, seed {args.seed}; "
           "distances in cells; ground truth at its raw waypoints\n")
     print(markdown_table(results))
     print("\nTails over the maps (MTD hausdorff per map):\n")

@@ -166,6 +166,11 @@ def test_evaluate_prints_a_markdown_table_and_its_tails(trained, dataset, capsys
         mtd = [np.inf if np.isnan(r["mtd_hausdorff"]) else r["mtd_hausdorff"] for r in per_map]  # none: the worst
         worst = per_map[int(np.argmax(mtd))]
         assert f"{worst['id']} ({max(mtd):.2f})" in tails.split(f"| {name} |")[1].splitlines()[0]
+    assert results["octnet (model)"]["oversample"] == 1 and "oversample" not in results["floor"]
+    assert main(["evaluate", "--model", str(trained), "--dataset", str(dataset), "--ids", str(dataset / "val.txt"),
+                 "--num", "5", "--points", "10", "--oversample", "3", "--json", str(tmp_path / "r.json")]) == 0
+    assert "the 5 most representative of up to 15 valid per map" in capsys.readouterr().out
+    assert json.loads((tmp_path / "r.json").read_text())["octnet (model)"]["oversample"] == 3
 
 
 def test_plot_draws_a_generate_json(trained, dataset, tmp_path):
