@@ -168,14 +168,14 @@ def sample_map(model: TrajectoryModel, m: OccupancyMap, n: int, n_points: int = 
     of them kept (:func:`~octnet_core.routes.representative`, as the node keeps its published
     paths); 1: the first ``n`` valid (the paper's protocol).
     """
-    if oversample < 1:
+    if not (isinstance(oversample, (int, np.integer)) and oversample >= 1):
         raise ValueError(f"oversample must be a whole number >= 1, got {oversample}")
     blocked = check_windows(m.blocked(occupied_threshold), model.window_shape)
     draws = model.draws(blocked, seed, temperature)
     s = sample_windows(draws, model.embedding, blocked, n * oversample, n_points, max_attempts,
                        give_up_after=give_up_after, refine=refine)
     weights, fb = s.weights, 0
-    if len(weights) > n:
+    if oversample > 1 and len(weights) > n:
         shapes = model.embedding.evaluate(weights, n_points)  # (K, n_points, 2) cells
         keep = representative(list(shapes), n, seed=0 if seed is None else seed)
         # k-means may leave a centre without members: the first candidates not kept fill the set

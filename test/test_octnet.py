@@ -42,8 +42,9 @@ def test_oversample_keeps_representatives_of_more_valid_draws(tiny_model, synthe
         mid = t[:, t.shape[1] // 2]
         return np.linalg.norm(mid - mid.mean(0), axis=1).mean()
     assert spread(kept.trajectories) >= 0.8 * spread(many.trajectories)
-    with pytest.raises(ValueError, match="oversample"):
-        sample_map(tiny_model, env.map, 20, oversample=0)
+    for bad in (0, 2.5):
+        with pytest.raises(ValueError, match="oversample"):
+            sample_map(tiny_model, env.map, 20, oversample=bad)
 
 
 def test_oversample_fills_the_set_when_a_centre_has_no_members(tiny_model, synthetic_envs, monkeypatch):
