@@ -174,18 +174,16 @@ def sample_map(model: TrajectoryModel, m: OccupancyMap, n: int, n_points: int = 
     draws = model.draws(blocked, seed, temperature)
     s = sample_windows(draws, model.embedding, blocked, n * oversample, n_points, max_attempts,
                        give_up_after=give_up_after, refine=refine)
-    weights, fb = s.weights, 0
-    if oversample > 1 and len(weights) > n:
-        shapes = model.embedding.evaluate(weights, n_points)  # (K, n_points, 2) cells
-        keep = representative(list(shapes), n, seed=0 if seed is None else seed)
+    pts, fb = model.embedding.evaluate(s.weights, n_points), 0  # (K, n_points, 2) cells, the valid ones
+    if oversample > 1 and len(pts) > n:
+        keep = representative(list(pts), n, seed=0 if seed is None else seed)
         # k-means may leave a centre without members: the first candidates not kept fill the set
-        keep = np.sort(np.concatenate([keep, np.setdiff1d(np.arange(len(weights)), keep)[:n - len(keep)]]))
-        weights = weights[keep]
-    if len(weights) < n and fallback_draws > 0:
+        keep = np.sort(np.concatenate([keep, np.setdiff1d(np.arange(len(pts)), keep)[:n - len(keep)]]))
+        pts = pts[keep]
+    if len(pts) < n and fallback_draws > 0:
         w = draws(np.zeros(1, np.intp), fallback_draws)[0]
-        pick = np.argsort(overlap_fraction(model.embedding, w, blocked[0]), kind="stable")[:n - len(weights)]
-        weights, fb = np.concatenate([weights, w[pick]]), len(pick)
-    pts = model.embedding.evaluate(weights, n_points) if len(weights) else np.zeros((0, n_points, 2))
+        pick = np.argsort(overlap_fraction(model.embedding, w, blocked[0]), kind="stable")[:n - len(pts)]
+        pts, fb = np.concatenate([pts, model.embedding.evaluate(w[pick], n_points)]), len(pick)
     return Generation(m.grid_to_world(pts), s.attempts, s.n_valid, fb)
 
 

@@ -24,7 +24,6 @@ def test_fit_sample_valid_and_learns_the_corridors(tiny_model, synthetic_envs):
     assert np.array_equal(r.trajectories, same.trajectories)  # seeded
 
 
-
 def test_oversample_keeps_representatives_of_more_valid_draws(tiny_model, synthetic_envs):
     env = synthetic_envs[10]
     many = sample_map(tiny_model, env.map, 60, n_points=30, seed=3)  # the same draws, all 60 kept
@@ -52,6 +51,7 @@ def test_oversample_fills_the_set_when_a_centre_has_no_members(tiny_model, synth
     monkeypatch.setattr(methods, "representative", lambda paths, k, seed=0: np.arange(0, len(paths), 7)[:k - 3])
     kept = sample_map(tiny_model, synthetic_envs[10].map, 20, n_points=30, seed=3, oversample=3)
     assert kept.trajectories.shape == (20, 30, 2) and kept.fallback == 0
+
 
 def test_draws_are_seeded_per_window_batch(tiny_model, synthetic_envs):
     blocked = np.stack([e.map.blocked() for e in synthetic_envs[10:]])
