@@ -840,7 +840,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--phi-model", metavar="MODEL",
                    help="octnet, with --image-features: windows less like a reference than the training maps are "
                         "to one another (a real building's) are drawn by this model's network, an OCTNet without "
-                        "image features trained on the same maps (checked)")
+                        "image features trained on the same maps (checked), or a model with them and such a "
+                        "network (its phi network: the image network alone is trained again)")
     t.add_argument("--image-dropout", type=_image_dropout,
                    help="octnet, with --image-features: the share of maps trained on phi alone each step (so that "
                         "windows unlike every reference, read on phi alone, are trained for) (default 0)")

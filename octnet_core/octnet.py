@@ -8,6 +8,7 @@ The unconditional baseline is the same model with phi held constant (``condition
 from __future__ import annotations
 
 import copy
+import dataclasses
 import functools
 import time
 from dataclasses import dataclass, field
@@ -498,6 +499,21 @@ class OCTNet:
             sd = np.abs(weights_back(sd, choice, size, self.embedding, shift=False))
         return logp, mean, sd
 
+    def phi_part(self) -> "OCTNet":
+        """Return this gated model's phi network as a model of its own (the windows its gate turns away).
+
+        An OCTNet without image features over the same references, feature floor and target units, whose
+        network is this model's second one (shared, not copied); its ``info['command']`` is the command
+        this model records for it (``info['phi_model']``). So a gated file can serve as ``phi_model`` when
+        only the image network is trained again. ModelFileError for a model without a phi network.
+        """
+        if not isinstance(self.network, GatedMDN):
+            raise ModelFileError("only a model with image features and a phi network (a gated one) has a phi part")
+        info = {"command": self.info.get("phi_model"), "phi_part_of": self.info.get("command")}
+        return OCTNet(dataclasses.replace(self.config, image_features=0), self.reference_occupied,
+                      self.reference_ids, self.w_mean, self.w_std, self.network.unseen, info, self.feature_floor,
+                      self.w_basis)
+
     def save(self, path: str | Path) -> tuple[Path, Path]:
         """Write ``path.safetensors`` and ``path.json``."""
         arrays = {**module_arrays(self.network), "reference_occupied": np.packbits(self.reference_occupied, axis=-1),
@@ -652,7 +668,8 @@ def _check_phi_model(phi_model: "OCTNet", config: OCTNetConfig, ids: list[str], 
     ids tell; with it, also the floor and the target units.
     """
     if not isinstance(phi_model, OCTNet) or phi_model.config.image_features or not phi_model.config.conditional:
-        raise ModelFileError("the phi model must be a conditional OCTNet without image features")
+        raise ModelFileError("the phi model must be a conditional OCTNet without image features, or a gated one "
+                             "(its phi network)")
     c = phi_model.config
     if not same_layers(c.mdn, config.mdn):  # its dropout may differ: it acted in its own training only
         raise ModelFileError(f"the phi model's mixture differs: {c.mdn} against {config.mdn}")
@@ -698,13 +715,16 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
     ``phi_model``, with ``image_features``: a model without them, trained on the same maps (the
     same references, feature floor and target units: checked), whose network takes the windows
     the image gate turns away (image flag 0, :class:`~octnet_core.mdn.GatedMDN`); the network
-    trained here takes the others. Without it, ``image_dropout`` must be > 0 (one network reads both).
+    trained here takes the others; a gated model serves with its phi network (:meth:`OCTNet.phi_part`).
+    Without it, ``image_dropout`` must be > 0 (one network reads both).
     """
     if config.image_features and phi_model is None and not config.image_dropout > 0:
         raise ValueError("image_features needs a model for the windows the image gate turns away (phi_model) or "
                          "image_dropout > 0")
     if phi_model is not None and not config.image_features:
         raise ValueError("a phi_model is for image_features only")
+    if isinstance(phi_model, OCTNet) and isinstance(phi_model.network, GatedMDN):
+        phi_model = phi_model.phi_part()  # a gated model's phi network: train its image network again
     if not train_envs:
         raise DatasetError("no training environments")
     shapes = {e.map.shape for e in train_envs + (val_envs or [])}

@@ -65,7 +65,13 @@ def test_train_with_the_image_and_a_phi_model_for_the_other_windows(trained, dat
     assert main(same + ["--image-features", "8", "--phi-model", str(trained), "--out", str(out)]) == 0
     meta = json.loads(out.with_suffix(".json").read_text())
     assert meta["config"]["image_features"] == 8 and 0 < meta["image_gate"] <= 1 and "phi_model" in meta["info"]
-    assert any(k.startswith("net.unseen.") for k in load_file(str(out.with_suffix(".safetensors"))))
+    weights = load_file(str(out.with_suffix(".safetensors")))
+    assert any(k.startswith("net.unseen.") for k in weights)
+    again = tmp_path / "img_again"  # the image network alone trained again, beside the gated file's phi network
+    assert main(same + ["--image-features", "8", "--phi-model", str(out), "--lr", "0.001", "--out", str(again)]) == 0
+    kept = load_file(str(again.with_suffix(".safetensors")))
+    assert all(np.array_equal(kept[k], weights[k]) for k in weights if k.startswith("net.unseen."))
+    assert json.loads(again.with_suffix(".json").read_text())["info"]["phi_model"] == meta["info"]["phi_model"]
     capsys.readouterr()
     for extra, text in ((["--image-features", "8"], "--image-features needs --phi-model"),
                         (["--phi-model", str(trained)], "--phi-model is for --image-features"),

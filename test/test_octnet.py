@@ -270,6 +270,16 @@ def test_a_gated_model_reads_the_image_like_the_training_maps_and_phi_alone_else
     env = synthetic_envs[10]
     a, b = sample_map(model, env.map, 10, seed=5), sample_map(back, env.map, 10, seed=5)
     assert len(a.trajectories) and np.allclose(a.trajectories, b.trajectories)
+    # a gated model serves as the phi model with its phi network: its image network alone is trained again
+    part = back.phi_part()
+    assert part.network is back.network.unseen and not part.config.image_features and part.image_gate == 0
+    assert part.info["command"] == back.info.get("phi_model")
+    again = fit_octnet(synthetic_envs[:10], None, dataclasses.replace(cfg, epochs=1), progress=False,
+                       log=lambda _: None, phi_model=back)
+    kept, given = again.network.unseen.state_dict(), tiny_model.network.state_dict()
+    assert kept.keys() == given.keys() and all(torch.equal(kept[k], given[k]) for k in kept)
+    with pytest.raises(ModelFileError, match="gated"):
+        tiny_model.phi_part()
     # every map also turned (map_symmetries): the target units stay the maps' as given, so the phi model fits
     turned = fit_octnet(synthetic_envs[:10], None, dataclasses.replace(cfg, map_symmetries=True, epochs=1),
                         progress=False, log=lambda _: None, phi_model=tiny_model)
