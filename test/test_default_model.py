@@ -35,6 +35,9 @@ def test_shipped_default_model_loads_and_records_how_it_was_trained():
     assert isinstance(model.network, GatedMDN) and 0.9 < model.image_gate < 1
     assert info["phi_model"].startswith("octnet train ") and " --image-features" not in info["phi_model"]
     assert " --whiten" in info["phi_model"] and " --zoom 2 3 4" in info["phi_model"]
+    # the image network trained at Adam 3e-4 (1e-3 before) and drawn at temperature 0.35: both chosen on the
+    # development split, with the phi network of the previous default unchanged
+    assert model.config.lr == 3e-4 and " --lr 3e-4 " in info["command"] and model.config.temperature == 0.35
     # targets on the weights' principal axes: independent components vary a curve as trajectories vary
     assert model.config.whiten and " --whiten" in info["command"] and model.w_basis.shape == (20, 20)
     # corridors as wide as a real building's at the node's 0.25 m cells
