@@ -509,10 +509,9 @@ class OCTNet:
         """
         if not isinstance(self.network, GatedMDN):
             raise ModelFileError("only a model with image features and a phi network (a gated one) has a phi part")
-        info = {"command": self.info.get("phi_model"), "phi_part_of": self.info.get("command")}
         return OCTNet(dataclasses.replace(self.config, image_features=0), self.reference_occupied,
-                      self.reference_ids, self.w_mean, self.w_std, self.network.unseen, info, self.feature_floor,
-                      self.w_basis)
+                      self.reference_ids, self.w_mean, self.w_std, self.network.unseen,
+                      {"command": self.info.get("phi_model")}, self.feature_floor, self.w_basis)
 
     def save(self, path: str | Path) -> tuple[Path, Path]:
         """Write ``path.safetensors`` and ``path.json``."""

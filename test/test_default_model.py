@@ -69,9 +69,13 @@ def test_a_shipped_model_of_every_method_loads_and_was_trained_on_the_training_s
     split = sorted(ln for ln in (ROOT / "config/splits/occtraj120_train.txt").read_text().splitlines()
                    if ln and not ln.startswith("#"))
     for name in METHODS:
-        model = load_model(shipped_model_path(name))
+        path = shipped_model_path(name)
+        model = load_model(path)
         assert method_of(model) == name and model.window_shape == (40, 40)
         assert sorted(i for i in model.info["train_ids"] if "@" not in i and "#" not in i) == split, name
+        # the JSON names the weights file that ships beside it (a file put together elsewhere keeps its old name)
+        meta = json.loads(path.with_suffix(".json").read_text())
+        assert meta["weights_file"] == path.with_suffix(".safetensors").name, name
 
 
 def test_every_shipped_method_generates_on_the_example_map(tmp_path):
