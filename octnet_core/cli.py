@@ -85,6 +85,7 @@ def _float_where(ok: Callable[[float], bool], what: str) -> Callable[[str], floa
 
 _nonneg_float = _float_where(lambda v: v >= 0, "a number >= 0")
 _positive_float = _float_where(lambda v: v > 0, "a positive number")
+_ema_decay = _float_where(lambda v: 0 <= v < 1, "a number from 0 to below 1")  # OCTNetConfig.ema_decay's range
 _image_dropout = _float_where(lambda v: 0 <= v <= 0.9, "a number from 0 to 0.9")  # OCTNetConfig.image_dropout's range
 
 
@@ -106,7 +107,8 @@ SETTING_FLAGS = {"steps": "--steps", "per_map": "--nearest-per-map", "epochs": "
                  "dropout": "--dropout",
                  "n_basis": "--basis", "ridge": "--ridge", "augment": "--augment",
                  "maps_per_batch": "--maps-per-batch", "trajectories_per_map": "--trajectories-per-map",
-                 "lr": "--lr", "weight_decay": "--weight-decay", "bn_eps": "--bn-eps", "bn_momentum": "--bn-momentum",
+                 "lr": "--lr", "weight_decay": "--weight-decay", "ema_decay": "--ema-decay",
+                 "bn_eps": "--bn-eps", "bn_momentum": "--bn-momentum",
                  "bn_recalibrate": "--no-bn-recalibrate", "scale_floor": "--scale-floor",
                  "temperature": "--temperature", "seed": "--seed",
                  "exclude_self": "--exclude-self", "feature_floor_quantile": "--feature-floor-quantile",
@@ -853,6 +855,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"trajectories drawn per map and step (octnet: 0 = all of the map's) {d}")
     t.add_argument("--lr", type=_positive_float, help="learning rate (default: octnet 1e-3, gan 1e-4, cvae 1e-3)")
     t.add_argument("--weight-decay", type=float, help=f"octnet: Adam weight decay {d}")
+    t.add_argument("--ema-decay", type=_ema_decay,
+                   help="octnet: keep the moving average of the weights over the steps, with this decay per step "
+                        "(0.999: about the last 1,000 steps; 0: the last weights) (default 0)")
     t.add_argument("--feature-noise", type=_nonneg_float,
                    help=f"octnet: std of Gaussian noise added to phi at every training step (S_H units; 0: off) {d}")
     t.add_argument("--target-noise", type=_nonneg_float,

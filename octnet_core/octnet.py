@@ -49,6 +49,9 @@ class OCTNetConfig:
     trajectories_per_map: int = 16  # per map and step, drawn at random with replacement; 0: all of them
     lr: float = 1e-3
     weight_decay: float = 0.0
+    # the network kept is an exponential moving average of the weights over the steps (Polyak averaging), with
+    # this decay per step (0.999: about the last 1,000 steps); 0: the last step's weights
+    ema_decay: float = 0.0
     bn_recalibrate: bool = True  # recompute BatchNorm statistics over the training maps each epoch
     temperature: float = 1.0  # default sampling temperature (multiplies component scales)
     mixture_temperature: float = 1.0  # default temperature of the mixture weights (divides logits)
@@ -119,6 +122,8 @@ class OCTNetConfig:
             raise ValueError(f"zoom_weight must be in (0, {MAX_ZOOM_WEIGHT:g}], got {self.zoom_weight}")
         if not 0.0 <= self.feature_floor_quantile <= 1.0:
             raise ValueError(f"feature_floor_quantile must be in [0, 1], got {self.feature_floor_quantile}")
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise ValueError(f"ema_decay must be in [0, 1), got {self.ema_decay}")
         if self.trajectories_per_map < 0 or self.weight_decay < 0:
             raise ValueError("trajectories_per_map and weight_decay must be >= 0")
         for name in ("feature_noise", "target_noise"):
@@ -804,6 +809,11 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
         dropped[:, -pixels] = 0.0
         without_image = torch.cat([phi, dropped])
     opt = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    # the network kept: the trained one, or the moving average of its weights (BatchNorm statistics averaged
+    # too, then recomputed each epoch with bn_recalibrate)
+    ema = None if not config.ema_decay else torch.optim.swa_utils.AveragedModel(
+        net, multi_avg_fn=torch.optim.swa_utils.get_ema_multi_avg_fn(config.ema_decay), use_buffers=True)
+    kept = net if ema is None else ema.module
     batches = MapBatches(owner, len(every))
     # scene windows and windows of maps drawn larger: a share of each per pass, drawn anew each pass
     shares = [(np.flatnonzero([bool(scene_of(e.id)) for e in envs]), config.scene_weight),
@@ -842,16 +852,20 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
         if config.target_noise > 0:
             y = y + config.target_noise * torch.randn_like(y)
         loss = net.nll(x, y, torch.from_numpy(local))
-        return {"train_nll": gradient_step(loss, opt, net.parameters(), sched)}
+        out = {"train_nll": gradient_step(loss, opt, net.parameters(), sched)}
+        if ema is not None:
+            ema.update_parameters(net)
+        return out
 
     def evaluate() -> dict[str, float]:  # end of an epoch
         if config.bn_recalibrate:  # over every version of every training map (and as many without the image
-            _recalibrate_batchnorm(net, without_image)  # as image_dropout trains on)
+            _recalibrate_batchnorm(kept, without_image)  # as image_dropout trains on)
         net.eval()
+        kept.eval()
         if not val_envs:
             return {}
         with torch.no_grad():
-            return {"val_nll": float(net.nll(val_phi, val_z, val_owner))}
+            return {"val_nll": float(kept.nll(val_phi, val_z, val_owner))}
 
     def model(history: list[dict]) -> OCTNet:
         info = {"train_ids": [e.id for e in train_envs], "val_ids": [e.id for e in val_envs or []],
@@ -859,7 +873,7 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
                 "train_seconds": time.perf_counter() - t0, "torch": torch.__version__}
         if phi_model is not None:
             info["phi_model"] = phi_model.info.get("command") or "a model without image features"
-        out = net if unseen is None else GatedMDN(net, unseen)
+        out = kept if unseen is None else GatedMDN(kept, unseen)
         return OCTNet(config, ref_occ, [e.id for e in envs], w_mean, w_std, out, info, floor, basis, gate)
 
     save = (lambda history: model(history).save(checkpoint)) if checkpoint else None

@@ -394,3 +394,28 @@ def test_noise_regularisation_changes_training_only_when_on(synthetic_envs):
     for name in ("feature_noise", "target_noise"):
         with pytest.raises(ValueError, match=name):
             OCTNetConfig(**{name: -0.1})
+
+
+def test_moving_average_of_the_weights_is_kept_only_when_on(synthetic_envs, tmp_path):
+    cfg = OCTNetConfig(mdn=MDNConfig(n_components=2, width=16, depth=1), epochs=3, maps_per_batch=4, seed=3)
+
+    def fit(c: OCTNetConfig) -> OCTNet:
+        return fit_octnet(synthetic_envs[:6], synthetic_envs[10:], c, progress=False, log=lambda _: None)
+
+    plain, nearly = fit(cfg), fit(dataclasses.replace(cfg, ema_decay=1e-9))  # an average of the last step alone
+    averaged = fit(dataclasses.replace(cfg, ema_decay=0.9))
+    for (k, v), u, w in zip(plain.network.state_dict().items(), nearly.network.state_dict().values(),
+                            averaged.network.state_dict().values()):
+        assert torch.allclose(v, u, atol=1e-5), k
+    assert any(not torch.allclose(v, w, atol=1e-4) for (k, v), w in zip(plain.network.state_dict().items(),
+                                                                         averaged.network.state_dict().values())
+               if v.is_floating_point() and "running" not in k)  # the average is another network
+    # the held-out NLL recorded is the kept network's, and the file keeps the decay and the network
+    assert averaged.info["history"][-1]["val_nll"] != plain.info["history"][-1]["val_nll"]
+    averaged.save(tmp_path / "ema")
+    back = load_model(tmp_path / "ema")
+    assert back.config.ema_decay == 0.9
+    blocked = synthetic_envs[-1].map.occupied()[None]
+    assert np.allclose(back.draws(blocked, 0).fn(np.arange(1), 5), averaged.draws(blocked, 0).fn(np.arange(1), 5))
+    with pytest.raises(ValueError, match="ema_decay"):
+        OCTNetConfig(ema_decay=1.0)
