@@ -175,8 +175,12 @@ def cmd_train(args) -> int:
     log = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr))
     train = load_environments(args.dataset, ids) if args.dataset else []
     val = load_environments(args.dataset, val_ids) if val_ids else None
+    zoom_seed = config.seed if args.zoom_seed is None else args.zoom_seed
+    if args.zoom_seed is not None and not args.zoom:
+        print("octnet: warning: --zoom-seed picks the --zoom windows, and there are none without --zoom",
+              file=sys.stderr)
     if args.zoom:
-        train += _zoomed_environments(args.zoom, config.seed, train, log, args.zoom_windows)
+        train += _zoomed_environments(args.zoom, zoom_seed, train, log, args.zoom_windows)
     train += _scene_environments(args, train[0].map.shape if train else (40, 40), log)
     progress = not args.quiet and sys.stderr.isatty()
     extra = {}
@@ -188,7 +192,7 @@ def cmd_train(args) -> int:
                                checkpoint=args.out if args.checkpoint else None, **extra)
     model.info["method"] = method
     if args.zoom:
-        model.info["zoom"] = {"factors": args.zoom, "seed": config.seed, "windows_per_map": args.zoom_windows}
+        model.info["zoom"] = {"factors": args.zoom, "seed": zoom_seed, "windows_per_map": args.zoom_windows}
     if args.scene:
         model.info["scenes"] = [{"map": m, "tracks": t, "split": args.scene_split, "cell_size": args.scene_cell_size}
                                 for m, t in args.scene]
@@ -711,6 +715,34 @@ def _plot_comparison(args) -> int:
     return 0
 
 
+def cmd_ensemble(args) -> int:
+    """Write one OCTNet model whose mixture is the equal-weight mixture of the models given."""
+    from .methods import load_model
+    from .octnet import OCTNet
+    from .persistence import model_paths
+
+    check_output(model_paths(args.out)[1], "--out")
+    models = [load_model(p) for p in args.models]
+    for p, m in zip(args.models, models):
+        if not isinstance(m, OCTNet) or not m.config.conditional:
+            raise OctnetError(f"{p}: an ensemble is of OCTNet models (octnet-normal, octnet-laplace), "
+                              f"not {m.method}")
+    info = {"command": " ".join(["octnet"] + sys.argv[1:]) if sys.argv[0].endswith("octnet") else None,
+            "members": [str(p) for p in args.models]}
+    if args.temperature is not None:
+        info["temperature"] = args.temperature
+    try:
+        model = OCTNet.ensemble(models, info)
+    except ValueError as e:
+        raise OctnetError(str(e)) from None
+    if args.temperature is not None:
+        model.config = dataclasses.replace(model.config, temperature=args.temperature)
+    st, js = model.save(args.out)
+    print(f"{model.method}: an ensemble of {len(models)} models ({model.n_components} components); wrote {js} "
+          f"and {st}")
+    return 0
+
+
 def cmd_plot(args) -> int:
     from .maps import read_map
     from .plotting import plot_map
@@ -777,6 +809,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "open spaces as wide as a real building's at the node's cell size")
     t.add_argument("--zoom-windows", type=_positive_int, default=1, metavar="N",
                    help="with --zoom: N windows of every map drawn larger, each at its own factor (default 1)")
+    t.add_argument("--zoom-seed", type=int, metavar="S",
+                   help="with --zoom: the seed that picks the windows and their factors (default: --seed), so that "
+                        "trainings of other --seed share one set of references (members of an ensemble)")
     t.add_argument("--val-ids", help="file of validation map ids (validation NLL per epoch; never trained on)")
     t.add_argument("--method", choices=TRAINABLE,
                    help="what to train (default: octnet-normal, or octnet-DIST with --dist)")
@@ -1006,6 +1041,17 @@ def build_parser() -> argparse.ArgumentParser:
     ec.add_argument("--json", help="also write the figures as JSON")
     completion_flags(ec)
     ec.set_defaults(func=cmd_evaluate_completions)
+
+    en = sub.add_parser("ensemble", formatter_class=fmt, help="join OCTNet trainings into one model (a deep ensemble)",
+                        description="Write one OCTNet model whose mixture is the equal-weight mixture of the models "
+                                    "given: trainings of one recipe on the same references ('octnet train --seed S "
+                                    "--zoom-seed Z' with one Z), checked. Their image networks (all networks, for "
+                                    "models without an image) are joined; a phi network they share serves once.")
+    en.add_argument("models", nargs="+", metavar="MODEL", help="model files (path with or without .json), two or more")
+    en.add_argument("--temperature", type=_positive_float,
+                    help="the ensemble's sampling temperature (default: the first model's)")
+    en.add_argument("--out", required=True, help="output path (writes OUT.safetensors and OUT.json)")
+    en.set_defaults(func=cmd_ensemble)
 
     pl = sub.add_parser("plot", help="draw generated trajectories on their map", formatter_class=fmt,
                         description="Draw trajectories from an 'octnet generate' JSON on a map.")

@@ -159,7 +159,7 @@ class MDN(nn.Module):
     @torch.no_grad()
     def draw(self, params: tuple[torch.Tensor, ...], n: int,
              generator: torch.Generator | None = None, temperature: float = 1.0,
-             mixture_temperature: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
+             mixture_temperature: float = 1.0, stratified: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
         """Draw weights from the mixtures.
 
         ``n`` draws for each row of the mixture parameters ``self(phi)`` (computed once, so
@@ -168,11 +168,16 @@ class MDN(nn.Module):
         ``temperature`` multiplies the component scales; ``mixture_temperature`` divides the mixture
         logits (> 1 flattens the weights towards uniform, spreading draws over more components).
         Both 1: exact draws from the model. Draws use the explicit generator: a seed reproduces them.
+        ``stratified``: the components by :func:`stratified_components` (each draw still from the
+        mixture; every prefix of a row's draws spread over the components as their weights say).
         """
         logits, mu, scale = params[:3]
         b, q, d = mu.shape
         probs = torch.softmax(logits / mixture_temperature, -1)
-        comp = torch.multinomial(probs, n, replacement=True, generator=generator)  # (B, n)
+        if stratified:
+            comp = stratified_components(probs, n, generator)
+        else:
+            comp = torch.multinomial(probs, n, replacement=True, generator=generator)  # (B, n)
         idx = comp[..., None].expand(b, n, d)
         m = torch.gather(mu, 1, idx)
         s = torch.gather(scale, 1, idx) * temperature
@@ -188,6 +193,35 @@ class MDN(nn.Module):
             z = torch.randn((b, n, f.shape[-1]), generator=generator, dtype=m.dtype)
             w = w + temperature * (f @ z[..., None])[..., 0]
         return w, comp
+
+
+def radical_inverse(n: int) -> torch.Tensor:
+    """Return the first ``n`` points of the base-2 van der Corput sequence ``(n,)`` float64 in [0, 1).
+
+    Point j is j's binary digits mirrored about the point (1 -> 0.5, 2 -> 0.25, 3 -> 0.75, ...):
+    every prefix of the sequence is spread evenly over [0, 1).
+    """
+    j = torch.arange(n, dtype=torch.int64)
+    bits = torch.arange(max(1, int(n - 1).bit_length()), dtype=torch.int64)
+    return (((j[:, None] >> bits) & 1).double() * 0.5 ** (bits + 1).double()).sum(-1)
+
+
+def stratified_components(probs: torch.Tensor, n: int, generator: torch.Generator | None = None) -> torch.Tensor:
+    """Choose ``n`` components per row of mixture weights ``probs`` ``(B, Q)`` -> ``(B, n)`` indices.
+
+    Randomised quasi-Monte Carlo: draw j takes the component whose share of the cumulative
+    weights holds ``(u + v_j) mod 1``, with v the van der Corput sequence (:func:`radical_inverse`)
+    and u one uniform per row. Each draw alone is a draw from ``probs`` (``(u + v_j) mod 1`` is
+    uniform), but the first k draws of a row fall on component q ``k * probs[q]`` times to within
+    about log2(k) (the sequence's discrepancy), for every k: a component of weight 0.05 is missed
+    by 20 draws 15 % of the time, against ``0.95 ** 20`` = 36 % for independent draws
+    (``torch.multinomial``).
+    """
+    b, q = probs.shape
+    u = torch.rand((b, 1), generator=generator, dtype=torch.float64)
+    at = torch.remainder(u + radical_inverse(n)[None], 1.0)  # (B, n) in [0, 1)
+    cdf = torch.cumsum(probs.double(), -1)
+    return torch.searchsorted(cdf, at, right=True).clamp(max=q - 1)
 
 
 def low_rank_log_prob(params: tuple[torch.Tensor, ...], w: torch.Tensor, owner: torch.Tensor | None = None
@@ -219,6 +253,42 @@ def same_layers(a: MDNConfig, b: MDNConfig) -> bool:
     return replace(a, dropout=0.0) == replace(b, dropout=0.0)
 
 
+class EnsembleMDN(nn.Module):
+    """Networks of one architecture trained apart (other seeds), as one mixture of all their components.
+
+    A deep ensemble (Lakshminarayanan et al. 2017) of mixture density networks is again a mixture:
+    the members' mixtures with equal weights, ``(1 / E) sum_e p_e(w | phi)``, so its outputs are the
+    members' components side by side, ``(B, E * Q, ...)``, each member's logits normalised and
+    shifted by ``-log E``. Every user of a network's parameters (the draws, the symmetry average,
+    the NLL, the completions' mixtures) takes it as it takes one network with E * Q components.
+    """
+
+    def __init__(self, members: list[MDN]):
+        super().__init__()
+        if len(members) < 2:
+            raise ValueError(f"an ensemble needs at least two networks, got {len(members)}")
+        first = members[0]
+        for m in members[1:]:
+            if not same_layers(m.config, first.config) or (m.in_dim, m.out_dim, m.pixels, m.image_shape) != (
+                    first.in_dim, first.out_dim, first.pixels, first.image_shape):
+                raise ValueError("the members of an ensemble must have one architecture, inputs and outputs")
+        self.members = nn.ModuleList(members)
+        self.config, self.in_dim, self.out_dim = first.config, first.in_dim, first.out_dim
+        self.pixels, self.image_shape, self.image = first.pixels, first.image_shape, first.image
+        self.copies = len(members)  # of a single network's components
+
+    def forward(self, phi: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """As :meth:`MDN.forward`, with the members' E * Q components (each member's Q together)."""
+        outs = [m(phi) for m in self.members]
+        logits = torch.cat([torch.log_softmax(o[0], -1) for o in outs], 1) - math.log(len(outs))
+        return (logits, *(torch.cat([o[i] for o in outs], 1) for i in range(1, len(outs[0]))))
+
+    mixture = MDN.mixture
+    marginal_scale = staticmethod(MDN.marginal_scale)
+    nll = MDN.nll
+    draw = MDN.draw
+
+
 class GatedMDN(nn.Module):
     """Two networks behind one input: ``seen`` reads phi and the window's cells, ``unseen`` phi alone.
 
@@ -241,6 +311,9 @@ class GatedMDN(nn.Module):
                              f"{seen.out_dim} from {seen.in_dim - seen.pixels}")
         self.seen, self.unseen = seen, unseen
         self.config, self.in_dim, self.out_dim, self.pixels = seen.config, seen.in_dim, seen.out_dim, seen.pixels
+        # an ensemble of seen networks has E x the components: the unseen one's, repeated E times, are the same
+        # mixture (softmax of logits repeated E times gives each copy 1 / E of its weight)
+        self.copies = getattr(seen, "copies", 1) // getattr(unseen, "copies", 1)
 
     def forward(self, phi: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """As :meth:`MDN.forward`, each row from the network its image flag picks."""
@@ -248,12 +321,18 @@ class GatedMDN(nn.Module):
         if bool(use.all()):
             return self.seen(phi)
         if not bool(use.any()):
-            return self.unseen(phi[:, :-self.pixels])
-        a, b = self.seen(phi[use]), self.unseen(phi[~use, :-self.pixels])
+            return self._unseen(phi[:, :-self.pixels])
+        a, b = self.seen(phi[use]), self._unseen(phi[~use, :-self.pixels])
         out = tuple(torch.empty((len(phi), *t.shape[1:]), dtype=t.dtype) for t in a)
         for o, x, y in zip(out, a, b):
             o[use], o[~use] = x, y
         return out
+
+    def _unseen(self, phi: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        out = self.unseen(phi)
+        if self.copies == 1:
+            return out
+        return tuple(t.repeat(1, self.copies, *([1] * (t.dim() - 2))) for t in out)
 
     def mixture(self, *args, **kwargs) -> MixtureSameFamily:
         return self.seen.mixture(*args, **kwargs)

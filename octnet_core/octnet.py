@@ -22,7 +22,7 @@ from .embedding import RBFEmbedding
 from .errors import DatasetError, ModelFileError
 from .features import HausdorffEncoder, feature_blocks
 from .interface import Draws, check_windows, torch_generator
-from .mdn import MDN, GatedMDN, MDNConfig, same_layers
+from .mdn import MDN, EnsembleMDN, GatedMDN, MDNConfig, same_layers
 from .persistence import ModelFile, module_arrays, write_model
 from .scenes import is_zoomed, scene_of
 from .symmetry import chosen_windows, encode_versions, weights_back
@@ -55,6 +55,9 @@ class OCTNetConfig:
     bn_recalibrate: bool = True  # recompute BatchNorm statistics over the training maps each epoch
     temperature: float = 1.0  # default sampling temperature (multiplies component scales)
     mixture_temperature: float = 1.0  # default temperature of the mixture weights (divides logits)
+    # draws choose their mixture components by randomised quasi-Monte Carlo (mdn.stratified_components: every
+    # prefix of a window's draws spread over the components as their weights say); False: independently
+    stratified_components: bool = False
     seed: int = 0
     conditional: bool = True  # False: phi is a constant (the unconditional baseline)
     exclude_self: bool = False  # train on each map's similarities to the *other* references (measured worse)
@@ -210,7 +213,9 @@ class OCTNet:
     reference_ids: list[str]
     w_mean: np.ndarray  # (2M,) cells
     w_std: np.ndarray  # (2M,) cells
-    network: MDN | GatedMDN  # gated with image_features and a second network for windows unlike every reference
+    # gated with image_features and a second network for windows unlike every reference; an EnsembleMDN (the
+    # gated one's image network, or the whole network) for networks trained apart on these references
+    network: MDN | GatedMDN | EnsembleMDN
     info: dict = field(default_factory=dict)  # training record: ids, times, losses
     feature_floor: float = 0.0  # the largest entry of phi is lifted to at least this (0: never)
     # (M, M) with ``whiten``: a coordinate's weights are ``w_x = w_mean_x + z_x @ w_basis`` (y alike), rows
@@ -283,6 +288,11 @@ class OCTNet:
         return len(self.reference_ids)
 
     @property
+    def n_components(self) -> int:
+        """Components of the network's mixtures: ``mdn.n_components`` times its ensemble's members (if any)."""
+        return self.config.mdn.n_components * getattr(self.network, "copies", 1)
+
+    @property
     def in_dim(self) -> int:
         """The network's input size.
 
@@ -343,7 +353,8 @@ class OCTNet:
         size = self.window_shape[0]
 
         def sample(p: tuple, b: int, turn: np.ndarray | None = None) -> np.ndarray:  # (rows, b, 2M) cells
-            z, _ = self.network.draw(p, b, generator=gen, temperature=temp, mixture_temperature=mix)
+            z, _ = self.network.draw(p, b, generator=gen, temperature=temp, mixture_temperature=mix,
+                                     stratified=self.config.stratified_components)
             w = self.units.to_cells(z.double().numpy())
             return w if turn is None else weights_back(w, turn, size, self.embedding)  # turned back
 
@@ -397,7 +408,7 @@ class OCTNet:
         logits come scaled by the mixture temperature, so that the draw's division restores them.
         """
         v, k, _ = versions.shape
-        q, d = self.config.mdn.n_components, 2 * self.config.n_basis
+        q, d = self.n_components, 2 * self.config.n_basis
         size, mix = self.window_shape[0], self.config.mixture_temperature
         best = versions[..., :self.n_references].max(axis=2).astype(np.float64) + 1e-12  # (8, K)
         log_alpha = power * np.log(best)
@@ -518,6 +529,44 @@ class OCTNet:
                       self.reference_ids, self.w_mean, self.w_std, self.network.unseen,
                       {"command": self.info.get("phi_model")}, self.feature_floor, self.w_basis)
 
+    @classmethod
+    def ensemble(cls, models: list["OCTNet"], info: dict | None = None) -> "OCTNet":
+        """Return one model whose mixture is the equal-weight mixture of ``models``' (a deep ensemble).
+
+        The models must be trainings of one recipe on the same references (``octnet train --seed``
+        with one ``--zoom-seed``): the same config but for the seed, references, feature floor,
+        image gate and target units (ValueError naming what differs). Their networks become one
+        :class:`~octnet_core.mdn.EnsembleMDN`; of gated models, their image networks do, and their
+        phi networks too unless all are the same arrays (then that one network serves). The
+        networks are shared, not copied. The config (temperatures, search) is the first model's.
+        """
+        if len(models) < 2:
+            raise ValueError(f"an ensemble needs at least two models, got {len(models)}")
+        first = models[0]
+        for k, m in enumerate(models[1:], 1):
+            same = {"config": dataclasses.replace(m.config, seed=first.config.seed) == first.config,
+                    "references": m.reference_ids == first.reference_ids
+                    and np.array_equal(m.reference_occupied, first.reference_occupied),
+                    "feature floor": m.feature_floor == first.feature_floor,
+                    "image gate": m.image_gate == first.image_gate,
+                    "target units": np.array_equal(m.w_mean, first.w_mean) and np.array_equal(m.w_std, first.w_std)
+                    and (m.w_basis is None) == (first.w_basis is None)
+                    and (m.w_basis is None or np.array_equal(m.w_basis, first.w_basis)),
+                    "network kind": type(m.network) is type(first.network) and isinstance(m.network, (MDN, GatedMDN))}
+            if not all(same.values()):
+                raise ValueError(f"model {k + 1} is not a training of model 1's recipe on its references: its "
+                                 f"{', '.join(n for n, v in same.items() if not v)} differ")
+        if isinstance(first.network, GatedMDN):
+            unseen = [m.network.unseen for m in models]
+            one = all(all(torch.equal(a, b) for a, b in zip(u.state_dict().values(), unseen[0].state_dict().values()))
+                      for u in unseen[1:])
+            net = GatedMDN(EnsembleMDN([m.network.seen for m in models]), unseen[0] if one else EnsembleMDN(unseen))
+        else:
+            net = EnsembleMDN([m.network for m in models])
+        record = {"ensemble_of": [m.info.get("command") for m in models], **(info or {})}
+        return cls(first.config, first.reference_occupied, first.reference_ids, first.w_mean, first.w_std, net,
+                   record, first.feature_floor, first.w_basis, first.image_gate)
+
     def save(self, path: str | Path) -> tuple[Path, Path]:
         """Write ``path.safetensors`` and ``path.json``."""
         arrays = {**module_arrays(self.network), "reference_occupied": np.packbits(self.reference_occupied, axis=-1),
@@ -538,9 +587,16 @@ class OCTNet:
         ref = np.unpackbits(packed, axis=-1)[..., :w].astype(bool)
         pixels = 1 + h * w if config.image_features else 0  # the image flag and the cells
         n_phi = len(ids) * feature_blocks(config.feature_regions)
-        net = MDN(config.mdn, n_phi + pixels, d, (h, w), config.image_features)
+
+        def network(prefix: str, n_in: int, image: int) -> MDN | EnsembleMDN:  # one network, or an ensemble's
+            members = {int(k[len(prefix):].split(".")[0]) for k in f.arrays if k.startswith(prefix)}
+            one = lambda: MDN(config.mdn, n_in, d, (h, w), image)  # noqa: E731
+            return EnsembleMDN([one() for _ in range(max(members) + 1)]) if members else one()
+
+        net = network("net.members.", n_phi + pixels, config.image_features)
         if config.image_features and any(k.startswith("net.unseen.") for k in f.arrays):
-            net = GatedMDN(net, MDN(config.mdn, n_phi, d))
+            net = GatedMDN(network("net.seen.members.", n_phi + pixels, config.image_features),
+                           network("net.unseen.members.", n_phi, 0))
         f.load_state(net)
         floor = float(f.field("feature_floor", (int, float))) if "feature_floor" in f.meta else 0.0
         if not 0.0 <= floor <= 1.0:

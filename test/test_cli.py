@@ -84,6 +84,33 @@ def test_train_with_the_image_and_a_phi_model_for_the_other_windows(trained, dat
         assert text in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
 
 
+def test_ensemble_joins_trainings_of_other_seeds_into_one_model(trained, dataset, tmp_path, capsys):
+    same = ["train", "--dataset", str(dataset), "--ids", str(dataset / "train.txt"), "--dist", "laplace",
+            "--components", "3", "--width", "64", "--depth", "1", "--maps-per-batch", "4", "--lr", "0.003",
+            "--epochs", "2", "--trajectories-per-map", "0", "--hausdorff-length-scale", "40", "--quiet"]  # trained's
+    a, b, out = tmp_path / "a", tmp_path / "b", tmp_path / "ens"
+    for path, seed in ((a, "1"), (b, "2")):
+        assert main(same + ["--image-features", "8", "--phi-model", str(trained), "--seed", seed,
+                            "--out", str(path)]) == 0
+    capsys.readouterr()
+    assert main(["ensemble", str(a), str(b), "--temperature", "0.4", "--out", str(out)]) == 0
+    assert "ensemble of 2 models (6 components)" in capsys.readouterr().out
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["config"]["temperature"] == 0.4 and meta["info"]["members"] == [str(a), str(b)]
+    weights = load_file(str(out.with_suffix(".safetensors")))
+    assert any(k.startswith("net.seen.members.1.") for k in weights)  # two image networks
+    assert any(k.startswith("net.unseen.") for k in weights) and not any("unseen.members" in k for k in weights)
+    rc = main(["generate", "--model", str(out), "--dataset", str(dataset), "--ids", str(dataset / "gen.txt"),
+               "--num", "5", "--points", "12", "--out", str(tmp_path / "g.json")])
+    assert rc == 0 and capsys.readouterr()
+    for args, text in (([str(a), str(trained)], "network kind differ"),
+                       ([str(a)], "at least two models"),
+                       ([str(a), str(ROOT / "octnet_core/data/models/cvae")], "an ensemble is of OCTNet models")):
+        assert main(["ensemble", *args, "--out", str(tmp_path / "no")]) == 2
+        err = capsys.readouterr().err
+        assert text in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
 def test_generate_for_listed_dataset_maps_in_cells(trained, dataset, tmp_path, capsys):
     out = tmp_path / "g.json"
     rc = main(["generate", "--model", str(trained), "--dataset", str(dataset), "--ids", str(dataset / "gen.txt"),
@@ -406,3 +433,13 @@ def test_train_with_zoom_adds_one_larger_window_per_map_as_a_reference(dataset, 
     plain = [i for i in ids if "#" not in i]
     assert len(plain) == 10 and 0 < len(ids) - len(plain) <= 10
     assert all(i.split("#")[1][:2] in ("x2", "x3") for i in ids if "#" in i)
+    # --zoom-seed: trainings of other --seed on one set of windows (an ensemble's members)
+    picked = {}
+    for seed, zoom_seed in (("5", "0"), ("5", None)):
+        path = tmp_path / f"z{seed}_{zoom_seed}"
+        assert main(["train", "--method", "nearest-map", "--dataset", str(dataset), "--ids", str(dataset / "train.txt"),
+                     "--zoom", "2", "3", "--seed", seed, *(["--zoom-seed", zoom_seed] if zoom_seed else []),
+                     "--out", str(path), "--quiet"]) == 0
+        picked[zoom_seed] = load_model(path).reference_ids
+        assert json.loads(path.with_suffix(".json").read_text())["info"]["zoom"]["seed"] == int(zoom_seed or seed)
+    assert picked["0"] == ids and picked[None] != ids

@@ -3,7 +3,7 @@ import math
 import pytest
 import torch
 
-from octnet_core.mdn import MDN, MDNConfig
+from octnet_core.mdn import MDN, MDNConfig, radical_inverse, stratified_components
 
 
 def _net(dist, **kw):
@@ -116,3 +116,30 @@ def test_a_gated_network_takes_a_phi_network_of_other_dropout_only():
                                                                                            depth=1, dropout=0.25)):
         with pytest.raises(ValueError, match="mixture and outputs"):
             GatedMDN(seen, MDN(other, 6, 4))
+
+
+def test_stratified_components_are_mixture_draws_whose_every_prefix_follows_the_weights():
+    probs = torch.tensor([[0.5, 0.3, 0.15, 0.05], [0.05, 0.05, 0.1, 0.8]])
+    rows = probs.repeat(5000, 1)  # (10000, 4)
+    comp = stratified_components(rows, 40, torch.Generator().manual_seed(3))  # (10000, 40)
+    assert torch.equal(comp, stratified_components(rows, 40, torch.Generator().manual_seed(3)))  # seeded
+    for j in (0, 7, 39):  # each draw alone is a draw from its row's weights
+        for r in range(2):
+            freq = comp[r::2, j].bincount(minlength=4).double() / 5000
+            assert torch.allclose(freq, probs[r].double(), atol=0.025), (j, r, freq)
+    # every prefix k holds each component k * p times, to within the sequence's discrepancy
+    counts = torch.nn.functional.one_hot(comp, 4).cumsum(1).double()  # (10000, 40, 4)
+    k = torch.arange(1, 41, dtype=torch.float64)[None, :, None]
+    assert float((counts - k * rows.double()[:, None, :]).abs().max()) <= 3.0
+    iid = torch.multinomial(rows, 40, replacement=True, generator=torch.Generator().manual_seed(3))
+    iid_counts = torch.nn.functional.one_hot(iid, 4).cumsum(1).double()
+    assert float((iid_counts - k * rows.double()[:, None, :]).abs().max()) > 5.0  # independent draws do not
+    assert torch.equal(radical_inverse(4), torch.tensor([0.0, 0.5, 0.25, 0.75], dtype=torch.float64))
+    # through the network: its draws with the components so chosen, at their frequencies
+    net = _net("normal")
+    phi = torch.randn(1, 6)
+    with torch.no_grad():
+        weights = torch.softmax(net(phi)[0][0], -1)
+    w, c = net.draw(net(phi), 30000, torch.Generator().manual_seed(4), stratified=True)
+    assert w.shape[:2] == (1, 30000) and torch.isfinite(w).all()
+    assert torch.allclose(c[0].bincount(minlength=3).float() / 30000, weights, atol=1e-3)

@@ -419,3 +419,61 @@ def test_moving_average_of_the_weights_is_kept_only_when_on(synthetic_envs, tmp_
     assert np.allclose(back.draws(blocked, 0).fn(np.arange(1), 5), averaged.draws(blocked, 0).fn(np.arange(1), 5))
     with pytest.raises(ValueError, match="ema_decay"):
         OCTNetConfig(ema_decay=1.0)
+
+
+def test_an_ensemble_is_the_equal_mixture_of_its_members_and_round_trips(tiny_model, synthetic_envs, tmp_path):
+    from octnet_core.mdn import EnsembleMDN, GatedMDN
+
+    other = fit_octnet(synthetic_envs[:10], None, dataclasses.replace(tiny_model.config, seed=1), progress=False,
+                       log=lambda _: None)
+    ens = OCTNet.ensemble([tiny_model, other])
+    assert isinstance(ens.network, EnsembleMDN) and ens.n_components == 2 * tiny_model.n_components == 6
+    blocked = np.stack([e.map.occupied() for e in synthetic_envs[9:12]])
+    x = torch.from_numpy(tiny_model.features(blocked))
+    with torch.no_grad():
+        (la, ma, sa), (lb, mb, sb), (le, me, se) = tiny_model.network(x), other.network(x), ens.network(x)
+    assert torch.allclose(torch.softmax(le, -1), 0.5 * torch.cat([torch.softmax(la, -1), torch.softmax(lb, -1)], 1))
+    assert torch.equal(me, torch.cat([ma, mb], 1)) and torch.equal(se, torch.cat([sa, sb], 1))
+    w = torch.from_numpy(tiny_model.units.to_units(ens.draws(blocked[:1], 0).fn(np.zeros(1, np.intp), 1)[0]))
+    with torch.no_grad():  # the ensemble's density: the mean of the members' densities
+        pe, pa, pb = (float(torch.exp(-net.nll(x[:1], w.float(), torch.zeros(1, dtype=torch.long))))
+                      for net in (ens.network, tiny_model.network, other.network))
+    assert pe == pytest.approx(0.5 * (pa + pb), rel=1e-4) and pa != pytest.approx(pb, rel=1e-3)
+    ens.save(tmp_path / "e")
+    back = load_model(tmp_path / "e")
+    assert isinstance(back.network, EnsembleMDN) and back.n_components == 6
+    env = synthetic_envs[10]
+    a, b = sample_map(ens, env.map, 10, seed=5), sample_map(back, env.map, 10, seed=5)
+    assert len(a.trajectories) and np.allclose(a.trajectories, b.trajectories)
+    # the symmetry average and the completions' mixtures take its E x Q components
+    avg = dataclasses.replace(ens.config, symmetry_average=1.0)
+    back.config = avg
+    assert back.draws(blocked, 0).fn(np.arange(3), 5).shape == (3, 5, 2 * ens.config.n_basis)
+    assert back.mixture(blocked)[0].shape == (3, 6)
+    # gated members sharing their phi network: one phi network, repeated for the windows it takes
+    cfg = dataclasses.replace(tiny_model.config, image_features=16, epochs=3)
+    g0 = fit_octnet(synthetic_envs[:10], None, cfg, progress=False, log=lambda _: None, phi_model=tiny_model)
+    g1 = fit_octnet(synthetic_envs[:10], None, dataclasses.replace(cfg, seed=1), progress=False, log=lambda _: None,
+                    phi_model=tiny_model)
+    ge = OCTNet.ensemble([g0, g1])
+    assert isinstance(ge.network, GatedMDN) and isinstance(ge.network.seen, EnsembleMDN)
+    assert ge.network.unseen is g0.network.unseen and ge.n_components == 6
+    empty = np.zeros((1, 40, 40), bool)
+    empty[0, 0, 0] = True  # below the gate: drawn by the phi network alone
+    with torch.no_grad():
+        le, me, _ = ge.network(torch.from_numpy(ge.features(empty)))
+        lp, mp, _ = tiny_model.network(torch.from_numpy(tiny_model.features(empty)))
+    assert torch.allclose(torch.softmax(le, -1), 0.5 * torch.softmax(lp, -1).repeat(1, 2), atol=1e-6)
+    assert torch.equal(me, mp.repeat(1, 2, 1))
+    ge.save(tmp_path / "ge")
+    gb = load_model(tmp_path / "ge")
+    assert isinstance(gb.network.seen, EnsembleMDN) and not isinstance(gb.network.unseen, EnsembleMDN)
+    a, b = sample_map(ge, env.map, 10, seed=5), sample_map(gb, env.map, 10, seed=5)
+    assert len(a.trajectories) and np.allclose(a.trajectories, b.trajectories)
+    with pytest.raises(ValueError, match="references"):  # other training maps
+        OCTNet.ensemble([tiny_model, fit_octnet(synthetic_envs[:9], None, tiny_model.config, progress=False,
+                                                log=lambda _: None)])
+    with pytest.raises(ValueError, match="network kind"):
+        OCTNet.ensemble([tiny_model, g0])
+    with pytest.raises(ValueError, match="two"):
+        OCTNet.ensemble([tiny_model])
