@@ -534,17 +534,19 @@ class OCTNet:
         """Return one model whose mixture is the equal-weight mixture of ``models``' (a deep ensemble).
 
         The models must be trainings of one recipe on the same references (``octnet train --seed``
-        with one ``--zoom-seed``): the same config but for the seed, references, feature floor,
-        image gate and target units (ValueError naming what differs). Their networks become one
+        with one ``--zoom-seed``): the same config but for the seed and the sampling defaults
+        (``SAMPLING_FIELDS``), references, feature floor, image gate and target units (ValueError
+        naming what differs). Their networks become one
         :class:`~octnet_core.mdn.EnsembleMDN`; of gated models, their image networks do, and their
         phi networks too unless all are the same arrays (then that one network serves). The
-        networks are shared, not copied. The config (temperatures, search) is the first model's.
+        networks are shared, not copied. The config (its sampling defaults too) is the first model's.
         """
         if len(models) < 2:
             raise ValueError(f"an ensemble needs at least two models, got {len(models)}")
         first = models[0]
         for k, m in enumerate(models[1:], 1):
-            same = {"config": dataclasses.replace(m.config, seed=first.config.seed) == first.config,
+            sampling = {name: getattr(first.config, name) for name in ("seed",) + SAMPLING_FIELDS}
+            same = {"config": dataclasses.replace(m.config, **sampling) == first.config,
                     "references": m.reference_ids == first.reference_ids
                     and np.array_equal(m.reference_occupied, first.reference_occupied),
                     "feature floor": m.feature_floor == first.feature_floor,
@@ -563,7 +565,9 @@ class OCTNet:
             net = GatedMDN(EnsembleMDN([m.network.seen for m in models]), unseen[0] if one else EnsembleMDN(unseen))
         else:
             net = EnsembleMDN([m.network for m in models])
-        record = {"ensemble_of": [m.info.get("command") for m in models], **(info or {})}
+        # what the members share (their training maps; the phi network's command), then what made each
+        record = {k: first.info[k] for k in ("train_ids", "val_ids", "phi_model", "zoom") if k in first.info}
+        record.update(ensemble_of=[m.info.get("command") for m in models], **(info or {}))
         return cls(first.config, first.reference_occupied, first.reference_ids, first.w_mean, first.w_std, net,
                    record, first.feature_floor, first.w_basis, first.image_gate)
 
@@ -614,6 +618,11 @@ class OCTNet:
         if model.method != f.method:
             raise ModelFileError(f"{f.json_path}: method '{f.method}' but its config describes '{model.method}'")
         return model
+
+
+#: config fields that say how a trained network is drawn from, not how it was trained
+SAMPLING_FIELDS = ("temperature", "mixture_temperature", "stratified_components", "symmetry_search",
+                   "symmetry_average")
 
 
 def check_symmetry_average(power: float, rank: int) -> None:

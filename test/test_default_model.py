@@ -10,7 +10,7 @@ import numpy as np
 from conftest import ROOT
 from octnet_core.cli import main
 from octnet_core.maps import read_map
-from octnet_core.mdn import GatedMDN
+from octnet_core.mdn import EnsembleMDN, GatedMDN
 from octnet_core.methods import DEFAULT_METHOD, default_model_path, load_model, method_of
 
 
@@ -25,23 +25,32 @@ def test_shipped_default_model_loads_and_records_how_it_was_trained():
     split = [ln for ln in (ROOT / "config/splits/occtraj120_train.txt").read_text().splitlines()
              if ln and not ln.startswith("#")]
     assert sorted(occtraj) == sorted(split)
-    assert info["command"].startswith("octnet train ") and f" --method {DEFAULT_METHOD} " in info["command"]
+    # an ensemble of two trainings of one recipe on the same references (other --seed, one --zoom-seed)
+    assert info["command"].startswith("octnet ensemble ") and " --temperature 0.25 " in info["command"]
+    members = info["ensemble_of"]
+    assert len(members) == 2 and " --seed 1 --zoom-seed 0 " in members[1] and " --seed " not in members[0]
+    assert isinstance(model.network, GatedMDN) and isinstance(model.network.seen, EnsembleMDN)
+    assert len(model.network.seen.members) == 2 and model.n_components == 120
     assert DEFAULT_METHOD.startswith("octnet-")  # the mission's method is the default
-    # the search is off for windows drawn as the references are (chosen on the development split)
-    assert not model.config.symmetry_search and " --symmetry-search" not in info["command"]
-    # windows like the training maps read their image too; the others go to the phi-only network of the
-    # model named by --phi-model, trained by the same recipe without the image (its command recorded)
-    assert model.config.image_features == 128 and " --image-features 128 --phi-model " in info["command"]
-    assert isinstance(model.network, GatedMDN) and 0.9 < model.image_gate < 1
+    for command in members:
+        assert command.startswith("octnet train ") and f" --method {DEFAULT_METHOD} " in command
+        # the search is off for windows drawn as the references are (chosen on the development split)
+        assert " --symmetry-search" not in command
+        # windows like the training maps read their image too; the others go to the phi-only network of the
+        # model named by --phi-model, trained by the same recipe without the image (its command recorded)
+        assert " --image-features 128 --phi-model " in command
+        # the image networks trained at Adam 3e-4 (1e-3 before)
+        assert " --lr 3e-4 " in command
+        # targets on the weights' principal axes: independent components vary a curve as trajectories vary
+        assert " --whiten" in command and " --zoom 2 3 4" in command
+    assert not model.config.symmetry_search and model.config.image_features == 128 and 0.9 < model.image_gate < 1
     assert info["phi_model"].startswith("octnet train ") and " --image-features" not in info["phi_model"]
     assert " --whiten" in info["phi_model"] and " --zoom 2 3 4" in info["phi_model"]
-    # the image network trained at Adam 3e-4 (1e-3 before) and drawn at temperature 0.35: both chosen on the
-    # development split, with the phi network of the previous default unchanged
-    assert model.config.lr == 3e-4 and " --lr 3e-4 " in info["command"] and model.config.temperature == 0.35
-    # targets on the weights' principal axes: independent components vary a curve as trajectories vary
-    assert model.config.whiten and " --whiten" in info["command"] and model.w_basis.shape == (20, 20)
-    # corridors as wide as a real building's at the node's 0.25 m cells
-    assert info["zoom"]["factors"] == [2, 3, 4] and " --zoom 2 3 4" in info["command"]
+    # drawn at temperature 0.25 (chosen on the development split for the ensemble)
+    assert model.config.lr == 3e-4 and model.config.temperature == 0.25
+    assert model.config.whiten and model.w_basis.shape == (20, 20)
+    # corridors as wide as a real building's at the node's 0.25 m cells; both members on the same windows
+    assert info["zoom"]["factors"] == [2, 3, 4] and info["zoom"]["seed"] == 0
     zoomed = [i for i in info["train_ids"] if "#x" in i]
     assert len(zoomed) > 200 and {i.split("#")[0] for i in zoomed} <= set(occtraj)
 

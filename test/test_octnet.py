@@ -475,5 +475,9 @@ def test_an_ensemble_is_the_equal_mixture_of_its_members_and_round_trips(tiny_mo
                                                 log=lambda _: None)])
     with pytest.raises(ValueError, match="network kind"):
         OCTNet.ensemble([tiny_model, g0])
+    colder = dataclasses.replace(other.config, temperature=0.3, symmetry_average=1.0)  # sampling defaults may differ
+    assert OCTNet.ensemble([tiny_model, dataclasses.replace(other, config=colder)]).config == tiny_model.config
+    with pytest.raises(ValueError, match="config"):  # the recipe may not
+        OCTNet.ensemble([tiny_model, dataclasses.replace(other, config=dataclasses.replace(other.config, lr=1.0))])
     with pytest.raises(ValueError, match="two"):
         OCTNet.ensemble([tiny_model])
