@@ -313,7 +313,11 @@ class GatedMDN(nn.Module):
         self.config, self.in_dim, self.out_dim, self.pixels = seen.config, seen.in_dim, seen.out_dim, seen.pixels
         # an ensemble of seen networks has E x the components: the unseen one's, repeated E times, are the same
         # mixture (softmax of logits repeated E times gives each copy 1 / E of its weight)
-        self.copies = getattr(seen, "copies", 1) // getattr(unseen, "copies", 1)
+        seen_copies, unseen_copies = getattr(seen, "copies", 1), getattr(unseen, "copies", 1)
+        if seen_copies % unseen_copies:
+            raise ValueError(f"the seen network's {seen_copies} ensemble members cannot be matched by repeating the "
+                             f"unseen one's {unseen_copies}")
+        self.copies = seen_copies // unseen_copies
 
     def forward(self, phi: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """As :meth:`MDN.forward`, each row from the network its image flag picks."""

@@ -481,3 +481,5 @@ def test_an_ensemble_is_the_equal_mixture_of_its_members_and_round_trips(tiny_mo
         OCTNet.ensemble([tiny_model, dataclasses.replace(other, config=dataclasses.replace(other.config, lr=1.0))])
     with pytest.raises(ValueError, match="two"):
         OCTNet.ensemble([tiny_model])
+    with pytest.raises(ValueError, match="ensemble members"):  # one image network cannot match two phi networks
+        GatedMDN(g0.network.seen, EnsembleMDN([tiny_model.network, other.network]))
