@@ -729,8 +729,6 @@ def cmd_ensemble(args) -> int:
                               f"not {m.method}")
     info = {"command": " ".join(["octnet"] + sys.argv[1:]) if sys.argv[0].endswith("octnet") else None,
             "members": [str(p) for p in args.models]}
-    if args.temperature is not None:
-        info["temperature"] = args.temperature
     try:
         model = OCTNet.ensemble(models, info)
     except ValueError as e:

@@ -195,22 +195,12 @@ class MDN(nn.Module):
         return w, comp
 
 
-def radical_inverse(n: int) -> torch.Tensor:
-    """Return the first ``n`` points of the base-2 van der Corput sequence ``(n,)`` float64 in [0, 1).
-
-    Point j is j's binary digits mirrored about the point (1 -> 0.5, 2 -> 0.25, 3 -> 0.75, ...):
-    every prefix of the sequence is spread evenly over [0, 1).
-    """
-    j = torch.arange(n, dtype=torch.int64)
-    bits = torch.arange(max(1, int(n - 1).bit_length()), dtype=torch.int64)
-    return (((j[:, None] >> bits) & 1).double() * 0.5 ** (bits + 1).double()).sum(-1)
-
-
 def stratified_components(probs: torch.Tensor, n: int, generator: torch.Generator | None = None) -> torch.Tensor:
     """Choose ``n`` components per row of mixture weights ``probs`` ``(B, Q)`` -> ``(B, n)`` indices.
 
     Randomised quasi-Monte Carlo: draw j takes the component whose share of the cumulative
-    weights holds ``(u + v_j) mod 1``, with v the van der Corput sequence (:func:`radical_inverse`)
+    weights holds ``(u + v_j) mod 1``, with v the one-dimensional Sobol sequence (torch's
+    ``SobolEngine``, unscrambled: base-2 points whose every prefix is spread evenly over [0, 1))
     and u one uniform per row. Each draw alone is a draw from ``probs`` (``(u + v_j) mod 1`` is
     uniform), but the first k draws of a row fall on component q ``k * probs[q]`` times to within
     about log2(k) (the sequence's discrepancy), for every k: a component of weight 0.05 is missed
@@ -219,7 +209,8 @@ def stratified_components(probs: torch.Tensor, n: int, generator: torch.Generato
     """
     b, q = probs.shape
     u = torch.rand((b, 1), generator=generator, dtype=torch.float64)
-    at = torch.remainder(u + radical_inverse(n)[None], 1.0)  # (B, n) in [0, 1)
+    v = torch.quasirandom.SobolEngine(1).draw(n, dtype=torch.float64)[:, 0]  # (n,)
+    at = torch.remainder(u + v[None], 1.0)  # (B, n) in [0, 1)
     cdf = torch.cumsum(probs.double(), -1)
     return torch.searchsorted(cdf, at, right=True).clamp(max=q - 1)
 
@@ -267,6 +258,8 @@ class EnsembleMDN(nn.Module):
         super().__init__()
         if len(members) < 2:
             raise ValueError(f"an ensemble needs at least two networks, got {len(members)}")
+        if any(isinstance(m, EnsembleMDN) for m in members):
+            raise ValueError("an ensemble's members are single networks: give an ensemble's own members instead")
         first = members[0]
         for m in members[1:]:
             if not same_layers(m.config, first.config) or (m.in_dim, m.out_dim, m.pixels, m.image_shape) != (
@@ -317,7 +310,8 @@ class GatedMDN(nn.Module):
         if seen_copies % unseen_copies:
             raise ValueError(f"the seen network's {seen_copies} ensemble members cannot be matched by repeating the "
                              f"unseen one's {unseen_copies}")
-        self.copies = seen_copies // unseen_copies
+        self.copies = seen_copies  # the output's components: the seen network's, a multiple of Q
+        self._repeat = seen_copies // unseen_copies  # how often the unseen network's components are repeated
 
     def forward(self, phi: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """As :meth:`MDN.forward`, each row from the network its image flag picks."""
@@ -334,9 +328,9 @@ class GatedMDN(nn.Module):
 
     def _unseen(self, phi: torch.Tensor) -> tuple[torch.Tensor, ...]:
         out = self.unseen(phi)
-        if self.copies == 1:
+        if self._repeat == 1:
             return out
-        return tuple(t.repeat(1, self.copies, *([1] * (t.dim() - 2))) for t in out)
+        return tuple(t.repeat(1, self._repeat, *([1] * (t.dim() - 2))) for t in out)
 
     def mixture(self, *args, **kwargs) -> MixtureSameFamily:
         return self.seen.mixture(*args, **kwargs)

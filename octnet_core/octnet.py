@@ -533,8 +533,8 @@ class OCTNet:
     def ensemble(cls, models: list["OCTNet"], info: dict | None = None) -> "OCTNet":
         """Return one model whose mixture is the equal-weight mixture of ``models``' (a deep ensemble).
 
-        The models must be trainings of one recipe on the same references (``octnet train --seed``
-        with one ``--zoom-seed``): the same config but for the seed and the sampling defaults
+        The models must be single trainings (not ensembles) of one recipe on the same references
+        (``octnet train --seed`` with one ``--zoom-seed``): the same config but for the seed and the sampling defaults
         (``SAMPLING_FIELDS``), references, feature floor, image gate and target units (ValueError
         naming what differs). Their networks become one
         :class:`~octnet_core.mdn.EnsembleMDN`; of gated models, their image networks do, and their
@@ -554,7 +554,9 @@ class OCTNet:
                     "target units": np.array_equal(m.w_mean, first.w_mean) and np.array_equal(m.w_std, first.w_std)
                     and (m.w_basis is None) == (first.w_basis is None)
                     and (m.w_basis is None or np.array_equal(m.w_basis, first.w_basis)),
-                    "network kind": type(m.network) is type(first.network) and isinstance(m.network, (MDN, GatedMDN))}
+                    "network kind": type(m.network) is type(first.network) and isinstance(m.network, (MDN, GatedMDN))
+                    and not any(isinstance(getattr(x.network, "seen", None), EnsembleMDN) for x in (first, m))}
+            # (no ensemble of ensembles)
             if not all(same.values()):
                 raise ValueError(f"model {k + 1} is not a training of model 1's recipe on its references: its "
                                  f"{', '.join(n for n, v in same.items() if not v)} differ")

@@ -3,7 +3,7 @@ import math
 import pytest
 import torch
 
-from octnet_core.mdn import MDN, MDNConfig, radical_inverse, stratified_components
+from octnet_core.mdn import MDN, MDNConfig, stratified_components
 
 
 def _net(dist, **kw):
@@ -134,7 +134,6 @@ def test_stratified_components_are_mixture_draws_whose_every_prefix_follows_the_
     iid = torch.multinomial(rows, 40, replacement=True, generator=torch.Generator().manual_seed(3))
     iid_counts = torch.nn.functional.one_hot(iid, 4).cumsum(1).double()
     assert float((iid_counts - k * rows.double()[:, None, :]).abs().max()) > 5.0  # independent draws do not
-    assert torch.equal(radical_inverse(4), torch.tensor([0.0, 0.5, 0.25, 0.75], dtype=torch.float64))
     # through the network: its draws with the components so chosen, at their frequencies
     net = _net("normal")
     phi = torch.randn(1, 6)

@@ -481,5 +481,16 @@ def test_an_ensemble_is_the_equal_mixture_of_its_members_and_round_trips(tiny_mo
         OCTNet.ensemble([tiny_model, dataclasses.replace(other, config=dataclasses.replace(other.config, lr=1.0))])
     with pytest.raises(ValueError, match="two"):
         OCTNet.ensemble([tiny_model])
+    # gated members with phi networks of their own: both networks an ensemble, 2 x Q components throughout
+    g2 = fit_octnet(synthetic_envs[:10], None, dataclasses.replace(cfg, seed=2), progress=False, log=lambda _: None,
+                    phi_model=other)
+    both = OCTNet.ensemble([g0, g2])
+    assert isinstance(both.network.unseen, EnsembleMDN) and both.n_components == 6
+    both.config = dataclasses.replace(both.config, symmetry_average=1.0)
+    assert both.draws(np.concatenate([blocked, empty]), 0).fn(np.arange(4), 5).shape == (4, 5, 2 * cfg.n_basis)
+    with pytest.raises(ValueError, match="network kind"):  # no ensemble of ensembles
+        OCTNet.ensemble([ge, g2])
+    with pytest.raises(ValueError, match="single networks"):
+        EnsembleMDN([ens.network, tiny_model.network])
     with pytest.raises(ValueError, match="ensemble members"):  # one image network cannot match two phi networks
         GatedMDN(g0.network.seen, EnsembleMDN([tiny_model.network, other.network]))
