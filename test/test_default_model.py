@@ -25,12 +25,13 @@ def test_shipped_default_model_loads_and_records_how_it_was_trained():
     split = [ln for ln in (ROOT / "config/splits/occtraj120_train.txt").read_text().splitlines()
              if ln and not ln.startswith("#")]
     assert sorted(occtraj) == sorted(split)
-    # an ensemble of two trainings of one recipe on the same references (other --seed, one --zoom-seed)
+    # an ensemble of three trainings of one recipe on the same references (other --seed, one --zoom-seed)
     assert info["command"].startswith("octnet ensemble ") and " --temperature 0.25 " in info["command"]
     members = info["ensemble_of"]
-    assert len(members) == 2 and " --seed 1 --zoom-seed 0 " in members[1] and " --seed " not in members[0]
+    assert len(members) == 3 and " --seed " not in members[0]
+    assert " --seed 1 --zoom-seed 0 " in members[1] and " --seed 2 --zoom-seed 0 " in members[2]
     assert isinstance(model.network, GatedMDN) and isinstance(model.network.seen, EnsembleMDN)
-    assert len(model.network.seen.members) == 2 and model.n_components == 120
+    assert len(model.network.seen.members) == 3 and model.n_components == 180
     assert DEFAULT_METHOD.startswith("octnet-")  # the mission's method is the default
     for command in members:
         assert command.startswith("octnet train ") and f" --method {DEFAULT_METHOD} " in command
