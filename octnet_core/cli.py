@@ -716,28 +716,34 @@ def _plot_comparison(args) -> int:
 
 
 def cmd_ensemble(args) -> int:
-    """Write one OCTNet model whose mixture is the equal-weight mixture of the models given."""
+    """Write one model whose distribution is the equal-weight mixture of the models given (OCTNet, CVAE or GAN)."""
+    from .conditional import WeightGenerator
     from .methods import load_model
     from .octnet import OCTNet
     from .persistence import model_paths
 
     check_output(model_paths(args.out)[1], "--out")
     models = [load_model(p) for p in args.models]
+    joins = OCTNet if isinstance(models[0], OCTNet) else WeightGenerator
     for p, m in zip(args.models, models):
-        if not isinstance(m, OCTNet) or not m.config.conditional:
-            raise OctnetError(f"{p}: an ensemble is of OCTNet models (octnet-normal, octnet-laplace), "
-                              f"not {m.method}")
+        if not ((isinstance(m, OCTNet) and m.config.conditional) or isinstance(m, WeightGenerator)) \
+                or not isinstance(m, joins):
+            raise OctnetError(f"{p}: an ensemble is of trainings of one method (octnet-normal, octnet-laplace, "
+                              f"cvae, gan), not {m.method}" + (f" beside {models[0].method}" if m is not models[0]
+                                                               else ""))
+    if args.temperature is not None and joins is not OCTNet:
+        raise OctnetError(f"--temperature: {models[0].method} models have no sampling temperature")
     info = {"command": " ".join(["octnet"] + sys.argv[1:]) if sys.argv[0].endswith("octnet") else None,
             "members": [str(p) for p in args.models]}
     try:
-        model = OCTNet.ensemble(models, info)
+        model = type(models[0]).ensemble(models, info)
     except ValueError as e:
         raise OctnetError(str(e)) from None
     if args.temperature is not None:
         model.config = dataclasses.replace(model.config, temperature=args.temperature)
     st, js = model.save(args.out)
-    print(f"{model.method}: an ensemble of {len(models)} models ({model.n_components} components); wrote {js} "
-          f"and {st}")
+    size = f"{model.n_components} components" if joins is OCTNet else f"{model.n_members} networks"
+    print(f"{model.method}: an ensemble of {len(models)} models ({size}); wrote {js} and {st}")
     return 0
 
 
@@ -1040,14 +1046,17 @@ def build_parser() -> argparse.ArgumentParser:
     completion_flags(ec)
     ec.set_defaults(func=cmd_evaluate_completions)
 
-    en = sub.add_parser("ensemble", formatter_class=fmt, help="join OCTNet trainings into one model (a deep ensemble)",
-                        description="Write one OCTNet model whose mixture is the equal-weight mixture of the models "
-                                    "given: trainings of one recipe on the same references ('octnet train --seed S "
-                                    "--zoom-seed Z' with one Z), checked. Their image networks (all networks, for "
-                                    "models without an image) are joined; a phi network they share serves once.")
+    en = sub.add_parser("ensemble", formatter_class=fmt, help="join trainings of one method into one model (a deep "
+                        "ensemble)",
+                        description="Write one model whose distribution is the equal-weight mixture of the models "
+                                    "given: trainings of one recipe ('octnet train --seed S'), checked. OCTNet: on "
+                                    "the same references ('--zoom-seed Z' with one Z); their image networks (all "
+                                    "networks, for models without an image) are joined into one mixture, and a phi "
+                                    "network they share serves once. CVAE, GAN: each draw comes from one member, "
+                                    "the members taking turns in a random order.")
     en.add_argument("models", nargs="+", metavar="MODEL", help="model files (path with or without .json), two or more")
     en.add_argument("--temperature", type=_positive_float,
-                    help="the ensemble's sampling temperature (default: the first model's)")
+                    help="OCTNet: the ensemble's sampling temperature (default: the first model's)")
     en.add_argument("--out", required=True, help="output path (writes OUT.safetensors and OUT.json)")
     en.set_defaults(func=cmd_ensemble)
 

@@ -8,6 +8,7 @@ Both baselines condition on the binary map image (as in the paper, through
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
@@ -18,7 +19,7 @@ from torch import nn
 
 from .datasets import Environment
 from .embedding import RBFEmbedding
-from .errors import DatasetError
+from .errors import DatasetError, ModelFileError
 from .interface import Draws, check_windows, torch_generator
 from .persistence import ModelFile, module_arrays, write_model
 from .training import MapBatches
@@ -132,6 +133,49 @@ def _fused_layers(seq: nn.Sequential, w_std: np.ndarray, w_mean: np.ndarray) -> 
     return out
 
 
+def _member_draws(net: nn.Module, images: torch.Tensor, gen: torch.Generator, w_mean: np.ndarray,
+                  w_std: np.ndarray):
+    """Return one generator network's draw function for map images ``(K, 1, H, W)``.
+
+    ``draw(active (A,), b) -> (A, b, 2M)`` weights in cells; the map encoder runs once here.
+    """
+    first, rest = net.decoder[0], net.decoder[1:]  # the first layer acts on cat([z, condition])
+    layers = _fused_layers(rest, w_std, w_mean)
+    with torch.no_grad():
+        cond = net.condition(images)
+        # the condition's share of the first layer, once per map instead of once per draw
+        from_cond = cond @ first.weight[:, net.latent:].T + first.bias  # (K, hidden)
+        w_z = first.weight[:, :net.latent].T.contiguous()  # (latent, hidden)
+
+    @torch.no_grad()
+    def draw(active: np.ndarray, b: int) -> np.ndarray:
+        a = torch.from_numpy(np.asarray(active, np.int64))
+        z = torch.randn(len(a) * b, net.latent, generator=gen)
+        h = (z @ w_z).view(len(a), b, -1).add_(from_cond[a][:, None, :]).view(len(a) * b, -1)
+        for weight, bias in layers:  # Linear layers, LeakyReLU(0.2) in place between them
+            if weight is None:
+                torch.nn.functional.leaky_relu_(h, 0.2)
+            else:
+                h = torch.addmm(bias, h, weight)
+        return h.view(len(a), b, -1).double().numpy()  # (A, b, 2M) cells
+
+    return draw
+
+
+class GeneratorEnsemble(nn.Module):
+    """Trainings of one generator recipe as one model: the equal-weight mixture of ``members``' distributions.
+
+    Saved as the members' arrays under ``members.N.`` (:meth:`WeightGenerator.save`); each draw
+    comes from one member, the members taking turns in a random order (:meth:`WeightGenerator.draws`).
+    """
+
+    def __init__(self, members: list[nn.Module]):
+        super().__init__()
+        if len(members) < 2 or any(isinstance(m, GeneratorEnsemble) for m in members):
+            raise ValueError("an ensemble joins two or more single trainings (not ensembles)")
+        self.members = nn.ModuleList(members)
+
+
 @dataclass
 class WeightGenerator:
     """A trained generator of RBF weights conditioned on a map image (subclassed per method).
@@ -139,7 +183,8 @@ class WeightGenerator:
     Subclasses set ``method``, ``config_type`` and ``build(config, out_dim) -> nn.Module`` with
     ``latent``, ``condition(images (K, 1, H, W)) -> (K, C)`` and ``decoder``, a Sequential
     whose first layer is Linear on ``cat([z, condition])`` and whose output is standardised
-    weights ``(B, 2M)``.
+    weights ``(B, 2M)``. ``network`` may also be a :class:`GeneratorEnsemble` of such networks
+    (:meth:`ensemble`).
     """
 
     method: ClassVar[str] = ""
@@ -169,32 +214,60 @@ class WeightGenerator:
         """Return raw candidates for windows from the generator.
 
         Draws for windows ``(K, H, W)``; the map encoder runs once here. ``temperature`` is
-        accepted for the common interface and ignored.
+        accepted for the common interface and ignored. Of an ensemble, each of a window's b draws
+        comes from one member: b // E from each, the remainder from members chosen at random, in
+        an order shuffled per window (so any draw is one from the equal-weight mixture).
         """
         blocked = check_windows(blocked, self.window_shape)
         gen = torch_generator(seed)
-        net = self.network
-        first, rest = net.decoder[0], net.decoder[1:]  # the first layer acts on cat([z, condition])
-        layers = _fused_layers(rest, self.w_std, self.w_mean)
-        with torch.no_grad():
-            cond = net.condition(torch.from_numpy(blocked.astype(np.float32)[:, None]))
-            # the condition's share of the first layer, once per map instead of once per draw
-            from_cond = cond @ first.weight[:, net.latent:].T + first.bias  # (K, hidden)
-            w_z = first.weight[:, :net.latent].T.contiguous()  # (latent, hidden)
+        images = torch.from_numpy(blocked.astype(np.float32)[:, None])
+        if not isinstance(self.network, GeneratorEnsemble):
+            return Draws(_member_draws(self.network, images, gen, self.w_mean, self.w_std))
+        fns = [_member_draws(net, images, gen, self.w_mean, self.w_std) for net in self.network.members]
+        rng = np.random.default_rng(None if seed is None else [int(seed), len(fns)])
 
-        @torch.no_grad()
         def draw(active: np.ndarray, b: int) -> np.ndarray:
-            a = torch.from_numpy(np.asarray(active, np.int64))
-            z = torch.randn(len(a) * b, net.latent, generator=gen)
-            h = (z @ w_z).view(len(a), b, -1).add_(from_cond[a][:, None, :]).view(len(a) * b, -1)
-            for weight, bias in layers:  # Linear layers, LeakyReLU(0.2) in place between them
-                if weight is None:
-                    torch.nn.functional.leaky_relu_(h, 0.2)
-                else:
-                    h = torch.addmm(bias, h, weight)
-            return h.view(len(a), b, -1).double().numpy()  # (A, b, 2M) cells
+            e = len(fns)
+            counts = np.full(e, b // e)
+            counts[rng.permutation(e)[:b % e]] += 1
+            w = np.concatenate([fn(active, int(n)) for fn, n in zip(fns, counts) if n], axis=1)  # (A, b, 2M)
+            order = np.argsort(rng.random((len(active), b)), axis=1)
+            return np.take_along_axis(w, order[..., None], axis=1)
 
         return Draws(draw)
+
+    @classmethod
+    def ensemble(cls, models: list["WeightGenerator"], info: dict | None = None) -> "WeightGenerator":
+        """Return one model whose distribution is the equal-weight mixture of ``models``' (a deep ensemble).
+
+        The models must be single trainings of one recipe (``octnet train --seed``): one class,
+        the same config but for the seed, window shape, training maps and weight standardisation
+        (ValueError naming what differs). The networks are shared, not copied; the config is
+        the first model's.
+        """
+        if len(models) < 2:
+            raise ValueError(f"an ensemble needs at least two models, got {len(models)}")
+        first = models[0]
+        for k, m in enumerate(models[1:], 1):
+            kind = type(m) is type(first)
+            same = {"method": kind,
+                    "config": kind and dataclasses.replace(m.config, seed=first.config.seed) == first.config,
+                    "window shape": tuple(m.window_shape) == tuple(first.window_shape),
+                    "training maps": m.info.get("train_ids") == first.info.get("train_ids"),
+                    "target units": np.array_equal(m.w_mean, first.w_mean) and np.array_equal(m.w_std, first.w_std),
+                    "network kind": not any(isinstance(x.network, GeneratorEnsemble) for x in (first, m))}
+            if not all(same.values()):
+                raise ValueError(f"model {k + 1} is not a training of model 1's recipe: its "
+                                 f"{', '.join(n for n, v in same.items() if not v)} differ")
+        record = {k: first.info[k] for k in ("train_ids", "reference_clearance") if k in first.info}
+        record.update(ensemble_of=[m.info.get("command") for m in models], **(info or {}))
+        return cls(first.config, GeneratorEnsemble([m.network for m in models]), first.w_mean, first.w_std,
+                   first.window_shape, record)
+
+    @property
+    def n_members(self) -> int:
+        """How many trainings the model joins (1: a single training)."""
+        return len(self.network.members) if isinstance(self.network, GeneratorEnsemble) else 1
 
     def save(self, path: str | Path) -> tuple[Path, Path]:
         """Write ``path.safetensors`` (network, standardisation) and ``path.json`` (metadata).
@@ -209,7 +282,12 @@ class WeightGenerator:
     def from_file(cls, f: ModelFile) -> "WeightGenerator":
         config = f.config(cls.config_type)
         d = 2 * config.n_basis
-        net = cls.build(config, d)
+        # an ensemble's arrays are its members' under net.members.N. (N = 0, 1, ...)
+        members = {int(k.split(".")[2]) for k in f.arrays if k.startswith("net.members.") and k.split(".")[2].isdigit()}
+        if (members and members != set(range(len(members)))) or len(members) == 1:
+            raise ModelFileError(f"{f.weights_path}: ensemble members {sorted(members)} are not numbered 0..N-1 "
+                                 "(two or more)")
+        net = GeneratorEnsemble([cls.build(config, d) for _ in members]) if members else cls.build(config, d)
         f.load_state(net)
         return cls(config, net, f.array("w_mean", (d,)), f.array("w_std", (d,)), f.window_shape,
                    f.meta.get("info", {}))

@@ -2,7 +2,7 @@
 # Reproduce docs/RESULTS.md: train the paper's recipe (Normal, Laplace) and score it, then the
 # comparison of every method's model in one run (shipped models; RETRAIN=1 trains them first
 # into runs/models, SHIPPED=1 into the package) and the Fig. 5-like picture.
-# About an hour on 2 CPU cores (two more with RETRAIN=1). Writes runs/ (models, logs, tables).
+# About an hour on 2 CPU cores (about three more with RETRAIN=1). Writes runs/ (models, logs, tables).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 D=${DATASET:-../shared/datasets/occtraj120}
@@ -30,14 +30,21 @@ mkdir -p $M
 if [ "${RETRAIN:-0}" = 1 ]; then
   # the shipped default's command (README, "Default model")
   # phi alone (the network for windows unlike the training maps), then the network that also reads the image
+  # at three seeds on the same references, joined into one ensemble; the CVAE and the GAN get as many trainings
   OCT=(--method octnet-normal --dataset $D --ids $TR --val-ids $VA --dropout 0 --temperature 0.5
        --feature-floor-quantile 0.05 --whiten --zoom 2 3 4 --quiet)
-  $O train "${OCT[@]}" --out runs/models_phi/octnet-normal
-  $O train "${OCT[@]}" --image-features 128 --phi-model runs/models_phi/octnet-normal --out $M/octnet-normal
+  P=runs/models_parts
+  $O train "${OCT[@]}" --out $P/octnet-phi
+  for s in 0 1 2; do
+    $O train "${OCT[@]}" --image-features 128 --phi-model $P/octnet-phi --lr 3e-4 --seed $s --zoom-seed 0 --out $P/octnet-img$s
+    $O train --method gan --dataset $D --ids $TR --seed $s --quiet --out $P/gan$s
+    $O train --method cvae --dataset $D --ids $TR --seed $s --quiet --out $P/cvae$s
+  done
+  $O ensemble $P/octnet-img0 $P/octnet-img1 $P/octnet-img2 --temperature 0.25 --out $M/octnet-normal
+  $O ensemble $P/gan0 $P/gan1 $P/gan2 --out $M/gan
+  $O ensemble $P/cvae0 $P/cvae1 $P/cvae2 --out $M/cvae
   $O train --method unconditional --dataset $D --ids $TR --val-ids $VA --dropout 0 --temperature 0.5 --quiet --out $M/unconditional
   $O train --method octnet-laplace --dataset $D --ids $TR --val-ids $VA --dropout 0 --temperature 0.5 --quiet --out $M/octnet-laplace
-  $O train --method gan --dataset $D --ids $TR --quiet --out $M/gan
-  $O train --method cvae --dataset $D --ids $TR --quiet --out $M/cvae
   $O train --method nearest-map --dataset $D --ids $TR --quiet --out $M/nearest-map
   for n in octnet-normal unconditional octnet-laplace gan cvae nearest-map; do FOR="${FOR:-} --model-for $n=$M/$n"; done
 fi

@@ -105,10 +105,24 @@ def test_ensemble_joins_trainings_of_other_seeds_into_one_model(trained, dataset
     assert rc == 0 and capsys.readouterr()
     for args, text in (([str(a), str(trained)], "network kind differ"),
                        ([str(a)], "at least two models"),
-                       ([str(a), str(ROOT / "octnet_core/data/models/cvae")], "an ensemble is of OCTNet models")):
+                       ([str(a), str(ROOT / "octnet_core/data/models/cvae")], "an ensemble is of trainings of one"),
+                       ([str(ROOT / "octnet_core/data/models/cvae"), str(a)], "not octnet-laplace beside cvae"),
+                       ([str(ROOT / "octnet_core/data/models/cvae")] * 2, "network kind differ")):  # of ensembles
         assert main(["ensemble", *args, "--out", str(tmp_path / "no")]) == 2
         err = capsys.readouterr().err
         assert text in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    # the baselines join too: each draw from one member
+    cvaes = [tmp_path / "cvae1", tmp_path / "cvae2"]
+    for k, path in enumerate(cvaes, 1):
+        assert main(["train", "--method", "cvae", "--dataset", str(dataset), "--ids", str(dataset / "train.txt"),
+                     "--steps", "3", "--seed", str(k), "--quiet", "--out", str(path)]) == 0
+    capsys.readouterr()
+    assert main(["ensemble", *map(str, cvaes), "--out", str(tmp_path / "cvae12")]) == 0
+    assert "cvae: an ensemble of 2 models (2 networks)" in capsys.readouterr().out
+    weights = load_file(str(tmp_path / "cvae12.safetensors"))
+    assert any(k.startswith("net.members.1.") for k in weights)
+    assert main(["ensemble", *map(str, cvaes), "--temperature", "0.5", "--out", str(tmp_path / "no")]) == 2
+    assert "cvae models have no sampling temperature" in capsys.readouterr().err
 
 
 def test_generate_for_listed_dataset_maps_in_cells(trained, dataset, tmp_path, capsys):

@@ -86,6 +86,10 @@ def test_a_shipped_model_of_every_method_loads_and_was_trained_on_the_training_s
         # the JSON names the weights file that ships beside it (a file put together elsewhere keeps its old name)
         meta = json.loads(path.with_suffix(".json").read_text())
         assert meta["weights_file"] == path.with_suffix(".safetensors").name, name
+        if name in ("cvae", "gan"):  # the default's ensembling: as many trainings as its image networks
+            members = model.info["ensemble_of"]
+            assert model.n_members == 3 and len(members) == 3, name
+            assert " --seed 1" in members[1] and " --seed 2" in members[2] and " --seed" not in members[0], name
 
 
 def test_every_shipped_method_generates_on_the_example_map(tmp_path):

@@ -45,6 +45,49 @@ def test_generators_round_trip_and_draw_reproducibly(which, gan, cvae, synthetic
 
 
 @pytest.mark.parametrize("which", ["gan", "cvae"])
+def test_an_ensemble_of_generators_draws_each_sample_from_one_member_in_equal_shares(which, gan, cvae,
+                                                                                      synthetic_envs, tmp_path):
+    import copy
+    import dataclasses
+
+    import torch
+
+    from octnet_core.conditional import GeneratorEnsemble
+
+    model = {"gan": gan, "cvae": cvae}[which]
+    far = copy.deepcopy(model.network)
+    with torch.no_grad():  # a second "training" whose draws lie 1e4 standard deviations away
+        far.decoder[-1].bias += 1e4
+    other = dataclasses.replace(model, network=far, config=dataclasses.replace(model.config, seed=7))
+    ens = type(model).ensemble([model, other], {"note": "test"})
+    assert isinstance(ens.network, GeneratorEnsemble) and ens.n_members == 2 and model.n_members == 1
+    assert ens.info["note"] == "test" and ens.info["train_ids"] == model.info["train_ids"]
+    windows = np.stack([e.map.blocked() for e in synthetic_envs[9:12]])
+    w = ens.draws(windows, 3)(np.arange(3), 9)  # (3, 9, 2M)
+    shifted = np.abs(w - model.w_mean).max(axis=-1) > 1e3 * model.w_std.max()
+    counts = shifted.sum(axis=1)
+    assert set(counts) <= {4, 5} and w.shape == (3, 9, 2 * model.config.n_basis)  # 9 // 2 each, the rest at random
+    # the near draws follow the first member's distribution: the same mean within the sampling error
+    many = ens.draws(windows[:1], 0)(np.zeros(1, np.intp), 800)[0]
+    near = many[np.abs(many - model.w_mean).max(axis=-1) < 1e3 * model.w_std.max()]
+    alone = model.draws(windows[:1], 1)(np.zeros(1, np.intp), 400)[0]
+    assert len(near) == 400
+    assert np.all(np.abs(near.mean(0) - alone.mean(0)) < 5 * alone.std(0) / np.sqrt(200) + 1e-9)
+    # the file keeps both members; the same seed draws the same
+    ens.save(tmp_path / "ens")
+    back = load_model(tmp_path / "ens")
+    assert back.n_members == 2 and np.array_equal(back.draws(windows, 3)(np.arange(3), 9), w)
+    # trainings of another recipe, another method, or an ensemble are refused
+    for members, text in (([model, dataclasses.replace(model, config=dataclasses.replace(model.config, steps=1))],
+                           "config"),
+                          ([model, {"gan": cvae, "cvae": gan}[which]], "method"),
+                          ([ens, model], "network kind"),
+                          ([model], "at least two")):
+        with pytest.raises(ValueError, match=text):
+            type(model).ensemble(members)
+
+
+@pytest.mark.parametrize("which", ["gan", "cvae"])
 def test_generator_configs_are_checked(which):
     config = {"gan": GANConfig, "cvae": CVAEConfig}[which]
     for bad in ({"latent": -5}, {"hidden": 0}, {"map_dim": 0}):
