@@ -224,7 +224,7 @@ class WeightGenerator:
         if not isinstance(self.network, GeneratorEnsemble):
             return Draws(_member_draws(self.network, images, gen, self.w_mean, self.w_std))
         fns = [_member_draws(net, images, gen, self.w_mean, self.w_std) for net in self.network.members]
-        rng = np.random.default_rng(None if seed is None else [int(seed), len(fns)])
+        rng = np.random.default_rng(None if seed is None else [int(seed) % 2**63, len(fns)])  # the members' turns
 
         def draw(active: np.ndarray, b: int) -> np.ndarray:
             e = len(fns)
