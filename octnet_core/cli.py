@@ -724,25 +724,24 @@ def cmd_ensemble(args) -> int:
 
     check_output(model_paths(args.out)[1], "--out")
     models = [load_model(p) for p in args.models]
-    joins = OCTNet if isinstance(models[0], OCTNet) else WeightGenerator
-    for p, m in zip(args.models, models):
-        if not ((isinstance(m, OCTNet) and m.config.conditional) or isinstance(m, WeightGenerator)) \
-                or not isinstance(m, joins):
+    first = models[0]
+    for p, m in zip(args.models, models):  # (the methods' own checks say what else differs)
+        joinable = isinstance(m, WeightGenerator) or (isinstance(m, OCTNet) and m.config.conditional)
+        if not joinable or type(m) is not type(first):
             raise OctnetError(f"{p}: an ensemble is of trainings of one method (octnet-normal, octnet-laplace, "
-                              f"cvae, gan), not {m.method}" + (f" beside {models[0].method}" if m is not models[0]
-                                                               else ""))
-    if args.temperature is not None and joins is not OCTNet:
-        raise OctnetError(f"--temperature: {models[0].method} models have no sampling temperature")
+                              f"cvae, gan), not {m.method}" + (f" beside {first.method}" if m is not first else ""))
+    if args.temperature is not None and not isinstance(first, OCTNet):
+        raise OctnetError(f"--temperature: {first.method} models have no sampling temperature")
     info = {"command": " ".join(["octnet"] + sys.argv[1:]) if sys.argv[0].endswith("octnet") else None,
             "members": [str(p) for p in args.models]}
     try:
-        model = type(models[0]).ensemble(models, info)
+        model = type(first).ensemble(models, info)
     except ValueError as e:
         raise OctnetError(str(e)) from None
     if args.temperature is not None:
         model.config = dataclasses.replace(model.config, temperature=args.temperature)
     st, js = model.save(args.out)
-    size = f"{model.n_components} components" if joins is OCTNet else f"{model.n_members} networks"
+    size = f"{model.n_components} components" if isinstance(model, OCTNet) else f"{model.n_members} networks"
     print(f"{model.method}: an ensemble of {len(models)} models ({size}); wrote {js} and {st}")
     return 0
 

@@ -19,8 +19,8 @@ from torch import nn
 
 from .datasets import Environment
 from .embedding import RBFEmbedding
-from .errors import DatasetError, ModelFileError
-from .interface import Draws, check_windows, torch_generator
+from .errors import DatasetError
+from .interface import Draws, check_ensemble, check_windows, torch_generator
 from .persistence import ModelFile, module_arrays, write_model
 from .training import MapBatches
 
@@ -245,20 +245,17 @@ class WeightGenerator:
         (ValueError naming what differs). The networks are shared, not copied; the config is
         the first model's.
         """
-        if len(models) < 2:
-            raise ValueError(f"an ensemble needs at least two models, got {len(models)}")
-        first = models[0]
-        for k, m in enumerate(models[1:], 1):
+        def differences(first: WeightGenerator, m: WeightGenerator) -> dict[str, bool]:
             kind = type(m) is type(first)
-            same = {"method": kind,
+            return {"method": kind,
                     "config": kind and dataclasses.replace(m.config, seed=first.config.seed) == first.config,
                     "window shape": tuple(m.window_shape) == tuple(first.window_shape),
                     "training maps": m.info.get("train_ids") == first.info.get("train_ids"),
                     "target units": np.array_equal(m.w_mean, first.w_mean) and np.array_equal(m.w_std, first.w_std),
                     "network kind": not any(isinstance(x.network, GeneratorEnsemble) for x in (first, m))}
-            if not all(same.values()):
-                raise ValueError(f"model {k + 1} is not a training of model 1's recipe: its "
-                                 f"{', '.join(n for n, v in same.items() if not v)} differ")
+
+        check_ensemble(models, differences)
+        first = models[0]
         record = {k: first.info[k] for k in ("train_ids", "reference_clearance") if k in first.info}
         record.update(ensemble_of=[m.info.get("command") for m in models], **(info or {}))
         return cls(first.config, GeneratorEnsemble([m.network for m in models]), first.w_mean, first.w_std,
@@ -282,12 +279,8 @@ class WeightGenerator:
     def from_file(cls, f: ModelFile) -> "WeightGenerator":
         config = f.config(cls.config_type)
         d = 2 * config.n_basis
-        # an ensemble's arrays are its members' under net.members.N. (N = 0, 1, ...)
-        members = {int(k.split(".")[2]) for k in f.arrays if k.startswith("net.members.") and k.split(".")[2].isdigit()}
-        if (members and members != set(range(len(members)))) or len(members) == 1:
-            raise ModelFileError(f"{f.weights_path}: ensemble members {sorted(members)} are not numbered 0..N-1 "
-                                 "(two or more)")
-        net = GeneratorEnsemble([cls.build(config, d) for _ in members]) if members else cls.build(config, d)
+        members = f.members("net.members.")  # an ensemble's arrays are its members' under net.members.N.
+        net = GeneratorEnsemble([cls.build(config, d) for _ in range(members)]) if members else cls.build(config, d)
         f.load_state(net)
         return cls(config, net, f.array("w_mean", (d,)), f.array("w_std", (d,)), f.window_shape,
                    f.meta.get("info", {}))

@@ -86,6 +86,21 @@ def check_windows(blocked: np.ndarray, window_shape: tuple[int, int]) -> np.ndar
     return g
 
 
+def check_ensemble(models: list, differences: Callable[[object, object], dict[str, bool]], what: str = "") -> None:
+    """ValueError unless ``models`` are two or more trainings of one recipe.
+
+    ``differences(first, other)`` names what must match and whether it does; the error names the
+    model and what of it does not (``what``: words after "recipe" in the message).
+    """
+    if len(models) < 2:
+        raise ValueError(f"an ensemble needs at least two models, got {len(models)}")
+    for k, m in enumerate(models[1:], 1):
+        same = differences(models[0], m)
+        if not all(same.values()):
+            raise ValueError(f"model {k + 1} is not a training of model 1's recipe{what}: its "
+                             f"{', '.join(n for n, v in same.items() if not v)} differ")
+
+
 def torch_generator(seed: int | None):
     """Return a torch.Generator seeded with ``seed`` (None: a fresh random seed)."""
     import torch

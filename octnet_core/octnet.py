@@ -21,7 +21,7 @@ from .datasets import Environment, augment
 from .embedding import RBFEmbedding
 from .errors import DatasetError, ModelFileError
 from .features import HausdorffEncoder, feature_blocks
-from .interface import Draws, check_windows, torch_generator
+from .interface import Draws, check_ensemble, check_windows, torch_generator
 from .mdn import MDN, EnsembleMDN, GatedMDN, MDNConfig, same_layers
 from .persistence import ModelFile, module_arrays, write_model
 from .scenes import is_zoomed, scene_of
@@ -541,12 +541,9 @@ class OCTNet:
         phi networks too unless all are the same arrays (then that one network serves). The
         networks are shared, not copied. The config (its sampling defaults too) is the first model's.
         """
-        if len(models) < 2:
-            raise ValueError(f"an ensemble needs at least two models, got {len(models)}")
-        first = models[0]
-        for k, m in enumerate(models[1:], 1):
+        def differences(first: "OCTNet", m: "OCTNet") -> dict[str, bool]:
             sampling = {name: getattr(first.config, name) for name in ("seed",) + SAMPLING_FIELDS}
-            same = {"config": dataclasses.replace(m.config, **sampling) == first.config,
+            return {"config": dataclasses.replace(m.config, **sampling) == first.config,
                     "references": m.reference_ids == first.reference_ids
                     and np.array_equal(m.reference_occupied, first.reference_occupied),
                     "feature floor": m.feature_floor == first.feature_floor,
@@ -554,12 +551,12 @@ class OCTNet:
                     "target units": np.array_equal(m.w_mean, first.w_mean) and np.array_equal(m.w_std, first.w_std)
                     and (m.w_basis is None) == (first.w_basis is None)
                     and (m.w_basis is None or np.array_equal(m.w_basis, first.w_basis)),
+                    # (no ensemble of ensembles)
                     "network kind": type(m.network) is type(first.network) and isinstance(m.network, (MDN, GatedMDN))
                     and not any(isinstance(getattr(x.network, "seen", None), EnsembleMDN) for x in (first, m))}
-            # (no ensemble of ensembles)
-            if not all(same.values()):
-                raise ValueError(f"model {k + 1} is not a training of model 1's recipe on its references: its "
-                                 f"{', '.join(n for n, v in same.items() if not v)} differ")
+
+        check_ensemble(models, differences, " on its references")
+        first = models[0]
         if isinstance(first.network, GatedMDN):
             unseen = [m.network.unseen for m in models]
             one = all(all(torch.equal(a, b) for a, b in zip(u.state_dict().values(), unseen[0].state_dict().values()))
@@ -595,9 +592,9 @@ class OCTNet:
         n_phi = len(ids) * feature_blocks(config.feature_regions)
 
         def network(prefix: str, n_in: int, image: int) -> MDN | EnsembleMDN:  # one network, or an ensemble's
-            members = {int(k[len(prefix):].split(".")[0]) for k in f.arrays if k.startswith(prefix)}
             one = lambda: MDN(config.mdn, n_in, d, (h, w), image)  # noqa: E731
-            return EnsembleMDN([one() for _ in range(max(members) + 1)]) if members else one()
+            members = f.members(prefix)
+            return EnsembleMDN([one() for _ in range(members)]) if members else one()
 
         net = network("net.members.", n_phi + pixels, config.image_features)
         if config.image_features and any(k.startswith("net.unseen.") for k in f.arrays):

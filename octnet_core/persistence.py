@@ -78,6 +78,18 @@ class ModelFile:
             raise ModelFileError(f"{self.json_path}: '{name}' must be {_kind_name(kind)}, got {v!r:.60}")
         return v
 
+    def members(self, prefix: str) -> int:
+        """How many ensemble members the arrays hold under ``prefix`` + ``N.`` (0: none, a single network).
+
+        The members must be numbered 0..N-1, two or more (:class:`ModelFileError` otherwise).
+        """
+        found = {k[len(prefix):].split(".")[0] for k in self.arrays if k.startswith(prefix)}
+        numbers = {int(n) for n in found if n.isdigit()}
+        if found and (numbers != set(range(len(found))) or len(found) < 2):
+            raise ModelFileError(f"{self.weights_path}: ensemble members {sorted(found)} under '{prefix}' are not "
+                                 "numbered 0..N-1, two or more")
+        return len(found)
+
     def load_state(self, module, prefix: str = "net.") -> None:
         """Load the arrays named ``prefix*`` into a torch module, every key and shape matching."""
         import torch

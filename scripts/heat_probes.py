@@ -58,14 +58,15 @@ def ring_bias(size: int) -> np.ndarray:
 
 def portal_paths(m, n: int, seed: int) -> list[np.ndarray]:
     """Return ``n`` shortest paths (metres) between random free 0.25 m cells next to unknown ones."""
+    from scipy import ndimage
     from scipy.sparse.csgraph import dijkstra
 
     from octnet_core.track_eval import _coarse, _grid_graph, _walk_back
     from octnet_core.windows import resample_blocked
 
     blocked, cell, _ = _coarse(m, 0.25, 65)
-    unknown = np.pad(blocked & ~resample_blocked(m, cell, 65, unknown=False), 1, constant_values=True)
-    near = unknown[:-2, 1:-1] | unknown[2:, 1:-1] | unknown[1:-1, :-2] | unknown[1:-1, 2:]
+    unknown = blocked & ~resample_blocked(m, cell, 65, unknown=False)  # (the outside counts: border_value)
+    near = ndimage.binary_dilation(unknown, ndimage.generate_binary_structure(2, 1), border_value=1)
     portals = np.flatnonzero((~blocked & near).ravel())
     rng = np.random.default_rng(seed)
     sources = rng.choice(portals, min(40, len(portals)), replace=False)

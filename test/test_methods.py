@@ -77,6 +77,16 @@ def test_an_ensemble_of_generators_draws_each_sample_from_one_member_in_equal_sh
     ens.save(tmp_path / "ens")
     back = load_model(tmp_path / "ens")
     assert back.n_members == 2 and np.array_equal(back.draws(windows, 3)(np.arange(3), 9), w)
+    # a file whose members are not numbered 0..N-1 is refused by name, not loaded in part
+    from safetensors.numpy import load_file, save_file
+
+    from octnet_core.errors import ModelFileError
+
+    arrays = load_file(str(tmp_path / "ens.safetensors"))
+    save_file({k.replace("net.members.1.", "net.members.2."): v for k, v in arrays.items()},
+              str(tmp_path / "ens.safetensors"))
+    with pytest.raises(ModelFileError, match="not numbered 0..N-1"):
+        load_model(tmp_path / "ens")
     # trainings of another recipe, another method, or an ensemble are refused
     for members, text in (([model, dataclasses.replace(model, config=dataclasses.replace(model.config, steps=1))],
                            "config"),
