@@ -20,7 +20,7 @@ import torch
 from .datasets import Environment, augment
 from .embedding import RBFEmbedding
 from .errors import DatasetError, ModelFileError
-from .features import HausdorffEncoder, feature_blocks
+from .features import HausdorffEncoder, feature_blocks, similarity
 from .interface import Draws, check_ensemble, check_windows, torch_generator
 from .mdn import MDN, EnsembleMDN, GatedMDN, MDNConfig, same_layers
 from .persistence import ModelFile, module_arrays, write_model
@@ -94,8 +94,12 @@ class OCTNetConfig:
     # OCTNet.image_gate); the others (a real building's windows) go on phi alone (fit_octnet's phi_model)
     image_features: int = 0
     # image_gate is this quantile of the training maps' (as given: not zoomed, not scene windows) similarity to
-    # their nearest other reference
+    # their nearest other reference, moved ``image_gate_margin`` cells further in the mean Hausdorff distance
+    # delta_H (:func:`image_gate`): a held-out map of the same kind is about as far from its nearest reference
+    # as the training maps are from one another, not nearer (with margin 0 about 1 in 20 of them went to phi
+    # alone, and lost most of what the image gives: docs/RESULTS.md)
     image_gate_quantile: float = 0.05
+    image_gate_margin: float = 1.0
     # per training step, this share of the maps is trained without their image (phi alone), so that the network
     # learns both readings (measured worse than a second network for those windows, fit_octnet's ``phi_model``);
     # 0: always with it
@@ -111,6 +115,8 @@ class OCTNetConfig:
             raise ValueError("image_features cannot be combined with exclude_self or exclude_own_scene")
         if not 0.0 <= self.image_gate_quantile <= 1.0:
             raise ValueError(f"image_gate_quantile must be in [0, 1], got {self.image_gate_quantile}")
+        if not 0.0 <= self.image_gate_margin <= 40.0:
+            raise ValueError(f"image_gate_margin must be in [0, 40] cells, got {self.image_gate_margin}")
         if not 0.0 <= self.image_dropout <= 0.9:
             raise ValueError(f"image_dropout must be in [0, 0.9], got {self.image_dropout}")
         if not (isinstance(self.feature_regions, int) and 1 <= self.feature_regions <= 10):
@@ -582,6 +588,9 @@ class OCTNet:
 
     @classmethod
     def from_file(cls, f: ModelFile) -> "OCTNet":
+        raw = f.meta.get("config")
+        if isinstance(raw, dict) and raw.get("image_features") and "image_gate_margin" not in raw:
+            f.meta["config"] = {**raw, "image_gate_margin": 0.0}  # saved before the margin: its gate had none
         config = f.config(OCTNetConfig)
         ids = [str(i) for i in f.field("reference_ids", list)]
         h, w = f.window_shape
@@ -678,6 +687,18 @@ def with_cells(phi: np.ndarray, occupied: np.ndarray, image_features: int, gate:
         return phi
     flag = (phi[:, :n_ref].max(axis=1, initial=0.0) >= gate).astype(phi.dtype)[:, None]
     return np.concatenate([phi, flag, occupied.reshape(len(occupied), -1).astype(phi.dtype)], axis=1)
+
+
+def image_gate(nearest: np.ndarray, quantile: float, margin: float, length_scale: float) -> float:
+    """Return the S_H a window's largest entry must reach for its image to be read.
+
+    ``nearest`` ``(N,)``: the training maps' S_H to their nearest other reference. Its ``quantile``,
+    as a mean Hausdorff distance delta_H (cells), plus ``margin`` cells, back as S_H:
+    ``exp(-(delta_q + margin)^2 / (2 l_H))``.
+    """
+    s = float(np.quantile(np.asarray(nearest, dtype=np.float64), quantile))
+    delta = np.sqrt(-2.0 * length_scale * np.log(min(max(s, 1e-300), 1.0)))
+    return float(similarity(delta + margin, length_scale))
 
 
 def nearest_other_similarity(phi_refs: np.ndarray, source: np.ndarray) -> np.ndarray:
@@ -836,7 +857,8 @@ def fit_octnet(train_envs: list[Environment], val_envs: list[Environment] | None
             floor = float(np.quantile(nearest, config.feature_floor_quantile))
         if config.image_features:  # from the maps as given, where there are any
             plain = np.array([not (is_zoomed(e.id) or scene_of(e.id)) for e in envs])
-            gate = float(np.quantile(nearest[plain] if plain.any() else nearest, config.image_gate_quantile))
+            gate = image_gate(nearest[plain] if plain.any() else nearest, config.image_gate_quantile,
+                              config.image_gate_margin, config.hausdorff_length_scale)
     if len(every) > len(envs):  # the other symmetries (scene windows; every map with map_symmetries), lifted
         # like any new map; their image is read whatever the gate: they are training maps, turned
         phi = torch.cat([phi, features(np.stack([e.map.occupied() for e in every[len(envs):]]))])

@@ -6,6 +6,7 @@ shipped example map (the README's main job).
 import json
 
 import numpy as np
+import pytest
 
 from conftest import ROOT
 from octnet_core.cli import main
@@ -44,7 +45,10 @@ def test_shipped_default_model_loads_and_records_how_it_was_trained():
         assert " --lr 3e-4 " in command
         # targets on the weights' principal axes: independent components vary a curve as trajectories vary
         assert " --whiten" in command and " --zoom 2 3 4" in command
-    assert not model.config.symmetry_search and model.config.image_features == 128 and 0.9 < model.image_gate < 1
+    assert not model.config.symmetry_search and model.config.image_features == 128
+    # the gate one cell of delta_H beyond the training maps' 5th-percentile nearest-other similarity (0.919 at
+    # margin 0 sent held-out Occ-Traj120 maps to the phi network): S_H about 0.858
+    assert model.config.image_gate_margin == 1.0 and 0.85 < model.image_gate < 0.87
     assert info["phi_model"].startswith("octnet train ") and " --image-features" not in info["phi_model"]
     assert " --whiten" in info["phi_model"] and " --zoom 2 3 4" in info["phi_model"]
     # drawn at temperature 0.25 (chosen on the development split for the ensemble)
@@ -54,6 +58,21 @@ def test_shipped_default_model_loads_and_records_how_it_was_trained():
     assert info["zoom"]["factors"] == [2, 3, 4] and info["zoom"]["seed"] == 0
     zoomed = [i for i in info["train_ids"] if "#x" in i]
     assert len(zoomed) > 200 and {i.split("#")[0] for i in zoomed} <= set(occtraj)
+
+
+def test_the_shipped_image_gate_follows_its_rule_from_the_shipped_references():
+    from octnet_core.octnet import image_gate, nearest_other_similarity
+    from octnet_core.scenes import is_zoomed, scene_of
+
+    model = load_model(default_model_path())
+    n, ids = model.n_references, model.reference_ids
+    phi = model.encoder.encode(model.reference_occupied)[:, :n]  # (N, N): each reference against all of them
+    nearest = nearest_other_similarity(phi, np.array([i.split("#")[0] for i in ids]))
+    plain = np.array([not (is_zoomed(i) or scene_of(i)) for i in ids])  # the training maps as given
+    assert plain.sum() == 256
+    c = model.config
+    assert model.image_gate == pytest.approx(image_gate(nearest[plain], c.image_gate_quantile, c.image_gate_margin,
+                                                        c.hausdorff_length_scale), rel=1e-9)
 
 
 def test_main_job_on_the_example_map(tmp_path, capsys):

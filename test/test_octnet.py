@@ -242,6 +242,22 @@ def test_a_model_that_sees_the_window_cells_trains_saves_loads_and_averages_symm
             OCTNetConfig(**bad)
 
 
+def test_the_image_gate_is_the_training_maps_quantile_moved_a_margin_further_in_hausdorff_distance():
+    from octnet_core.features import similarity
+    from octnet_core.octnet import image_gate
+
+    delta = np.array([1.0, 2.0, 3.0, 4.0, 5.0])  # cells: the training maps' distances to their nearest other
+    nearest = similarity(delta, 50.0)
+    assert image_gate(nearest, 0.0, 0.0, 50.0) == pytest.approx(float(similarity(5.0, 50.0)))  # the farthest
+    assert image_gate(nearest, 0.5, 0.0, 50.0) == pytest.approx(float(np.quantile(nearest, 0.5)))
+    # the margin: one cell further than the quantile's distance, as an S_H (a lower gate, more windows read)
+    assert image_gate(nearest, 0.5, 1.0, 50.0) == pytest.approx(float(similarity(4.0, 50.0)))
+    assert image_gate(nearest, 0.5, 1.0, 50.0) < image_gate(nearest, 0.5, 0.0, 50.0)
+    assert image_gate(np.array([1.0]), 0.5, 0.0, 50.0) == pytest.approx(1.0)  # distance 0
+    with pytest.raises(ValueError, match="image_gate_margin"):
+        OCTNetConfig(image_gate_margin=-1.0)
+
+
 def test_a_gated_model_reads_the_image_like_the_training_maps_and_phi_alone_elsewhere(tiny_model, synthetic_envs,
                                                                                        tmp_path):
     from octnet_core.mdn import GatedMDN
@@ -267,6 +283,13 @@ def test_a_gated_model_reads_the_image_like_the_training_maps_and_phi_alone_else
     model.save(tmp_path / "g")
     back = load_model(tmp_path / "g")
     assert isinstance(back.network, GatedMDN) and back.image_gate == model.image_gate
+    assert back.config.image_gate_margin == cfg.image_gate_margin == 1.0
+    meta = json.loads((tmp_path / "g.json").read_text())  # a file saved before the margin: its gate had none
+    del meta["config"]["image_gate_margin"]
+    (tmp_path / "old.json").write_text(json.dumps({**meta, "weights_file": "old.safetensors"}))
+    (tmp_path / "old.safetensors").write_bytes((tmp_path / "g.safetensors").read_bytes())
+    old = load_model(tmp_path / "old")
+    assert old.config.image_gate_margin == 0.0 and old.image_gate == model.image_gate
     env = synthetic_envs[10]
     a, b = sample_map(model, env.map, 10, seed=5), sample_map(back, env.map, 10, seed=5)
     assert len(a.trajectories) and np.allclose(a.trajectories, b.trajectories)
