@@ -181,7 +181,9 @@ def test_a_changed_parameter_predicts_again(ros_env, listener):
     paths: list[Path] = []
     node.create_subscription(Path, "predicted_paths", paths.append, PATHS_QOS)
     setp = node.create_client(SetParameters, "/predictor/set_parameters")
-    pred = start_node("octnet_ros.predictor", ros_env, "model_cell_size:=0.5", "trajectories_per_window:=8")
+    # one tiling (no coarse one): the example map is one window, so a prediction has as many paths as it has samples
+    pred = start_node("octnet_ros.predictor", ros_env, "model_cell_size:=0.5", "trajectories_per_window:=8",
+                      "coarse_scale:=0.0")
     try:
         listener.wait_for_predictor()
         map_pub.publish(map_to_grid(read_map_server_yaml(EXAMPLE), "map", node.get_clock().now().to_msg()))

@@ -39,8 +39,9 @@ def test_latched_map_is_predicted_on_and_paths_lie_in_free_space(ros_env, listen
         assert node.count_publishers("/map") == 1, "map_publisher did not come up"
         # the map is latched before the predictor exists; the paths are latched for us in turn,
         # however late our subscription is matched
+        # one tiling (no coarse one), so the map is one window and its 12 samples are the prediction
         pred = _start("octnet_ros.predictor", ros_env, "model_cell_size:=0.5", "trajectories_per_window:=12",
-                      params_file=str(ROOT / "config/predictor.yaml"))
+                      "coarse_scale:=0.0", params_file=str(ROOT / "config/predictor.yaml"))
         assert listener.spin_until(lambda: markers and len(markers[-1].markers) > 1 and len(paths) >= 12, 40), \
             "no prediction arrived"
         for _ in range(20):
@@ -66,11 +67,11 @@ def test_latched_map_is_predicted_on_and_paths_lie_in_free_space(ros_env, listen
         _stop(pub)
     assert "prediction: map 40x40" in log
     # the CLI gives the very same paths for this map, model and seed (tiled as the node tiles it:
-    # one window at 0.5 m, so its 12 samples are the routes, longest first)
+    # one window at 0.5 m and no coarse tiling, so its 12 samples are the routes, longest first)
     seed = int(re.findall(r"prediction: map 40x40 .*? seed (\d+),", log)[-1])
     out = tmp_path / "cli.json"
     assert cli_main(["generate", "--map", str(EXAMPLE), "--cell-size", "0.5", "--per-window", "12", "--points", "50",
-                     "--seed", str(seed), "--out", str(out)]) == 0
+                     "--coarse-scale", "0", "--seed", str(seed), "--out", str(out)]) == 0
     cli = np.array(json.loads(out.read_text())["maps"]["example_office.yaml"]["trajectories"])
     node_xy = np.array([[[q.pose.position.x, q.pose.position.y] for q in p.poses] for p in batch])
     assert cli.shape == node_xy.shape == (12, 50, 2)
