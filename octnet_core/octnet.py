@@ -95,9 +95,8 @@ class OCTNetConfig:
     image_features: int = 0
     # image_gate is this quantile of the training maps' (as given: not zoomed, not scene windows) similarity to
     # their nearest other reference, moved ``image_gate_margin`` cells further in the mean Hausdorff distance
-    # delta_H (:func:`image_gate`): a held-out map of the same kind is about as far from its nearest reference
-    # as the training maps are from one another, not nearer (with margin 0 about 1 in 20 of them went to phi
-    # alone, and lost most of what the image gives: docs/RESULTS.md)
+    # delta_H (:func:`image_gate`). At margin 0, 5 and 8 of two sets of 64 held-out Occ-Traj120 maps fell below
+    # the gate and lost most of what the image gives (docs/RESULTS.md, "the image gate one cell further")
     image_gate_quantile: float = 0.05
     image_gate_margin: float = 1.0
     # per training step, this share of the maps is trained without their image (phi alone), so that the network
@@ -588,10 +587,9 @@ class OCTNet:
 
     @classmethod
     def from_file(cls, f: ModelFile) -> "OCTNet":
-        raw = f.meta.get("config")
-        if isinstance(raw, dict) and raw.get("image_features") and "image_gate_margin" not in raw:
-            f.meta["config"] = {**raw, "image_gate_margin": 0.0}  # saved before the margin: its gate had none
         config = f.config(OCTNetConfig)
+        if config.image_features and "image_gate_margin" not in f.meta["config"]:
+            config = dataclasses.replace(config, image_gate_margin=0.0)  # saved before the margin: its gate had none
         ids = [str(i) for i in f.field("reference_ids", list)]
         h, w = f.window_shape
         d = 2 * config.n_basis
