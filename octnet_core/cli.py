@@ -119,7 +119,8 @@ SETTING_FLAGS = {"steps": "--steps", "per_map": "--nearest-per-map", "epochs": "
                  "zoom_weight": "--zoom-weight", "whiten": "--whiten",
                  "hausdorff_length_scale": "--hausdorff-length-scale", "feature_regions": "--feature-regions",
                  "feature_noise": "--feature-noise", "target_noise": "--target-noise",
-                 "image_features": "--image-features", "image_dropout": "--image-dropout"}
+                 "image_features": "--image-features", "image_dropout": "--image-dropout",
+                 "image_gate_margin": "--image-gate-margin"}
 
 
 def cmd_train(args) -> int:
@@ -146,6 +147,9 @@ def cmd_train(args) -> int:
                   file=sys.stderr)
     if args.image_dropout and not args.image_features:
         print("octnet: warning: --image-dropout drops the image of --image-features, and there is none without it",
+              file=sys.stderr)
+    if args.image_gate_margin is not None and not args.image_features:
+        print("octnet: warning: --image-gate-margin sets the gate of --image-features, and there is none without it",
               file=sys.stderr)
     if args.image_features and not (args.phi_model or args.image_dropout):
         raise OctnetError("--image-features needs --phi-model MODEL (a model without them, trained on the same maps, "
@@ -882,6 +886,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "to one another (a real building's) are drawn by this model's network, an OCTNet without "
                         "image features trained on the same maps (checked), or a model with them and such a "
                         "network (its phi network: the image network alone is trained again)")
+    t.add_argument("--image-gate-margin", type=_nonneg_float, metavar="CELLS",
+                   help="octnet, with --image-features: a window's image is read where its largest S_H reaches the "
+                        "training maps' 5th-percentile similarity to their nearest other map, moved this many cells "
+                        "further in delta_H (0: that percentile itself, the rule before) (default 1)")
     t.add_argument("--image-dropout", type=_image_dropout,
                    help="octnet, with --image-features: the share of maps trained on phi alone each step (so that "
                         "windows unlike every reference, read on phi alone, are trained for) (default 0)")

@@ -67,8 +67,12 @@ def test_train_with_the_image_and_a_phi_model_for_the_other_windows(trained, dat
     assert meta["config"]["image_features"] == 8 and 0 < meta["image_gate"] <= 1 and "phi_model" in meta["info"]
     weights = load_file(str(out.with_suffix(".safetensors")))
     assert any(k.startswith("net.unseen.") for k in weights)
+    assert meta["config"]["image_gate_margin"] == 1.0  # the default: one cell beyond the training maps' percentile
     again = tmp_path / "img_again"  # the image network alone trained again, beside the gated file's phi network
-    assert main(same + ["--image-features", "8", "--phi-model", str(out), "--lr", "0.001", "--out", str(again)]) == 0
+    assert main(same + ["--image-features", "8", "--phi-model", str(out), "--lr", "0.001", "--image-gate-margin", "0",
+                        "--out", str(again)]) == 0
+    margin0 = json.loads(again.with_suffix(".json").read_text())
+    assert margin0["config"]["image_gate_margin"] == 0.0 and margin0["image_gate"] > meta["image_gate"]  # stricter
     kept = load_file(str(again.with_suffix(".safetensors")))
     assert all(np.array_equal(kept[k], weights[k]) for k in weights if k.startswith("net.unseen."))
     assert json.loads(again.with_suffix(".json").read_text())["info"]["phi_model"] == meta["info"]["phi_model"]
