@@ -734,8 +734,9 @@ def cmd_ensemble(args) -> int:
         if not joinable or type(m) is not type(first):
             raise OctnetError(f"{p}: an ensemble is of trainings of one method (octnet-normal, octnet-laplace, "
                               f"cvae, gan), not {m.method}" + (f" beside {first.method}" if m is not first else ""))
-    if args.temperature is not None and not isinstance(first, OCTNet):
-        raise OctnetError(f"--temperature: {first.method} models have no sampling temperature")
+    for flag, value in (("--temperature", args.temperature), ("--rescue-temperature", args.rescue_temperature)):
+        if value is not None and not isinstance(first, OCTNet):
+            raise OctnetError(f"{flag}: {first.method} models have no sampling temperature")
     info = {"command": " ".join(["octnet"] + sys.argv[1:]) if sys.argv[0].endswith("octnet") else None,
             "members": [str(p) for p in args.models]}
     try:
@@ -744,6 +745,11 @@ def cmd_ensemble(args) -> int:
         raise OctnetError(str(e)) from None
     if args.temperature is not None:
         model.config = dataclasses.replace(model.config, temperature=args.temperature)
+    if args.rescue_temperature is not None:
+        try:
+            model.config = dataclasses.replace(model.config, rescue_temperature=args.rescue_temperature)
+        except ValueError as e:
+            raise OctnetError(f"--rescue-temperature: {e}") from None
     st, js = model.save(args.out)
     size = f"{model.n_components} components" if isinstance(model, OCTNet) else f"{model.n_members} networks"
     print(f"{model.method}: an ensemble of {len(models)} models ({size}); wrote {js} and {st}")
@@ -1064,6 +1070,10 @@ def build_parser() -> argparse.ArgumentParser:
     en.add_argument("models", nargs="+", metavar="MODEL", help="model files (path with or without .json), two or more")
     en.add_argument("--temperature", type=_positive_float,
                     help="OCTNet: the ensemble's sampling temperature (default: the first model's)")
+    en.add_argument("--rescue-temperature", type=float, metavar="T",
+                    help="OCTNet: a component all of whose pilot draws in a window are invalid is drawn there at "
+                         "twice the temperature, again while that fails, up to T (0: off; default: the first "
+                         "model's)")
     en.add_argument("--out", required=True, help="output path (writes OUT.safetensors and OUT.json)")
     en.set_defaults(func=cmd_ensemble)
 

@@ -158,14 +158,15 @@ class MDN(nn.Module):
 
     @torch.no_grad()
     def draw(self, params: tuple[torch.Tensor, ...], n: int,
-             generator: torch.Generator | None = None, temperature: float = 1.0,
+             generator: torch.Generator | None = None, temperature: float | torch.Tensor = 1.0,
              mixture_temperature: float = 1.0, stratified: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
         """Draw weights from the mixtures.
 
         ``n`` draws for each row of the mixture parameters ``self(phi)`` (computed once, so
         repeated rejection rounds cost no network pass) -> (w ``(B, n, D)``, component ``(B, n)``).
 
-        ``temperature`` multiplies the component scales; ``mixture_temperature`` divides the mixture
+        ``temperature`` multiplies the component scales (a number, or ``(B, Q)``: one per row and
+        component); ``mixture_temperature`` divides the mixture
         logits (> 1 flattens the weights towards uniform, spreading draws over more components).
         Both 1: exact draws from the model. Draws use the explicit generator: a seed reproduces them.
         ``stratified``: the components by :func:`stratified_components` (each draw still from the
@@ -180,6 +181,8 @@ class MDN(nn.Module):
             comp = torch.multinomial(probs, n, replacement=True, generator=generator)  # (B, n)
         idx = comp[..., None].expand(b, n, d)
         m = torch.gather(mu, 1, idx)
+        if torch.is_tensor(temperature):  # (B, Q) -> (B, n, 1): each draw its component's
+            temperature = torch.gather(temperature.to(scale.dtype), 1, comp)[..., None]
         s = torch.gather(scale, 1, idx) * temperature
         if self.config.distribution == "normal":
             eps = torch.randn(m.shape, generator=generator, dtype=m.dtype)

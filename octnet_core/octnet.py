@@ -24,6 +24,7 @@ from .features import HausdorffEncoder, feature_blocks, similarity
 from .interface import Draws, check_ensemble, check_windows, torch_generator
 from .mdn import MDN, EnsembleMDN, GatedMDN, MDNConfig, same_layers
 from .persistence import ModelFile, module_arrays, write_model
+from .sampler import curves_valid
 from .scenes import is_zoomed, scene_of
 from .symmetry import chosen_windows, encode_versions, weights_back
 from .training import Log, MapBatches, gradient_step, train_loop
@@ -32,6 +33,15 @@ from .training import Log, MapBatches, gradient_step, train_loop
 MAX_IMAGE_FEATURES = 1024  # image_features at most
 MAX_ZOOM_WEIGHT = 4.0  # zoom_weight at most: each zoomed window 4 times a pass
 NEAREST_REFERENCES = 5  # reference maps whose mixtures make a window's second proposal (OCTNet.draws)
+MAX_RESCUE_TEMPERATURE = 4.0  # rescue_temperature at most
+# draws per window in each pilot round of the rescue (OCTNet.rescued_temperatures): RESCUE_MIN_DRAWS per
+# component at equal weights, within these bounds (256 for one network of 60 components, as measured). A
+# mixture of more components than the largest pilot can judge so (the node's symmetry average: 8 or 16
+# versions of every component) is drawn without the rescue: there it rescued almost nothing and cost the
+# node 1.7-2.4 times its time (docs/RESULTS.md, "components rescued from the walls")
+RESCUE_PILOT = (256, 1024)
+RESCUE_SEED_OFFSET = 7919  # the rescue's pilot draws from the seed + this
+RESCUE_MIN_DRAWS = 4  # a component is judged on a pilot round only if it got at least this many of its draws
 
 
 @dataclass(frozen=True)
@@ -58,6 +68,10 @@ class OCTNetConfig:
     # draws choose their mixture components by randomised quasi-Monte Carlo (mdn.stratified_components: every
     # prefix of a window's draws spread over the components as their weights say); False: independently
     stratified_components: bool = False
+    # a component all of whose pilot draws in a window are rejected is drawn there at twice the temperature,
+    # again while that fails, up to this temperature (OCTNet.rescued_temperatures); 0: off, every component
+    # at ``temperature``
+    rescue_temperature: float = 0.0
     seed: int = 0
     conditional: bool = True  # False: phi is a constant (the unconditional baseline)
     exclude_self: bool = False  # train on each map's similarities to the *other* references (measured worse)
@@ -140,6 +154,9 @@ class OCTNetConfig:
         for name in ("lr", "hausdorff_length_scale", "temperature", "mixture_temperature"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if not (self.rescue_temperature == 0 or 0 < self.rescue_temperature <= MAX_RESCUE_TEMPERATURE):
+            raise ValueError(f"rescue_temperature must be 0 (off) or in (0, {MAX_RESCUE_TEMPERATURE:g}], "
+                             f"got {self.rescue_temperature}")
 
 
 @dataclass(frozen=True)
@@ -312,7 +329,8 @@ class OCTNet:
         return self.config.conditional and not self.config.mdn.rank
 
     def draws(self, blocked: np.ndarray, seed: int | None, temperature: float | None = None,
-              symmetry_average: float | None = None, open_reading: np.ndarray | None = None) -> Draws:
+              symmetry_average: float | None = None, open_reading: np.ndarray | None = None,
+              rescue_temperature: float | None = None) -> Draws:
         """Return draws from p(w | phi) of each window.
 
         Draws from p(w | phi) of each window; the network runs once here, every later round
@@ -330,6 +348,11 @@ class OCTNet:
         average then runs over both readings' 8 versions (16), each weighed by its own largest
         S_H; windows the two readings agree on are encoded once. The alternative proposal reads
         the windows as ``blocked``.
+
+        ``rescue_temperature`` (None: the model's own; 0: off): components whose draws in a window
+        are all invalid at the temperature are drawn there hotter (:meth:`rescued_temperatures`),
+        in the first proposal only, where the mixture is small enough for a pilot to judge
+        (:func:`rescuable`: not a symmetry average's).
         """
         power = self.config.symmetry_average if symmetry_average is None else float(symmetry_average)
         check_symmetry_average(power, self.config.mdn.rank)
@@ -357,14 +380,29 @@ class OCTNet:
         mix = self.config.mixture_temperature
         size = self.window_shape[0]
 
-        def sample(p: tuple, b: int, turn: np.ndarray | None = None) -> np.ndarray:  # (rows, b, 2M) cells
-            z, _ = self.network.draw(p, b, generator=gen, temperature=temp, mixture_temperature=mix,
-                                     stratified=self.config.stratified_components)
+        def sample(p: tuple, b: int, turn: np.ndarray | None = None, t: float | torch.Tensor = temp,
+                   g: torch.Generator = gen) -> tuple[np.ndarray, np.ndarray]:  # (rows, b, 2M) cells, (rows, b) comps
+            z, comp = self.network.draw(p, b, generator=g, temperature=t, mixture_temperature=mix,
+                                        stratified=self.config.stratified_components)
             w = self.units.to_cells(z.double().numpy())
-            return w if turn is None else weights_back(w, turn, size, self.embedding)  # turned back
+            return (w if turn is None else weights_back(w, turn, size, self.embedding)), comp.numpy()  # turned back
+
+        def first(active: np.ndarray, b: int, t: float | torch.Tensor = temp, g: torch.Generator = gen
+                  ) -> tuple[np.ndarray, np.ndarray]:
+            return sample(tuple(p[active] for p in params), b, None if choice is None else choice[active], t, g)
+
+        ceiling = self.config.rescue_temperature if rescue_temperature is None else float(rescue_temperature)
+        per_component = None  # (K, Q) temperatures, where some component is rescued
+        if ceiling > temp and rescuable(params[0].shape[1]):
+            # the pilot on a stream of its own: the draws are those without it, but hotter where rescued
+            pilot = torch_generator(None if seed is None else seed + RESCUE_SEED_OFFSET)
+            per_component = torch.from_numpy(self.rescued_temperatures(
+                functools.partial(first, g=pilot), np.asarray(blocked, bool), temp, ceiling, params[0].shape[1]))
 
         def draw(active: np.ndarray, b: int) -> np.ndarray:
-            return sample(tuple(t[active] for t in params), b, None if choice is None else choice[active])
+            if per_component is None:
+                return first(active, b)[0]
+            return first(active, b, per_component[torch.from_numpy(np.asarray(active))])[0]
 
         alternative = None
         if self.config.conditional:
@@ -392,12 +430,48 @@ class OCTNet:
                     for store, t in zip(ref_params, new):
                         store[at] = t
                     done[todo] = True
-                w = sample(tuple(t[torch.from_numpy(rows)] for t in ref_params), b)
+                w = sample(tuple(t[torch.from_numpy(rows)] for t in ref_params), b)[0]
                 w = w.reshape(len(active), k, b, -1)
                 src = np.minimum((rng.random((len(active), b, 1)) > cdf[active, None, :]).sum(axis=-1), k - 1)
                 return np.take_along_axis(w, src[:, None, :, None], axis=1)[:, 0]  # (A, b, 2M)
 
         return Draws(draw, None, alternative, np.ones(n_win, bool) if alternative is not None else None)
+
+    def rescued_temperatures(self, first, blocked: np.ndarray, temperature: float, ceiling: float,
+                             n_components: int, pilot: int | None = None) -> np.ndarray:
+        """``(K, Q)`` sampling temperature per window and mixture component: a component's draws rescued from walls.
+
+        A low temperature sharpens every component towards its mean; where a mode's mean runs
+        through a wall (a corridor that jogs), none of its draws is valid and the mode gets no
+        sample at all, though at the model's own spread some are. So each window first draws
+        ``pilot`` (None: ``RESCUE_MIN_DRAWS`` per component, within ``RESCUE_PILOT``) candidates
+        from ``first(active, b, t) -> (w (A, b, 2M) cells, comp (A, b))`` at
+        ``temperature`` and checks them against ``blocked`` ``(K, H, W)`` (as drawn, before the
+        sampler's nudge). A component with at least ``RESCUE_MIN_DRAWS`` of them and none valid
+        is drawn at twice the temperature, and piloted again while that fails, up to
+        ``ceiling``. Components with a valid draw keep ``temperature``; the mixture weights are
+        untouched. The pilot's draws are not kept.
+        """
+        if pilot is None:
+            pilot = int(np.clip(RESCUE_MIN_DRAWS * n_components, *RESCUE_PILOT))
+        k = len(blocked)
+        temps = np.full((k, n_components), float(temperature), np.float32)
+        raising = np.ones((k, n_components), bool)  # components still judged
+        todo = np.arange(k)
+        while len(todo):
+            w, comp = first(todo, pilot, torch.from_numpy(temps[todo]))
+            ok = curves_valid(self.embedding, w, blocked[todo])
+            rows = np.repeat(np.arange(len(todo)), pilot)
+            drawn = np.zeros((len(todo), n_components), np.intp)
+            valid = np.zeros((len(todo), n_components), np.intp)
+            np.add.at(drawn, (rows, comp.reshape(-1)), 1)
+            np.add.at(valid, (rows, comp.reshape(-1)), ok.reshape(-1))
+            fail = raising[todo] & (drawn >= RESCUE_MIN_DRAWS) & (valid == 0) & (temps[todo] < ceiling)
+            temps[todo] = np.where(fail, np.minimum(2 * temps[todo], ceiling), temps[todo])
+            raising[todo] = fail
+            hot = fail & (temps[todo] < ceiling)  # raised, and may be raised again
+            todo = todo[hot.any(axis=1)]
+        return temps
 
     def _averaged_params(self, versions: np.ndarray, power: float, same: np.ndarray | None = None
                          ) -> tuple[torch.Tensor, ...]:
@@ -628,7 +702,15 @@ class OCTNet:
 
 #: config fields that say how a trained network is drawn from, not how it was trained
 SAMPLING_FIELDS = ("temperature", "mixture_temperature", "stratified_components", "symmetry_search",
-                   "symmetry_average")
+                   "symmetry_average", "rescue_temperature")
+
+
+def rescuable(n_components: int) -> bool:
+    """Whether a pilot of ``RESCUE_PILOT[1]`` draws at most gives ``n_components`` ``RESCUE_MIN_DRAWS`` each.
+
+    At equal weights; a symmetry average's mixture (8 or 16 versions of each component) is too large.
+    """
+    return RESCUE_MIN_DRAWS * n_components <= RESCUE_PILOT[1]
 
 
 def check_symmetry_average(power: float, rank: int) -> None:

@@ -97,10 +97,13 @@ def test_ensemble_joins_trainings_of_other_seeds_into_one_model(trained, dataset
         assert main(same + ["--image-features", "8", "--phi-model", str(trained), "--seed", seed,
                             "--out", str(path)]) == 0
     capsys.readouterr()
-    assert main(["ensemble", str(a), str(b), "--temperature", "0.4", "--out", str(out)]) == 0
+    assert main(["ensemble", str(a), str(b), "--temperature", "0.4", "--rescue-temperature", "1", "--out",
+                 str(out)]) == 0
     assert "ensemble of 2 models (6 components)" in capsys.readouterr().out
     meta = json.loads(out.with_suffix(".json").read_text())
     assert meta["config"]["temperature"] == 0.4 and meta["info"]["members"] == [str(a), str(b)]
+    assert meta["config"]["rescue_temperature"] == 1.0
+    assert json.loads(a.with_suffix(".json").read_text())["config"]["rescue_temperature"] == 0.0  # off by default
     weights = load_file(str(out.with_suffix(".safetensors")))
     assert any(k.startswith("net.seen.members.1.") for k in weights)  # two image networks
     assert any(k.startswith("net.unseen.") for k in weights) and not any("unseen.members" in k for k in weights)
@@ -127,6 +130,9 @@ def test_ensemble_joins_trainings_of_other_seeds_into_one_model(trained, dataset
     assert any(k.startswith("net.members.1.") for k in weights)
     assert main(["ensemble", *map(str, cvaes), "--temperature", "0.5", "--out", str(tmp_path / "no")]) == 2
     assert "cvae models have no sampling temperature" in capsys.readouterr().err
+    assert main(["ensemble", str(a), str(b), "--rescue-temperature", "9", "--out", str(tmp_path / "no")]) == 2
+    err = capsys.readouterr().err
+    assert "--rescue-temperature: rescue_temperature must be 0 (off) or in (0, 4]" in err and "Traceback" not in err
 
 
 def test_generate_for_listed_dataset_maps_in_cells(trained, dataset, tmp_path, capsys):

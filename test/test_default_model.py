@@ -53,6 +53,9 @@ def test_shipped_default_model_loads_and_records_how_it_was_trained():
     assert " --whiten" in info["phi_model"] and " --zoom 2 3 4" in info["phi_model"]
     # drawn at temperature 0.25 (chosen on the development split for the ensemble)
     assert model.config.lr == 3e-4 and model.config.temperature == 0.25
+    # a component whose draws in a window are all invalid at 0.25 is drawn hotter there, up to the model's own
+    # spread (chosen on the development split; set in the file, the weights unchanged)
+    assert model.config.rescue_temperature == 1.0 and "development split" in info["rescue"]
     assert model.config.whiten and model.w_basis.shape == (20, 20)
     # corridors as wide as a real building's at the node's 0.25 m cells; both members on the same windows
     assert info["zoom"]["factors"] == [2, 3, 4] and info["zoom"]["seed"] == 0

@@ -53,6 +53,24 @@ def test_sampling_is_seeded_and_matches_the_component_spread(dist):
         0.5 * float((a[0] - mu[0, ca[0]]).abs().mean()), rel=1e-4)
 
 
+@pytest.mark.parametrize("dist", ["normal", "laplace"])
+def test_a_temperature_per_component_scales_each_components_draws_by_its_own(dist):
+    net = _net(dist)
+    phi = torch.randn(2, 6)
+    with torch.no_grad():
+        params = net(phi)
+    a, ca = net.draw(params, 4000, torch.Generator().manual_seed(3), temperature=0.5)
+    b, cb = net.draw(params, 4000, torch.Generator().manual_seed(3), temperature=torch.full((2, 3), 0.5))
+    assert torch.equal(ca, cb) and torch.allclose(a, b)  # a constant tensor is the number
+    t = torch.tensor([[0.25, 1.0, 0.5], [2.0, 0.25, 1.0]])
+    c, cc = net.draw(params, 4000, torch.Generator().manual_seed(3), temperature=t)
+    base, _ = net.draw(params, 4000, torch.Generator().manual_seed(3))  # temperature 1, the same noise
+    assert torch.equal(cc, ca)  # the components are chosen as before: only the spread changes
+    mu = torch.gather(params[1], 1, cc[..., None].expand(-1, -1, 4))
+    # each draw's offset from its mean is its own component's temperature times the same noise's
+    assert torch.allclose(c - mu, torch.gather(t, 1, cc)[..., None] * (base - mu), atol=1e-5)
+
+
 def test_bad_config_is_rejected():
     with pytest.raises(ValueError, match="distribution"):
         MDNConfig(distribution="cauchy")

@@ -62,6 +62,52 @@ def test_draws_are_seeded_per_window_batch(tiny_model, synthetic_envs):
     assert ok.shape == (2, 5)
 
 
+def test_components_whose_pilot_draws_all_fail_are_drawn_hotter_up_to_the_ceiling(tiny_model, monkeypatch):
+    import octnet_core.octnet as octnet
+    pattern = np.array([0, 1, 3, 0, 1, 3] * 42 + [2, 2] + [0, 1])  # 256 draws: component 2 only twice
+
+    def first(active, b, t):  # (A, b, 2M): [its temperature, its component, its window, 0...]
+        comp = np.broadcast_to(pattern[:b], (len(active), b))
+        w = np.zeros((len(active), b, 40))
+        w[..., 0] = np.take_along_axis(t.numpy(), comp, axis=1)
+        w[..., 1], w[..., 2] = comp, active[:, None]
+        return w, comp
+
+    def valid(embedding, w, blocked):  # component 0 always; 1 from temperature 1 (always in window 1); 3 from 0.5
+        temp, comp, window = w[..., 0], w[..., 1], w[..., 2]
+        return (comp == 0) | ((comp == 1) & ((temp >= 1) | (window == 1))) | ((comp == 3) & (temp >= 0.5))
+
+    monkeypatch.setattr(octnet, "curves_valid", valid)
+    blocked = np.zeros((2, 40, 40), bool)
+    t = tiny_model.rescued_temperatures(first, blocked, 0.25, 1.0, 4)
+    assert t.shape == (2, 4)
+    assert np.allclose(t, [[0.25, 1.0, 0.25, 0.5],  # 1 twice doubled; 2 too rarely drawn to judge; 3 once
+                           [0.25, 0.25, 0.25, 0.5]])
+    assert np.allclose(tiny_model.rescued_temperatures(first, blocked, 0.25, 0.4, 4),
+                       [[0.25, 0.4, 0.25, 0.4], [0.25, 0.25, 0.25, 0.4]])  # never above the ceiling
+    # a mixture too large for the pilot to judge (the node's symmetry average of 180 components) is not piloted
+    assert octnet.rescuable(180) and octnet.rescuable(256) and not octnet.rescuable(257)
+    assert not octnet.rescuable(16 * 180)
+
+
+def test_a_rescue_keeps_the_samples_valid_and_seeded_and_off_changes_nothing(tiny_model, synthetic_envs):
+    env = synthetic_envs[10]
+    blocked = env.map.blocked()[None]
+    plain = tiny_model.draws(blocked, 7, temperature=0.25)(np.array([0]), 64)
+    off = tiny_model.draws(blocked, 7, temperature=0.25, rescue_temperature=0)(np.array([0]), 64)
+    assert np.array_equal(plain, off)
+    on = tiny_model.draws(blocked, 7, temperature=0.25, rescue_temperature=1.0)(np.array([0]), 64)
+    again = tiny_model.draws(blocked, 7, temperature=0.25, rescue_temperature=1.0)(np.array([0]), 64)
+    assert on.shape == plain.shape and np.array_equal(on, again)
+    hot = dataclasses.replace(tiny_model.config, rescue_temperature=1.0, temperature=0.25)
+    model = dataclasses.replace(tiny_model, config=hot)
+    r = sample_map(model, env.map, 20, n_points=30, seed=3)
+    assert len(r.trajectories) == 20 and not env.map.cells_blocked(r.trajectories).any()
+    for bad in (-1.0, 5.0, float("nan")):
+        with pytest.raises(ValueError, match="rescue_temperature"):
+            dataclasses.replace(tiny_model.config, rescue_temperature=bad)
+
+
 def test_save_load_round_trip_reproduces_samples(tiny_model, synthetic_envs, tmp_path):
     st, js = tiny_model.save(tmp_path / "m")
     assert st.suffix == ".safetensors" and js.suffix == ".json"
