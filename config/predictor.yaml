@@ -25,6 +25,8 @@ predictor:
     seed: 0                       # seed of the first prediction (-1: random); each later prediction adds 1
     max_attempts: 2000            # candidates drawn per window at most
     temperature: 0.0              # sampling temperature; 0 = the model's own default
+    rescue_components: false      # OCTNet: components whose pilot draws in a window are all invalid drawn hotter there,
+                                  # up to the model's rescue_temperature (off: about 2x the time with symmetry_average 0)
     symmetry_average: 1.0         # each window drawn from all 8 of its symmetries at once (a real map's windows have no
                                   # canonical orientation): OCTNet weighs each version's mixture by its largest S_H to
                                   # this power, other models take the 8 equally; 0.0 = off (symmetry_search decides)

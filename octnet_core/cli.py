@@ -311,6 +311,10 @@ def _search_flag(parser, tiled: bool = False) -> None:
                         help="on a map tiled as the node tiles it: a sampled path that runs on into unknown "
                              "space or off the map is cut where it leaves the known free space instead of "
                              "rejected (default: on, the node's cut_at_unknown)")
+    parser.add_argument("--rescue-components", choices=("on", "off"),
+                        help="octnet, on a map tiled as the node tiles it: draw a component whose pilot draws in a "
+                             "window are all invalid hotter there, up to the model's rescue_temperature (default: "
+                             "off, the node's rescue_components; a single map always uses the model's own)")
     parser.add_argument("--coarse-scale", type=float, metavar="X",
                         help="on a map tiled as the node tiles it: also tile it at X times the model cell size "
                              "and pool those windows' samples (0 or 1: one scale; default: the node's "
@@ -386,7 +390,7 @@ def _tiled_settings(args) -> dict:
 
     node = PredictionSettings()
     out = {"symmetry_average": node.symmetry_average if args.symmetry_average is None else args.symmetry_average}
-    for name in ("unknown_as_open", "cut_at_unknown"):  # on|off flags of the same names
+    for name in ("unknown_as_open", "cut_at_unknown", "rescue_components"):  # on|off flags of the same names
         flag = getattr(args, name)
         out[name] = getattr(node, name) if flag is None else flag == "on"
     out["coarse_scale"] = node.coarse_scale if args.coarse_scale is None else args.coarse_scale

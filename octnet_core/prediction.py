@@ -95,6 +95,11 @@ class PredictionSettings:
     occupied_threshold: int = setting(DEFAULT_OCCUPIED_THRESHOLD, 1, 100, "a cell at or above this value is "
                                       "occupied (nav2: 65); -1 is never free")
     temperature: float = setting(0.0, 0.0, 10.0, "sampling temperature; 0 uses the model's default")
+    rescue_components: bool = setting(False, description="OCTNet: a mixture component whose pilot draws in a "
+                                      "window are all invalid is drawn there hotter, up to the model's "
+                                      "rescue_temperature (symmetry-averaged mixtures are never piloted); off: on "
+                                      "real maps it rescued almost nothing and, with symmetry_average 0, doubled "
+                                      "the node's time")
     symmetry_average: float = setting(1.0, 0.0, 100.0, "draw each window from all 8 of its symmetries at once (a "
                                       "window of a real map has no canonical orientation): OCTNet weighs each "
                                       "version's mixture by its largest S_H to this power, other models take the "
@@ -318,16 +323,19 @@ def _draws(model: TrajectoryModel, blocked: np.ndarray, seed: int | None, s: Pre
     """
     temperature = s.temperature or None
     how = _averaging(model, s)
+    # OCTNet's rescue (its draws take rescue_temperature; None: the model's own, 0: off)
+    rescue = {} if getattr(model, "averages_symmetries", None) is None else \
+        {"rescue_temperature": None if s.rescue_components else 0.0}
     if how == "weighted":
         return model.draws(blocked, seed, temperature, symmetry_average=s.symmetry_average,
-                           open_reading=open_reading)
+                           open_reading=open_reading, **rescue)
     if how == "even":
         plain = copy.copy(model)  # the same arrays, its own config: no search within the versions
         if hasattr(plain.config, "symmetry_search"):
             plain.config = dataclasses.replace(plain.config, symmetry_search=False)
         return averaged_draws(lambda g: plain.draws(g, seed, temperature), blocked, seed, model.embedding,
                               open_reading)
-    return model.draws(blocked, seed, temperature)
+    return model.draws(blocked, seed, temperature, **rescue)
 
 
 def _with_observed(pts: np.ndarray, which: np.ndarray, win, m: OccupancyMap, observed: list[np.ndarray],

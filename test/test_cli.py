@@ -204,6 +204,28 @@ def test_generate_cuts_paths_at_unknown_unless_told(trained, dataset, tmp_path):
         assert (d["samples_cut_at_unknown"] > 0) == (value == "on"), d
 
 
+def test_generate_on_a_map_pilots_components_only_with_rescue_components_on(trained, dataset, tmp_path, monkeypatch):
+    """``--rescue-components on`` lets the model's rescue_temperature pilot the tiled windows (off: the default)."""
+    import shutil
+
+    from octnet_core.octnet import OCTNet
+    meta = json.loads(trained.with_suffix(".json").read_text())
+    meta["config"].update(rescue_temperature=1.0, temperature=0.25)  # hotter than it is drawn
+    meta["weights_file"] = "hot.safetensors"
+    (tmp_path / "hot.json").write_text(json.dumps(meta))
+    shutil.copy(trained.with_suffix(".safetensors"), tmp_path / "hot.safetensors")
+    calls = []
+    pilot = OCTNet.rescued_temperatures
+    monkeypatch.setattr(OCTNet, "rescued_temperatures", lambda self, *a, **k: calls.append(1) or pilot(self, *a, **k))
+    m = read_map(dataset / "occtraj_synthetic10_map.txt")
+    write_map_server_yaml(OccupancyMap(m.data, 0.25, (0.0, 0.0, 0.0), "r"), tmp_path / "r.yaml")
+    for value, piloted in (("off", False), ("on", True)):
+        calls.clear()
+        assert main(["generate", "--model", str(tmp_path / "hot"), "--map", str(tmp_path / "r.yaml"), "--num", "5",
+                     "--rescue-components", value, "--out", str(tmp_path / f"{value}.json")]) == 0
+        assert bool(calls) == piloted, value
+
+
 def test_evaluate_prints_a_markdown_table_and_its_tails(trained, dataset, capsys, tmp_path):
     rc = main(["evaluate", "--model", str(trained), "--dataset", str(dataset), "--ids", str(dataset / "val.txt"),
                "--num", "5", "--points", "10", "--methods", "octnet,nearest-map,floor", "--json",

@@ -189,3 +189,31 @@ def test_observed_runs_come_after_every_tilings_samples(tiny_model, synthetic_en
     assert np.allclose(p.weights[:-p.n_observed], 1.0) and (p.weights[-p.n_observed:] > 0).all()
     assert (p.window[-p.n_observed:] == p.n_windows - 1).any()  # the coarse window learnt from them too
     assert (p.window[-p.n_observed:] < p.n_windows - 1).any()  # and the fine ones
+
+
+@pytest.mark.parametrize("average", [0.0, 1.0])
+def test_components_are_rescued_only_when_the_node_asks(tiny_model, monkeypatch, average):
+    """rescue_components (off by default) decides whether the model's rescue_temperature pilots the windows."""
+    import dataclasses
+
+    from octnet_core.octnet import OCTNet
+    calls = []
+    pilot = OCTNet.rescued_temperatures
+
+    def counted(self, *args, **kwargs):
+        calls.append(len(args[1]))  # the windows piloted
+        return pilot(self, *args, **kwargs)
+
+    monkeypatch.setattr(OCTNet, "rescued_temperatures", counted)
+    hot = dataclasses.replace(tiny_model, config=dataclasses.replace(tiny_model.config, rescue_temperature=1.0,
+                                                                    temperature=0.25))
+    m = _corridors(300, 450, 0.1, (3.0, -7.0, 0.7))
+    kw = dict(model_cell_size=0.5, trajectories_per_window=3, max_attempts=300, symmetry_average=average)
+    assert not PredictionSettings().rescue_components
+    off = predict(hot, m, PredictionSettings(**kw), seed=2)
+    assert calls == [] and len(off.trajectories)
+    cold = dataclasses.replace(tiny_model, config=dataclasses.replace(tiny_model.config, temperature=0.25))
+    assert np.array_equal(predict(cold, m, PredictionSettings(**kw), seed=2).trajectories, off.trajectories)
+    on = predict(hot, m, PredictionSettings(rescue_components=True, **kw), seed=2)
+    assert calls and sum(calls) == on.n_windows  # every window piloted (3 components, 24 averaged: small enough)
+    assert len(on.trajectories) and not m.cells_blocked(m.world_to_grid(on.trajectories)).any()
