@@ -13,6 +13,7 @@ import functools
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import torch
@@ -437,7 +438,8 @@ class OCTNet:
 
         return Draws(draw, None, alternative, np.ones(n_win, bool) if alternative is not None else None)
 
-    def rescued_temperatures(self, first, blocked: np.ndarray, temperature: float, ceiling: float,
+    def rescued_temperatures(self, first: Callable[[np.ndarray, int, torch.Tensor], tuple[np.ndarray, np.ndarray]],
+                             blocked: np.ndarray, temperature: float, ceiling: float,
                              n_components: int, pilot: int | None = None) -> np.ndarray:
         """``(K, Q)`` sampling temperature per window and mixture component: a component's draws rescued from walls.
 
