@@ -416,22 +416,10 @@ class OCTNet:
             share = np.take_along_axis(whole, top, axis=1).astype(np.float64) + 1e-12
             cdf = np.cumsum(share / share.sum(axis=1, keepdims=True), axis=1)  # (K, k)
             rng = np.random.default_rng(seed)
-            ref_params: list[torch.Tensor] = []  # (K * k, ...) each, filled for the windows asked for
-            done = np.zeros(n_win, bool)
 
             def alternative(active: np.ndarray, b: int) -> np.ndarray:
-                rows = (active[:, None] * k + np.arange(k)).reshape(-1)
-                todo = np.unique(active[~done[active]])
-                if len(todo):  # only windows whose own proposal failed get here: computed when first asked
-                    with torch.no_grad():  # eval mode: each row's mixture is independent of the batch
-                        new = self.network(torch.from_numpy(self.reference_features(top[todo].reshape(-1))))
-                    if not ref_params:
-                        ref_params.extend(torch.empty((n_win * k, *t.shape[1:]), dtype=t.dtype) for t in new)
-                    at = torch.from_numpy((todo[:, None] * k + np.arange(k)).reshape(-1))
-                    for store, t in zip(ref_params, new):
-                        store[at] = t
-                    done[todo] = True
-                w = sample(tuple(t[torch.from_numpy(rows)] for t in ref_params), b)[0]
+                # only windows whose own proposal failed get here; each reference's mixture is computed once
+                w = sample(self.reference_mixtures(top[active].reshape(-1)), b)[0]
                 w = w.reshape(len(active), k, b, -1)
                 src = np.minimum((rng.random((len(active), b, 1)) > cdf[active, None, :]).sum(axis=-1), k - 1)
                 return np.take_along_axis(w, src[:, None, :, None], axis=1)[:, 0]  # (A, b, 2M)
@@ -516,6 +504,31 @@ class OCTNet:
             sd_z[rows, s] = sd.reshape(n, q, d)
         return (torch.from_numpy(logp.reshape(k, v * q)), torch.from_numpy(mu_z.reshape(k, v * q, d)),
                 torch.from_numpy(sd_z.reshape(k, v * q, d)))
+
+    def reference_mixtures(self, rows: np.ndarray) -> tuple[torch.Tensor, ...]:
+        """Return the network's mixture parameters for the reference maps ``rows`` themselves, ``(R, ...)`` each.
+
+        Computed when first asked for and kept (the second proposal of :meth:`draws` asks for the
+        same references again and again, within a prediction and across them). In eval mode each
+        row's mixture is independent of the batch it is computed in.
+        """
+        rows = np.asarray(rows, dtype=np.intp)
+        if "_reference_mixture" not in self.__dict__:
+            self._reference_mixture = (np.zeros(self.n_references, bool), [])
+        done, store = self._reference_mixture
+        todo = np.unique(rows[~done[rows]])
+        if len(todo):
+            self.network.eval()
+            with torch.no_grad():
+                new = self.network(torch.from_numpy(self.reference_features(todo)))
+            if not store:
+                store.extend(torch.empty((self.n_references, *t.shape[1:]), dtype=t.dtype) for t in new)
+            at = torch.from_numpy(todo)
+            for kept, t in zip(store, new):
+                kept[at] = t
+            done[todo] = True
+        at = torch.from_numpy(rows)
+        return tuple(t[at] for t in store)
 
     def reference_features(self, rows: np.ndarray) -> np.ndarray:
         """``(R, in_dim)`` float32 phi of the reference maps ``rows`` themselves (what the network was trained on).

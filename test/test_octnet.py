@@ -108,6 +108,23 @@ def test_a_rescue_keeps_the_samples_valid_and_seeded_and_off_changes_nothing(tin
             dataclasses.replace(tiny_model.config, rescue_temperature=bad)
 
 
+def test_the_references_mixtures_are_the_networks_computed_once_each(tiny_model, monkeypatch):
+    model = dataclasses.replace(tiny_model)  # a copy: its own cache (the network is shared)
+    rows = np.array([3, 1, 3, 0])
+    model.network.eval()
+    with torch.no_grad():
+        expected = model.network(torch.from_numpy(model.reference_features(rows)))
+    calls = []
+    forward = model.network.forward
+    monkeypatch.setattr(model.network, "forward", lambda x: calls.append(len(x)) or forward(x))
+    got = model.reference_mixtures(rows)
+    assert calls == [3]  # the unique rows, once
+    assert all(torch.allclose(a, b, atol=1e-6) for a, b in zip(got, expected))  # to the batch's rounding
+    again = model.reference_mixtures(np.array([1, 2]))
+    assert calls == [3, 1]  # only row 2 is new
+    assert all(torch.equal(a[0], b[1]) for a, b in zip(again, got))
+
+
 def test_save_load_round_trip_reproduces_samples(tiny_model, synthetic_envs, tmp_path):
     st, js = tiny_model.save(tmp_path / "m")
     assert st.suffix == ".safetensors" and js.suffix == ".json"
