@@ -159,7 +159,8 @@ class MDN(nn.Module):
     @torch.no_grad()
     def draw(self, params: tuple[torch.Tensor, ...], n: int,
              generator: torch.Generator | None = None, temperature: float | torch.Tensor = 1.0,
-             mixture_temperature: float = 1.0, stratified: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+             mixture_temperature: float = 1.0, stratified: bool = False, rows: torch.Tensor | None = None
+             ) -> tuple[torch.Tensor, torch.Tensor]:
         """Draw weights from the mixtures.
 
         ``n`` draws for each row of the mixture parameters ``self(phi)`` (computed once, so
@@ -171,19 +172,27 @@ class MDN(nn.Module):
         Both 1: exact draws from the model. Draws use the explicit generator: a seed reproduces them.
         ``stratified``: the components by :func:`stratified_components` (each draw still from the
         mixture; every prefix of a row's draws spread over the components as their weights say).
+        ``rows`` ``(B,)`` long: draw for these rows of ``params`` only, the same as drawing from
+        ``tuple(t[rows] for t in params)`` without copying their whole mixtures (only the drawn
+        components are gathered).
         """
         logits, mu, scale = params[:3]
-        b, q, d = mu.shape
+        if rows is not None:
+            logits = logits[rows]
+        b, d = len(logits), mu.shape[-1]
         probs = torch.softmax(logits / mixture_temperature, -1)
         if stratified:
             comp = stratified_components(probs, n, generator)
         else:
             comp = torch.multinomial(probs, n, replacement=True, generator=generator)  # (B, n)
-        idx = comp[..., None].expand(b, n, d)
-        m = torch.gather(mu, 1, idx)
+        if rows is None:
+            idx = comp[..., None].expand(b, n, d)
+            m, s = torch.gather(mu, 1, idx), torch.gather(scale, 1, idx)
+        else:
+            m, s = mu[rows[:, None], comp], scale[rows[:, None], comp]  # (B, n, D), the drawn components only
         if torch.is_tensor(temperature):  # (B, Q) -> (B, n, 1): each draw its component's
             temperature = torch.gather(temperature.to(scale.dtype), 1, comp)[..., None]
-        s = torch.gather(scale, 1, idx) * temperature
+        s = s * temperature
         if self.config.distribution == "normal":
             eps = torch.randn(m.shape, generator=generator, dtype=m.dtype)
         else:  # Laplace by inverse CDF of a uniform on (-1/2, 1/2)
@@ -192,7 +201,8 @@ class MDN(nn.Module):
             eps = -torch.sign(u) * torch.log1p(-2.0 * u.abs())
         w = m + s * eps
         if len(params) == 4:  # + F z, z ~ N(0, I_rank)
-            f = torch.gather(params[3], 1, comp[..., None, None].expand(b, n, d, params[3].shape[-1]))
+            factor = params[3] if rows is None else params[3][rows]
+            f = torch.gather(factor, 1, comp[..., None, None].expand(b, n, d, factor.shape[-1]))
             z = torch.randn((b, n, f.shape[-1]), generator=generator, dtype=m.dtype)
             w = w + temperature * (f @ z[..., None])[..., 0]
         return w, comp

@@ -382,15 +382,17 @@ class OCTNet:
         size = self.window_shape[0]
 
         def sample(p: tuple, b: int, turn: np.ndarray | None = None, t: float | torch.Tensor = temp,
-                   g: torch.Generator = gen) -> tuple[np.ndarray, np.ndarray]:  # (rows, b, 2M) cells, (rows, b) comps
+                   g: torch.Generator = gen, rows: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:  # (rows, b, 2M) cells, (rows, b) comps
             z, comp = self.network.draw(p, b, generator=g, temperature=t, mixture_temperature=mix,
-                                        stratified=self.config.stratified_components)
+                                        stratified=self.config.stratified_components,
+                                        rows=None if rows is None else torch.from_numpy(np.asarray(rows, np.int64)))
             w = self.units.to_cells(z.double().numpy())
             return (w if turn is None else weights_back(w, turn, size, self.embedding)), comp.numpy()  # turned back
 
         def first(active: np.ndarray, b: int, t: float | torch.Tensor = temp, g: torch.Generator = gen
                   ) -> tuple[np.ndarray, np.ndarray]:
-            return sample(tuple(p[active] for p in params), b, None if choice is None else choice[active], t, g)
+            return sample(params, b, None if choice is None else choice[active], t, g, rows=active)
 
         ceiling = self.config.rescue_temperature if rescue_temperature is None else float(rescue_temperature)
         per_component = None  # (K, Q) temperatures, where some component is rescued

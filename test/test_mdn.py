@@ -71,6 +71,18 @@ def test_a_temperature_per_component_scales_each_components_draws_by_its_own(dis
     assert torch.allclose(c - mu, torch.gather(t, 1, cc)[..., None] * (base - mu), atol=1e-5)
 
 
+@pytest.mark.parametrize("dist, rank", [("normal", 0), ("laplace", 0), ("normal", 2)])
+def test_drawing_for_some_rows_is_drawing_from_those_rows_mixtures(dist, rank):
+    net = _net(dist, rank=rank)
+    with torch.no_grad():
+        params = net(torch.randn(5, 6))
+    rows = torch.tensor([3, 0, 3])
+    t = torch.rand(3, 3) + 0.5
+    a, ca = net.draw(params, 50, torch.Generator().manual_seed(4), temperature=t, rows=rows)
+    b, cb = net.draw(tuple(p[rows] for p in params), 50, torch.Generator().manual_seed(4), temperature=t)
+    assert torch.equal(ca, cb) and torch.equal(a, b)
+
+
 def test_bad_config_is_rejected():
     with pytest.raises(ValueError, match="distribution"):
         MDNConfig(distribution="cauchy")
