@@ -6,6 +6,7 @@ exit with status 2; no traceback.
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
 import json
 import sys
@@ -278,6 +279,22 @@ def _model_for(method: str | None, path: str | None, search: str | None = None, 
     return model, method or found
 
 
+def _rescuing(model, value: float | None, name: str):
+    """Return ``model`` with ``rescue_temperature`` = ``value`` where it is an OCTNet model (None: as it is)."""
+    if value is None:
+        return model
+    if not hasattr(model.config, "rescue_temperature"):
+        print(f"octnet: warning: --rescue-temperature applies to OCTNet models; ignored for {name}", file=sys.stderr)
+        return model
+    try:
+        config = dataclasses.replace(model.config, rescue_temperature=value)
+    except ValueError as e:
+        raise OctnetError(f"--rescue-temperature: {e}") from None
+    model = copy.copy(model)  # the same arrays, its own config
+    model.config = config
+    return model
+
+
 def _searching(model, search: bool):
     """Return ``model`` drawing with ``symmetry_search`` = ``search`` (a copy, the same arrays, where it differs)."""
     import copy
@@ -336,6 +353,7 @@ def cmd_generate(args) -> int:
                           "per map; ask for fewer")
     maps, units = _maps_for_generate(args)
     model, method = _model_for(args.method, args.model, args.symmetry_search, args.symmetry_average)
+    model = _rescuing(model, args.rescue_temperature, method)
     # maps tiled as the node tiles them search as the node does unless --symmetry-search says otherwise
     tiled_model = model if args.symmetry_search is not None else _searching(model, TILED_SYMMETRY_SEARCH)
     entry = method_named(model.method)
@@ -475,6 +493,9 @@ def cmd_evaluate(args) -> int:
     models = {name: _model_for(None if name == "octnet" else name, paths.get(name), args.symmetry_search,
                                   args.symmetry_average)[0]
               for name in methods if name != "floor"}  # all loaded first: a bad path fails before any run
+    if args.rescue_temperature is not None:
+        models = {name: _rescuing(m, args.rescue_temperature, name) if hasattr(m.config, "rescue_temperature")
+                  else m for name, m in models.items()}
     eval_ids = {e.id for e in envs}
     for name, model in models.items():
         if eval_ids & set(model.info.get("train_ids") or []):
@@ -956,6 +977,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="candidates drawn per map at most (default 20000); tiled maps: per window (default: the "
                         "node's 2000)")
     g.add_argument("--temperature", type=_positive_float, help="sampling temperature (OCTNet; none: the model's)")
+    g.add_argument("--rescue-temperature", type=float, metavar="T",
+                   help="OCTNet, single maps: a component whose pilot draws are all invalid is drawn hotter, up "
+                        "to T (0: off; none: the model's; tiled maps follow --rescue-components)")
     _refine_flags(g)
     g.add_argument("--fallback", action="store_true",
                    help="gan/cvae: fill a shortfall with the least-overlap candidates of 3,000 more draws (the "
@@ -983,6 +1007,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="candidates drawn per map at most (the protocol spends them all on a hard map)")
     e.add_argument("--temperature", type=_positive_float, help="sampling temperature of OCTNet models (none: each "
                    "model's)")
+    e.add_argument("--rescue-temperature", type=float, metavar="T",
+                   help="OCTNet models: a component whose pilot draws in a map are all invalid is drawn hotter "
+                        "there, up to T (0: off; none: each model's own)")
     _refine_flags(e)
     e.add_argument("--oversample", type=_int_in(1, 100), default=1, metavar="R",
                    help="draw up to --num x R valid trajectories per map and keep the --num most representative "

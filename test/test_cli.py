@@ -226,6 +226,30 @@ def test_generate_on_a_map_pilots_components_only_with_rescue_components_on(trai
         assert bool(calls) == piloted, value
 
 
+def test_evaluate_and_generate_take_a_rescue_temperature(trained, dataset, tmp_path, monkeypatch, capsys):
+    """``--rescue-temperature T`` sets OCTNet's rescue for single maps (the shipped default's is 1; 0 turns it off)."""
+    from octnet_core.octnet import OCTNet
+    calls = []
+    pilot = OCTNet.rescued_temperatures
+    monkeypatch.setattr(OCTNet, "rescued_temperatures", lambda self, *a, **k: calls.append(1) or pilot(self, *a, **k))
+    base = ["evaluate", "--model", str(trained), "--dataset", str(dataset), "--ids", str(dataset / "val.txt"),
+            "--num", "3", "--points", "10", "--temperature", "0.25"]
+    for extra, piloted in (([], False), (["--rescue-temperature", "1"], True), (["--rescue-temperature", "0"], False)):
+        calls.clear()
+        assert main(base + extra) == 0 and bool(calls) == piloted, extra
+    calls.clear()
+    assert main(["generate", "--model", str(trained), "--dataset", str(dataset), "--ids", str(dataset / "gen.txt"),
+                 "--num", "3", "--points", "10", "--temperature", "0.25", "--rescue-temperature", "1",
+                 "--out", str(tmp_path / "g.json")]) == 0 and calls
+    capsys.readouterr()
+    assert main(base + ["--rescue-temperature", "9"]) == 2
+    err = capsys.readouterr().err
+    assert "--rescue-temperature: rescue_temperature must be 0 (off) or in (0, 4]" in err and "Traceback" not in err
+    # models without the rescue (the CVAE) are drawn as they are beside it
+    assert main(["evaluate", "--dataset", str(dataset), "--ids", str(dataset / "val.txt"), "--methods", "cvae",
+                 "--num", "2", "--points", "10", "--rescue-temperature", "1"]) == 0
+
+
 def test_evaluate_prints_a_markdown_table_and_its_tails(trained, dataset, capsys, tmp_path):
     rc = main(["evaluate", "--model", str(trained), "--dataset", str(dataset), "--ids", str(dataset / "val.txt"),
                "--num", "5", "--points", "10", "--methods", "octnet,nearest-map,floor", "--json",
