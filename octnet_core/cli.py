@@ -260,8 +260,6 @@ def _model_for(method: str | None, path: str | None, search: str | None = None, 
     them (None: the model's own). ``tiled``: the command predicts on maps tiled as the node tiles
     them, so ``search`` None is the node's default (``TILED_SYMMETRY_SEARCH``), not the model's.
     """
-    import dataclasses
-
     from .methods import load_model, shipped_model_path
     from .prediction import TILED_SYMMETRY_SEARCH
 
@@ -279,12 +277,18 @@ def _model_for(method: str | None, path: str | None, search: str | None = None, 
     return model, method or found
 
 
-def _rescuing(model, value: float | None, name: str):
-    """Return ``model`` with ``rescue_temperature`` = ``value`` where it is an OCTNet model (None: as it is)."""
+def _rescuing(model, value: float | None, name: str, warn: bool = True):
+    """Return ``model`` with ``rescue_temperature`` = ``value`` where it is an OCTNet model (None: as it is).
+
+    A copy with its own config, the same arrays. Other models come back as they are, with a warning
+    naming ``name`` if ``warn``.
+    """
     if value is None:
         return model
     if not hasattr(model.config, "rescue_temperature"):
-        print(f"octnet: warning: --rescue-temperature applies to OCTNet models; ignored for {name}", file=sys.stderr)
+        if warn:
+            print(f"octnet: warning: --rescue-temperature applies to OCTNet models; ignored for {name}",
+                  file=sys.stderr)
         return model
     try:
         config = dataclasses.replace(model.config, rescue_temperature=value)
@@ -297,9 +301,6 @@ def _rescuing(model, value: float | None, name: str):
 
 def _searching(model, search: bool):
     """Return ``model`` drawing with ``symmetry_search`` = ``search`` (a copy, the same arrays, where it differs)."""
-    import copy
-    import dataclasses
-
     if not hasattr(model.config, "symmetry_search") or model.config.symmetry_search == search:
         return model
     model = copy.copy(model)
@@ -493,9 +494,8 @@ def cmd_evaluate(args) -> int:
     models = {name: _model_for(None if name == "octnet" else name, paths.get(name), args.symmetry_search,
                                   args.symmetry_average)[0]
               for name in methods if name != "floor"}  # all loaded first: a bad path fails before any run
-    if args.rescue_temperature is not None:
-        models = {name: _rescuing(m, args.rescue_temperature, name) if hasattr(m.config, "rescue_temperature")
-                  else m for name, m in models.items()}
+    # the baselines beside OCTNet draw as they are, as with --temperature
+    models = {name: _rescuing(m, args.rescue_temperature, name, warn=False) for name, m in models.items()}
     eval_ids = {e.id for e in envs}
     for name, model in models.items():
         if eval_ids & set(model.info.get("train_ids") or []):
@@ -770,11 +770,7 @@ def cmd_ensemble(args) -> int:
         raise OctnetError(str(e)) from None
     if args.temperature is not None:
         model.config = dataclasses.replace(model.config, temperature=args.temperature)
-    if args.rescue_temperature is not None:
-        try:
-            model.config = dataclasses.replace(model.config, rescue_temperature=args.rescue_temperature)
-        except ValueError as e:
-            raise OctnetError(f"--rescue-temperature: {e}") from None
+    model = _rescuing(model, args.rescue_temperature, first.method)
     st, js = model.save(args.out)
     size = f"{model.n_components} components" if isinstance(model, OCTNet) else f"{model.n_members} networks"
     print(f"{model.method}: an ensemble of {len(models)} models ({size}); wrote {js} and {st}")

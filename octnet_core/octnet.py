@@ -453,11 +453,10 @@ class OCTNet:
         while len(todo):
             w, comp = first(todo, pilot, torch.from_numpy(temps[todo]))
             ok = curves_valid(self.embedding, w, blocked[todo])
-            rows = np.repeat(np.arange(len(todo)), pilot)
-            drawn = np.zeros((len(todo), n_components), np.intp)
-            valid = np.zeros((len(todo), n_components), np.intp)
-            np.add.at(drawn, (rows, comp.reshape(-1)), 1)
-            np.add.at(valid, (rows, comp.reshape(-1)), ok.reshape(-1))
+            at = (np.arange(len(todo))[:, None] * n_components + comp).reshape(-1)  # (window, component), flat
+            size = len(todo) * n_components
+            drawn = np.bincount(at, minlength=size).reshape(len(todo), n_components)
+            valid = np.bincount(at[ok.reshape(-1)], minlength=size).reshape(len(todo), n_components)
             fail = raising[todo] & (drawn >= RESCUE_MIN_DRAWS) & (valid == 0) & (temps[todo] < ceiling)
             temps[todo] = np.where(fail, np.minimum(2 * temps[todo], ceiling), temps[todo])
             raising[todo] = fail

@@ -323,9 +323,9 @@ def _draws(model: TrajectoryModel, blocked: np.ndarray, seed: int | None, s: Pre
     """
     temperature = s.temperature or None
     how = _averaging(model, s)
-    # OCTNet's rescue (its draws take rescue_temperature; None: the model's own, 0: off)
-    rescue = {} if getattr(model, "averages_symmetries", None) is None else \
-        {"rescue_temperature": None if s.rescue_components else 0.0}
+    # OCTNet's rescue: models whose config has it take rescue_temperature (None: the model's own, 0: off)
+    rescue = {"rescue_temperature": None if s.rescue_components else 0.0} \
+        if hasattr(model.config, "rescue_temperature") else {}
     if how == "weighted":
         return model.draws(blocked, seed, temperature, symmetry_average=s.symmetry_average,
                            open_reading=open_reading, **rescue)
