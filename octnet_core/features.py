@@ -49,22 +49,63 @@ def _root(sq: np.ndarray) -> np.ndarray:
     return np.sqrt(sq.astype(np.float64)).astype(np.float32)
 
 
+def row_maxima(sq: np.ndarray, h: int, w: int) -> np.ndarray:
+    """Per-row sparse tables of maxima: ``(..., H*W)`` values of ``(H, W)`` grids -> ``(L, ..., H*W)``.
+
+    Level l at a cell holds the largest value of the 2**l cells starting there along its row
+    (fewer at the row's end), L = floor(log2 W) + 1; level 0 is the grid itself. The largest value
+    over any run of n cells of a row is then the larger of two entries of level floor(log2 n)
+    (:func:`run_lookups`): exact, as a maximum over overlapping halves is.
+    """
+    levels = [np.asarray(sq).reshape(*np.shape(sq)[:-1], h, w)]
+    for lv in range(1, int(w).bit_length()):
+        prev, step = levels[-1], 1 << (lv - 1)
+        nxt = prev.copy()
+        np.maximum(prev[..., :w - step], prev[..., step:], out=nxt[..., :w - step])
+        levels.append(nxt)
+    return np.stack(levels).reshape(len(levels), *np.shape(sq))
+
+
+def row_runs(occupied: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(H*W,)`` bool grid of rows of ``w`` cells -> flat (first cell, one past the last) of each run of True along a row."""
+    g = np.zeros((occupied.size // w, w + 2), np.int8)
+    g[:, 1:-1] = occupied.reshape(-1, w)
+    d = np.diff(g, axis=1)
+    rs, cs = np.nonzero(d == 1)
+    re, ce = np.nonzero(d == -1)  # row-major, so the i-th end closes the i-th start
+    return rs * w + cs, re * w + ce
+
+
+def run_lookups(first: np.ndarray, end: np.ndarray, hw: int) -> np.ndarray:
+    """Row runs ``[first, end)`` -> the ``(2 * runs,)`` entries of a :func:`row_maxima` table (flattened
+    ``(L * H*W,)``) whose maximum is the maximum over the runs: each run's two overlapping halves."""
+    level = (np.frexp((end - first).astype(np.float64))[1] - 1).astype(np.intp)  # floor(log2 n), exact
+    return np.concatenate([level * hw + first, level * hw + end - (np.intp(1) << level)])
+
+
 @dataclass(frozen=True)
 class ReferenceCells:
     """The reference grids laid out for gathers (built once per reference set, reused per query).
 
     ``sq_by_cell`` ``(H*W, N)``: the references' squared distance transforms
     (:func:`squared_cells`), cell-major, so that a query's occupied cells gather whole rows;
-    ``cells`` ``(C,)`` the flat indices of every occupied reference cell, reference by reference;
-    ``starts`` where the run of each reference *with* an occupied cell begins (strictly rising, so
-    that ``np.maximum.reduceat`` gives exactly each run's maximum); ``empty`` ``(N,)`` bool, the
-    references with no occupied cell.
+    ``row_max`` ``(L * H*W, N)``: their per-row sparse tables of maxima (:func:`row_maxima`), the
+    same layout (level-major; level 0 is ``sq_by_cell``), so that a query's row runs of occupied
+    cells gather two rows each; ``cells`` ``(C,)`` the flat indices of every occupied reference
+    cell, reference by reference; ``starts`` where the run of each reference *with* an occupied
+    cell begins (strictly rising, so that ``np.maximum.reduceat`` gives exactly each run's
+    maximum); ``empty`` ``(N,)`` bool, the references with no occupied cell; ``lookups`` and
+    ``lookup_starts`` the same for the references' row runs (:func:`run_lookups`): where in a
+    query's own table, and from where each reference's entries begin.
     """
 
     sq_by_cell: np.ndarray
     cells: np.ndarray
     starts: np.ndarray
     empty: np.ndarray
+    row_max: np.ndarray
+    lookups: np.ndarray
+    lookup_starts: np.ndarray
 
     @classmethod
     def of(cls, ref_occ: np.ndarray, ref_dt: np.ndarray) -> "ReferenceCells":
@@ -75,7 +116,12 @@ class ReferenceCells:
         starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.intp)[counts > 0]
         cells = (np.flatnonzero(flat) % flat.shape[1]).astype(np.intp)
         sq = squared_cells(ref_dt.reshape(n, -1), float(np.hypot(h, w)))
-        return cls(np.ascontiguousarray(sq.T), cells, starts, counts == 0)
+        row_max = np.ascontiguousarray(row_maxima(sq, h, w).transpose(0, 2, 1)).reshape(-1, n)  # (L*HW, N)
+        per_ref = [run_lookups(*row_runs(g, w), h * w) for g in flat[counts > 0]]  # N small C calls, once
+        sizes = np.array([len(x) for x in per_ref], np.intp)
+        lookups = np.concatenate(per_ref) if per_ref else np.zeros(0, np.intp)
+        lookup_starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.intp) if per_ref else sizes
+        return cls(row_max[:h * w], cells, starts, counts == 0, row_max, lookups, lookup_starts)
 
 
 def hausdorff_matrix(query_occ: np.ndarray, query_dt: np.ndarray,
@@ -90,12 +136,15 @@ def hausdorff_matrix(query_occ: np.ndarray, query_dt: np.ndarray,
 
     One-sided ``h(Q -> R) = max over Q's occupied cells of R's distance transform``. Per query
     grid, vectorised over the references by gathers, on squared distances (whole numbers, exact,
-    half the bytes: :func:`squared_cells`): the references' at the query's occupied cells give
-    ``h(Q -> R)``; the query's at every occupied reference cell, maxima taken per reference
-    (``np.maximum.reduceat``), give ``h(R -> Q)``. Memory per query: its occupied cells x N.
-    ``reference_cells``: the references laid out for this (:class:`ReferenceCells`), built here
-    when not given. (Masked products over whole (query, reference, cell) blocks of float32
-    distances, the earlier way, give the same figures 1.6-2.8x slower: ``bench/bench_core.py``.)
+    half the bytes: :func:`squared_cells`). Occupied cells come in runs along the rows (walls), and
+    the maximum over a run is the larger of two entries of a per-row sparse table
+    (:func:`row_maxima`): the references' tables at the ends of the query's runs give ``h(Q -> R)``;
+    the query's table at the ends of every reference's runs, maxima taken per reference
+    (``np.maximum.reduceat``), give ``h(R -> Q)``: two gathers per run instead of one per cell,
+    the same figures to the bit. Memory per query: its runs x N. ``reference_cells``: the
+    references laid out for this (:class:`ReferenceCells`), built here when not given. (Masked
+    products over whole (query, reference, cell) blocks of float32 distances, the first way, give
+    the same figures slower; so does one gather per occupied cell, the second: ``bench/bench_core.py``.)
     """
     k, n = query_occ.shape[0], ref_occ.shape[0]
     h, w = query_occ.shape[1:]
@@ -103,12 +152,15 @@ def hausdorff_matrix(query_occ: np.ndarray, query_dt: np.ndarray,
     qsq = squared_cells(query_dt.reshape(k, -1), diag)  # empty maps' inf -> diag^2
     rc = reference_cells if reference_cells is not None else ReferenceCells.of(ref_occ, ref_dt)
     out = np.empty((k, n), dtype=np.float64)
+    flat_occ = query_occ.reshape(k, -1)
     for i in range(k):  # K C-level gathers, each over all N references
-        occ = np.flatnonzero(query_occ[i].reshape(-1))
-        q_to_r = _root(rc.sq_by_cell[occ].max(axis=0)) if len(occ) else np.zeros(n, np.float32)
+        runs = row_runs(flat_occ[i], w)
+        q_to_r = (_root(rc.row_max[run_lookups(*runs, h * w)].max(axis=0)) if len(runs[0])
+                  else np.zeros(n, np.float32))
         r_to_q = np.zeros(n, np.float32)  # empty references: overridden below
-        if len(rc.starts):  # at each reference's farthest cell
-            r_to_q[~rc.empty] = _root(np.maximum.reduceat(qsq[i][rc.cells], rc.starts))
+        if len(rc.lookup_starts):  # at each reference's farthest cell
+            table = row_maxima(qsq[i], h, w).reshape(-1)
+            r_to_q[~rc.empty] = _root(np.maximum.reduceat(table[rc.lookups], rc.lookup_starts))
         out[i] = 0.5 * (q_to_r + r_to_q)
     q_empty = ~query_occ.reshape(k, -1).any(axis=1)[:, None]
     out = np.where(q_empty | rc.empty[None, :], np.float32(diag), out)

@@ -1,7 +1,7 @@
 import numpy as np
 from scipy.spatial.distance import directed_hausdorff
 
-from octnet_core.features import HausdorffEncoder, region_labels, similarity
+from octnet_core.features import HausdorffEncoder, region_labels, row_maxima, row_runs, run_lookups, similarity
 
 
 def _brute(a: np.ndarray, b: np.ndarray) -> float:
@@ -74,6 +74,45 @@ def test_large_grids_keep_exact_distances():
     d = HausdorffEncoder(refs).distances(queries)
     assert d.max() > 256  # past sqrt(65535)
     assert np.allclose(d, [[_brute(q, r) for r in refs] for q in queries], atol=1e-4)
+
+
+def test_a_runs_maximum_is_two_entries_of_the_row_tables():
+    """Every run of every row, at every width (powers of two, odd, 1): the two lookups give its maximum."""
+    rng = np.random.default_rng(3)
+    for w in (1, 2, 5, 8, 13, 40):
+        h = 3
+        values = rng.integers(0, 3000, (h * w,)).astype(np.uint16)
+        table = row_maxima(values, h, w).reshape(-1)
+        for r in range(h):
+            for a in range(w):
+                for b in range(a + 1, w + 1):
+                    got = table[run_lookups(np.array([r * w + a]), np.array([r * w + b]), h * w)].max()
+                    assert got == values[r * w + a:r * w + b].max(), (w, r, a, b)
+        occ = rng.random(h * w) < 0.5
+        first, end = row_runs(occ, w)
+        runs = np.zeros(h * w, int)
+        for f, e in zip(first, end):
+            assert e > f and (f // w) == ((e - 1) // w) and occ[f:e].all()  # within one row, all occupied
+            assert (f % w == 0 or not occ[f - 1]) and (e % w == 0 or not occ[e])  # maximal
+            runs[f:e] += 1
+        assert np.array_equal(runs, occ.astype(int))  # every occupied cell in exactly one run
+
+
+def test_wall_like_maps_give_the_pairwise_distances():
+    """Solid blocks, whole rows and columns, single cells, one-cell-wide grids: the run gathers are exact."""
+    rng = np.random.default_rng(4)
+    for h, w in ((20, 17), (9, 1), (1, 11)):
+        grids = np.zeros((12, h, w), bool)
+        for g in grids:
+            for _ in range(rng.integers(1, 4)):
+                r, c = rng.integers(0, h), rng.integers(0, w)
+                g[r:r + rng.integers(1, h + 1), c:c + rng.integers(1, w + 1)] = True
+        grids[0, :, :] = True
+        grids[1, h // 2, :] = True
+        grids[2, :, w // 2] = True
+        refs, queries = grids[:7], grids[5:]
+        d = HausdorffEncoder(refs).distances(queries)
+        assert np.allclose(d, [[_brute(q, r) for r in refs] for q in queries], atol=1e-5), (h, w)
 
 
 def _one_sided(a: np.ndarray, b: np.ndarray) -> float:
