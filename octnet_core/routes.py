@@ -44,13 +44,12 @@ def join_routes(paths: list[np.ndarray], join_distance: float, max_length: float
     sizes = np.array([len(p) for p in paths])
     pts = np.concatenate(paths)
     owner = np.repeat(np.arange(n), sizes)
-    index = np.concatenate([np.arange(k) for k in sizes])
-    steps = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
-    arc = [np.concatenate([[0.0], np.cumsum(d)]) for d in steps]  # arc length at each point, per path
+    index = np.arange(len(pts)) - np.repeat(np.cumsum(sizes) - sizes, sizes)  # each point's place in its path
+    arc, own = _arc_lengths(paths, sizes)  # arc length at each point, per path; each path's length
     tree = cKDTree(pts)
     used = np.zeros(n, bool)
     cos_max = np.cos(max_turn)
-    routes = []
+    routes, lengths = [], []
     for k in np.argsort([-a[-1] for a in arc], kind="stable"):
         if used[k]:
             continue
@@ -86,7 +85,20 @@ def join_routes(paths: list[np.ndarray], join_distance: float, max_length: float
                 route.append(piece)
                 length += rest + math.hypot(*(piece[0] - tail[-1]))
         routes.append(np.concatenate(route))
-    return sorted(routes, key=path_length, reverse=True)
+        lengths.append(own[k] if len(route) == 1 else path_length(routes[-1]))  # a path alone: its own
+    return [routes[i] for i in np.argsort(-np.array(lengths), kind="stable")]
+
+
+def _arc_lengths(paths: list[np.ndarray], sizes: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
+    """Per path ``(T_i, 2)``: the arc length (metres) at each of its points ``(T_i,)``, cumulated, and its
+    length ``(N,)`` as :func:`path_length` sums it. Paths of one length (a prediction's samples) at once;
+    the same figures as path by path."""
+    if len(paths) and (sizes == sizes[0]).all() and sizes[0] > 1:
+        d = np.linalg.norm(np.diff(np.stack(paths), axis=1), axis=2)  # (N, T - 1)
+        arc = np.concatenate([np.zeros((len(paths), 1)), np.cumsum(d, axis=1)], axis=1)
+        return list(arc), d.sum(axis=1)
+    steps = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
+    return [np.concatenate([[0.0], np.cumsum(d)]) for d in steps], np.array([path_length(p) for p in paths])
 
 
 def _continuation(path: np.ndarray, arc: np.ndarray, i: int, heading: np.ndarray, cos_max: float,
