@@ -2,8 +2,10 @@
 
 (a) encoding one 40x40 map against N reference maps: distance transforms vs a naive loop of
     scipy.spatial.distance.directed_hausdorff over every pair, for N in {64, 256, 1024};
-(a2) K windows against 512 references: the gathers vs masked products over blocks (the earlier way,
-    kept here as the baseline), for K in {1, 16, 240};
+(a2) K windows against 512 references: the run gathers vs one gather per occupied cell (the second
+    way) and masked products over blocks (the first way), both kept here as baselines, for K in
+    {1, 16, 240}, on random grids (salt and pepper: short runs) and on the shipped model's own
+    references and windows of the 2000 x 2000 bench map in their 8 symmetries (walls: long runs);
 (b) generating 50 valid trajectories for one map with the shipped model;
 (c) training time per epoch (a short run of the default recipe on synthetic maps, or on
     --dataset if given).
@@ -22,6 +24,7 @@ from scipy.spatial.distance import directed_hausdorff
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
 from octnet_core.features import HausdorffEncoder, similarity  # noqa: E402
 
 
@@ -78,23 +81,74 @@ def masked_products(query_occ: np.ndarray, query_dt: np.ndarray, ref_occ: np.nda
     return out
 
 
+def cell_gathers(query_occ: np.ndarray, query_dt: np.ndarray, rc) -> np.ndarray:
+    """Symmetrised Hausdorff distances the second way (a baseline): one gather per occupied cell, per query.
+
+    ``rc``: the references' :class:`~octnet_core.features.ReferenceCells` (built once, as the encoder's).
+    """
+    from octnet_core.features import _root, squared_cells
+
+    k, n = query_occ.shape[0], len(rc.empty)
+    h, w = query_occ.shape[1:]
+    diag = float(np.hypot(h, w))
+    qsq = squared_cells(query_dt.reshape(k, -1), diag)
+    out = np.empty((k, n), dtype=np.float64)
+    for i in range(k):
+        occ = np.flatnonzero(query_occ[i].reshape(-1))
+        q_to_r = _root(rc.sq_by_cell[occ].max(axis=0)) if len(occ) else np.zeros(n, np.float32)
+        r_to_q = np.zeros(n, np.float32)
+        if len(rc.starts):
+            r_to_q[~rc.empty] = _root(np.maximum.reduceat(qsq[i][rc.cells], rc.starts))
+        out[i] = 0.5 * (q_to_r + r_to_q)
+    q_empty = ~query_occ.reshape(k, -1).any(axis=1)[:, None]
+    out = np.where(q_empty | rc.empty[None, :], np.float32(diag), out)
+    return np.where(q_empty & rc.empty[None, :], 0.0, out)
+
+
+def _wall_windows() -> tuple[np.ndarray, np.ndarray]:
+    """Return the shipped model's 512 references, and its windows of the bench map (bench_ros) in their 8 symmetries."""
+    from bench_ros import corridors
+
+    from octnet_core.methods import load_model, shipped_model_path
+    from octnet_core.symmetry import symmetric_windows
+    from octnet_core.windows import windows_for_map
+
+    model = load_model(shipped_model_path("octnet-normal"))
+    win = windows_for_map(corridors(2000, 0.05), 0.25, model.window_shape[0], 20).blocked
+    return model.reference_occupied, symmetric_windows(win).reshape(-1, *win.shape[1:])
+
+
 def bench_batches() -> None:
     from octnet_core.features import distance_transforms
 
     rng = np.random.default_rng(1)
-    refs = rng.random((512, 40, 40)) < rng.uniform(0.3, 0.7, (512, 1, 1))
-    enc = HausdorffEncoder(refs)
-    enc.distances(refs[:1])  # lays the references out for the gathers (once per model)
-    print("\n(a2) K 40x40 windows against 512 references (best of 3): the gathers on squared distances")
-    print("| K | gathers (ms) | masked products in blocks, the earlier way (ms) | speed-up |")
-    print("|---|---|---|---|")
-    for k in (1, 16, 240):
-        q = rng.random((k, 40, 40)) < rng.uniform(0.3, 0.7, (k, 1, 1))
-        qdt = distance_transforms(q)
-        fast = _best(lambda: enc.distances(q), 3)
-        slow = _best(lambda: masked_products(q, qdt, enc.reference, enc._ref_dt), 3)
-        assert np.array_equal(enc.distances(q), masked_products(q, qdt, enc.reference, enc._ref_dt))
-        print(f"| {k} | {1000 * fast:.1f} | {1000 * slow:.1f} | {slow / fast:.1f}x |")
+    random_refs = rng.random((512, 40, 40)) < rng.uniform(0.3, 0.7, (512, 1, 1))
+    wall_refs, wall_windows = _wall_windows()
+    print("\n(a2) K 40x40 windows against 512 references (best of 3): the run gathers on squared distances")
+    print("| grids | K | run gathers (ms) | a gather per cell (ms) | masked products in blocks (ms) | "
+          "speed-up over cells | over blocks |")
+    print("|---|---|---|---|---|---|---|")
+    for name, refs in (("random", random_refs), ("walls (the shipped references, the bench map's windows)", wall_refs)):
+        enc = HausdorffEncoder(refs)
+        enc.distances(refs[:1])  # lays the references out for the gathers (once per model)
+        for k in (1, 16, 240):
+            if name == "random":
+                q = rng.random((k, 40, 40)) < rng.uniform(0.3, 0.7, (k, 1, 1))
+            else:
+                q = wall_windows[rng.choice(len(wall_windows), k, replace=False)]
+            qdt = distance_transforms(q)
+            fast = _best(lambda: enc.distances(q), 3)
+            rc = enc._reference_cells
+            cells = _best(lambda: cell_gathers(q, qdt, rc), 3)
+            slow = _best(lambda: masked_products(q, qdt, enc.reference, enc._ref_dt), 3)
+            d = enc.distances(q)
+            assert np.array_equal(d, cell_gathers(q, qdt, rc))
+            full = q.reshape(k, -1).any(axis=1)  # masked products know no empty grid (the bench map's open windows)
+            ref = enc.reference.reshape(len(refs), -1).any(axis=1)
+            assert np.array_equal(d[np.ix_(full, ref)],
+                                  masked_products(q[full], qdt[full], enc.reference, enc._ref_dt)[:, ref])
+            print(f"| {name} | {k} | {1000 * fast:.1f} | {1000 * cells:.1f} | {1000 * slow:.1f} | "
+                  f"{cells / fast:.1f}x | {slow / fast:.1f}x |")
 
 
 def bench_generation() -> None:

@@ -67,7 +67,11 @@ def row_maxima(sq: np.ndarray, h: int, w: int) -> np.ndarray:
 
 
 def row_runs(occupied: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(H*W,)`` bool grid of rows of ``w`` cells -> flat (first cell, one past the last) of each run of True along a row."""
+    """Find the runs of True along the rows: flat (first cell, one past the last) of each.
+
+    ``(H*W,)`` bool, rows of ``w`` cells; ``(K, H*W)`` grids give the runs of all of them, grid by
+    grid, with flat indices into ``(K * H*W,)``.
+    """
     g = np.zeros((occupied.size // w, w + 2), np.int8)
     g[:, 1:-1] = occupied.reshape(-1, w)
     d = np.diff(g, axis=1)
@@ -77,8 +81,10 @@ def row_runs(occupied: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def run_lookups(first: np.ndarray, end: np.ndarray, hw: int) -> np.ndarray:
-    """Row runs ``[first, end)`` -> the ``(2 * runs,)`` entries of a :func:`row_maxima` table (flattened
-    ``(L * H*W,)``) whose maximum is the maximum over the runs: each run's two overlapping halves."""
+    """Return where to read the maximum over row runs ``[first, end)`` in a :func:`row_maxima` table.
+
+    ``(2 * runs,)`` entries of the table flattened ``(L * H*W,)``: each run's two overlapping halves.
+    """
     level = (np.frexp((end - first).astype(np.float64))[1] - 1).astype(np.intp)  # floor(log2 n), exact
     return np.concatenate([level * hw + first, level * hw + end - (np.intp(1) << level)])
 
@@ -141,10 +147,14 @@ def hausdorff_matrix(query_occ: np.ndarray, query_dt: np.ndarray,
     (:func:`row_maxima`): the references' tables at the ends of the query's runs give ``h(Q -> R)``;
     the query's table at the ends of every reference's runs, maxima taken per reference
     (``np.maximum.reduceat``), give ``h(R -> Q)``: two gathers per run instead of one per cell,
-    the same figures to the bit. Memory per query: its runs x N. ``reference_cells``: the
-    references laid out for this (:class:`ReferenceCells`), built here when not given. (Masked
-    products over whole (query, reference, cell) blocks of float32 distances, the first way, give
-    the same figures slower; so does one gather per occupied cell, the second: ``bench/bench_core.py``.)
+    the same figures to the bit. Where runs are short (scattered cells), a side gathers at the
+    cells themselves, level 0 of the tables: the references' where their run ends are not under
+    half their cells, a query's where its run ends are not under two thirds of its cells (the
+    higher levels lie outside the cache more often). Memory per query: its runs (or cells) x N.
+    ``reference_cells``: the references laid out for this (:class:`ReferenceCells`), built here
+    when not given. (Masked products over whole (query, reference, cell) blocks of float32
+    distances, the first way, and one gather per occupied cell, the second, give the same figures;
+    ``bench/bench_core.py`` times all three.)
     """
     k, n = query_occ.shape[0], ref_occ.shape[0]
     h, w = query_occ.shape[1:]
@@ -153,14 +163,22 @@ def hausdorff_matrix(query_occ: np.ndarray, query_dt: np.ndarray,
     rc = reference_cells if reference_cells is not None else ReferenceCells.of(ref_occ, ref_dt)
     out = np.empty((k, n), dtype=np.float64)
     flat_occ = query_occ.reshape(k, -1)
+    by_runs = 2 * len(rc.lookups) < len(rc.cells)  # wall-like references: run ends well fewer than cells
+    first, end = row_runs(flat_occ, w)  # every query's runs at once, query by query
+    bounds = np.searchsorted(first, np.arange(k + 1) * (h * w))
+    n_occ = flat_occ.sum(axis=1)
     for i in range(k):  # K C-level gathers, each over all N references
-        runs = row_runs(flat_occ[i], w)
-        q_to_r = (_root(rc.row_max[run_lookups(*runs, h * w)].max(axis=0)) if len(runs[0])
-                  else np.zeros(n, np.float32))
+        a, b = bounds[i], bounds[i + 1]
+        at = (run_lookups(first[a:b] - i * h * w, end[a:b] - i * h * w, h * w) if 3 * (b - a) < n_occ[i]
+              else np.flatnonzero(flat_occ[i]))  # short runs: the cells, level 0
+        q_to_r = _root(rc.row_max[at].max(axis=0)) if len(at) else np.zeros(n, np.float32)
         r_to_q = np.zeros(n, np.float32)  # empty references: overridden below
-        if len(rc.lookup_starts):  # at each reference's farthest cell
-            table = row_maxima(qsq[i], h, w).reshape(-1)
-            r_to_q[~rc.empty] = _root(np.maximum.reduceat(table[rc.lookups], rc.lookup_starts))
+        if len(rc.starts):  # at each reference's farthest cell
+            if by_runs:
+                table = row_maxima(qsq[i], h, w).reshape(-1)
+                r_to_q[~rc.empty] = _root(np.maximum.reduceat(table[rc.lookups], rc.lookup_starts))
+            else:
+                r_to_q[~rc.empty] = _root(np.maximum.reduceat(qsq[i][rc.cells], rc.starts))
         out[i] = 0.5 * (q_to_r + r_to_q)
     q_empty = ~query_occ.reshape(k, -1).any(axis=1)[:, None]
     out = np.where(q_empty | rc.empty[None, :], np.float32(diag), out)

@@ -90,9 +90,11 @@ def join_routes(paths: list[np.ndarray], join_distance: float, max_length: float
 
 
 def _arc_lengths(paths: list[np.ndarray], sizes: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
-    """Per path ``(T_i, 2)``: the arc length (metres) at each of its points ``(T_i,)``, cumulated, and its
-    length ``(N,)`` as :func:`path_length` sums it. Paths of one length (a prediction's samples) at once;
-    the same figures as path by path."""
+    """Return per path ``(T_i, 2)`` its arc length (metres) at each point ``(T_i,)``, and the lengths ``(N,)``.
+
+    The lengths are summed as :func:`path_length` sums them. Paths of one length (a prediction's
+    samples) at once; the same figures as path by path.
+    """
     if len(paths) and (sizes == sizes[0]).all() and sizes[0] > 1:
         d = np.linalg.norm(np.diff(np.stack(paths), axis=1), axis=2)  # (N, T - 1)
         arc = np.concatenate([np.zeros((len(paths), 1)), np.cumsum(d, axis=1)], axis=1)
