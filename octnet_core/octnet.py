@@ -219,6 +219,24 @@ class TargetUnits:
         a = weights_back(rows, turn, size, embedding, shift=False) @ self.encode  # (A, 2M, 2M): z' = z @ a
         return np.sqrt((sd * sd) @ (a * a))
 
+    def turned_means(self, z: np.ndarray, turn: int, size: int, embedding: RBFEmbedding) -> np.ndarray:
+        """Turn means ``(..., 2M)`` in network units, drawn in symmetry ``turn``, back: network units ``(..., 2M)``.
+
+        ``to_units(weights_back(to_cells(z)))`` as the one affine map those three compose to (each is
+        affine in the weights), applied in one product: the same means to float64 rounding.
+        """
+        m2 = len(self.mean)
+        choice = np.array([int(turn)])
+        lin = weights_back(np.eye(m2)[None], choice, size, embedding, shift=False)[0]  # (2M, 2M): w' = w @ lin + t
+        shift = weights_back(np.zeros((1, 1, m2)), choice, size, embedding)[0, 0]  # (2M,)
+        if self.basis is None:
+            gain = (self.std[:, None] * lin) / self.std[None, :]
+            offset = (self.mean @ lin + shift - self.mean) / self.std
+        else:
+            gain = self.decode @ lin @ self.encode
+            offset = (self.mean @ lin + shift - self.mean) @ self.encode
+        return z @ gain + offset
+
     def coordinate_bases(self) -> np.ndarray:
         """``(2, M, M)``: coordinate d's weights are ``mean_d + z_d @ bases[d]`` (diagonal for standardised units)."""
         if self.basis is None:
@@ -499,8 +517,8 @@ class OCTNet:
             with torch.no_grad():
                 logits, mu, scale = self.network(torch.from_numpy(self._lifted(versions[s][rows])))[:3]
             logp[rows, s] = mix * (torch.log_softmax(logits.double() / mix, -1).numpy() + log_alpha[s][rows, None])
-            m = self.units.to_cells(mu.double().numpy().reshape(1, n * q, d))
-            mu_z[rows, s] = self.units.to_units(weights_back(m, turn, size, self.embedding)[0]).reshape(n, q, d)
+            mu_z[rows, s] = self.units.turned_means(mu.double().numpy().reshape(n * q, d), s % 8, size,
+                                                    self.embedding).reshape(n, q, d)
             sd = self.units.turned_spread(scale.double().numpy().reshape(1, n * q, d), turn, size, self.embedding)
             sd_z[rows, s] = sd.reshape(n, q, d)
         return (torch.from_numpy(logp.reshape(k, v * q)), torch.from_numpy(mu_z.reshape(k, v * q, d)),

@@ -55,6 +55,18 @@ def test_a_symmetry_turns_unit_spreads_as_it_turns_cell_spreads(whiten):
             assert np.allclose(np.abs(m).sum(axis=1), 1) and ((np.abs(m) > 1e-9).sum(axis=1) == 1).all()
 
 
+@pytest.mark.parametrize("whiten", [False, True])
+def test_turned_means_are_the_three_steps_composed(whiten):
+    """to_units(weights_back(to_cells(z))) in one affine map, for every symmetry."""
+    w, emb = _weights(), RBFEmbedding(20)
+    units = TargetUnits(w.mean(axis=0), w.std(axis=0), whitening_basis(w, 20) if whiten else None)
+    z = np.random.default_rng(3).normal(0, 1.5, (7, 40))
+    for turn in range(8):
+        want = units.to_units(weights_back(units.to_cells(z)[None], np.array([turn]), 40, emb)[0])
+        assert np.allclose(units.turned_means(z, turn, 40, emb), want, rtol=0, atol=1e-9)
+    assert not np.allclose(units.turned_means(z, 1, 40, emb), z, atol=1e-3)  # a turn moves them
+
+
 @pytest.fixture(scope="module")
 def whitened(synthetic_envs):
     cfg = OCTNetConfig(mdn=MDNConfig(n_components=3, width=64, depth=1), epochs=40, maps_per_batch=4, lr=3e-3,
