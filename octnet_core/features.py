@@ -313,15 +313,32 @@ class HausdorffEncoder:
                              f"{self.shape[0]}x{self.shape[1]}")
         return q
 
-    def distances(self, occupied: np.ndarray) -> np.ndarray:
-        """``(K, H, W)`` or ``(H, W)`` bool -> ``(K, N)`` symmetrised Hausdorff distances, cells."""
-        q = self._queries(occupied)
-        return hausdorff_matrix(q, distance_transforms(q), self.reference, self._ref_dt, self._reference_cells)
+    @staticmethod
+    def _transforms(q: np.ndarray, dt: np.ndarray | None) -> np.ndarray:
+        """Return the queries' distance transforms: ``dt`` where given, else computed (:func:`distance_transforms`)."""
+        if dt is None:
+            return distance_transforms(q)
+        dt = np.asarray(dt, dtype=np.float32).reshape(-1, *q.shape[1:])
+        if dt.shape != q.shape:
+            raise ValueError(f"{len(dt)} distance transforms for {len(q)} query maps")
+        return dt
 
-    def encode(self, occupied: np.ndarray) -> np.ndarray:
-        """``(K, H, W)`` or ``(H, W)`` bool -> ``(K, N * blocks)`` float32 features phi (``(K, N)`` without regions)."""
+    def distances(self, occupied: np.ndarray, dt: np.ndarray | None = None) -> np.ndarray:
+        """``(K, H, W)`` or ``(H, W)`` bool -> ``(K, N)`` symmetrised Hausdorff distances, cells.
+
+        ``dt``: the queries' distance transforms, where the caller has them (a window's symmetries
+        are its transform's: :func:`~octnet_core.symmetry.encode_versions`).
+        """
         q = self._queries(occupied)
-        dt = distance_transforms(q)
+        return hausdorff_matrix(q, self._transforms(q, dt), self.reference, self._ref_dt, self._reference_cells)
+
+    def encode(self, occupied: np.ndarray, dt: np.ndarray | None = None) -> np.ndarray:
+        """``(K, H, W)`` or ``(H, W)`` bool -> ``(K, N * blocks)`` float32 features phi (``(K, N)`` without regions).
+
+        ``dt`` as :meth:`distances`.
+        """
+        q = self._queries(occupied)
+        dt = self._transforms(q, dt)
         phi = similarity(hausdorff_matrix(q, dt, self.reference, self._ref_dt, self._reference_cells),
                          self.length_scale).astype(np.float32)
         if self.regions == 1:

@@ -308,12 +308,12 @@ class OCTNet:
             return np.zeros((len(occupied), self.in_dim), np.float32)
         return self._lifted(self._encode(occupied))
 
-    def _encode(self, occupied: np.ndarray) -> np.ndarray:
-        """Unlifted inputs ``(K, in_dim)`` of grids ``(K, H, W)`` bool.
+    def _encode(self, occupied: np.ndarray, dt: np.ndarray | None = None) -> np.ndarray:
+        """Unlifted inputs ``(K, in_dim)`` of grids ``(K, H, W)`` bool (``dt``: their distance transforms, if known).
 
         S_H, then with ``image_features`` the image flag and the cells (:func:`with_cells`).
         """
-        return with_cells(self.encoder.encode(occupied), occupied, self.config.image_features, self.image_gate,
+        return with_cells(self.encoder.encode(occupied, dt), occupied, self.config.image_features, self.image_gate,
                           self.n_references)
 
     @property

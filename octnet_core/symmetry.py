@@ -17,6 +17,7 @@ import numpy as np
 
 from .datasets import SYMMETRIES, transform_grid, transform_points
 from .embedding import RBFEmbedding
+from .features import distance_transforms
 from .interface import Draws
 
 
@@ -33,10 +34,20 @@ def chosen_windows(versions: np.ndarray, choice: np.ndarray) -> np.ndarray:
     return versions[np.asarray(choice, dtype=np.intp), np.arange(versions.shape[1])]
 
 
-def encode_versions(encode: Callable[[np.ndarray], np.ndarray], blocked: np.ndarray) -> np.ndarray:
-    """``encode`` ``(K', H, W) -> (K', N)`` applied to K square windows in all 8 symmetries -> ``(8, K, N)``."""
+def encode_versions(encode: Callable[..., np.ndarray], blocked: np.ndarray) -> np.ndarray:
+    """Apply ``encode`` ``((K', H, W), dt=(K', H, W)) -> (K', N)`` to K square windows in all 8 symmetries.
+
+    Returns ``(8, K, N)``.
+
+    A symmetry of the grid keeps distances between cells, so each version's distance transform is
+    the window's own, turned alike: computed once per window and passed on as ``dt`` (the same
+    values to the bit as each version's own).
+    """
     versions = symmetric_windows(blocked)
-    return encode(versions.reshape(-1, *versions.shape[2:])).reshape(8, versions.shape[1], -1)
+    dt = distance_transforms(np.asarray(blocked, dtype=bool))  # (K, H, W), once
+    dts = np.stack([transform_grid(dt, s) for s in SYMMETRIES])  # (8, K, H, W)
+    flat = versions.reshape(-1, *versions.shape[2:])
+    return encode(flat, dt=dts.reshape(flat.shape)).reshape(8, versions.shape[1], -1)
 
 
 @functools.lru_cache(maxsize=8)

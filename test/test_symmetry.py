@@ -7,7 +7,8 @@ import pytest
 from octnet_core.datasets import SYMMETRIES, transform_grid, transform_points
 from octnet_core.embedding import RBFEmbedding
 from octnet_core.sampler import sample_windows
-from octnet_core.symmetry import chosen_windows, symmetric_windows, weights_back
+from octnet_core.features import HausdorffEncoder
+from octnet_core.symmetry import chosen_windows, encode_versions, symmetric_windows, weights_back
 
 
 def test_weights_back_inverts_every_symmetry():
@@ -262,3 +263,19 @@ def test_a_model_that_cannot_weigh_versions_averages_them_evenly_in_predict(synt
     free = ~occ
     cells = np.floor(on.trajectories / 0.25).astype(int)  # map frame at origin 0: cells (col, row)
     assert free[cells[..., 1].clip(0, 39), cells[..., 0].clip(0, 39)].all()
+
+
+def test_each_versions_distance_transform_is_the_windows_turned():
+    """encode_versions passes each version the window's transform turned: each version's own features, to the bit."""
+    rng = np.random.default_rng(5)
+    windows = rng.random((6, 13, 13)) < rng.uniform(0.05, 0.6, (6, 1, 1))
+    windows[0] = False  # an empty window: an infinite transform
+    windows[1, :, :4] = True  # a wall down one side
+    enc = HausdorffEncoder(rng.random((9, 13, 13)) < 0.3)
+    got = encode_versions(enc.encode, windows)
+    for k, sym in enumerate(SYMMETRIES):
+        assert np.array_equal(got[k], enc.encode(transform_grid(windows, sym)))
+    turned = transform_grid(windows, SYMMETRIES[3])
+    assert np.array_equal(encode_versions(enc.distances, windows)[3], enc.distances(turned))
+    with pytest.raises(ValueError, match="distance transforms"):
+        enc.encode(windows, dt=np.zeros((2, 13, 13)))
