@@ -73,8 +73,9 @@ class RBFEmbedding:
         tau = np.linspace(0.0, 1.0, n_points) if np.isscalar(n_points) else np.asarray(n_points, dtype=np.float64)
         w = np.asarray(weights, dtype=np.float64)
         m = self.n_basis
-        if tau.ndim == 2:  # a tau row per curve
-            k = self.basis(tau.reshape(-1)).reshape(*tau.shape, m)  # (B, P, M)
+        if tau.ndim == 2:  # a tau row per curve; many curves share theirs (a whole curve's): the basis once per row
+            rows, which = np.unique(tau, axis=0, return_inverse=True)
+            k = self.basis(rows.reshape(-1)).reshape(len(rows), tau.shape[1], m)[which.reshape(-1)]  # (B, P, M)
             return np.einsum("bpm,bcm->bpc", k, w.reshape(len(w), 2, m))  # the x block, then the y block
         k = self.basis(tau)  # (P, M)
         return np.stack([w[:, :m] @ k.T, w[:, m:] @ k.T], axis=-1)

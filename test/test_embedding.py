@@ -57,3 +57,15 @@ def test_each_curve_can_be_evaluated_at_its_own_tau():
     assert got.shape == (3, 7, 2)
     for i in range(3):
         assert np.allclose(got[i], emb.evaluate(w[i:i + 1], tau[i])[0])
+
+
+def test_curves_sharing_a_tau_row_get_what_each_would_alone():
+    """Rows of tau shared by many curves (whole curves) and rows of their own: each curve as if alone, to the bit."""
+    emb = RBFEmbedding()
+    rng = np.random.default_rng(1)
+    w = rng.normal(size=(9, 2 * emb.n_basis))
+    tau = np.tile(np.linspace(0.0, 1.0, 6), (9, 1))
+    tau[[2, 5]] = np.sort(rng.random((2, 6)), axis=1)
+    got = emb.evaluate(w, tau)
+    for i in range(9):
+        assert np.array_equal(got[i], emb.evaluate(w[i:i + 1], tau[i:i + 1])[0])
