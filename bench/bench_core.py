@@ -137,7 +137,7 @@ def bench_batches() -> None:
             else:
                 q = wall_windows[rng.choice(len(wall_windows), k, replace=False)]
             qdt = distance_transforms(q)
-            fast = _best(lambda: enc.distances(q), 3)
+            fast = _best(lambda: enc.distances(q, dt=qdt), 3)  # every column given the queries' transforms
             rc = enc._reference_cells
             cells = _best(lambda: cell_gathers(q, qdt, rc), 3)
             slow = _best(lambda: masked_products(q, qdt, enc.reference, enc._ref_dt), 3)
