@@ -131,6 +131,7 @@ def bench_batches() -> None:
     for name, refs in (("random", random_refs), ("walls (the shipped references, the bench map's windows)", wall_refs)):
         enc = HausdorffEncoder(refs)
         enc.distances(refs[:1])  # lays the references out for the gathers (once per model)
+        rc = enc._reference_cells
         for k in (1, 16, 240):
             if name == "random":
                 q = rng.random((k, 40, 40)) < rng.uniform(0.3, 0.7, (k, 1, 1))
@@ -138,7 +139,6 @@ def bench_batches() -> None:
                 q = wall_windows[rng.choice(len(wall_windows), k, replace=False)]
             qdt = distance_transforms(q)
             fast = _best(lambda: enc.distances(q, dt=qdt), 3)  # every column given the queries' transforms
-            rc = enc._reference_cells
             cells = _best(lambda: cell_gathers(q, qdt, rc), 3)
             slow = _best(lambda: masked_products(q, qdt, enc.reference, enc._ref_dt), 3)
             d = enc.distances(q)

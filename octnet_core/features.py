@@ -14,6 +14,7 @@ import numpy as np
 from scipy import ndimage
 
 DEFAULT_LENGTH_SCALE = 50.0  # l_H, cells^2, as in the paper
+TABLE_BATCH = 128  # query grids whose row tables are built at once (2.5 MB of uint16 for 40 x 40 grids)
 
 
 def distance_transforms(occupied: np.ndarray) -> np.ndarray:
@@ -83,10 +84,11 @@ def row_runs(occupied: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
 def run_lookups(first: np.ndarray, end: np.ndarray, hw: int) -> np.ndarray:
     """Return where to read the maximum over row runs ``[first, end)`` in a :func:`row_maxima` table.
 
-    ``(2 * runs,)`` entries of the table flattened ``(L * H*W,)``: each run's two overlapping halves.
+    ``(2 * runs,)`` entries of the table flattened ``(L * H*W,)``: each run's two overlapping halves,
+    run by run (so the runs of one grid among many stay one slice).
     """
     level = (np.frexp((end - first).astype(np.float64))[1] - 1).astype(np.intp)  # floor(log2 n), exact
-    return np.concatenate([level * hw + first, level * hw + end - (np.intp(1) << level)])
+    return np.stack([level * hw + first, level * hw + end - (np.intp(1) << level)], axis=1).reshape(-1)
 
 
 @dataclass(frozen=True)
@@ -150,7 +152,8 @@ def hausdorff_matrix(query_occ: np.ndarray, query_dt: np.ndarray,
     the same figures to the bit. Where runs are short (scattered cells), a side gathers at the
     cells themselves, level 0 of the tables: the references' where their run ends are not under
     half their cells, a query's where its run ends are not under two thirds of its cells (the
-    higher levels lie outside the cache more often). Memory per query: its runs (or cells) x N.
+    higher levels lie outside the cache more often). The queries' runs and their tables are found
+    in batches (``TABLE_BATCH`` tables at once). Memory per query: its runs (or cells) x N.
     ``reference_cells``: the references laid out for this (:class:`ReferenceCells`), built here
     when not given. (Masked products over whole (query, reference, cell) blocks of float32
     distances, the first way, and one gather per occupied cell, the second, give the same figures;
@@ -162,20 +165,23 @@ def hausdorff_matrix(query_occ: np.ndarray, query_dt: np.ndarray,
     qsq = squared_cells(query_dt.reshape(k, -1), diag)  # empty maps' inf -> diag^2
     rc = reference_cells if reference_cells is not None else ReferenceCells.of(ref_occ, ref_dt)
     out = np.empty((k, n), dtype=np.float64)
-    flat_occ = query_occ.reshape(k, -1)
+    hw, flat_occ = h * w, query_occ.reshape(k, -1)
     by_runs = 2 * len(rc.lookups) < len(rc.cells)  # wall-like references: run ends well fewer than cells
     first, end = row_runs(flat_occ, w)  # every query's runs at once, query by query
-    bounds = np.searchsorted(first, np.arange(k + 1) * (h * w))
+    looks = run_lookups(first % hw, end - first // hw * hw, hw)  # (2 * runs,), each query's one slice
+    bounds = 2 * np.searchsorted(first, np.arange(k + 1) * hw)
     n_occ = flat_occ.sum(axis=1)
     for i in range(k):  # K C-level gathers, each over all N references
         a, b = bounds[i], bounds[i + 1]
-        at = (run_lookups(first[a:b] - i * h * w, end[a:b] - i * h * w, h * w) if 3 * (b - a) < n_occ[i]
-              else np.flatnonzero(flat_occ[i]))  # short runs: the cells, level 0
+        at = looks[a:b] if 1.5 * (b - a) < n_occ[i] else np.flatnonzero(flat_occ[i])  # short runs: the cells
         q_to_r = _root(rc.row_max[at].max(axis=0)) if len(at) else np.zeros(n, np.float32)
         r_to_q = np.zeros(n, np.float32)  # empty references: overridden below
         if len(rc.starts):  # at each reference's farthest cell
             if by_runs:
-                table = row_maxima(qsq[i], h, w).reshape(-1)
+                if i % TABLE_BATCH == 0:  # the queries' own tables, a batch at a time: (batch, L * H*W)
+                    tables = np.ascontiguousarray(np.moveaxis(row_maxima(qsq[i:i + TABLE_BATCH], h, w), 0, 1))
+                    tables = tables.reshape(len(tables), -1)
+                table = tables[i % TABLE_BATCH]
                 r_to_q[~rc.empty] = _root(np.maximum.reduceat(table[rc.lookups], rc.lookup_starts))
             else:
                 r_to_q[~rc.empty] = _root(np.maximum.reduceat(qsq[i][rc.cells], rc.starts))

@@ -100,7 +100,8 @@ def _arc_lengths(paths: list[np.ndarray], sizes: np.ndarray) -> tuple[list[np.nd
         arc = np.concatenate([np.zeros((len(paths), 1)), np.cumsum(d, axis=1)], axis=1)
         return list(arc), d.sum(axis=1)
     steps = [np.linalg.norm(np.diff(p, axis=0), axis=1) for p in paths]
-    return [np.concatenate([[0.0], np.cumsum(d)]) for d in steps], np.array([path_length(p) for p in paths])
+    arcs = [np.concatenate([[0.0], np.cumsum(d)]) for d in steps]
+    return arcs, np.array([d.sum() for d in steps])  # summed as path_length sums
 
 
 def _continuation(path: np.ndarray, arc: np.ndarray, i: int, heading: np.ndarray, cos_max: float,
