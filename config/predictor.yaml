@@ -11,6 +11,8 @@ predictor:
                                   # that gives the map's free space the median clearance of the model's training maps
     coarse_scale: 2.0             # also tile the map at this multiple of model_cell_size and pool those windows'
                                   # samples (an open hall wider than a window); 0 or 1 = one scale only (0..10)
+    parallel_tilings: true        # sample the coarse tiling on a second thread beside the first (the same samples);
+                                  # false = one after the other on one thread
     window_stride: 20             # step between overlapping 40x40-cell windows, model cells (1..40)
     min_free_fraction: 0.05       # windows with less free space are skipped (0..1)
     occupied_threshold: 65        # OccupancyGrid value at or above which a cell is occupied (nav2's); -1 is never free

@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import functools
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,6 +44,9 @@ MAX_RESCUE_TEMPERATURE = 4.0  # rescue_temperature at most
 RESCUE_PILOT = (256, 1024)
 RESCUE_SEED_OFFSET = 7919  # the rescue's pilot draws from the seed + this
 RESCUE_MIN_DRAWS = 4  # a component is judged on a pilot round only if it got at least this many of its draws
+#: guards the reference features kept with a model (OCTNet.reference_features): two tilings sampled at
+#: once (``parallel_tilings``), or a completion beside a prediction, may fill them at the same time
+_CACHE_LOCK = threading.Lock()
 
 
 @dataclass(frozen=True)
@@ -436,10 +440,11 @@ class OCTNet:
             share = np.take_along_axis(whole, top, axis=1).astype(np.float64) + 1e-12
             cdf = np.cumsum(share / share.sum(axis=1, keepdims=True), axis=1)  # (K, k)
             rng = np.random.default_rng(seed)
+            mixtures = self.reference_mixtures()  # this call's own: its samples depend on nothing asked before
 
             def alternative(active: np.ndarray, b: int) -> np.ndarray:
                 # only windows whose own proposal failed get here; each reference's mixture is computed once
-                w = sample(self.reference_mixtures(top[active].reshape(-1)), b)[0]
+                w = sample(mixtures(top[active].reshape(-1)), b)[0]
                 w = w.reshape(len(active), k, b, -1)
                 src = np.minimum((rng.random((len(active), b, 1)) > cdf[active, None, :]).sum(axis=-1), k - 1)
                 return np.take_along_axis(w, src[:, None, :, None], axis=1)[:, 0]  # (A, b, 2M)
@@ -505,7 +510,7 @@ class OCTNet:
         logp = np.empty((k, v, q), np.float32)
         mu_z = np.empty((k, v, q, d), np.float32)
         sd_z = np.empty((k, v, q, d), np.float32)
-        for s in range(v):  # the 8 (16) fixed versions; eval mode: each row's mixture is independent of the batch
+        for s in range(v):  # the 8 (16) fixed versions; each one's rows are one batch (its rounding: the windows')
             turn = np.array([s % 8])
             rows = np.arange(k) if s < 8 or same is None else np.flatnonzero(~same)
             if s >= 8 and same is not None:  # the first reading's components, where the readings agree
@@ -524,30 +529,9 @@ class OCTNet:
         return (torch.from_numpy(logp.reshape(k, v * q)), torch.from_numpy(mu_z.reshape(k, v * q, d)),
                 torch.from_numpy(sd_z.reshape(k, v * q, d)))
 
-    def reference_mixtures(self, rows: np.ndarray) -> tuple[torch.Tensor, ...]:
-        """Return the network's mixture parameters for the reference maps ``rows`` themselves, ``(R, ...)`` each.
-
-        Computed when first asked for and kept (the second proposal of :meth:`draws` asks for the
-        same references again and again, within a prediction and across them). In eval mode each
-        row's mixture is independent of the batch it is computed in.
-        """
-        rows = np.asarray(rows, dtype=np.intp)
-        if "_reference_mixture" not in self.__dict__:
-            self._reference_mixture = (np.zeros(self.n_references, bool), [])
-        done, store = self._reference_mixture
-        todo = np.unique(rows[~done[rows]])
-        if len(todo):
-            self.network.eval()
-            with torch.no_grad():
-                new = self.network(torch.from_numpy(self.reference_features(todo)))
-            if not store:
-                store.extend(torch.empty((self.n_references, *t.shape[1:]), dtype=t.dtype) for t in new)
-            at = torch.from_numpy(todo)
-            for kept, t in zip(store, new):
-                kept[at] = t
-            done[todo] = True
-        at = torch.from_numpy(rows)
-        return tuple(t[at] for t in store)
+    def reference_mixtures(self) -> "ReferenceMixtures":
+        """Return an empty store of the network's mixtures for the reference maps themselves (see the class)."""
+        return ReferenceMixtures(self)
 
     def reference_features(self, rows: np.ndarray) -> np.ndarray:
         """``(R, in_dim)`` float32 phi of the reference maps ``rows`` themselves (what the network was trained on).
@@ -556,12 +540,13 @@ class OCTNet:
         computed when first asked for and kept (all N of them cost about a second).
         """
         rows = np.asarray(rows, dtype=np.intp)
-        if "_reference_phi" not in self.__dict__:
-            self._reference_phi = np.full((self.n_references, self.in_dim), np.nan, np.float32)
-        todo = np.unique(rows[np.isnan(self._reference_phi[rows, 0])])
-        if len(todo):
-            self._reference_phi[todo] = self._encode(self.reference_occupied[todo])
-        return self._reference_phi[rows]
+        with _CACHE_LOCK:
+            if "_reference_phi" not in self.__dict__:
+                self._reference_phi = np.full((self.n_references, self.in_dim), np.nan, np.float32)
+            todo = np.unique(rows[np.isnan(self._reference_phi[rows, 0])])
+            if len(todo):
+                self._reference_phi[todo] = self._encode(self.reference_occupied[todo])
+            return self._reference_phi[rows]
 
     def _raw_versions(self, occupied: np.ndarray, search: bool | None = None) -> np.ndarray:
         """Unlifted phi ``(V, K, in_dim)`` of each window in its 8 symmetries with the search (V = 8), else as is (1).
@@ -737,6 +722,37 @@ class OCTNet:
 #: config fields that say how a trained network is drawn from, not how it was trained
 SAMPLING_FIELDS = ("temperature", "mixture_temperature", "stratified_components", "symmetry_search",
                    "symmetry_average", "rescue_temperature")
+
+
+class ReferenceMixtures:
+    """The network's mixtures for reference maps themselves, each computed when first asked for and kept.
+
+    The second proposal of :meth:`OCTNet.draws` asks for the same references again and again while
+    a tiling is sampled. One store serves one ``draws`` call, not the model: a row's mixture
+    rounds as the float32 batch it was computed in does (up to about 4e-6 here), so a store kept
+    across predictions, or shared by two tilings on two threads, would make the samples depend on
+    what had been asked before, and when. Only the rows asked for are kept.
+    """
+
+    def __init__(self, model: OCTNet):
+        self.model = model
+        self._slot = np.full(model.n_references, -1, np.intp)  # row -> its place in the kept tensors
+        self._parts: list[tuple[torch.Tensor, ...]] = []
+        self._kept: tuple[torch.Tensor, ...] = ()
+
+    def __call__(self, rows: np.ndarray) -> tuple[torch.Tensor, ...]:
+        """Return the mixture parameters of reference maps ``rows`` ``(R,)``: ``(R, ...)`` each, as the network's."""
+        rows = np.asarray(rows, dtype=np.intp)
+        todo = np.unique(rows[self._slot[rows] < 0])
+        if len(todo):
+            self.model.network.eval()
+            with torch.no_grad():
+                new = self.model.network(torch.from_numpy(self.model.reference_features(todo)))
+            self._slot[todo] = sum(len(p[0]) for p in self._parts) + np.arange(len(todo))
+            self._parts.append(new)
+            self._kept = tuple(torch.cat(ts) for ts in zip(*self._parts)) if len(self._parts) > 1 else new
+        at = torch.from_numpy(self._slot[rows])
+        return tuple(t[at] for t in self._kept)
 
 
 def rescuable(n_components: int) -> bool:

@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Callable
 
@@ -73,6 +75,9 @@ class PredictionSettings:
                                   "pool those windows' samples with the others (a building's scale is unknown: an "
                                   "open hall wider than a window shows both its walls only in a coarser one); "
                                   "0 or 1: one scale only")
+    parallel_tilings: bool = setting(True, description="sample the coarse tiling on a second thread while the "
+                                     "first tiling is sampled (the same samples; on two cores about a quarter "
+                                     "off a large map's time); false: one after the other, one thread")
     window_stride: int = setting(20, 1, 40, "step between overlapping model windows, in model cells")
     min_free_fraction: float = setting(0.05, 0.0, 1.0, "windows with a smaller free fraction are skipped")
     trajectories_per_window: int = setting(20, 1, 1000, "trajectories sampled in each model window (on average, "
@@ -220,13 +225,8 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
             cell = matched_cell_size(m, ref, s.occupied_threshold)
         except ValueError:
             raise NoFreeSpaceError("the map has no free space (not one free cell)") from None
-    parts = [_sample_scale(model, m, cell, s, seed, cancelled, observed)]
     coarse = cell * s.coarse_scale if s.coarse_scale > 1 else 0.0
-    if coarse and not (cancelled is not None and cancelled()):  # a prediction cut short stops here
-        try:
-            parts.append(_sample_scale(model, m, coarse, s, None if seed is None else seed + 1, cancelled, observed))
-        except NoFreeSpaceError:  # too small a map for one coarse window: the model's cell size alone
-            coarse = 0.0
+    parts, coarse = _sample_tilings(model, m, cell, coarse, s, seed, cancelled, observed)
     # one set: every tiling's model samples, then every tiling's observed runs; the windows numbered on
     first = np.cumsum([0] + [q.n_windows for q in parts])[:-1]
     model_rows = [np.arange(len(q.world) - q.n_obs) for q in parts]
@@ -245,6 +245,45 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
                       1000 * (time.perf_counter() - t0), cell, [routes[i] for i in keep], len(routes), weights,
                       sum(q.n_obs for q in parts), sum(q.n_read_both for q in parts), sum(q.n_cut for q in parts),
                       coarse, n_windows - parts[0].n_windows)
+
+
+def _sample_tilings(model: TrajectoryModel, m: OccupancyMap, cell: float, coarse: float, s: PredictionSettings,
+                    seed: int | None, cancelled: Callable[[], bool] | None, observed: list[np.ndarray] | None
+                    ) -> tuple[list[_Scale], float]:
+    """Sample the tiling at ``cell`` metres and, if ``coarse`` > 0, the one at ``coarse`` -> (parts, coarse used).
+
+    Each tiling draws from its own random stream (``seed``, ``seed + 1``) and shares nothing that
+    it changes, so with ``parallel_tilings`` the coarse one runs on a second thread while the first
+    is sampled (torch and numpy release the GIL in their kernels) and gives the same samples as
+    when it runs after it. Either way the coarse tiling counts only if the prediction was not cut
+    short (``cancelled()``) before the first tiling was done, and is dropped (``coarse`` 0) where
+    the map is too small for one coarse window.
+    """
+    def coarse_part(stop: Callable[[], bool] | None) -> _Scale | None:
+        try:
+            return _sample_scale(model, m, coarse, s, None if seed is None else seed + 1, stop, observed)
+        except NoFreeSpaceError:  # too small a map for one coarse window: the model's cell size alone
+            return None
+
+    def cut_short() -> bool:
+        return cancelled is not None and cancelled()
+
+    if not coarse or not s.parallel_tilings:
+        parts = [_sample_scale(model, m, cell, s, seed, cancelled, observed)]
+        extra = coarse_part(cancelled) if coarse and not cut_short() else None  # a prediction cut short stops here
+    else:
+        failed = threading.Event()  # the first tiling failed: the coarse one need not finish
+        with ThreadPoolExecutor(1, thread_name_prefix="octnet-coarse") as pool:
+            pending = pool.submit(coarse_part, lambda: failed.is_set() or cut_short())
+            try:
+                parts = [_sample_scale(model, m, cell, s, seed, cancelled, observed)]
+            except BaseException:
+                failed.set()
+                raise
+            stopped = cut_short()  # as one after the other: cut short here, the coarse tiling would not have run
+            extra = pending.result()
+        extra = None if stopped else extra
+    return (parts + [extra], coarse) if extra is not None else (parts, 0.0)
 
 
 def _sample_scale(model: TrajectoryModel, m: OccupancyMap, cell: float, s: PredictionSettings, seed: int | None,

@@ -109,7 +109,7 @@ def test_a_rescue_keeps_the_samples_valid_and_seeded_and_off_changes_nothing(tin
 
 
 def test_the_references_mixtures_are_the_networks_computed_once_each(tiny_model, monkeypatch):
-    model = dataclasses.replace(tiny_model)  # a copy: its own cache (the network is shared)
+    model = tiny_model
     rows = np.array([3, 1, 3, 0])
     model.network.eval()
     with torch.no_grad():
@@ -117,12 +117,17 @@ def test_the_references_mixtures_are_the_networks_computed_once_each(tiny_model,
     calls = []
     forward = model.network.forward
     monkeypatch.setattr(model.network, "forward", lambda x: calls.append(len(x)) or forward(x))
-    got = model.reference_mixtures(rows)
+    store = model.reference_mixtures()
+    got = store(rows)
     assert calls == [3]  # the unique rows, once
     assert all(torch.allclose(a, b, atol=1e-6) for a, b in zip(got, expected))  # to the batch's rounding
-    again = model.reference_mixtures(np.array([1, 2]))
+    again = store(np.array([1, 2, 0]))
     assert calls == [3, 1]  # only row 2 is new
-    assert all(torch.equal(a[0], b[1]) for a, b in zip(again, got))
+    assert all(torch.equal(a[0], b[1]) and torch.equal(a[2], b[3]) for a, b in zip(again, got))
+    assert all(torch.equal(a[1], b[0]) for a, b in zip(again, store(np.array([2]))))
+    assert calls == [3, 1]
+    model.reference_mixtures()(np.array([1]))
+    assert calls == [3, 1, 1]  # a new store (a new draws call) keeps nothing of the last one's
 
 
 def test_save_load_round_trip_reproduces_samples(tiny_model, synthetic_envs, tmp_path):

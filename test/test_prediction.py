@@ -1,4 +1,6 @@
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -177,6 +179,90 @@ def test_a_coarse_tiling_is_pooled_with_the_model_cell_size(tiny_model, syntheti
     share = float((~small.blocked()).mean())
     p = predict(tiny_model, small, PredictionSettings(min_free_fraction=0.6 * share, **kw), seed=3)
     assert p.n_coarse_windows == 0 and p.n_windows == 1
+
+
+def _fields(p):
+    return (p.trajectories, p.window, p.attempts, p.valid, p.n_windows, p.n_coarse_windows, p.coarse_cell_size,
+            p.n_cut, p.n_read_both, p.n_observed, p.weights, p.paths, p.n_routes)
+
+
+def _same(a, b):
+    names = ("trajectories", "window", "attempts", "valid", "n_windows", "n_coarse_windows", "coarse_cell_size",
+             "n_cut", "n_read_both", "n_observed", "weights", "paths", "n_routes")
+    for name, x, y in zip(names, _fields(a), _fields(b)):
+        if isinstance(x, list):
+            assert len(x) == len(y) and all(np.array_equal(u, v) for u, v in zip(x, y)), name
+        else:
+            assert (np.array_equal(x, y) if x is not None else y is None), name
+
+
+@pytest.mark.parametrize("observed", [False, True])
+def test_the_tilings_on_two_threads_give_the_samples_of_one_after_the_other(tiny_model, synthetic_envs,
+                                                                           observed):
+    """parallel_tilings: the coarse tiling beside the first gives every sample, route and count as in turn."""
+    m = _corridors(400, 500, 0.05, (1.0, 2.0, 0.0))  # unknown strip: both readings, cuts, second proposals
+    walked = [np.asarray(t) * 0.5 for t in synthetic_envs[0].trajectories[:5]] if observed else None
+    kw = dict(model_cell_size=0.25, trajectories_per_window=4, max_attempts=400)
+    fresh = dataclasses.replace(tiny_model)  # no reference features kept yet: both threads fill them at once
+    both = predict(fresh, m, PredictionSettings(**kw), seed=5, observed=walked)
+    assert PredictionSettings().parallel_tilings and both.n_coarse_windows > 0
+    _same(both, predict(tiny_model, m, PredictionSettings(parallel_tilings=False, **kw), seed=5, observed=walked))
+
+
+def test_a_prediction_depends_on_its_map_and_seed_not_on_the_predictions_before(tiny_model, synthetic_envs,
+                                                                              monkeypatch):
+    """The second proposal's reference mixtures are each draws call's own (they round as their batch does)."""
+    from octnet_core.octnet import ReferenceMixtures
+    asked = []
+    call = ReferenceMixtures.__call__
+    monkeypatch.setattr(ReferenceMixtures, "__call__", lambda self, rows: asked.append(len(rows)) or call(self, rows))
+    m = _corridors(400, 500, 0.05, (1.0, 2.0, 0.0))
+    kw = dict(model_cell_size=0.25, trajectories_per_window=4, max_attempts=400)
+    used = dataclasses.replace(tiny_model)
+    predict(used, _drawn_twice(synthetic_envs[3]), PredictionSettings(**kw), seed=2)
+    predict(used, m, PredictionSettings(**kw), seed=4)
+    assert asked  # the second proposal was drawn
+    _same(predict(used, m, PredictionSettings(**kw), seed=5),
+          predict(dataclasses.replace(tiny_model), m, PredictionSettings(**kw), seed=5))
+
+
+def test_a_prediction_cut_short_in_the_first_tiling_drops_the_coarse_one(tiny_model):
+    m = _corridors(400, 500, 0.05, (0.0, 0.0, 0.0))
+    kw = dict(model_cell_size=0.25, trajectories_per_window=4, max_attempts=400)
+    calls = {"n": 0}
+
+    def after(n):  # true from the nth question on (each tiling asks before each sampling round)
+        def cancelled():
+            calls["n"] += 1
+            return calls["n"] > n
+        return cancelled
+
+    for parallel in (False, True):
+        calls["n"] = 0
+        p = predict(tiny_model, m, PredictionSettings(parallel_tilings=parallel, **kw), seed=0, cancelled=after(0))
+        assert p.n_coarse_windows == 0 and p.coarse_cell_size == 0.0 and len(p.trajectories) == 0
+    never = predict(tiny_model, m, PredictionSettings(**kw), seed=0, cancelled=lambda: False)
+    _same(never, predict(tiny_model, m, PredictionSettings(**kw), seed=0))
+
+
+def test_the_first_tilings_error_is_raised_with_the_coarse_one_on_its_thread(tiny_model, monkeypatch):
+    """An error in the first tiling stops the coarse one's sampling and is raised as it is."""
+    import threading
+
+    import octnet_core.prediction as prediction
+    real, seen = prediction._sample_scale, {}
+
+    def failing(model, m, cell, s, seed, cancelled, observed):
+        if threading.current_thread() is threading.main_thread():
+            raise NoFreeSpaceError("no window (a test)")
+        seen["cut"] = cancelled  # the coarse tiling's stop: set once the first one failed
+        return real(model, m, cell, s, seed, cancelled, observed)
+
+    monkeypatch.setattr(prediction, "_sample_scale", failing)
+    m = _corridors(400, 500, 0.05, (0.0, 0.0, 0.0))
+    with pytest.raises(NoFreeSpaceError, match="a test"):
+        predict(tiny_model, m, PredictionSettings(model_cell_size=0.25, trajectories_per_window=4), seed=0)
+    assert seen["cut"]()
 
 
 def test_observed_runs_come_after_every_tilings_samples(tiny_model, synthetic_envs):
