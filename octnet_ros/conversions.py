@@ -1,6 +1,7 @@
 """OccupancyGrid <-> OccupancyMap, and trajectories -> nav_msgs/Path and MarkerArray (numpy in bulk)."""
 from __future__ import annotations
 
+import hashlib
 import math
 
 import numpy as np
@@ -51,6 +52,25 @@ def grid_to_map(msg: OccupancyGrid, max_cells: int) -> OccupancyMap:
     if bad.any():
         raise MapFormatError(f"{int(bad.sum())} cell values outside -1..100")
     return OccupancyMap(data.reshape(h, w), res, (p.x, p.y, yaw_of(q)), "map")
+
+
+def message_digest(msg: OccupancyGrid) -> bytes:
+    """Return a 16-byte digest of a map message's content: its cells, size, resolution, origin and frame.
+
+    Not its stamp: the same map republished (map_server latching again, a SLAM node's periodic
+    update of an unchanged map) has the same digest. Any message hashes, valid or not (the cells'
+    bytes as they came; about 10 ms for 4 million cells).
+    """
+    info, o = msg.info, msg.info.origin
+    h = hashlib.blake2b(digest_size=16)
+    try:
+        h.update(memoryview(msg.data).cast("B"))
+    except TypeError:  # not a buffer (a message built from a list): its values
+        h.update(np.asarray(msg.data, dtype=np.int64).tobytes())
+    h.update(repr((info.width, info.height, info.resolution, o.position.x, o.position.y, o.position.z,
+                   o.orientation.x, o.orientation.y, o.orientation.z, o.orientation.w,
+                   msg.header.frame_id)).encode())
+    return h.digest()
 
 
 def map_to_grid(m: OccupancyMap, frame_id: str, stamp) -> OccupancyGrid:

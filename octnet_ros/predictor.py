@@ -11,14 +11,14 @@ tracks on ``observed_tracks/complete`` are kept while the map stays the same bui
 next predictions learn from them (re-predicted every ``relearn_every`` tracks).
 
 The subscription callbacks only validate and store; a prediction worker thread predicts on the
-latest map (a newer map replaces a pending one) and a completion worker thread completes observed
-tracks, so a long prediction never holds up a completion. ``~/regenerate`` (std_srvs/Trigger)
+latest map (a newer map replaces a pending one and cuts short the running prediction, unless it is
+the same map republished or the last prediction was cut short already) and a completion worker
+thread completes observed tracks, so a long prediction never holds up a completion. ``~/regenerate`` (std_srvs/Trigger)
 asks for a fresh sample set on the current map.
 """
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import sys
 import threading
 import time
@@ -44,7 +44,8 @@ from octnet_core.windows import DEFAULT_CELL_SIZE
 
 from .cdr import encoding_matches, markers_cdr, path_cdr
 from .conversions import (clear_markers, completion_markers, density_to_grid, grid_to_map, headings, marker_parts,
-                          path_points, path_to_observation, timed_path, trajectories_to_markers, trajectory_to_path)
+                          message_digest, path_points, path_to_observation, timed_path, trajectories_to_markers,
+                          trajectory_to_path)
 from .qos import (CONDITIONED_MARKERS_QOS, CONDITIONED_QOS, HEATMAP_QOS, MARKERS_QOS, OBSERVED_QOS, PATHS_QOS,
                   map_qos)
 from .runner import run, run_process
@@ -147,6 +148,11 @@ class Predictor(Node):
         self._last_digest: bytes | None = None
         self._force = False
         self._superseded = False  # a newer map or changed parameters: the running prediction is stale
+        self._pending_digest: bytes | None = None  # message_digest of the pending map
+        self._running_digest: bytes | None = None  # ... and of the map being predicted (None: none is)
+        self._cut_last = False  # the last prediction was cut short by a newer map: the next one runs to its end
+        self._by_map = False  # the running prediction was superseded by a newer map (not a changed parameter)
+        self._current_digest: bytes | None = None  # message_digest of _current
         self._count = 0
         self._stop = False
         # completions: observed tracks queue here for their own worker; finished tracks are kept
@@ -205,9 +211,14 @@ class Predictor(Node):
 
     # --- callbacks: store and notify only ---------------------------------------------------
     def _on_map(self, msg: OccupancyGrid) -> None:
+        digest = message_digest(msg)  # about 10 ms for 4 million cells
         with self._cond:
-            self._pending = msg  # a newer map replaces one not yet started...
-            self._superseded = True  # ...and cuts short the prediction of an older one
+            self._pending, self._pending_digest = msg, digest  # a newer map replaces one not yet started...
+            # ...and cuts short the prediction of an older one: not of the same map republished (map_server
+            # latching again, a SLAM node's periodic update of an unchanged map), and not twice in a row (maps
+            # coming faster than predictions end: every other one runs to its end, so paths keep coming)
+            if digest != self._running_digest and not self._cut_last:
+                self._superseded = self._by_map = True
             self._received = time.perf_counter()
             self._cond.notify()
         with self._obs_cond:
@@ -278,7 +289,7 @@ class Predictor(Node):
             if self._current is None and self._pending is None:
                 return False
             if self._pending is None:
-                self._pending = self._current
+                self._pending, self._pending_digest = self._current, self._current_digest
             self._force = True
             self._superseded = self._superseded or supersede
             self._received = time.perf_counter()
@@ -294,15 +305,23 @@ class Predictor(Node):
                 if self._stop:
                     return
                 msg, force, received = self._pending, self._force, self._received
+                self._running_digest = self._pending_digest
                 self._pending, self._force, self._superseded = None, False, False
+                self._by_map = False
+            cut = False
             try:
-                self._predict(msg, force, received)
+                cut = self._predict(msg, force, received)
             except Exception:  # a bug, not a bad map (those are warnings): log it whole, keep serving
                 if not self.context.ok():  # SIGINT shut the context down under a running prediction: no bug
                     return
                 self.get_logger().error(f"prediction failed with an unexpected error:\n{traceback.format_exc()}")
+            finally:
+                with self._cond:
+                    self._running_digest = None
+                    self._cut_last = cut and self._by_map  # a changed parameter's cut does not count
 
-    def _predict(self, msg: OccupancyGrid, force: bool, received: float) -> None:
+    def _predict(self, msg: OccupancyGrid, force: bool, received: float) -> bool:
+        """Predict on ``msg`` and publish; return True if a newer map or a change cut it short (nothing published)."""
         frame = msg.header.frame_id or "map"
         stamp = self.get_clock().now().to_msg()
         try:
@@ -310,14 +329,12 @@ class Predictor(Node):
         except OctnetError as e:
             self.get_logger().warning(f"ignoring map: {e}")
             self.markers_pub.publish(clear_markers(frame, stamp))
-            return
+            return False
         i = msg.info
-        digest = hashlib.blake2b(bytes(memoryview(m.data)), digest_size=16)
-        digest.update(repr((i.width, i.height, i.resolution, m.origin, frame)).encode())
-        digest = digest.digest()
+        digest = self._running_digest or message_digest(msg)  # taken as the map arrived
         if digest == self._last_digest and not force:
-            return  # republished map with unchanged content
-        self._current = msg
+            return False  # republished map with unchanged content
+        self._current, self._current_digest = msg, self._running_digest
         self._last_digest = None  # set once this map's prediction is out
         with self._cond:  # finished tracks belong to a building: another building drops them
             if self._building is not None and self._finished and not same_building(self._building, m):
@@ -336,10 +353,10 @@ class Predictor(Node):
             self.get_logger().warning(f"no prediction for the {i.width}x{i.height} map: {e}")
             self.markers_pub.publish(clear_markers(frame, stamp))
             self._last_digest = digest
-            return
+            return False
         if self._stop or self._superseded:  # cut short by shutdown or a newer map: publish nothing partial
             self.get_logger().debug("prediction superseded before it was complete")
-            return
+            return True
         self._publish_paths(p.paths, frame, stamp)
         width = max(2 * float(i.resolution), 0.02)
         if self._raw_paths:
@@ -360,6 +377,7 @@ class Predictor(Node):
             f"{p.ms:.0f} ms "
             f"(received -> published {1000 * (time.perf_counter() - received):.0f} ms), "
             f"{p.n_cut} samples cut at unknown space")
+        return False
 
     def _publish_paths(self, trajs: list[np.ndarray], frame: str, stamp) -> None:
         """One nav_msgs/Path per ``(P_i, 2)`` trajectory (metres), all with ``stamp``."""

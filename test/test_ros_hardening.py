@@ -172,6 +172,49 @@ def test_the_newest_map_of_a_flood_wins(ros_env, listener):
     assert latency < 5.0, f"the last map was answered {latency:.2f} s after the flood"  # bench: < 1 s idle
 
 
+def _slam_like(n: int, hole: int) -> OccupancyMap:
+    """An ``n`` x ``n`` corridor map at 0.05 m, one more obstacle cell at ``hole`` (a SLAM update)."""
+    data = np.full((n, n), 100, np.int8)
+    for k in range(10, n - 40, 60):
+        data[k:k + 30, 10:n - 10] = 0
+        data[10:n - 10, k:k + 30] = 0
+    data[20, 20 + hole % (n - 40)] = 100
+    return OccupancyMap(data, 0.05, (0.0, 0.0, 0.0))
+
+
+@pytest.mark.parametrize("changing", [True, False])
+def test_maps_faster_than_predictions_still_get_predictions(ros_env, listener, changing):
+    """A SLAM node's map every 0.25 s, each taking longer to predict: paths keep coming while it streams.
+
+    A newer map cuts the running prediction short, but not twice in a row, and never the same map
+    republished (then only one prediction runs: the copies are recognised as the same map).
+    """
+    node = listener.node
+    map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
+    markers: list[float] = []
+    node.create_subscription(MarkerArray, "predicted_paths/markers",
+                             lambda ma: len(ma.markers) > 1 and markers.append(time.perf_counter()), MARKERS_QOS)
+    pred = start_node("octnet_ros.predictor", ros_env)
+    try:
+        listener.wait_for_predictor()
+        t0 = time.perf_counter()
+        i = 0
+        while time.perf_counter() - t0 < 14.0:
+            map_pub.publish(map_to_grid(_slam_like(1000, i if changing else 0), "map", node.get_clock().now().to_msg()))
+            i += 1
+            listener.spin_until(lambda: False, 0.25, 0.01)
+        t_end = time.perf_counter()
+        during = [t for t in markers if t < t_end]
+    finally:
+        log = stop_node(pred)
+    times = [int(t) for t in re.findall(r"prediction: map 1000x1000 .*?, (\d+) ms \(received", log)]
+    assert times and min(times) > 250, f"a prediction took {times} ms: no map came during one ({i} maps sent)"
+    if changing:
+        assert len(during) >= 2, f"{len(during)} predictions published while {i} maps came; log: {log[-2000:]}"
+    else:
+        assert len(during) >= 1 and len(times) == 1, f"{len(during)} published, {len(times)} predicted, {i} sent"
+
+
 def test_a_changed_parameter_predicts_again(ros_env, listener):
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
