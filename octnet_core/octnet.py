@@ -443,7 +443,7 @@ class OCTNet:
             mixtures = self.reference_mixtures()  # this call's own: its samples depend on nothing asked before
 
             def alternative(active: np.ndarray, b: int) -> np.ndarray:
-                # only windows whose own proposal failed get here; each reference's mixture is computed once
+                # only windows whose own proposal failed get here; each reference's mixture is computed once (a call)
                 w = sample(mixtures(top[active].reshape(-1)), b)[0]
                 w = w.reshape(len(active), k, b, -1)
                 src = np.minimum((rng.random((len(active), b, 1)) > cdf[active, None, :]).sum(axis=-1), k - 1)

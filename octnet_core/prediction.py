@@ -252,8 +252,9 @@ def _sample_tilings(model: TrajectoryModel, m: OccupancyMap, cell: float, coarse
                     ) -> tuple[list[_Scale], float]:
     """Sample the tiling at ``cell`` metres and, if ``coarse`` > 0, the one at ``coarse`` -> (parts, coarse used).
 
-    Each tiling draws from its own random stream (``seed``, ``seed + 1``) and shares nothing that
-    it changes, so with ``parallel_tilings`` the coarse one runs on a second thread while the first
+    Each tiling draws from its own random stream (``seed``, ``seed + 1``) and changes nothing the
+    other reads but the model's reference features (kept under a lock, the same whoever computes
+    them), so with ``parallel_tilings`` the coarse one runs on a second thread while the first
     is sampled (torch and numpy release the GIL in their kernels) and gives the same samples as
     when it runs after it. Either way the coarse tiling counts only if the prediction was not cut
     short (``cancelled()``) before the first tiling was done, and is dropped (``coarse`` 0) where

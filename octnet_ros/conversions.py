@@ -59,7 +59,7 @@ def message_digest(msg: OccupancyGrid) -> bytes:
 
     Not its stamp: the same map republished (map_server latching again, a SLAM node's periodic
     update of an unchanged map) has the same digest. Any message hashes, valid or not (the cells'
-    bytes as they came; about 10 ms for 4 million cells).
+    bytes as they came; about 5 ms for 4 million cells on a 2-core machine).
     """
     info, o = msg.info, msg.info.origin
     h = hashlib.blake2b(digest_size=16)

@@ -13,8 +13,8 @@ next predictions learn from them (re-predicted every ``relearn_every`` tracks).
 The subscription callbacks only validate and store; a prediction worker thread predicts on the
 latest map (a newer map replaces a pending one and cuts short the running prediction, unless it is
 the same map republished or the last prediction was cut short already) and a completion worker
-thread completes observed tracks, so a long prediction never holds up a completion. ``~/regenerate`` (std_srvs/Trigger)
-asks for a fresh sample set on the current map.
+thread completes observed tracks, so a long prediction never holds up a completion.
+``~/regenerate`` (std_srvs/Trigger) asks for a fresh sample set on the current map.
 """
 from __future__ import annotations
 
@@ -211,7 +211,7 @@ class Predictor(Node):
 
     # --- callbacks: store and notify only ---------------------------------------------------
     def _on_map(self, msg: OccupancyGrid) -> None:
-        digest = message_digest(msg)  # about 10 ms for 4 million cells
+        digest = message_digest(msg)  # about 5 ms for 4 million cells
         with self._cond:
             self._pending, self._pending_digest = msg, digest  # a newer map replaces one not yet started...
             # ...and cuts short the prediction of an older one: not of the same map republished (map_server

@@ -173,7 +173,7 @@ def test_the_newest_map_of_a_flood_wins(ros_env, listener):
 
 
 def _slam_like(n: int, hole: int) -> OccupancyMap:
-    """An ``n`` x ``n`` corridor map at 0.05 m, one more obstacle cell at ``hole`` (a SLAM update)."""
+    """Return an ``n`` x ``n`` corridor map at 0.05 m with one more obstacle cell at ``hole`` (a SLAM update)."""
     data = np.full((n, n), 100, np.int8)
     for k in range(10, n - 40, 60):
         data[k:k + 30, 10:n - 10] = 0
