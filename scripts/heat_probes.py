@@ -16,10 +16,16 @@ people (the test half stays out), beside clearance's:
   count of all samples: each alone, their sum, product (each + 0.05), minimum and maximum.
 - ``portals``: no model; shortest paths between random pairs of free cells next to unknown ones
   (where the known map ends and people come and go), 200 of them on 0.25 m cells.
+- ``through``: each sample weighs g ** (how many of its two ends lie at its window's border), g in
+  ``--powers``: do samples that cross their window (through-traffic) mark where people walk?
+- ``straight``: each sample weighs (the distance between its ends / its length) ** b, b in
+  ``--powers``: people walk straight where they can.
 
-docs/RESULTS.md, "a third image network in the ensemble, and four heat-map probes".
+docs/RESULTS.md, "a third image network in the ensemble, and four heat-map probes", and
+"straight samples weighed up in the heat map" (``through``, ``straight``).
 
-    python scripts/heat_probes.py {product,centre,tilings,portals} [--powers 0 0.5 1 2] [--seeds 3] [--model PATH]
+    python scripts/heat_probes.py {product,centre,tilings,portals,through,straight} [--powers 0 0.5 1 2]
+        [--seeds 3] [--model PATH]
 """
 from __future__ import annotations
 
@@ -81,7 +87,7 @@ def portal_paths(m, n: int, seed: int) -> list[np.ndarray]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("probe", choices=("product", "centre", "tilings", "portals"))
+    ap.add_argument("probe", choices=("product", "centre", "tilings", "portals", "through", "straight"))
     ap.add_argument("--powers", type=float, nargs="+", default=[0.0, 0.5, 1.0, 2.0])
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--model", help="model path (default: the shipped default model)")
@@ -139,6 +145,18 @@ def main() -> None:
                          (fine_h + 0.05) * (coarse_h + 0.05), np.minimum(fine_h, coarse_h),
                          np.maximum(fine_h, coarse_h))
                 rows.append([score(h) for h in joins])
+            elif args.probe == "through":  # samples that cross their window (ends at its border) weigh g ** ends
+                pts = np.concatenate(local)  # (K, P, 2) window cells, in the trajectories' order
+                size = model.window_shape[0]
+                edge = np.minimum(pts, size - pts).min(axis=-1)[:, [0, -1]] < prediction.EDGE_CELLS
+                n_edge = edge.sum(axis=1)
+                rows.append([score(heat_map(m, list(p.trajectories), 0.5, g ** n_edge)) for g in args.powers])
+            elif args.probe == "straight":  # samples weigh (chord / arc length) ** b: people walk straight
+                t = p.trajectories
+                chord = np.linalg.norm(t[:, -1] - t[:, 0], axis=-1)
+                arc = np.linalg.norm(np.diff(t, axis=1), axis=-1).sum(axis=1)
+                ratio = chord / np.maximum(arc, 1e-9)
+                rows.append([score(heat_map(m, list(t), 0.5, ratio ** b)) for b in args.powers])
             else:
                 pts = np.concatenate(local)  # (K, P, 2) window cells
                 size = model.window_shape[0]
