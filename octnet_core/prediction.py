@@ -294,8 +294,11 @@ def _sample_scale(model: TrajectoryModel, m: OccupancyMap, cell: float, s: Predi
     grid = resample_blocked(m, cell, s.occupied_threshold)
     win = tile(grid, size, s.window_stride, s.min_free_fraction, cell)
     if len(win.offsets) == 0:
-        raise NoFreeSpaceError(f"no {size}x{size}-cell window of {cell:g} m cells has at least "
-                               f"{100 * s.min_free_fraction:.0f} % free space")
+        free = float((~grid).sum()) * cell ** 2  # m^2 of free space at the model's cells
+        need = size * size * cell ** 2 * s.min_free_fraction
+        raise NoFreeSpaceError(f"no {size}x{size}-cell window of {cell:g} m cells ({size * cell:g} m square) has at "
+                               f"least {100 * s.min_free_fraction:.0f} % free space (min_free_fraction): the map has "
+                               f"{free:.3g} m^2 of free space at that cell size, {need:.3g} m^2 needed in one window")
     # unknown and padding count as occupied; with unknown_as_open the features also read unknown as open
     open_reading, n_read_both = None, 0
     if s.unknown_as_open and _averaging(model, s):

@@ -43,6 +43,10 @@ def test_maps_without_free_windows_raise_a_named_error(tiny_model):
     unknown = OccupancyMap(np.full((50, 50), -1, np.int8), 0.05)
     with pytest.raises(NoFreeSpaceError):
         predict(tiny_model, unknown)
+    # a free map smaller than the share of a window it would need: the message says how much there is
+    small = OccupancyMap(np.zeros((10, 10), np.int8), 0.05)  # 0.5 m square: 2 x 2 cells of 0.25 m
+    with pytest.raises(NoFreeSpaceError, match=r"0.25 m\^2 of free space at that cell size, 5 m\^2 needed"):
+        predict(tiny_model, small, PredictionSettings(model_cell_size=0.25))
 
 
 def test_attempt_budget_per_window_and_hopeless_windows_stop_early(tiny_model, synthetic_envs):
