@@ -7,7 +7,13 @@ figure seen here (map published -> MarkerArray received, DDS both ways included)
 40x40-cell map and a 2000x2000 map at 0.05 m; then the node's peak resident memory
 (VmHWM, read from /proc before it stops).
 
-    python bench/bench_ros.py [--repeats 10] [--param symmetry_search:=false ...]
+With ``--stream P``, the 2000x2000 map is then published every P seconds for ``--stream-for`` seconds,
+one cell changed each time, as a SLAM node republishes a growing map (Cartographer every 1 s,
+slam_toolbox every 5 s by default): how many predictions are published while it streams, and the
+interval between them against the one-map latency above (the node cuts short a prediction for a
+newer map, but not twice in a row).
+
+    python bench/bench_ros.py [--repeats 10] [--param symmetry_search:=false ...] [--stream 1.0]
 """
 from __future__ import annotations
 
@@ -40,6 +46,8 @@ def main() -> None:
     ap.add_argument("--log", action="store_true", help="also print the predictor's prediction log lines")
     ap.add_argument("--param", action="append", default=[], metavar="NAME:=VALUE",
                     help="a predictor parameter (repeatable), e.g. symmetry_search:=false")
+    ap.add_argument("--stream", type=float, metavar="P", help="then publish the 2000x2000 map every P seconds")
+    ap.add_argument("--stream-for", type=float, default=60.0, metavar="S", help="for this many seconds (60)")
     args = ap.parse_args()
     from octnet_core.maps import read_map_server_yaml
     from octnet_ros.testing import peak_memory_mib, ros_session, start_node, stop_node
@@ -85,6 +93,22 @@ def main() -> None:
                     lat.append(got[0][0] - t)
             results[label] = np.array(lat)
             peaks[label] = peak_memory_mib(pred.pid)  # VmHWM so far, read while the process runs
+        stream = None
+        if args.stream:
+            m = maps["2000x2000 cells at 0.05 m"]
+            msg = map_to_grid(m, "map", node.get_clock().now().to_msg())
+            data = np.frombuffer(bytes(msg.data), np.int8).copy()
+            got.clear()
+            t0 = next_at = time.perf_counter()
+            sent = 0
+            while time.perf_counter() - t0 < args.stream_for:
+                if time.perf_counter() >= next_at:
+                    data[sent % 1000] = 100 if data[sent % 1000] == 0 else 0  # a changed cell: a new map
+                    msg.data = data.tobytes()
+                    pub.publish(msg)
+                    sent, next_at = sent + 1, next_at + args.stream
+                rclpy.spin_once(node, timeout_sec=0.01)
+            stream = (sent, [t - t0 for t, ma in got if len(ma.markers) > 1])
         time.sleep(1.0)  # the node logs a prediction after publishing it: let the last line be written
         log = stop_node(pred)
     print("| map | in the node: map received -> last path and markers published, p50 | p95 | of which "
@@ -98,6 +122,17 @@ def main() -> None:
         pct = lambda a, q: f"{np.percentile(a, q):.0f} ms" if len(a) else "n/a"  # noqa: E731
         print(f"| {label} | {pct(own[:, 1], 50)} | {pct(own[:, 1], 95)} | {pct(own[:, 0], 50)} | "
               f"{pct(1000 * lat, 50)} | {pct(1000 * lat, 95)} |")
+    if stream is not None:
+        sent, times = stream
+        head = f"\nstream: the 2000x2000 map every {args.stream:g} s for {args.stream_for:g} s ({sent} maps): "
+        if not times:
+            print(head + "no prediction published while it streamed")
+        else:
+            one = np.percentile(results["2000x2000 cells at 0.05 m"], 50)  # s, end to end, one map alone
+            gap = float(np.median(np.diff(times))) if len(times) > 1 else float("nan")
+            print(head + f"{len(times)} predictions published while it streamed, the first {times[0]:.1f} s in, "
+                  f"then every {gap:.1f} s (median); one map alone {one:.1f} s end to end (p50 above), "
+                  f"ratio {gap / one:.2f}")
     if args.log:
         print("\n".join(ln for ln in log.splitlines() if "prediction:" in ln))
     print("\nnode peak resident memory (VmHWM) " + ", ".join(
