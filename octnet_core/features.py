@@ -91,6 +91,18 @@ def run_lookups(first: np.ndarray, end: np.ndarray, hw: int) -> np.ndarray:
     return np.stack([level * hw + first, level * hw + end - (np.intp(1) << level)], axis=1).reshape(-1)
 
 
+def grid_run_lookups(flat_occ: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """Row runs of K grids ``(K, H*W)`` bool, rows of ``w`` cells, as :func:`run_lookups` of each grid's own table.
+
+    Returns the lookups ``(2 * runs,)``, grid by grid, and ``(K + 1,)`` bounds: grid i's are
+    ``lookups[bounds[i]:bounds[i + 1]]``.
+    """
+    k, hw = flat_occ.shape
+    first, end = row_runs(flat_occ, w)  # flat indices into (K * H*W,), grid by grid
+    grid = first // hw
+    return run_lookups(first - grid * hw, end - grid * hw, hw), 2 * np.searchsorted(first, np.arange(k + 1) * hw)
+
+
 @dataclass(frozen=True)
 class ReferenceCells:
     """The reference grids laid out for gathers (built once per reference set, reused per query).
@@ -125,11 +137,8 @@ class ReferenceCells:
         cells = (np.flatnonzero(flat) % flat.shape[1]).astype(np.intp)
         sq = squared_cells(ref_dt.reshape(n, -1), float(np.hypot(h, w)))
         row_max = np.ascontiguousarray(row_maxima(sq, h, w).transpose(0, 2, 1)).reshape(-1, n)  # (L*HW, N)
-        per_ref = [run_lookups(*row_runs(g, w), h * w) for g in flat[counts > 0]]  # N small C calls, once
-        sizes = np.array([len(x) for x in per_ref], np.intp)
-        lookups = np.concatenate(per_ref) if per_ref else np.zeros(0, np.intp)
-        lookup_starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.intp) if per_ref else sizes
-        return cls(row_max[:h * w], cells, starts, counts == 0, row_max, lookups, lookup_starts)
+        lookups, bounds = grid_run_lookups(flat[counts > 0], w)  # every reference with a cell has a run
+        return cls(row_max[:h * w], cells, starts, counts == 0, row_max, lookups, bounds[:-1])
 
 
 def hausdorff_matrix(query_occ: np.ndarray, query_dt: np.ndarray,
@@ -165,11 +174,9 @@ def hausdorff_matrix(query_occ: np.ndarray, query_dt: np.ndarray,
     qsq = squared_cells(query_dt.reshape(k, -1), diag)  # empty maps' inf -> diag^2
     rc = reference_cells if reference_cells is not None else ReferenceCells.of(ref_occ, ref_dt)
     out = np.empty((k, n), dtype=np.float64)
-    hw, flat_occ = h * w, query_occ.reshape(k, -1)
+    flat_occ = query_occ.reshape(k, -1)
     by_runs = 2 * len(rc.lookups) < len(rc.cells)  # wall-like references: run ends well fewer than cells
-    first, end = row_runs(flat_occ, w)  # every query's runs at once, query by query
-    looks = run_lookups(first % hw, end - first // hw * hw, hw)  # (2 * runs,), each query's one slice
-    bounds = 2 * np.searchsorted(first, np.arange(k + 1) * hw)
+    looks, bounds = grid_run_lookups(flat_occ, w)  # every query's runs at once, each query's one slice
     n_occ = flat_occ.sum(axis=1)
     for i in range(k):  # K C-level gathers, each over all N references
         a, b = bounds[i], bounds[i + 1]
@@ -186,7 +193,7 @@ def hausdorff_matrix(query_occ: np.ndarray, query_dt: np.ndarray,
             else:
                 r_to_q[~rc.empty] = _root(np.maximum.reduceat(qsq[i][rc.cells], rc.starts))
         out[i] = 0.5 * (q_to_r + r_to_q)
-    q_empty = ~query_occ.reshape(k, -1).any(axis=1)[:, None]
+    q_empty = (n_occ == 0)[:, None]
     out = np.where(q_empty | rc.empty[None, :], np.float32(diag), out)
     return np.where(q_empty & rc.empty[None, :], 0.0, out)
 

@@ -440,7 +440,7 @@ class OCTNet:
             share = np.take_along_axis(whole, top, axis=1).astype(np.float64) + 1e-12
             cdf = np.cumsum(share / share.sum(axis=1, keepdims=True), axis=1)  # (K, k)
             rng = np.random.default_rng(seed)
-            mixtures = self.reference_mixtures()  # this call's own: its samples depend on nothing asked before
+            mixtures = ReferenceMixtures(self)  # this call's own: its samples depend on nothing asked before
 
             def alternative(active: np.ndarray, b: int) -> np.ndarray:
                 # only windows whose own proposal failed get here; each reference's mixture is computed once (a call)
@@ -528,10 +528,6 @@ class OCTNet:
             sd_z[rows, s] = sd.reshape(n, q, d)
         return (torch.from_numpy(logp.reshape(k, v * q)), torch.from_numpy(mu_z.reshape(k, v * q, d)),
                 torch.from_numpy(sd_z.reshape(k, v * q, d)))
-
-    def reference_mixtures(self) -> "ReferenceMixtures":
-        """Return an empty store of the network's mixtures for the reference maps themselves (see the class)."""
-        return ReferenceMixtures(self)
 
     def reference_features(self, rows: np.ndarray) -> np.ndarray:
         """``(R, in_dim)`` float32 phi of the reference maps ``rows`` themselves (what the network was trained on).
@@ -737,20 +733,17 @@ class ReferenceMixtures:
     def __init__(self, model: OCTNet):
         self.model = model
         self._slot = np.full(model.n_references, -1, np.intp)  # row -> its place in the kept tensors
-        self._parts: list[tuple[torch.Tensor, ...]] = []
-        self._kept: tuple[torch.Tensor, ...] = ()
+        self._kept: tuple[torch.Tensor, ...] = ()  # (rows computed, ...) each, in the order computed
 
     def __call__(self, rows: np.ndarray) -> tuple[torch.Tensor, ...]:
         """Return the mixture parameters of reference maps ``rows`` ``(R,)``: ``(R, ...)`` each, as the network's."""
         rows = np.asarray(rows, dtype=np.intp)
         todo = np.unique(rows[self._slot[rows] < 0])
         if len(todo):
-            self.model.network.eval()
-            with torch.no_grad():
+            with torch.no_grad():  # the model keeps its network in eval mode
                 new = self.model.network(torch.from_numpy(self.model.reference_features(todo)))
-            self._slot[todo] = sum(len(p[0]) for p in self._parts) + np.arange(len(todo))
-            self._parts.append(new)
-            self._kept = tuple(torch.cat(ts) for ts in zip(*self._parts)) if len(self._parts) > 1 else new
+            self._slot[todo] = (len(self._kept[0]) if self._kept else 0) + np.arange(len(todo))
+            self._kept = tuple(torch.cat([k, t]) for k, t in zip(self._kept, new)) if self._kept else new
         at = torch.from_numpy(self._slot[rows])
         return tuple(t[at] for t in self._kept)
 

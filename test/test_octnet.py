@@ -10,7 +10,7 @@ from safetensors.numpy import load_file, save_file
 from octnet_core.errors import ModelFileError, TrainingDivergedError
 from octnet_core.mdn import MDNConfig
 from octnet_core.methods import load_model, sample_map
-from octnet_core.octnet import OCTNet, OCTNetConfig, fit_octnet
+from octnet_core.octnet import OCTNet, OCTNetConfig, ReferenceMixtures, fit_octnet
 from octnet_core.persistence import model_paths
 from octnet_core.sampler import curves_valid
 
@@ -117,7 +117,7 @@ def test_the_references_mixtures_are_the_networks_computed_once_each(tiny_model,
     calls = []
     forward = model.network.forward
     monkeypatch.setattr(model.network, "forward", lambda x: calls.append(len(x)) or forward(x))
-    store = model.reference_mixtures()
+    store = ReferenceMixtures(model)
     got = store(rows)
     assert calls == [3]  # the unique rows, once
     assert all(torch.allclose(a, b, atol=1e-6) for a, b in zip(got, expected))  # to the batch's rounding
@@ -126,7 +126,7 @@ def test_the_references_mixtures_are_the_networks_computed_once_each(tiny_model,
     assert all(torch.equal(a[0], b[1]) and torch.equal(a[2], b[3]) for a, b in zip(again, got))
     assert all(torch.equal(a[1], b[0]) for a, b in zip(again, store(np.array([2]))))
     assert calls == [3, 1]
-    model.reference_mixtures()(np.array([1]))
+    ReferenceMixtures(model)(np.array([1]))
     assert calls == [3, 1, 1]  # a new store (a new draws call) keeps nothing of the last one's
 
 

@@ -40,10 +40,15 @@ def test_units_round_trip_and_decorrelate_the_weights():
     assert np.allclose(units.spread_in_cells(sd)[0], np.sqrt(np.diag(cov)))
 
 
+def _units(whiten: bool) -> tuple[TargetUnits, RBFEmbedding]:
+    """Return the test weights' units, whitened or standardised, and their embedding."""
+    w = _weights()
+    return TargetUnits(w.mean(axis=0), w.std(axis=0), whitening_basis(w, 20) if whiten else None), RBFEmbedding(20)
+
+
 @pytest.mark.parametrize("whiten", [False, True])
 def test_a_symmetry_turns_unit_spreads_as_it_turns_cell_spreads(whiten):
-    w, emb = _weights(), RBFEmbedding(20)
-    units = TargetUnits(w.mean(axis=0), w.std(axis=0), whitening_basis(w, 20) if whiten else None)
+    units, emb = _units(whiten)
     sd = np.random.default_rng(2).uniform(0.1, 2, (5, 40))
     for turn in range(8):
         t = np.array([turn])
@@ -58,8 +63,7 @@ def test_a_symmetry_turns_unit_spreads_as_it_turns_cell_spreads(whiten):
 @pytest.mark.parametrize("whiten", [False, True])
 def test_turned_means_are_the_three_steps_composed(whiten):
     """to_units(weights_back(to_cells(z))) in one affine map, for every symmetry."""
-    w, emb = _weights(), RBFEmbedding(20)
-    units = TargetUnits(w.mean(axis=0), w.std(axis=0), whitening_basis(w, 20) if whiten else None)
+    units, emb = _units(whiten)
     z = np.random.default_rng(3).normal(0, 1.5, (7, 40))
     for turn in range(8):
         want = units.to_units(weights_back(units.to_cells(z)[None], np.array([turn]), 40, emb)[0])
