@@ -16,7 +16,7 @@ NODE = (ROOT / "octnet_ros/predictor.py").read_text()
 
 
 def _table(after: str, before: str) -> list[list[str]]:
-    """Rows ``[cells]`` of the README's table between the lines ``after`` and ``before``."""
+    """Return the rows ``[cells]`` of the README's table between the lines ``after`` and ``before``."""
     part = README[README.index(after):README.index(before)]
     rows = [ln.strip().strip("|").split(" | ") for ln in part.splitlines() if ln.startswith("| `")]
     assert rows, f"no table after {after!r}"
@@ -28,13 +28,13 @@ def _topics() -> dict[str, list[str]]:
 
 
 def _qos_of(topic: str):
-    """The QoS profile the node gives ``topic``, found in its create_* call (the map's: its default)."""
+    """Return the QoS profile the node gives ``topic``, from its create_* call (the map's: its default)."""
     from octnet_ros import qos
 
     if topic == "map":
         return qos.map_qos("transient_local")
-    m = re.search(r'create_(?:publisher|subscription)\(\s*\w+,\s*"' + re.escape(topic) + r'",\s*(?:self\.\w+,\s*)?(\w+)\)',
-                  NODE)
+    call = r'create_(?:publisher|subscription)\(\s*\w+,\s*"' + re.escape(topic)
+    m = re.search(call + r'",\s*(?:self\.\w+,\s*)?(\w+)\)', NODE)
     assert m, f"no create_publisher/create_subscription for {topic} in predictor.py"
     return getattr(qos, m.group(1))
 
