@@ -55,4 +55,7 @@ def test_colcon_build_installs_a_working_predictor(tmp_path, ros_env, listener):
         log = stop_node(pred)
     installed = ws / "install/octnet_ros/lib/python3.11/site-packages/octnet_core/data/models/cvae.json"
     assert installed.exists(), "the shipped model was not installed with the package"
+    launch = ws / "install/octnet_ros/share/octnet_ros/launch/predictor.launch.py"
+    assert launch.exists(), "the launch file was not installed with the package"
+    compile(launch.read_text(), str(launch), "exec")  # launch_ros is not on PyPI: it cannot be run here
     assert "Traceback" not in log, log
