@@ -12,7 +12,7 @@ import math
 import numpy as np
 from scipy import ndimage
 
-from .maps import OccupancyMap
+from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
 
 
 def visits(m: OccupancyMap, polylines: list[np.ndarray], weights: np.ndarray | None = None) -> np.ndarray:
@@ -63,12 +63,14 @@ def heat_map(m: OccupancyMap, polylines: list[np.ndarray], blur: float = 0.5,
 
 
 def density_grid(m: OccupancyMap, polylines: list[np.ndarray], resolution: float = 0.0, blur: float = 0.5,
-                 weights: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+                 weights: np.ndarray | None = None, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD
+                 ) -> tuple[np.ndarray, float]:
     """Return a prior's density of people as OccupancyGrid values, and the grid's resolution.
 
     The grid has ``m``'s origin and axes and cells of ``resolution`` metres (0: ``m``'s own);
     values ``(h, w)`` int8: 0..100, the blurred path counts scaled so the densest cell is 100
-    (all 0 without paths), and -1 where ``m`` is unknown at the cell's centre.
+    (all 0 without paths); 0 where ``m`` is occupied (value >= ``occupied_threshold``) and -1
+    where it is unknown, each at the cell's centre: the blur does not put people in walls.
     """
     res = float(resolution) or m.resolution
     if not (math.isfinite(res) and res > 0):
@@ -77,11 +79,13 @@ def density_grid(m: OccupancyMap, polylines: list[np.ndarray], resolution: float
     h, w = max(1, math.ceil(hs * m.resolution / res - 1e-9)), max(1, math.ceil(ws * m.resolution / res - 1e-9))
     grid = OccupancyMap(np.zeros((h, w), np.int8), res, m.origin, m.name)
     heat = heat_map(grid, polylines, blur, weights)
-    peak = heat.max()
-    data = np.rint(100.0 * heat / peak).astype(np.int8) if peak > 0 else np.zeros((h, w), np.int8)
-    # the source cell under each heat cell's centre decides what is unknown
+    # the source cell under each heat cell's centre decides what is a wall and what is unknown
     rr, cc = np.mgrid[0:h, 0:w]
     src = ((np.stack([cc, rr], -1) + 0.5) * (res / m.resolution)).astype(np.intp)
     col, row = np.minimum(src[..., 0], ws - 1), np.minimum(src[..., 1], hs - 1)
-    data[m.data[row, col] < 0] = -1
+    under = m.data[row, col]
+    heat[under >= occupied_threshold] = 0.0
+    peak = heat.max()
+    data = np.rint(100.0 * heat / peak).astype(np.int8) if peak > 0 else np.zeros((h, w), np.int8)
+    data[under < 0] = -1
     return data, res

@@ -45,6 +45,41 @@ def plot_map(m: OccupancyMap, trajectories: np.ndarray | list[np.ndarray], path:
     return _save(fig, path)
 
 
+def plot_heatmap(m: OccupancyMap, heat: OccupancyMap, path: str | Path, title: str | None = None) -> Path:
+    """Plot a heat map over its map.
+
+    Write a PNG of ``m`` (free white, occupied black, unknown grey) with ``heat`` over it: a grid on
+    ``m``'s origin (the node's ``predicted_paths/heatmap``: 0..100 density, -1 unknown, any
+    resolution), coloured where its value is above 0. Both are drawn in metres from the origin
+    along its axes, so a turned origin needs no resampling.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not np.allclose(heat.origin, m.origin):
+        raise ValueError(f"the heat map's origin {heat.origin} is not the map's {m.origin}")
+    img = np.full(m.shape, 1.0)
+    img[m.data < 0] = 0.6
+    img[m.blocked() & (m.data >= 0)] = 0.0
+    h, w = m.shape
+    fig, ax = plt.subplots(figsize=(6.6, 6 * h / w if w else 6), dpi=120)
+    ax.imshow(img, cmap="gray", vmin=0, vmax=1, origin="lower", extent=(0, w * m.resolution, 0, h * m.resolution),
+              interpolation="nearest")
+    hh, hw = heat.shape
+    shown = np.ma.masked_where(heat.data <= 0, heat.data.astype(float))
+    im = ax.imshow(shown, cmap="magma", vmin=0, vmax=100, origin="lower", alpha=0.85, interpolation="nearest",
+                   extent=(0, hw * heat.resolution, 0, hh * heat.resolution))
+    fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04, label="prior density of people (0-100)")
+    ax.set_xlim(0, w * m.resolution)
+    ax.set_ylim(0, h * m.resolution)
+    ox, oy, yaw = m.origin
+    ax.set_xlabel(f"metres from the origin ({ox:g}, {oy:g}, yaw {yaw:g}); heat map at {heat.resolution:g} m")
+    ax.set_title(title or f"{m.name}: heat map")
+    return _save(fig, path)
+
+
 def plot_comparison(maps: list[OccupancyMap], samples: dict[str, list[np.ndarray]], path: str | Path,
                     title: str | None = None) -> Path:
     """Plot raw samples of several methods on several maps.

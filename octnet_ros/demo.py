@@ -3,10 +3,12 @@
 The main job, end to end over ROS 2 on this machine only: start ``map_publisher`` with the
 example map and ``predictor`` with the shipped model (separate processes), collect one
 prediction's paths here, write a PNG of the map with them, print how many arrived and the latency;
-then publish one person's track so far on ``observed_tracks``, collect its completions from
-``predicted_paths/conditioned`` and draw them too.
+draw that prediction's heat map from ``predicted_paths/heatmap`` (what a nav2 costmap filter
+reads); then publish one person's track so far on ``observed_tracks``, collect its completions
+from ``predicted_paths/conditioned`` and draw them too.
 
     python -m octnet_ros.demo [--map FILE.yaml] [--out demo_out/ros_paths.png]
+                              [--heatmap-out demo_out/ros_heatmap.png]
                               [--completions-out demo_out/ros_completions.png]
 """
 from __future__ import annotations
@@ -29,6 +31,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="demo_out/ros_paths.png", help="PNG to write")
     ap.add_argument("--cell-size",
                     help="predictor model_cell_size (m; default: the node's, 0.25; 0: matched to the map)")
+    ap.add_argument("--heatmap-out", default="demo_out/ros_heatmap.png",
+                    help="PNG of the prediction's heat map (predicted_paths/heatmap) over the map")
     ap.add_argument("--completions-out", default="demo_out/ros_completions.png",
                     help="PNG of an observed track and its completions")
     ap.add_argument("--timeout", type=float, default=60.0)
@@ -36,19 +40,20 @@ def main(argv: list[str] | None = None) -> int:
 
     with ros_session("demo_collector") as (env, node):
         import rclpy
-        from nav_msgs.msg import Path
+        from nav_msgs.msg import OccupancyGrid, Path
         from visualization_msgs.msg import MarkerArray
 
         from octnet_core.maps import read_map_server_yaml
-        from octnet_core.plotting import plot_map
+        from octnet_core.plotting import plot_heatmap, plot_map
         from octnet_core.tracks import path_length
 
         from octnet_core.completion_eval import straight_walkers
 
-        from .conversions import track_to_path
-        from .qos import CONDITIONED_QOS, MARKERS_QOS, OBSERVED_QOS, PATHS_QOS
+        from .conversions import grid_to_map, track_to_path
+        from .qos import CONDITIONED_QOS, HEATMAP_QOS, MARKERS_QOS, OBSERVED_QOS, PATHS_QOS
 
-        paths, markers, completions = [], [], []
+        paths, markers, completions, heatmaps = [], [], [], []
+        node.create_subscription(OccupancyGrid, "predicted_paths/heatmap", heatmaps.append, HEATMAP_QOS)
         node.create_subscription(Path, "predicted_paths/conditioned",
                                  lambda m: completions.append((time.perf_counter(), m)), CONDITIONED_QOS)
         obs_pub = node.create_publisher(Path, "observed_tracks", OBSERVED_QOS)
@@ -73,6 +78,10 @@ def main(argv: list[str] | None = None) -> int:
                 rclpy.spin_once(node, timeout_sec=0.1)
                 if pred.poll() is not None or pub.poll() is not None:
                     break
+            whole = complete_predictions([p for _, p in paths], markers)
+            # the heat map is published with the prediction's stamp, after its paths and markers
+            while whole and not _stamped(heatmaps, max(whole)) and time.time() < deadline:
+                rclpy.spin_once(node, timeout_sec=0.1)
             # a person the robot sees: their track so far, completed by the node
             found = straight_walkers(read_map_server_yaml(args.map), 1, seed=0, speed=1.0)
             walker = found[0] if found else None
@@ -107,6 +116,17 @@ def main(argv: list[str] | None = None) -> int:
     print(f"predictor ready {t_map - t0:.1f} s after its start (loading the model); from starting map_publisher "
           f"to the last path received: {batch[-1][0] - t_map:.2f} s (includes that process's start-up)")
     print(f"wrote {args.out}")
+    heat = _stamped(heatmaps, last)
+    if heat is None:
+        print("demo: the prediction's heat map did not arrive on predicted_paths/heatmap", file=sys.stderr)
+        return 1
+    grid = grid_to_map(heat, heat.info.width * heat.info.height)
+    plot_heatmap(m, grid, args.heatmap_out, title=f"{FsPath(args.map).name}: the prior's heat map from the node")
+    free = int((grid.data >= 0).sum())
+    print(f"heat map on predicted_paths/heatmap: {grid.shape[1]}x{grid.shape[0]} cells at {grid.resolution:g} m "
+          f"(frame '{heat.header.frame_id}'), {int((grid.data > 0).sum())} of {free} known cells with density "
+          f"(1-100), {int((grid.data >= 50).sum())} at 50 or more, {int((grid.data < 0).sum())} unknown (-1)")
+    print(f"wrote {args.heatmap_out}")
     if walker is not None and len(completions) >= 20:
         futures = [np.array([[q.pose.position.x, q.pose.position.y] for q in p.poses]) for _, p in completions[:20]]
         plot_map(m, futures, args.completions_out, truth=[walker.xy],
@@ -121,6 +141,12 @@ def main(argv: list[str] | None = None) -> int:
         print("demo: no completions arrived for the observed track", file=sys.stderr)
         return 1
     return 0
+
+
+def _stamped(msgs: list, stamp: tuple[int, int]):
+    """Return the last of ``msgs`` whose ``header.stamp`` is ``stamp`` ``(sec, nanosec)``, or None."""
+    hits = [g for g in msgs if (g.header.stamp.sec, g.header.stamp.nanosec) == stamp]
+    return hits[-1] if hits else None
 
 
 if __name__ == "__main__":

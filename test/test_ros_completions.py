@@ -1,6 +1,7 @@
 """People the robot sees, over real DDS: observed tracks completed, finished tracks learnt from."""
 from __future__ import annotations
 
+import re
 import time
 
 import numpy as np
@@ -185,12 +186,17 @@ def test_the_demo_draws_a_prediction_and_an_observed_tracks_completions(ros_env,
     import subprocess
     import sys
 
-    a, b = tmp_path / "paths.png", tmp_path / "completions.png"
-    r = subprocess.run([sys.executable, "-m", "octnet_ros.demo", "--out", str(a), "--completions-out", str(b)],
-                       env=ros_env, capture_output=True, text=True, timeout=180)
+    a, b, c = tmp_path / "paths.png", tmp_path / "completions.png", tmp_path / "heat.png"
+    r = subprocess.run([sys.executable, "-m", "octnet_ros.demo", "--out", str(a), "--completions-out", str(b),
+                        "--heatmap-out", str(c)], env=ros_env, capture_output=True, text=True, timeout=180)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "paths arrived on predicted_paths" in r.stdout and "20 completions of one observed track" in r.stdout
-    assert a.stat().st_size > 1000 and b.stat().st_size > 1000
+    heat = re.search(r"heat map on predicted_paths/heatmap: (\d+)x(\d+) cells at 0.25 m \(frame 'map'\), "
+                     r"(\d+) of (\d+) known cells with density", r.stdout)
+    assert heat, r.stdout
+    assert (int(heat[1]), int(heat[2])) == (80, 80)  # the 20 m example map at heatmap_resolution 0.25 m
+    assert 0 < int(heat[3]) <= int(heat[4])
+    assert a.stat().st_size > 1000 and b.stat().st_size > 1000 and c.stat().st_size > 1000
 
 
 def test_a_model_that_cannot_condition_says_so_and_the_node_keeps_serving(ros_env, listener):

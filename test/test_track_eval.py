@@ -104,12 +104,15 @@ def test_density_grid_is_an_occupancy_grid_of_the_prior():
 
     data = np.zeros((40, 60), np.int8)
     data[:, 50:] = -1  # unknown strip
+    data[22:24, :50] = 100  # a wall beside the path, 0.2 m off it
     m = OccupancyMap(data, 0.1, (2.0, -1.0, 0.3))
     path = m.grid_to_world(np.stack([np.linspace(5, 45, 30), np.full(30, 20.0)], axis=1))
     grid, res = density_grid(m, [path], resolution=0.2, blur=0.2)
     assert res == 0.2 and grid.shape == (20, 30) and grid.dtype == np.int8
     assert grid.max() == 100 and (grid[:, 25:] == -1).all() and (grid[:, :25] >= 0).all()
     assert grid[10, 5:20].min() > 50 and grid[2, 5:20].max() < 10  # along the path, not beside it
+    assert (grid[11, :25] == 0).all()  # no people in the wall, though the blur reaches it
+    assert density_grid(m, [path], resolution=0.2, blur=0.2, occupied_threshold=101)[0][11, 5:20].min() > 10
     empty, _ = density_grid(m, [])
     assert empty.shape == m.shape and set(np.unique(empty)) == {-1, 0}
 
