@@ -172,7 +172,8 @@ def bench_generation() -> None:
 
 def bench_training(dataset: str | None) -> None:
     from octnet_core.methods import method_named
-    from octnet_core.octnet import OCTNetConfig, fit_octnet
+    from octnet_core.octnet import OCTNetConfig
+    from octnet_core.octnet_fit import fit_octnet
 
     if dataset:
         from octnet_core.datasets import load_environments, read_ids

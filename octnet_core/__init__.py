@@ -10,7 +10,8 @@ Data flows one way: map -> windows -> features -> model -> samples -> prior.
 - interface: what every model is (Draws, TrajectoryModel, the one window-shape check)
 - persistence: model files (safetensors + JSON) of every method, strictly validated
 - training: the one gradient loop and batching by map
-- octnet: OCTNet (config, model, fit); conditional, gan, cvae, nearest: the baselines
+- octnet: OCTNet (config, target units, model); octnet_fit: its training (references, feature floor,
+  image gate, whitening); conditional, gan, cvae, nearest: the baselines
 - methods: the registry of methods, loading any model, sampling one map
 - sampler: the one rejection loop and the one validity check
 - windows: a real map to model windows and back; orientation: the map along its walls

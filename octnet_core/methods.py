@@ -37,10 +37,11 @@ class UnknownSettings(ValueError):
 class Method:
     """One method of the registry.
 
-    One method. ``module`` holds ``config``, ``fit`` and ``model`` (names in it, imported when
-    used); ``defaults`` are settings this entry fixes in its config (``octnet-laplace``: the
-    distribution); ``fallback``: the paper's least-overlap fallback applies to it in the
-    evaluation protocol (the GAN and CVAE); ``temperature``: its draws take a temperature.
+    One method. ``module`` holds ``config`` and ``model``, and ``fit`` unless ``fit_module``
+    names the module that does (names in them, imported when used); ``defaults`` are settings
+    this entry fixes in its config (``octnet-laplace``: the distribution); ``fallback``: the
+    paper's least-overlap fallback applies to it in the evaluation protocol (the GAN and CVAE);
+    ``temperature``: its draws take a temperature.
     """
 
     name: str
@@ -52,9 +53,10 @@ class Method:
     defaults: dict = field(default_factory=dict)
     fallback: bool = False
     temperature: bool = False  # its draws take a sampling temperature
+    fit_module: str | None = None  # where ``fit`` is, if not in ``module``
 
-    def _get(self, attr: str):
-        return getattr(importlib.import_module(f"octnet_core.{self.module}"), attr)
+    def _get(self, attr: str, module: str | None = None):
+        return getattr(importlib.import_module(f"octnet_core.{module or self.module}"), attr)
 
     @property
     def config_type(self) -> type:
@@ -67,7 +69,7 @@ class Method:
     @property
     def fit_function(self) -> Callable:
         """``fit(train_envs, val_envs, config, progress, log, checkpoint) -> model``."""
-        return self._get(self.fit)
+        return self._get(self.fit, self.fit_module)
 
     def make_config(self, **settings):
         """Build the method's config from settings.
@@ -82,12 +84,12 @@ class Method:
 REGISTRY: dict[str, Method] = {m.name: m for m in [
     Method("octnet-normal", "octnet", "OCTNetConfig", "fit_octnet", "OCTNet",
            "OCTNet with Normal components (the paper's method)", {"distribution": "normal"},
-           temperature=True),
+           temperature=True, fit_module="octnet_fit"),
     Method("octnet-laplace", "octnet", "OCTNetConfig", "fit_octnet", "OCTNet",
-           "OCTNet with Laplace components", {"distribution": "laplace"}, temperature=True),
+           "OCTNet with Laplace components", {"distribution": "laplace"}, temperature=True, fit_module="octnet_fit"),
     Method("unconditional", "octnet", "OCTNetConfig", "fit_octnet", "OCTNet",
            "OCTNet's network with phi held constant (no map information)", {"conditional": False},
-           temperature=True),
+           temperature=True, fit_module="octnet_fit"),
     Method("gan", "gan", "GANConfig", "fit_gan", "GANModel", "conditional WGAN-GP on the map image (paper's baseline)",
            fallback=True),
     Method("cvae", "cvae", "CVAEConfig", "fit_cvae", "CVAEModel", "conditional VAE on the map image (paper's baseline)",

@@ -35,7 +35,8 @@ def synthetic_envs() -> list[Environment]:
 def tiny_model(synthetic_envs):
     """Train a model in seconds on synthetic maps."""
     from octnet_core.mdn import MDNConfig
-    from octnet_core.octnet import OCTNetConfig, fit_octnet
+    from octnet_core.octnet import OCTNetConfig
+    from octnet_core.octnet_fit import fit_octnet
 
     cfg = OCTNetConfig(mdn=MDNConfig(n_components=3, width=64, depth=1), epochs=40, augment=False, maps_per_batch=4,
                        seed=0, lr=3e-3)

@@ -64,7 +64,7 @@ def test_shipped_default_model_loads_and_records_how_it_was_trained():
 
 
 def test_the_shipped_image_gate_follows_its_rule_from_the_shipped_references():
-    from octnet_core.octnet import image_gate, nearest_other_similarity
+    from octnet_core.octnet_fit import image_gate, nearest_other_similarity
     from octnet_core.scenes import is_zoomed, scene_of
 
     model = load_model(default_model_path())

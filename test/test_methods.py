@@ -12,7 +12,8 @@ from octnet_core.maps import OccupancyMap
 from octnet_core.mdn import MDNConfig
 from octnet_core.methods import REGISTRY, UnknownSettings, load_model, method_named, sample_map
 from octnet_core.nearest import NearestConfig, fit_nearest
-from octnet_core.octnet import OCTNetConfig, fit_octnet
+from octnet_core.octnet import OCTNetConfig
+from octnet_core.octnet_fit import fit_octnet
 from octnet_core.sampler import overlap_fraction
 
 QUIET = dict(progress=False, log=lambda s: None)

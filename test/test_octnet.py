@@ -10,7 +10,8 @@ from safetensors.numpy import load_file, save_file
 from octnet_core.errors import ModelFileError, TrainingDivergedError
 from octnet_core.mdn import MDNConfig
 from octnet_core.methods import load_model, sample_map
-from octnet_core.octnet import OCTNet, OCTNetConfig, ReferenceMixtures, fit_octnet
+from octnet_core.octnet import OCTNet, OCTNetConfig, ReferenceMixtures
+from octnet_core.octnet_fit import fit_octnet
 from octnet_core.persistence import model_paths
 from octnet_core.sampler import curves_valid
 
@@ -312,7 +313,7 @@ def test_a_model_that_sees_the_window_cells_trains_saves_loads_and_averages_symm
 
 def test_the_image_gate_is_the_training_maps_quantile_moved_a_margin_further_in_hausdorff_distance():
     from octnet_core.features import similarity
-    from octnet_core.octnet import image_gate
+    from octnet_core.octnet_fit import image_gate
 
     delta = np.array([1.0, 2.0, 3.0, 4.0, 5.0])  # cells: the training maps' distances to their nearest other
     nearest = similarity(delta, 50.0)
@@ -388,7 +389,8 @@ def test_a_gated_model_reads_the_image_like_the_training_maps_and_phi_alone_else
 def test_the_feature_floor_lifts_maps_unlike_every_reference(synthetic_envs, tmp_path):
     from octnet_core.mdn import MDNConfig
     from octnet_core.methods import load_model
-    from octnet_core.octnet import OCTNetConfig, fit_octnet, lifted
+    from octnet_core.octnet import OCTNetConfig, lifted
+    from octnet_core.octnet_fit import fit_octnet
 
     phi = np.array([[0.02, 0.01, 0.0], [0.95, 0.5, 0.1], [0.0, 0.0, 0.0]], np.float32)
     out = lifted(phi, 0.9)
@@ -415,7 +417,8 @@ def test_scene_windows_train_in_all_symmetries_but_stay_one_reference_each(synth
     from octnet_core.datasets import Environment
     from octnet_core.maps import OccupancyMap
     from octnet_core.mdn import MDNConfig
-    from octnet_core.octnet import OCTNetConfig, fit_octnet
+    from octnet_core.octnet import OCTNetConfig
+    from octnet_core.octnet_fit import fit_octnet
 
     scenes = [Environment(OccupancyMap(e.map.data, 0.25, (0.0, 0.0, 0.0), f"street@{k},0"), e.trajectories)
               for k, e in enumerate(synthetic_envs[:3])]
@@ -439,7 +442,8 @@ def test_window_weights_train_on_a_share_of_those_windows_each_pass(synthetic_en
     """--scene-weight (scene windows, '<scene>@..') and --zoom-weight (maps drawn larger, '<id>#x<f>:..')."""
     from octnet_core.datasets import Environment
     from octnet_core.mdn import MDNConfig
-    from octnet_core.octnet import OCTNetConfig, fit_octnet
+    from octnet_core.octnet import OCTNetConfig
+    from octnet_core.octnet_fit import fit_octnet
 
     extra = [Environment(dataclasses.replace(e.map, name=name.format(k=k, id=e.id)), e.trajectories)
              for k, e in enumerate(synthetic_envs[:4])]
@@ -460,7 +464,7 @@ def test_scene_windows_train_on_features_without_their_own_scene():
     """--exclude-own-scene: a scene window's entries for its own scene's windows are zeroed, the row floor-lifted."""
     import torch
 
-    from octnet_core.octnet import _without_own_scene
+    from octnet_core.octnet_fit import _without_own_scene
 
     phi = torch.tensor([[1.0, 0.9, 0.2, 0.1], [0.9, 1.0, 0.3, 0.1], [0.2, 0.3, 1.0, 0.5]])
     rows = ["eth@0,0", "eth@10,0", "map1"]

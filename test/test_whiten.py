@@ -9,7 +9,8 @@ from octnet_core.errors import ModelFileError
 from octnet_core.maps import OccupancyMap
 from octnet_core.mdn import MDNConfig
 from octnet_core.methods import load_model, sample_map
-from octnet_core.octnet import OCTNet, OCTNetConfig, TargetUnits, fit_octnet, whitening_basis
+from octnet_core.octnet import OCTNet, OCTNetConfig, TargetUnits
+from octnet_core.octnet_fit import fit_octnet, whitening_basis
 from octnet_core.persistence import model_paths
 from octnet_core.symmetry import weights_back
 
