@@ -115,19 +115,25 @@ def test_sigusr1_prints_every_threads_stack_and_the_node_goes_on(ros_env, listen
     node = listener.node
     map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
     map_pub.publish(map_to_grid(read_map_server_yaml(EXAMPLE), "map", node.get_clock().now().to_msg()))
+    markers: list[MarkerArray] = []
+    node.create_subscription(MarkerArray, "predicted_paths/markers", markers.append, MARKERS_QOS)
     regen = node.create_client(Trigger, "/predictor/regenerate")
     pred = start_node("octnet_ros.predictor", ros_env)
     try:
         assert listener.spin_until(regen.service_is_ready, 30, 0.05), "predictor did not come up"
+        # the map is in once its first prediction is out: regenerate succeeds from then on (before
+        # it, "no map received yet" is a correct answer; the latched map's discovery takes its time)
+        assert listener.spin_until(lambda: any(len(m.markers) > 1 for m in markers), 30, 0.05), "no prediction"
         # an answer comes from the spinning executor: the node's __init__ is over, its workers started
         # (the service is visible from its creation in __init__, before them)
         answer = listener.call(regen, Trigger.Request())
-        assert answer is not None, "no answer before SIGUSR1"
+        assert answer is not None and answer.success, f"before SIGUSR1: {answer}"
         pred.send_signal(signal.SIGUSR1)
         listener.spin_until(lambda: False, 1.0, 0.05)
         assert pred.poll() is None, "SIGUSR1 stopped the node"
         answer = listener.call(regen, Trigger.Request())
-        assert answer is not None and answer.success, "no answer after SIGUSR1"
+        assert answer is not None, "no answer after SIGUSR1"
+        assert answer.success, f"after SIGUSR1: {answer.message}"
     finally:
         log = stop_node(pred)
     assert pred.returncode == 0, log[-3000:]
