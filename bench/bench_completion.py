@@ -9,7 +9,7 @@ from publishing to the arrival here of the last of its ``conditioned_per_track``
 ``predicted_paths/conditioned``: 1 person at a time, 50 people published at once, and 1 person
 while finished tracks keep the node re-predicting (learning must not block completions).
 
-    python bench/bench_completion.py [--repeats 30] [--map YAML]
+    python bench/bench_completion.py [--repeats 30] [--map YAML] [--param NAME:=VALUE ...]
 """
 from __future__ import annotations
 
@@ -64,7 +64,7 @@ def in_process(m, repeats: int) -> None:
     print(f"  complete 50 tracks in one call         {pct(fifty)}   per track {1000 * np.median(fifty) / 50:.1f} ms")
 
 
-def over_dds(yaml: Path, repeats: int) -> None:
+def over_dds(yaml: Path, repeats: int, params: list[str] = ()) -> None:
     from octnet_core.completion_eval import straight_walkers
     from octnet_core.maps import read_map_server_yaml
     from octnet_ros.testing import ros_session, start_node, stop_node
@@ -87,7 +87,8 @@ def over_dds(yaml: Path, repeats: int) -> None:
         obs_pub = node.create_publisher(PathMsg, "observed_tracks", OBSERVED_QOS)
         done_pub = node.create_publisher(PathMsg, "observed_tracks/complete", OBSERVED_QOS)
         pub = start_node("octnet_ros.map_publisher", env, f"yaml_filename:={yaml}")
-        pred = start_node("octnet_ros.predictor", env, "relearn_every:=1", ros_args=("--log-level", "predictor:=debug"))
+        pred = start_node("octnet_ros.predictor", env, "relearn_every:=1", *params,
+                          ros_args=("--log-level", "predictor:=debug"))
         try:
             end = time.time() + 60
             while node.count_subscribers("/observed_tracks") < 1 or node.count_publishers("/map") < 1:
@@ -162,13 +163,15 @@ def over_dds(yaml: Path, repeats: int) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=30)
+    ap.add_argument("--param", action="append", default=[], metavar="NAME:=VALUE",
+                    help="a predictor parameter (repeatable), e.g. parallel_tilings:=false")
     ap.add_argument("--map", type=Path, default=ETH / "map.yaml" if ETH.exists()
                     else ROOT / "octnet_core/data/example_office.yaml")
     args = ap.parse_args()
     from octnet_core.maps import read_map_server_yaml
 
     in_process(read_map_server_yaml(args.map), args.repeats)
-    over_dds(args.map, args.repeats)
+    over_dds(args.map, args.repeats, args.param)
 
 
 if __name__ == "__main__":
