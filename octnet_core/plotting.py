@@ -20,9 +20,7 @@ def plot_map(m: OccupancyMap, trajectories: np.ndarray | list[np.ndarray], path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    img = np.full(m.shape, 1.0)
-    img[m.data < 0] = 0.6
-    img[m.blocked() & (m.data >= 0)] = 0.0
+    img = _map_image(m)
     h, w = m.shape
     ox, oy, yaw = m.origin
     fig, ax = plt.subplots(figsize=(6, 6 * h / w if w else 6), dpi=120)
@@ -60,9 +58,7 @@ def plot_heatmap(m: OccupancyMap, heat: OccupancyMap, path: str | Path, title: s
 
     if not np.allclose(heat.origin, m.origin):
         raise ValueError(f"the heat map's origin {heat.origin} is not the map's {m.origin}")
-    img = np.full(m.shape, 1.0)
-    img[m.data < 0] = 0.6
-    img[m.blocked() & (m.data >= 0)] = 0.0
+    img = _map_image(m)
     h, w = m.shape
     fig, ax = plt.subplots(figsize=(6.6, 6 * h / w if w else 6), dpi=120)
     ax.imshow(img, cmap="gray", vmin=0, vmax=1, origin="lower", extent=(0, w * m.resolution, 0, h * m.resolution),
@@ -115,6 +111,14 @@ def plot_comparison(maps: list[OccupancyMap], samples: dict[str, list[np.ndarray
     if title:
         fig.suptitle(title)
     return _save(fig, path)
+
+
+def _map_image(m: OccupancyMap) -> np.ndarray:
+    """Return ``(H, W)`` grey levels of ``m``: free 1 (white), unknown 0.6, occupied 0 (black)."""
+    img = np.full(m.shape, 1.0)
+    img[m.data < 0] = 0.6
+    img[m.blocked() & (m.data >= 0)] = 0.0
+    return img
 
 
 def _save(fig, path: str | Path) -> Path:
