@@ -69,8 +69,10 @@ def density_grid(m: OccupancyMap, polylines: list[np.ndarray], resolution: float
 
     The grid has ``m``'s origin and axes and cells of ``resolution`` metres (0: ``m``'s own);
     values ``(h, w)`` int8: 0..100, the blurred path counts scaled so the densest cell is 100
-    (all 0 without paths); 0 where ``m`` is occupied (value >= ``occupied_threshold``) and -1
-    where it is unknown, each at the cell's centre: the blur does not put people in walls.
+    (all 0 without paths); -1 where ``m`` is unknown at the cell's centre; 0 in walls, so the blur
+    puts no people there: where ``m`` is occupied (value >= ``occupied_threshold``) at the cell's
+    centre and at the centre of every cell of ``m`` that lies in it (a coarse cell that a thin
+    wall crosses keeps its density: people walk in the rest of it).
     """
     res = float(resolution) or m.resolution
     if not (math.isfinite(res) and res > 0):
@@ -84,8 +86,26 @@ def density_grid(m: OccupancyMap, polylines: list[np.ndarray], resolution: float
     src = ((np.stack([cc, rr], -1) + 0.5) * (res / m.resolution)).astype(np.intp)
     col, row = np.minimum(src[..., 0], ws - 1), np.minimum(src[..., 1], hs - 1)
     under = m.data[row, col]
-    heat[under >= occupied_threshold] = 0.0
+    heat[(under >= occupied_threshold) & (_open_centres(m, h, w, res, occupied_threshold) == 0)] = 0.0
     peak = heat.max()
     data = np.rint(100.0 * heat / peak).astype(np.int8) if peak > 0 else np.zeros((h, w), np.int8)
     data[under < 0] = -1
     return data, res
+
+
+def _open_centres(m: OccupancyMap, h: int, w: int, res: float, occupied_threshold: int) -> np.ndarray:
+    """Return ``(h, w)``: how many cells of ``m`` that are not occupied have their centre in each grid cell.
+
+    The grid has ``m``'s origin and cells of ``res`` metres; sums by row and column blocks
+    (``np.add.reduceat``), so a map of 25 million cells costs one pass.
+    """
+    hs, ws = m.shape
+    open_ = (m.data < occupied_threshold).astype(np.int32)  # free or unknown
+    out = np.zeros((h, w), np.int64)
+    rows = np.minimum(((np.arange(hs) + 0.5) * (m.resolution / res)).astype(np.intp), h - 1)
+    cols = np.minimum(((np.arange(ws) + 0.5) * (m.resolution / res)).astype(np.intp), w - 1)
+    r0 = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])  # each block's first map row
+    c0 = np.flatnonzero(np.r_[True, cols[1:] != cols[:-1]])
+    by_row = np.add.reduceat(open_, r0, axis=0)  # (distinct grid rows, ws)
+    out[np.ix_(rows[r0], cols[c0])] = np.add.reduceat(by_row, c0, axis=1)
+    return out

@@ -117,6 +117,35 @@ def test_density_grid_is_an_occupancy_grid_of_the_prior():
     assert empty.shape == m.shape and set(np.unique(empty)) == {-1, 0}
 
 
+def test_density_grid_zeroes_whole_walls_and_keeps_coarse_cells_a_thin_wall_crosses():
+    from octnet_core.heatmap import density_grid
+
+    data = np.zeros((60, 60), np.int8)
+    data[27, :] = 100  # a thin wall (0.1 m) through the centres of the 0.5 m cells of rows 2.5-3.0 m
+    data[40:50, :] = 100  # a thick wall filling the 0.5 m rows 4.0-5.0 m
+    m = OccupancyMap(data, 0.1, (0.0, 0.0, 0.0))
+    path = np.stack([np.linspace(0.5, 5.5, 40), np.full(40, 2.3)], axis=1)  # beside the thin wall
+    path2 = np.stack([np.linspace(0.5, 5.5, 40), np.full(40, 3.7)], axis=1)  # beside the thick one
+    grid, _ = density_grid(m, [path, path2], resolution=0.5, blur=0.4)
+    assert (grid[5] > 0).all()  # its centre is in the thin wall, the rest of it is open
+    assert (grid[8:10] == 0).all() and (grid[4] > 0).all() and (grid[7] > 0).all()
+
+
+def test_open_centres_counts_as_a_loop_does():
+    from octnet_core.heatmap import _open_centres
+
+    rng = np.random.default_rng(0)
+    for hs, ws, res_m, res in ((23, 31, 0.05, 0.25), (10, 7, 0.5, 0.2), (16, 16, 0.1, 0.1), (9, 40, 0.05, 0.37)):
+        m = OccupancyMap(rng.choice(np.array([-1, 0, 100], np.int8), (hs, ws)), res_m, (0.0, 0.0, 0.0))
+        h, w = int(np.ceil(hs * res_m / res - 1e-9)), int(np.ceil(ws * res_m / res - 1e-9))
+        want = np.zeros((h, w), int)
+        for r in range(hs):
+            for c in range(ws):
+                if m.data[r, c] < 65:
+                    want[min(int((r + 0.5) * res_m / res), h - 1), min(int((c + 0.5) * res_m / res), w - 1)] += 1
+        assert (_open_centres(m, h, w, res, 65) == want).all(), (hs, ws, res_m, res)
+
+
 def test_clearance_paths_keep_to_the_middle():
     from octnet_core.track_eval import clearance_paths
 
