@@ -62,6 +62,21 @@ def heat_map(m: OccupancyMap, polylines: list[np.ndarray], blur: float = 0.5,
                                    mode="constant")
 
 
+def grid_shape(m: OccupancyMap, resolution: float = 0.0) -> tuple[float, tuple[int, int]]:
+    """Return the resolution (metres; 0: ``m``'s own) and ``(h, w)`` of a grid over ``m`` on its origin."""
+    res = float(resolution) or m.resolution
+    if not (math.isfinite(res) and res > 0):
+        raise ValueError(f"heat map resolution must be a positive number of metres, got {resolution}")
+    hs, ws = m.shape
+    return res, (max(1, math.ceil(hs * m.resolution / res - 1e-9)), max(1, math.ceil(ws * m.resolution / res - 1e-9)))
+
+
+def no_prior_grid(m: OccupancyMap, resolution: float = 0.0) -> tuple[np.ndarray, float]:
+    """Return :func:`density_grid`'s grid for a map with no prior at all: -1 (no information) everywhere."""
+    res, shape = grid_shape(m, resolution)
+    return np.full(shape, -1, np.int8), res
+
+
 def density_grid(m: OccupancyMap, polylines: list[np.ndarray], resolution: float = 0.0, blur: float = 0.5,
                  weights: np.ndarray | None = None, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD
                  ) -> tuple[np.ndarray, float]:
@@ -74,11 +89,8 @@ def density_grid(m: OccupancyMap, polylines: list[np.ndarray], resolution: float
     centre and at the centre of every cell of ``m`` that lies in it (a coarse cell that a thin
     wall crosses keeps its density: people walk in the rest of it).
     """
-    res = float(resolution) or m.resolution
-    if not (math.isfinite(res) and res > 0):
-        raise ValueError(f"heat map resolution must be a positive number of metres, got {resolution}")
+    res, (h, w) = grid_shape(m, resolution)
     hs, ws = m.shape
-    h, w = max(1, math.ceil(hs * m.resolution / res - 1e-9)), max(1, math.ceil(ws * m.resolution / res - 1e-9))
     grid = OccupancyMap(np.zeros((h, w), np.int8), res, m.origin, m.name)
     heat = heat_map(grid, polylines, blur, weights)
     # the source cell under each heat cell's centre decides what is a wall and what is unknown

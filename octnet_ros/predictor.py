@@ -36,7 +36,7 @@ from visualization_msgs.msg import MarkerArray
 
 from octnet_core.completion import CompletionSettings, History, MapFrame, complete, warm_up
 from octnet_core.errors import OctnetError
-from octnet_core.heatmap import density_grid
+from octnet_core.heatmap import density_grid, no_prior_grid
 from octnet_core.maps import same_building
 from octnet_core.methods import default_model_path, load_model
 from octnet_core.prediction import TILED_SYMMETRY_SEARCH, PredictionSettings, predict, setting
@@ -352,6 +352,9 @@ class Predictor(Node):
         except OctnetError as e:
             self.get_logger().warning(f"no prediction for the {i.width}x{i.height} map: {e}")
             self.markers_pub.publish(clear_markers(frame, stamp))
+            # no earlier building's prior stays latched for this map: -1, no information, everywhere
+            data, res = no_prior_grid(m, self.get_parameter("heatmap_resolution").value)
+            self.heatmap_pub.publish(density_to_grid(data, res, m.origin, frame, stamp))
             self._last_digest = digest
             return False
         if self._stop or self._superseded:  # cut short by shutdown or a newer map: publish nothing partial

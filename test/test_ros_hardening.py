@@ -265,6 +265,33 @@ def test_startup_mistakes_give_one_line_and_exit_2(ros_env, args, text):
     assert r.returncode == 2 and len(lines) == 1 and text in lines[0], (r.returncode, lines)
 
 
+def test_a_map_with_no_prediction_replaces_the_last_heat_map_with_no_information(ros_env, listener):
+    """No earlier building's prior stays latched: a map the model cannot predict on gets a heat map of -1."""
+    node = listener.node
+    map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
+    heat: list[OccupancyGrid] = []
+    node.create_subscription(OccupancyGrid, "predicted_paths/heatmap", heat.append, MAP_QOS)
+    pred = start_node("octnet_ros.predictor", ros_env, "heatmap_resolution:=0.5")
+    try:
+        listener.wait_for_predictor("/predicted_paths/heatmap")
+        good = read_map_server_yaml(EXAMPLE)
+        map_pub.publish(map_to_grid(good, "map", node.get_clock().now().to_msg()))
+        assert listener.spin_until(lambda: heat, 20), "no heat map for the good map"
+        assert np.frombuffer(bytes(heat[-1].data), np.int8).max() == 100
+        walls = OccupancyMap(np.full((30, 24), 100, np.int8), 0.5, (1.0, 2.0, 0.0))  # no window with free space
+        map_pub.publish(map_to_grid(walls, "map", node.get_clock().now().to_msg()))
+        assert listener.spin_until(lambda: heat[-1].info.width == 24, 20), "no heat map for the map of walls"
+        h = heat[-1]
+        assert (h.info.width, h.info.height) == (24, 30) and h.info.origin.position.x == pytest.approx(1.0)
+        assert (np.frombuffer(bytes(h.data), np.int8) == -1).all()
+        map_pub.publish(map_to_grid(good, "map", node.get_clock().now().to_msg()))
+        assert listener.spin_until(lambda: heat[-1].info.width == 40, 20), "no heat map for the good map again"
+        assert np.frombuffer(bytes(heat[-1].data), np.int8).max() == 100
+    finally:
+        log = stop_node(pred)
+    assert "no prediction for the 24x30 map" in log, log[-2000:]
+
+
 def test_the_heat_map_is_latched_in_the_maps_frame_and_origin(ros_env, listener):
     node = listener.node
     map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
