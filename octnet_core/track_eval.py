@@ -83,12 +83,15 @@ def random_shortest_paths(m: OccupancyMap, lengths: np.ndarray, seed: int = 0, c
 
 
 def clearance_paths(m: OccupancyMap, lengths: np.ndarray, seed: int = 0, cell: float = 0.25,
-                    occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> list[np.ndarray]:
+                    occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD, keep_off: float | None = None
+                    ) -> list[np.ndarray]:
     """Return one mid-corridor path per entry of ``lengths`` (metres): clearance-following routes.
 
     Each runs between a random free point and a free point about that far away in a straight
     line, along the path that is shortest when every metre costs ``1 / clearance`` (clearance in
     metres, at least one cell): the route that keeps to the middle of corridors and open space.
+    ``keep_off`` a: a metre costs ``1 + a / clearance`` instead (0: the shortest route; the more,
+    the more it keeps off walls).
     """
     rng = np.random.default_rng(seed)
     blocked, cell, free = _coarse(m, cell, occupied_threshold)
@@ -96,7 +99,7 @@ def clearance_paths(m: OccupancyMap, lengths: np.ndarray, seed: int = 0, cell: f
     if len(free) < 2 or len(lengths) == 0:
         return []
     clear = np.maximum(ndimage.distance_transform_edt(~blocked) * cell, cell).ravel()
-    graph = _grid_graph(blocked, cell, 1.0 / clear)
+    graph = _grid_graph(blocked, cell, 1.0 / clear if keep_off is None else 1.0 + keep_off / clear)
     xy = np.stack([free % w, free // w], axis=1) * cell
     out = []
     for target in lengths:

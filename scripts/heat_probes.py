@@ -20,9 +20,10 @@ people (the test half stays out), beside clearance's:
   ``--powers``: do samples that cross their window (through-traffic) mark where people walk?
 - ``straight``: each sample weighs (the distance between its ends / its length) ** b, b in
   ``--powers``: people walk straight where they can.
-- ``social``: no model; 150 routes between random free 0.25 m cells about L metres apart (L in
-  ``--lengths``), each the shortest path when a metre costs 1 + a / clearance (a in ``--powers``):
-  people take short routes and keep off walls, a route model of the whole map with no window.
+- ``social``: no model; 150 routes between random free 0.25 m cells about L metres apart in a
+  straight line (L in ``--lengths``), each the shortest path when a metre costs 1 + a / clearance
+  (a in ``--powers``; ``track_eval.clearance_paths(..., keep_off=a)``): people take short routes
+  and keep off walls, a route model of the whole map with no window.
 
 docs/RESULTS.md, "a third image network in the ensemble, and four heat-map probes", and
 "straight samples weighed up in the heat map" (``through``, ``straight``), "the whole map's routes
@@ -89,36 +90,6 @@ def portal_paths(m, n: int, seed: int) -> list[np.ndarray]:
     return out
 
 
-def social_paths(m, n: int, seed: int, a: float, length: float) -> list[np.ndarray]:
-    """Return up to ``n`` routes (metres) between random free 0.25 m cells about ``length`` m apart.
-
-    Each is the shortest path when a metre costs 1 + ``a`` / clearance (clearance in metres, at
-    least one cell); pairs with no free cell 0.8-1.2 x ``length`` away, or unconnected, are skipped.
-    """
-    from scipy import ndimage
-    from scipy.sparse.csgraph import dijkstra
-
-    from octnet_core.track_eval import _coarse, _grid_graph, _walk_back
-
-    rng = np.random.default_rng(seed)
-    blocked, cell, free = _coarse(m, 0.25, 65)
-    w = blocked.shape[1]
-    clear = np.maximum(ndimage.distance_transform_edt(~blocked) * cell, cell).ravel()
-    graph = _grid_graph(blocked, cell, 1.0 + a / clear)
-    xy = np.stack([free % w, free // w], axis=1) * cell
-    out = []
-    for src in rng.choice(free, n):
-        d = np.linalg.norm(xy - xy[np.searchsorted(free, src)], axis=1)
-        near = free[np.abs(d - length) <= 0.2 * length]
-        if len(near) == 0:
-            continue
-        end = int(rng.choice(near))
-        dist, pred = dijkstra(graph, indices=int(src), return_predecessors=True)
-        if np.isfinite(dist[end]):
-            out.append(_walk_back(m, pred, int(src), end, w, cell))
-    return out
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("probe", choices=("product", "centre", "tilings", "portals", "through", "straight", "social"))
@@ -133,7 +104,7 @@ def main() -> None:
     from octnet_core.heatmap import heat_map, visits
     from octnet_core.maps import read_map_server_yaml
     from octnet_core.methods import default_model_path, load_model
-    from octnet_core.track_eval import auc, clearance, hull_mask
+    from octnet_core.track_eval import auc, clearance, clearance_paths, hull_mask
     from octnet_core.tracks import read_tracks
 
     torch.set_num_threads(1)
@@ -151,8 +122,8 @@ def main() -> None:
         cl = clearance(m)
         score = lambda h: auc(h[inside], walked[inside])  # noqa: E731
         if args.probe == "social":
-            row = [np.mean([score(heat_map(m, social_paths(m, 150, seed, a, L), 0.5)) for seed in range(args.seeds)])
-                   for a in args.powers for L in args.lengths]
+            row = [np.mean([score(heat_map(m, clearance_paths(m, np.full(150, L), seed, keep_off=a), 0.5))
+                            for seed in range(args.seeds)]) for a in args.powers for L in args.lengths]
             print(f"{scene}: clearance {score(cl):.3f}, " + ", ".join(
                 f"a {a:g} L {L:g}: {v:.3f}" for (a, L), v in zip([(a, L) for a in args.powers for L in args.lengths],
                                                                   row)), flush=True)

@@ -157,3 +157,19 @@ def test_clearance_paths_keep_to_the_middle():
         assert not m.cells_blocked(g).any()
     corridor = [p for p in paths if (p[:, 1] > 3.5).all() and (p[:, 1] < 6.5).all()]
     assert corridor and all(abs(np.median(p[:, 1]) - 5.0) < 0.4 for p in corridor)  # mid-corridor, not a wall
+
+
+
+def test_clearance_paths_keep_off_walls_by_their_weight():
+    from octnet_core.track_eval import clearance, clearance_paths
+    from octnet_core.tracks import path_length
+
+    m = _hall()
+    cl = clearance(m)
+
+    def along(paths):  # mean clearance (m) at their points, and mean length (m)
+        g = np.floor(m.world_to_grid(np.concatenate(paths))).astype(int)
+        return cl[g[:, 1], g[:, 0]].mean(), np.mean([path_length(p) for p in paths])
+
+    (c0, l0), (c8, l8) = (along(clearance_paths(m, np.full(20, 10.0), seed=1, keep_off=a)) for a in (0.0, 8.0))
+    assert c8 > c0 + 0.2 and l0 <= l8  # the shortest routes hug the walls; weighted ones keep off them
