@@ -337,6 +337,10 @@ def _search_flag(parser, tiled: bool = False) -> None:
                         help="on a map tiled as the node tiles it: also tile it at X times the model cell size "
                              "and pool those windows' samples (0 or 1: one scale; default: the node's "
                              "coarse_scale, 2)")
+    parser.add_argument("--consensus-power", type=_nonneg_float, metavar="G",
+                        help="on a map tiled as the node tiles it: the heat map weighs each sample by (2 a)^G, a "
+                             "its heading's agreement with the other windows' samples near it (0: every sample "
+                             "counts 1; default: the node's consensus_power, 8)")
 
 
 def cmd_generate(args) -> int:
@@ -413,6 +417,7 @@ def _tiled_settings(args) -> dict:
         flag = getattr(args, name)
         out[name] = getattr(node, name) if flag is None else flag == "on"
     out["coarse_scale"] = node.coarse_scale if args.coarse_scale is None else args.coarse_scale
+    out["consensus_power"] = node.consensus_power if args.consensus_power is None else args.consensus_power
     out.update(refine_steps=args.refine_steps, refine_clearance=args.refine_clearance, refine_reach=args.refine_reach)
     return out
 

@@ -83,11 +83,13 @@ def density_grid(m: OccupancyMap, polylines: list[np.ndarray], resolution: float
     """Return a prior's density of people as OccupancyGrid values, and the grid's resolution.
 
     The grid has ``m``'s origin and axes and cells of ``resolution`` metres (0: ``m``'s own);
-    values ``(h, w)`` int8: 0..100, the blurred path counts scaled so the densest cell is 100
-    (all 0 without paths); -1 where ``m`` is unknown at the cell's centre; 0 in walls, so the blur
-    puts no people there: where ``m`` is occupied (value >= ``occupied_threshold``) at the cell's
-    centre and at the centre of every cell of ``m`` that lies in it (a coarse cell that a thin
-    wall crosses keeps its density: people walk in the rest of it).
+    values ``(h, w)`` int8: 0..100, the blurred (weighted) path counts scaled so the densest cell is
+    100, and at least 1 wherever they are above 0, so a cell that any path's blur reaches is never
+    read as no people (0: none within the blur's reach; all 0 without paths); -1 where ``m`` is
+    unknown at the cell's centre; 0 in walls, so the blur puts no people there: where ``m`` is
+    occupied (value >= ``occupied_threshold``) at the cell's centre and at the centre of every cell
+    of ``m`` that lies in it (a coarse cell that a thin wall crosses keeps its density: people walk
+    in the rest of it).
     """
     res, (h, w) = grid_shape(m, resolution)
     hs, ws = m.shape
@@ -100,7 +102,8 @@ def density_grid(m: OccupancyMap, polylines: list[np.ndarray], resolution: float
     under = m.data[row, col]
     heat[(under >= occupied_threshold) & (_open_centres(m, h, w, res, occupied_threshold) == 0)] = 0.0
     peak = heat.max()
-    data = np.rint(100.0 * heat / peak).astype(np.int8) if peak > 0 else np.zeros((h, w), np.int8)
+    data = np.where(heat > 0, np.maximum(1.0, np.rint(100.0 * heat / peak)), 0.0).astype(np.int8) if peak > 0 \
+        else np.zeros((h, w), np.int8)
     data[under < 0] = -1
     return data, res
 

@@ -19,6 +19,7 @@ from typing import Callable
 import numpy as np
 from scipy import ndimage
 
+from .consensus import consensus_weights
 from .errors import OctnetError
 from .interface import Draws, TrajectoryModel
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
@@ -124,6 +125,12 @@ class PredictionSettings:
     max_route_length: float = setting(200.0, 0.0, 1e6, "metres a route grows to at most")
     max_paths: int = setting(100, 1, 100_000, "paths published per prediction at most: the most representative "
                              "(one per k-means cluster of the routes' shapes); the heat map counts them all")
+    consensus_power: float = setting(8.0, 0.0, 100.0, "the heat map weighs each sample by (2 a) to this power, a "
+                                     "in [0, 1] its heading's agreement with the other windows' samples near it "
+                                     "(0.5: their flow has no direction there; octnet_core/consensus.py), so paths "
+                                     "that several views support count more; 0: every sample counts 1")
+    consensus_blur: float = setting(3.0, 0.05, 100.0, "metres (Gaussian sigma): how far the other windows' samples "
+                                    "reach a sample's agreement (consensus_power)")
     observed_weight: float = setting(10.0, 0.0, 1e6, "how many observed people the model's prior is worth in a "
                                      "window: a window crossed by n observed tracks takes n / (observed_weight + n) "
                                      "of its density from them and its total grows as observed_weight + n (a "
@@ -237,6 +244,13 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     open_ends = np.concatenate([q.open_ends[r] for q, _, r in pieces])
     weights = None if all(q.weights is None for q in parts) else np.concatenate(
         [(q.weights if q.weights is not None else np.ones(len(q.world)))[r] for q, _, r in pieces])
+    if s.consensus_power > 0:  # the model's samples weighed by the other windows' flow and the people seen
+        n_model = sum(len(r) for r in model_rows)
+        agree = np.ones(len(world))
+        agree[:n_model] = consensus_weights(world[:n_model], which[:n_model], s.consensus_blur, s.consensus_power,
+                                            support=list(world[n_model:]),
+                                            support_weights=None if weights is None else weights[n_model:])
+        weights = agree if weights is None else weights * agree  # the observed runs keep theirs
     routes = join_routes(list(world), s.route_join_distance, s.max_route_length, window=which,
                          open_ends=open_ends)
     keep = representative(routes, s.max_paths, seed=0 if seed is None else seed)

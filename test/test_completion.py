@@ -231,12 +231,12 @@ def test_constant_velocity_baselines_and_min_ade_fde():
 
 def test_finished_tracks_move_the_prediction_towards_them(model):
     m = _hall()
-    s = PredictionSettings(trajectories_per_window=10)
+    s = PredictionSettings(trajectories_per_window=10, consensus_power=0.0)  # the posterior's arithmetic alone
     lane = [np.stack([np.linspace(1.0, 19.0, 60), np.full(60, 4.5) + 0.05 * np.sin(np.arange(60) + k)], 1)
             for k in range(30)]
     base = predict(model, m, s, seed=0)
     learnt = predict(model, m, s, seed=0, observed=lane)
-    assert base.weights is None or np.allclose(base.weights, 1)
+    assert base.weights is None
     assert learnt.n_observed > 0 and len(learnt.weights) == len(learnt.trajectories)
     runs = learnt.trajectories[-learnt.n_observed:]
     assert np.abs(runs[..., 1] - 4.5).max() < 0.3  # the runs are the observed lane, in metres
@@ -257,6 +257,11 @@ def test_finished_tracks_move_the_prediction_towards_them(model):
     alone = predict(model, m, PredictionSettings(trajectories_per_window=10, observed_weight=0.0), seed=0,
                     observed=lane)
     assert share(alone) > share(learnt)
+    # with the defaults' consensus weights on the model's samples (the runs keep theirs), the same
+    s = PredictionSettings(trajectories_per_window=10)
+    base, learnt = predict(model, m, s, seed=0), predict(model, m, s, seed=0, observed=lane)
+    assert np.allclose(learnt.weights[-learnt.n_observed:], 10 / 10) and not np.allclose(base.weights, 1)
+    assert share(learnt) > 2 * share(base)
 
 
 def test_weighted_visits():
@@ -324,16 +329,18 @@ def test_complete_and_evaluate_completions_commands(tmp_path, capsys):
 def test_evaluate_tracks_learns_from_observed_tracks(tmp_path, capsys):
     yaml, csv = _scene(tmp_path)
     js0, js1 = tmp_path / "0.json", tmp_path / "1.json"
-    base = ["evaluate-tracks", "--map", str(yaml), "--tracks", str(csv), "--split", "test"]
-    assert main(base + ["--json", str(js0)]) == 0
-    assert main(base + ["--observed", str(csv), "--observed-split", "reference", "--json", str(js1)]) == 0
     name = "octnet-normal (the node's defaults)"
-    r0, r1 = (json.loads(p.read_text()) for p in (js0, js1))
-    assert r1["observed_tracks"] == 6
-    assert r1["rows"][name]["auc_tracked"] > r0["rows"][name]["auc_tracked"] + 0.05
-    # the heat map moves toward the people: more of their cells among its highest 10 % (the path
-    # measures are not monotone in this: the observed runs join the routes and change the segment length)
-    assert r1["rows"][name]["top10_share"] > r0["rows"][name]["top10_share"] + 0.1
+    # the posterior alone (every model sample counting 1), then with the node's consensus weights; the
+    # heat map moves toward the people: more of their cells among its highest 10 % (the path measures are
+    # not monotone in this: the observed runs join the routes and change the segment length)
+    for flags, gain in ((["--consensus-power", "0"], 0.1), ([], 0.02)):
+        base = ["evaluate-tracks", "--map", str(yaml), "--tracks", str(csv), "--split", "test"] + flags
+        assert main(base + ["--json", str(js0)]) == 0
+        assert main(base + ["--observed", str(csv), "--observed-split", "reference", "--json", str(js1)]) == 0
+        r0, r1 = (json.loads(p.read_text()) for p in (js0, js1))
+        assert r1["observed_tracks"] == 6 and r1["prediction"]["consensus_power"] == (0 if flags else 8)
+        assert r1["rows"][name]["auc_tracked"] > r0["rows"][name]["auc_tracked"] + 0.05
+        assert r1["rows"][name]["top10_share"] > r0["rows"][name]["top10_share"] + gain
     assert main(base + ["--observed-fraction", "0.5"]) == 2
     assert "need --observed" in capsys.readouterr().err
 

@@ -272,8 +272,8 @@ def test_the_first_tilings_error_is_raised_with_the_coarse_one_on_its_thread(tin
 def test_observed_runs_come_after_every_tilings_samples(tiny_model, synthetic_envs):
     m = _drawn_twice(synthetic_envs[0])
     walked = [np.asarray(t) * 0.5 for t in synthetic_envs[0].trajectories[:5]]  # the map's cells -> metres
-    p = predict(tiny_model, m, PredictionSettings(model_cell_size=0.25, body_radius=0.0, align_to_walls=False),
-                seed=0, observed=walked)
+    p = predict(tiny_model, m, PredictionSettings(model_cell_size=0.25, body_radius=0.0, align_to_walls=False,
+                                                  consensus_power=0.0), seed=0, observed=walked)
     assert p.n_coarse_windows == 1 and p.n_observed > 0
     assert (p.window[:-p.n_observed] == p.n_windows - 1).any()  # the coarse window's samples before the runs
     assert np.allclose(p.weights[:-p.n_observed], 1.0) and (p.weights[-p.n_observed:] > 0).all()

@@ -115,6 +115,10 @@ def test_density_grid_is_an_occupancy_grid_of_the_prior():
     assert density_grid(m, [path], resolution=0.2, blur=0.2, occupied_threshold=101)[0][11, 5:20].min() > 10
     empty, _ = density_grid(m, [])
     assert empty.shape == m.shape and set(np.unique(empty)) == {-1, 0}
+    # a path of a millionth of another's weight is still some density where it runs, none beyond its blur
+    faint = m.grid_to_world(np.stack([np.linspace(5, 45, 30), np.full(30, 34.0)], axis=1))
+    grid, _ = density_grid(m, [path, faint], resolution=0.2, blur=0.2, weights=np.array([1.0, 1e-6]))
+    assert grid.max() == 100 and (grid[17, 5:20] == 1).all() and (grid[2, 5:20] == 0).all()
 
 
 def test_density_grid_zeroes_whole_walls_and_keeps_coarse_cells_a_thin_wall_crosses():

@@ -1,0 +1,114 @@
+"""The probe behind ``consensus_power`` (docs/RESULTS.md, "the windows' consensus"): reference halves only.
+
+For each real scene, the shipped default predicts with the node's defaults (``consensus_power`` 0,
+so every sample counts 1) at seeds 0-2, and the heat map's AUC inside the tracked area is scored
+against the *reference* half of the people (the test half stays out) with each sample weighed by
+``(2 a) ** g``, ``a`` its heading's agreement with a field of orientation tensors (sigma ``blur``
+metres, rasterised on 0.5 m cells) of:
+
+- ``A``: the coarse tiling's samples (a fine sample against the coarse flow; coarse samples weigh 1);
+- ``C``: every sample outside its own window, both tilings (what ``octnet_core/consensus.py`` ships,
+  there on cells of blur / 6).
+
+    python scripts/consensus_probe.py [--blurs 1.5 2 3 4] [--powers 8 16 32] [--split reference]
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+SCENES = ROOT.parent / "shared" / "datasets" / "realtracks-dev"
+CELL = 0.5  # metres per cell of the probe's fields
+
+
+def field(m, trajs: np.ndarray, shape: tuple[int, int], blur: float) -> np.ndarray:
+    """Return ``(3, H, W)``: the orientation tensors (xx, xy, yy) of ``trajs``' segments, blurred, on the map's grid."""
+    from scipy import ndimage
+
+    seg = np.diff(trajs, axis=1)
+    mid = 0.5 * (trajs[:, 1:] + trajs[:, :-1])
+    length = np.linalg.norm(seg, axis=-1)
+    d = seg / np.maximum(length, 1e-9)[..., None]
+    ij = np.floor((mid - np.array(m.origin[:2])) / CELL).astype(int)
+    ok = (ij[..., 0] >= 0) & (ij[..., 1] >= 0) & (ij[..., 0] < shape[1]) & (ij[..., 1] < shape[0])
+    t = np.zeros((3,) + shape)
+    for k, comp in enumerate([d[..., 0] ** 2, d[..., 0] * d[..., 1], d[..., 1] ** 2]):
+        np.add.at(t[k], (ij[..., 1][ok], ij[..., 0][ok]), (comp * length)[ok])
+        t[k] = ndimage.gaussian_filter(t[k], blur / CELL, mode="constant")
+    return t
+
+
+def agreement(m, trajs: np.ndarray, t: np.ndarray, floor: float) -> np.ndarray:
+    """Return ``(K,)``: each trajectory's mean agreement d^T T d / tr T with the field ``t`` (0.5 where it is empty)."""
+    seg = np.diff(trajs, axis=1)
+    mid = 0.5 * (trajs[:, 1:] + trajs[:, :-1])
+    d = seg / np.maximum(np.linalg.norm(seg, axis=-1, keepdims=True), 1e-9)
+    ij = np.floor((mid - np.array(m.origin[:2])) / CELL).astype(int)
+    ij[..., 0] = np.clip(ij[..., 0], 0, t.shape[2] - 1)
+    ij[..., 1] = np.clip(ij[..., 1], 0, t.shape[1] - 1)
+    a, b, c = (t[k][ij[..., 1], ij[..., 0]] for k in range(3))
+    q = (d[..., 0] ** 2 * a + 2 * d[..., 0] * d[..., 1] * b + d[..., 1] ** 2 * c) / np.maximum(a + c, 1e-12)
+    return np.where(a + c > floor, q, 0.5).mean(axis=1)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--blurs", type=float, nargs="+", default=[1.5, 2.0, 3.0, 4.0])
+    ap.add_argument("--powers", type=float, nargs="+", default=[8.0, 16.0, 32.0])
+    ap.add_argument("--split", default="reference", choices=("reference", "test"))
+    ap.add_argument("--seeds", type=int, default=3)
+    args = ap.parse_args()
+    import torch
+
+    import octnet_core.prediction as prediction
+    from octnet_core.heatmap import heat_map, visits
+    from octnet_core.maps import read_map_server_yaml
+    from octnet_core.methods import default_model_path, load_model
+    from octnet_core.track_eval import auc, clearance, hull_mask
+    from octnet_core.tracks import read_tracks
+
+    torch.set_num_threads(1)
+    model = load_model(default_model_path())
+    means: dict[tuple, list[float]] = {}
+    for scene in ("eth", "hotel", "zara01", "zara02"):
+        m = read_map_server_yaml(SCENES / scene / "map.yaml")
+        held = [t.xy for t in read_tracks(SCENES / scene / "tracks.csv", args.split)]
+        free = ~m.blocked(65)
+        walked = (visits(m, held) > 0) & free
+        inside = hull_mask(m, np.concatenate(held)) & free
+        score = lambda h: auc(h[inside], walked[inside])  # noqa: E731
+        shape = tuple(int(np.ceil(n * m.resolution / CELL)) for n in m.shape)
+        res: dict[tuple, list[float]] = {}
+        for seed in range(args.seeds):
+            p = prediction.predict(model, m, prediction.PredictionSettings(consensus_power=0.0), seed)
+            t, win = p.trajectories, p.window
+            coarse = win >= p.n_windows - p.n_coarse_windows
+            res.setdefault(("none", 0, 0), []).append(score(heat_map(m, list(t), 0.5)))
+            for blur in args.blurs:
+                everyone = field(m, t, shape, blur)
+                floor = 1e-3 * everyone[0].max() + 1e-12
+                a_c = np.empty(len(t))
+                for w in np.unique(win):
+                    own = win == w
+                    a_c[own] = agreement(m, t[own], everyone - field(m, t[own], shape, blur), floor)
+                a_a = np.full(len(t), 0.5)
+                if coarse.any():
+                    a_a[~coarse] = agreement(m, t[~coarse], field(m, t[coarse], shape, blur), floor)
+                for g in args.powers:
+                    for name, a in (("A", a_a), ("C", a_c)):
+                        res.setdefault((name, blur, g), []).append(score(heat_map(m, list(t), 0.5, (2 * a) ** g)))
+        print(f"{scene}: clearance {score(clearance(m)):.3f}, " + ", ".join(
+            f"{k[0]} blur {k[1]:g} g {k[2]:g}: {np.mean(v):.3f}" for k, v in res.items()), flush=True)
+        for k, v in res.items():
+            means.setdefault(k, []).append(float(np.mean(v)))
+    print("mean over the scenes: " + ", ".join(f"{k[0]} blur {k[1]:g} g {k[2]:g}: {np.mean(v):.3f}"
+                                               for k, v in means.items()))
+
+
+if __name__ == "__main__":
+    main()
