@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-CELLS_PER_SIGMA = 6  # grid cells per blur sigma
+CELLS_PER_SIGMA = 3  # grid cells per blur sigma (6 gave the same AUCs to three decimals, at 2.5x the time)
 TRUNCATE = 4.0  # the Gaussian's reach, in sigmas (scipy's default)
 EMPTY = 1e-3  # a field weaker than this share of its largest trace has no say (agreement 0.5)
 CROP_BUDGET = 2 ** 21  # cells of window crops blurred at once (float64: two 16 MiB arrays at a time)
