@@ -56,11 +56,12 @@ def consensus_weights(trajectories: np.ndarray, window: np.ndarray, blur: float,
     cell = blur / CELLS_PER_SIGMA
     reach = int(TRUNCATE * CELLS_PER_SIGMA + 0.5)  # cells the kernel reaches (scipy's radius)
     heading, comps, mid = _segments(pts)  # (K, P-1, 2), (3, K, P-1), (K, P-1, 2)
-    if support:
+    if support:  # all polylines as one, without the segments that would join one to the next
         sw = np.ones(len(support)) if support_weights is None else np.asarray(support_weights, float)
-        parts = [_segments(p[None]) for p in support]
-        s_comps = np.concatenate([c[:, 0] * w for (_, c, _), w in zip(parts, sw)], axis=1)  # (3, S)
-        s_mid = np.concatenate([m_[0] for _, _, m_ in parts])  # (S, 2)
+        owner = np.repeat(np.arange(len(support)), [len(p) for p in support])
+        _, c, s_mid = _segments(np.concatenate(support)[None])
+        inner = owner[1:] == owner[:-1]
+        s_comps, s_mid = c[:, 0, inner] * sw[owner[1:][inner]], s_mid[0, inner]  # (3, S), (S, 2)
     else:
         s_comps, s_mid = np.zeros((3, 0)), np.zeros((0, 2))
     low = np.vstack([mid.reshape(-1, 2), s_mid]).min(axis=0)

@@ -94,3 +94,21 @@ def test_prediction_weighs_its_samples_and_leaves_them_as_they_are(tiny_model, s
     assert len(on.paths) == len(off.paths) and all(np.array_equal(a, b) for a, b in zip(on.paths, off.paths))
     assert np.isclose(on.weights.mean(), 1.0) and on.weights.std() > 0.01
     assert np.allclose(on.weights, consensus_weights(on.trajectories, on.window, 3.0, 8.0))
+
+
+def test_people_seen_vote_in_every_window():
+    """Support polylines (observed tracks) vote for a window's own samples too, with their weight."""
+    paths, window = _flow()
+    across, along = paths[-1:], paths[-2:-1]
+    alone = np.r_[across, along]
+    lone = np.zeros(2, int)  # one window: no other window's vote, both weigh 1
+    assert np.allclose(consensus_weights(alone, lone, 1.0, 8.0), 1.0)
+    seen = [p[:, ::-1].copy() for p in paths[:5]]  # five tracks across the flow (x and y swapped)
+    w = consensus_weights(alone, lone, 1.0, 8.0, support=seen)
+    assert w[0] > 1.0 > w[1]  # the sample across the old flow runs with the people seen
+    faint = consensus_weights(alone, lone, 1.0, 8.0, support=seen, support_weights=np.full(5, 1e-9))
+    assert np.allclose(faint, 1.0, atol=1e-3)  # weightless tracks: below the empty field's threshold
+    # many short tracks at once give the same field as one batch of their pieces
+    halves = [p[:10] for p in seen] + [p[10:] for p in seen]
+    w2 = consensus_weights(alone, lone, 1.0, 8.0, support=halves)
+    assert np.allclose(w2, w, rtol=0.05)
