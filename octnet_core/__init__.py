@@ -18,7 +18,8 @@ Data flows one way: map -> windows -> features -> model -> samples -> prior.
 - symmetry: a window's 8 symmetries (turns and mirrors): the search for the one most like a
   reference, the even average for any model, and draws turned back into the window's frame
 - routes: window samples joined into routes, and the representative ones
-- prediction: a whole map's trajectories and routes; heatmap: the prior's density per cell
+- prediction: a whole map's trajectories and routes; heatmap: the prior's density per cell; consensus:
+  each sample's weight in it, by how well the other windows' samples run with it
 - tracks, scenes, track_eval: real tracks; real scenes as training windows; scores against people
 - completion, completion_eval: observed tracks completed (the mixture conditioned on them);
   minADE/minFDE and the constant-velocity baselines
