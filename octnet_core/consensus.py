@@ -67,21 +67,52 @@ def consensus_weights(trajectories: np.ndarray, window: np.ndarray, blur: float,
     low = np.vstack([mid.reshape(-1, 2), s_mid]).min(axis=0)
     ij = np.floor((mid - low) / cell).astype(np.intp) + reach  # (K, P-1, 2) x, y
     s_ij = np.floor((s_mid - low) / cell).astype(np.intp) + reach
+    del mid
     shape = tuple(int(v) for v in np.vstack([ij.reshape(-1, 2), s_ij]).max(axis=0)[::-1] + reach + 1)  # (rows, cols)
     flat = np.concatenate([(ij[..., 1] * shape[1] + ij[..., 0]).ravel(), s_ij[:, 1] * shape[1] + s_ij[:, 0]])
     field = np.stack([_blurred(np.bincount(flat, np.concatenate([c.ravel(), sc]), shape[0] * shape[1])
                                .reshape(shape)) for c, sc in zip(comps, s_comps)])
-    at = (ij[..., 1], ij[..., 0])
-    t_all = field[:, at[0], at[1]]  # (3, K, P-1)
-    t_own = _own_fields(ij, comps, window, reach)
-    t = t_all - t_own
-    trace = t[0] + t[2]
-    agree = (heading[..., 0] ** 2 * t[0] + 2 * heading[..., 0] * heading[..., 1] * t[1]
-             + heading[..., 1] ** 2 * t[2]) / np.maximum(trace, 1e-300)
-    empty = trace <= EMPTY * (field[0] + field[2]).max()
-    agree = np.where(empty, 0.5, np.clip(agree, 0.0, 1.0)).mean(axis=1)  # (K,)
+    del flat
+    agree = _agreement(field, ij, heading, comps, window, reach, EMPTY * (field[0] + field[2]).max())
     w = (2.0 * agree) ** power
     return w / w.mean() if w.mean() > 0 else np.ones(k)
+
+
+def _agreement(field: np.ndarray, ij: np.ndarray, heading: np.ndarray, comps: np.ndarray, window: np.ndarray,
+               reach: int, empty: float) -> np.ndarray:
+    """Return ``(K,)``: each trajectory's mean agreement with the field less its own window's part.
+
+    ``field`` ``(3, H, W)`` every segment's tensors, blurred; ``ij`` ``(K, P-1, 2)`` the segments'
+    cells (x, y), ``heading`` ``(K, P-1, 2)``, ``comps`` ``(3, K, P-1)``. A window's own part is its
+    segments rasterised on a crop reaching ``reach`` cells beyond them, so the crop's blur equals
+    the whole grid's blur of that window alone at each of its segments. Windows go in batches of
+    at most ``CROP_BUDGET`` crop cells (samples sorted by window), so memory follows the batch.
+    """
+    names, which = np.unique(window, return_inverse=True)
+    order = np.argsort(which, kind="stable")  # the samples, window by window
+    bounds = np.searchsorted(which[order], np.arange(len(names) + 1))  # window w: order[bounds[w]:bounds[w+1]]
+    lo = np.full((len(names), 2), np.iinfo(np.intp).max)
+    hi = np.full((len(names), 2), np.iinfo(np.intp).min)
+    np.minimum.at(lo, which, ij.min(axis=1))
+    np.maximum.at(hi, which, ij.max(axis=1))
+    size = (hi - lo).max(axis=0)[::-1] + 2 * reach + 1  # (rows, cols) of every crop
+    per = max(1, CROP_BUDGET // int(size[0] * size[1]))
+    out = np.empty(len(which))
+    for first in range(0, len(names), per):  # windows in batches, to bound memory
+        last = min(first + per, len(names))
+        rows = order[bounds[first]:bounds[last]]  # (n,) samples of these windows
+        cells, h, c = ij[rows], heading[rows], comps[:, rows]  # (n, P-1, 2), (n, P-1, 2), (3, n, P-1)
+        local = cells - lo[which[rows]][:, None, :] + reach  # x, y in the sample's window's crop
+        idx = ((which[rows][:, None] - first) * size[0] + local[..., 1]) * size[1] + local[..., 0]  # (n, P-1)
+        n = (last - first) * int(size[0] * size[1])
+        t = field[:, cells[..., 1], cells[..., 0]]  # (3, n, P-1): every window's
+        for k in range(3):  # less the own window's
+            t[k] -= _blurred(np.bincount(idx.ravel(), c[k].ravel(), n).reshape(-1, *size)).reshape(-1)[idx]
+        trace = t[0] + t[2]
+        a = (h[..., 0] ** 2 * t[0] + 2 * h[..., 0] * h[..., 1] * t[1] + h[..., 1] ** 2 * t[2]) \
+            / np.maximum(trace, 1e-300)
+        out[rows] = np.where(trace <= empty, 0.5, np.clip(a, 0.0, 1.0)).mean(axis=1)
+    return out
 
 
 def _segments(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -101,29 +132,3 @@ def _blurred(a: np.ndarray) -> np.ndarray:
     """Gaussian blur of the last two axes by ``CELLS_PER_SIGMA`` cells (zero outside)."""
     sigma = (0,) * (a.ndim - 2) + (CELLS_PER_SIGMA, CELLS_PER_SIGMA)
     return ndimage.gaussian_filter(a, sigma, mode="constant", truncate=TRUNCATE)
-
-
-def _own_fields(ij: np.ndarray, comps: np.ndarray, window: np.ndarray, reach: int) -> np.ndarray:
-    """Return ``(3, K, P-1)``: each segment's own window's field at it (the same cells as the whole field).
-
-    Each window's segments are rasterised on a crop reaching ``reach`` cells beyond them, so the
-    blur of the crop equals the whole grid's blur of that window alone at every one of its segments.
-    """
-    names, which = np.unique(window, return_inverse=True)
-    lo = np.full((len(names), 2), np.iinfo(np.intp).max)
-    hi = np.full((len(names), 2), np.iinfo(np.intp).min)
-    flat_ij, flat_w = ij.reshape(-1, 2), np.repeat(which, ij.shape[1])
-    np.minimum.at(lo, flat_w, flat_ij)
-    np.maximum.at(hi, flat_w, flat_ij)
-    size = (hi - lo).max(axis=0)[::-1] + 2 * reach + 1  # (rows, cols) of every crop
-    local = flat_ij - lo[flat_w] + reach  # x, y in the window's crop
-    out = np.empty((3, len(flat_ij)))
-    per = max(1, CROP_BUDGET // int(size[0] * size[1]))
-    for start in range(0, len(names), per):  # windows in batches, to bound memory
-        sel = (flat_w >= start) & (flat_w < start + per)
-        idx = ((flat_w[sel] - start) * size[0] + local[sel, 1]) * size[1] + local[sel, 0]
-        n = min(per, len(names) - start) * int(size[0] * size[1])
-        for c in range(3):
-            crop = _blurred(np.bincount(idx, comps[c].reshape(-1)[sel], n).reshape(-1, *size))
-            out[c, sel] = crop.reshape(-1)[idx]
-    return out.reshape(3, *ij.shape[:2])

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from octnet_core.consensus import CELLS_PER_SIGMA, TRUNCATE, _blurred, _own_fields, consensus_weights
+from octnet_core.consensus import CELLS_PER_SIGMA, TRUNCATE, _agreement, _blurred, consensus_weights
 from octnet_core.prediction import PredictionSettings, predict
 
 
@@ -45,8 +45,12 @@ def test_no_sample_votes_for_itself():
     assert w_apart[-1] < w_shared[-1]  # apart, the along sample votes against the across one
 
 
-def test_a_windows_own_field_is_the_whole_grids_field_of_it_alone():
+def test_a_windows_own_part_is_the_whole_grids_field_of_it_alone(monkeypatch):
+    """The crops give what the whole grid gives: every window's field less that window's alone."""
+    import octnet_core.consensus as consensus
+
     paths, window = _flow()
+    window = window[::-1].copy()  # samples not sorted by window
     seg = np.diff(paths, axis=1)
     length = np.linalg.norm(seg, axis=-1)
     d = seg / length[..., None]
@@ -55,13 +59,23 @@ def test_a_windows_own_field_is_the_whole_grids_field_of_it_alone():
     mid = 0.5 * (paths[:, 1:] + paths[:, :-1])
     ij = np.floor((mid - mid.reshape(-1, 2).min(axis=0)) / (1.0 / CELLS_PER_SIGMA)).astype(int) + reach
     shape = tuple(ij.reshape(-1, 2).max(axis=0)[::-1] + reach + 1)
-    own = _own_fields(ij, comps, window, reach)
+
+    def field_of(sel):
+        out = np.zeros((3,) + shape)
+        for c in range(3):
+            np.add.at(out[c], (ij[sel, :, 1], ij[sel, :, 0]), comps[c][sel])
+        return _blurred(out)
+
+    whole = field_of(np.ones(len(paths), bool))
+    want = np.empty(len(paths))
     for w in np.unique(window):
         sel = window == w
-        for c in range(3):
-            grid = np.zeros(shape)
-            np.add.at(grid, (ij[sel, :, 1], ij[sel, :, 0]), comps[c][sel])
-            assert np.allclose(_blurred(grid)[ij[sel, :, 1], ij[sel, :, 0]], own[c][sel], atol=1e-12)
+        t = (whole - field_of(sel))[:, ij[sel, :, 1], ij[sel, :, 0]]
+        a = (d[sel, :, 0] ** 2 * t[0] + 2 * d[sel, :, 0] * d[sel, :, 1] * t[1] + d[sel, :, 1] ** 2 * t[2])
+        want[sel] = np.where(t[0] + t[2] <= 1e-9, 0.5, a / np.maximum(t[0] + t[2], 1e-300)).mean(axis=1)
+    for budget in (10 ** 9, 1):  # all windows in one batch, and one window per batch
+        monkeypatch.setattr(consensus, "CROP_BUDGET", budget)
+        assert np.allclose(_agreement(whole, ij, d, comps, window, reach, 1e-9), want, atol=1e-9)
 
 
 def test_the_weights_turn_and_move_with_the_paths():
