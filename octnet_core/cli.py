@@ -341,6 +341,9 @@ def _search_flag(parser, tiled: bool = False) -> None:
                         help="on a map tiled as the node tiles it: the heat map weighs each sample by (2 a)^G, a "
                              "its heading's agreement with the other windows' samples near it (0: every sample "
                              "counts 1; default: the node's consensus_power, 8)")
+    parser.add_argument("--consensus-blur", type=_float_where(lambda v: v > 0, "a number > 0"), metavar="M",
+                        help="on a map tiled as the node tiles it: metres (Gaussian sigma) the other windows' "
+                             "samples reach that agreement (default: the node's consensus_blur, 6)")
 
 
 def cmd_generate(args) -> int:
@@ -418,6 +421,7 @@ def _tiled_settings(args) -> dict:
         out[name] = getattr(node, name) if flag is None else flag == "on"
     out["coarse_scale"] = node.coarse_scale if args.coarse_scale is None else args.coarse_scale
     out["consensus_power"] = node.consensus_power if args.consensus_power is None else args.consensus_power
+    out["consensus_blur"] = node.consensus_blur if args.consensus_blur is None else args.consensus_blur
     out.update(refine_steps=args.refine_steps, refine_clearance=args.refine_clearance, refine_reach=args.refine_reach)
     return out
 

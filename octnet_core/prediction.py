@@ -129,7 +129,7 @@ class PredictionSettings:
                                      "in [0, 1] its heading's agreement with the other windows' samples near it "
                                      "(0.5: their flow has no direction there; octnet_core/consensus.py), so paths "
                                      "that several views support count more; 0: every sample counts 1")
-    consensus_blur: float = setting(3.0, 0.05, 100.0, "metres (Gaussian sigma): how far the other windows' samples "
+    consensus_blur: float = setting(6.0, 0.05, 100.0, "metres (Gaussian sigma): how far the other windows' samples "
                                     "reach a sample's agreement (consensus_power)")
     observed_weight: float = setting(10.0, 0.0, 1e6, "how many observed people the model's prior is worth in a "
                                      "window: a window crossed by n observed tracks takes n / (observed_weight + n) "

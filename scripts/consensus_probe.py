@@ -7,10 +7,19 @@ against the *reference* half of the people (the test half stays out) with each s
 metres, rasterised on 0.5 m cells) of:
 
 - ``A``: the coarse tiling's samples (a fine sample against the coarse flow; coarse samples weigh 1);
-- ``C``: every sample outside its own window, both tilings (what ``octnet_core/consensus.py`` ships,
-  there on cells of blur / 6).
+- ``C``: every sample outside its own window, both tilings;
+- ``shipped``: C as ``octnet_core/consensus.py`` computes it (on cells of blur / 3).
+
+With ``--buildings MODEL IDS``, also (or, with ``--no-scenes``, only) a building check: the
+Occ-Traj120 maps of IDS (the development split's validation maps, ``runs/i31/dev_val.txt``) drawn
+at 0.5 m per cell (20 m square: 3 x 3 windows of 0.25 m cells and one coarse one), predicted by
+MODEL (trained on none of them: the development split's ``runs/i31/dev_img``), and the heat
+map's AUC over the free cells scored against the map's own (simulated) trajectories, with the
+shipped weights (``octnet_core.consensus``) at each blur and power: buildings with rooms, where
+the scenes' one dominant flow is not the rule.
 
     python scripts/consensus_probe.py [--blurs 1.5 2 3 4] [--powers 8 16 32] [--split reference]
+        [--buildings runs/i31/dev_img.json runs/i31/dev_val.txt] [--no-scenes]
 """
 from __future__ import annotations
 
@@ -62,10 +71,54 @@ def main() -> None:
     ap.add_argument("--powers", type=float, nargs="+", default=[8.0, 16.0, 32.0])
     ap.add_argument("--split", default="reference", choices=("reference", "test"))
     ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--buildings", nargs=2, metavar=("MODEL", "IDS"), help="also the Occ-Traj120 building check")
+    ap.add_argument("--no-scenes", action="store_true", help="only the building check")
     args = ap.parse_args()
+    if not args.no_scenes:
+        scenes(args)
+    if args.buildings:
+        buildings(args)
+
+
+def buildings(args) -> None:
+    """Print the heat map's mean AUC over free cells on Occ-Traj120 maps drawn at 0.5 m per (blur, power)."""
     import torch
 
     import octnet_core.prediction as prediction
+    from octnet_core.consensus import consensus_weights
+    from octnet_core.datasets import load_environments, read_ids
+    from octnet_core.heatmap import heat_map, visits
+    from octnet_core.maps import OccupancyMap
+    from octnet_core.methods import load_model
+    from octnet_core.track_eval import auc
+
+    torch.set_num_threads(1)
+    model = load_model(args.buildings[0])
+    res: dict[tuple, list[float]] = {}
+    for e in load_environments(SCENES.parent / "occtraj120", read_ids(args.buildings[1])):
+        m = OccupancyMap(e.map.data, 0.5)
+        people = [np.asarray(t) * 0.5 for t in e.trajectories]  # cells -> metres
+        free = ~m.blocked(65)
+        walked = (visits(m, people) > 0) & free
+        p = prediction.predict(model, m, prediction.PredictionSettings(consensus_power=0.0), 0)
+        if not len(p.trajectories):
+            continue
+        res.setdefault((0, 0), []).append(auc(heat_map(m, list(p.trajectories), 0.5)[free], walked[free]))
+        for blur in args.blurs:
+            for g in args.powers:
+                w = consensus_weights(p.trajectories, p.window, blur, g)
+                res.setdefault((blur, g), []).append(auc(heat_map(m, list(p.trajectories), 0.5, w)[free], walked[free]))
+    names = {k: "every sample 1" if k == (0, 0) else f"blur {k[0]:g} g {k[1]:g}" for k in res}
+    print(f"buildings ({len(res[(0, 0)])} maps), AUC over free cells: "
+          + ", ".join(f"{names[k]}: {np.mean(v):.3f}" for k, v in res.items()))
+
+
+def scenes(args) -> None:
+    """Print the scenes' reference-half AUC inside the tracked area per field, blur and power."""
+    import torch
+
+    import octnet_core.prediction as prediction
+    from octnet_core.consensus import consensus_weights
     from octnet_core.heatmap import heat_map, visits
     from octnet_core.maps import read_map_server_yaml
     from octnet_core.methods import default_model_path, load_model
@@ -102,6 +155,8 @@ def main() -> None:
                 for g in args.powers:
                     for name, a in (("A", a_a), ("C", a_c)):
                         res.setdefault((name, blur, g), []).append(score(heat_map(m, list(t), 0.5, (2 * a) ** g)))
+                    shipped = consensus_weights(t, win, blur, g)  # C as the node computes it (cells of blur / 3)
+                    res.setdefault(("shipped", blur, g), []).append(score(heat_map(m, list(t), 0.5, shipped)))
         print(f"{scene}: clearance {score(clearance(m)):.3f}, " + ", ".join(
             f"{k[0]} blur {k[1]:g} g {k[2]:g}: {np.mean(v):.3f}" for k, v in res.items()), flush=True)
         for k, v in res.items():

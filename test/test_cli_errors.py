@@ -55,6 +55,8 @@ def _cases(tmp_path):
         cases.append((["generate", "--map", _yaml(tmp_path, **{key: v}), "--out", out], text))
     cases += [
         (gen + ["--out", out, "--num", "1000000000000"], "expected an integer in [0, 100,000]"),
+        (gen + ["--out", out, "--consensus-blur", "0"], "a number > 0"),
+        (gen + ["--out", out, "--consensus-power", "1000"], "consensus_power must be in [0.0, 100.0]"),
         (gen + ["--out", out, "--num", str(2 ** 63)], "expected an integer in [0, 100,000]"),
         (gen + ["--out", out, "--points", "1000000000"], "expected an integer in [2, 10,000]"),
         (gen + ["--out", out, "--points", str(2 ** 63)], "expected an integer in [2, 10,000]"),

@@ -339,6 +339,7 @@ def test_evaluate_tracks_learns_from_observed_tracks(tmp_path, capsys):
         assert main(base + ["--observed", str(csv), "--observed-split", "reference", "--json", str(js1)]) == 0
         r0, r1 = (json.loads(p.read_text()) for p in (js0, js1))
         assert r1["observed_tracks"] == 6 and r1["prediction"]["consensus_power"] == (0 if flags else 8)
+        assert r1["prediction"]["consensus_blur"] == 6.0
         assert r1["rows"][name]["auc_tracked"] > r0["rows"][name]["auc_tracked"] + 0.05
         assert r1["rows"][name]["top10_share"] > r0["rows"][name]["top10_share"] + gain
     assert main(base + ["--observed-fraction", "0.5"]) == 2

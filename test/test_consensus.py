@@ -107,7 +107,8 @@ def test_prediction_weighs_its_samples_and_leaves_them_as_they_are(tiny_model, s
     assert np.array_equal(on.trajectories, off.trajectories)  # the same samples and paths, weighed
     assert len(on.paths) == len(off.paths) and all(np.array_equal(a, b) for a, b in zip(on.paths, off.paths))
     assert np.isclose(on.weights.mean(), 1.0) and on.weights.std() > 0.01
-    assert np.allclose(on.weights, consensus_weights(on.trajectories, on.window, 3.0, 8.0))
+    s = PredictionSettings()
+    assert np.allclose(on.weights, consensus_weights(on.trajectories, on.window, s.consensus_blur, s.consensus_power))
 
 
 def test_people_seen_vote_in_every_window():
