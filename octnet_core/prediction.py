@@ -217,6 +217,10 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     share of its density is ``a / (a + n)``, the runs' (at most ``4 x trajectories_per_window`` of
     them, drawn at random, standing for all n) the rest, and its total mass is ``(a + n) / a``
     times a window nobody was seen in; the runs join the routes like samples.
+
+    With ``consensus_power`` > 0, each model sample's heat-map weight (``Prediction.weights``) is
+    also multiplied by its agreement with the other windows' samples and the observed runs
+    (:func:`~octnet_core.consensus.consensus_weights`); the samples and routes are the same.
     """
     t0 = time.perf_counter()
     if s.align_to_walls:
