@@ -38,8 +38,8 @@ def test_no_sample_votes_for_itself():
     paths, window = _flow()
     alone = paths[window == 0]
     assert np.allclose(consensus_weights(alone, np.zeros(len(alone), int), blur=1.0, power=8.0), 1.0)
-    # the across sample's own window mate (the along one) does not vote for it either way: the same weight
-    # whether the along sample shares its window or has a window of its own
+    # sharing its window, the along sample has no vote on the across one; in a window of its own it
+    # votes, against it
     w_shared = consensus_weights(paths, window, 1.0, 8.0)
     w_apart = consensus_weights(paths, np.r_[window[:-2], 4, 5], 1.0, 8.0)
     assert w_apart[-1] < w_shared[-1]  # apart, the along sample votes against the across one
