@@ -337,13 +337,17 @@ def _search_flag(parser, tiled: bool = False) -> None:
                         help="on a map tiled as the node tiles it: also tile it at X times the model cell size "
                              "and pool those windows' samples (0 or 1: one scale; default: the node's "
                              "coarse_scale, 2)")
+
+
+def _consensus_flags(parser) -> None:
+    """Add the heat map's consensus flags (``octnet_core.consensus``; the node's defaults)."""
     parser.add_argument("--consensus-power", type=_nonneg_float, metavar="G",
-                        help="on a map tiled as the node tiles it: the heat map weighs each sample by (2 a)^G, a "
-                             "its heading's agreement with the other windows' samples near it (0: every sample "
-                             "counts 1; default: the node's consensus_power, 8)")
+                        help="the heat map weighs each sample by (2 a)^G, a its heading's agreement with the other "
+                             "windows' samples near it (0: every sample counts 1; default: the node's "
+                             "consensus_power, 8)")
     parser.add_argument("--consensus-blur", type=_float_where(lambda v: v > 0, "a number > 0"), metavar="M",
-                        help="on a map tiled as the node tiles it: metres (Gaussian sigma) the other windows' "
-                             "samples reach that agreement (default: the node's consensus_blur, 6)")
+                        help="metres (Gaussian sigma) the other windows' samples reach that agreement (default: "
+                             "the node's consensus_blur, 6)")
 
 
 def cmd_generate(args) -> int:
@@ -420,8 +424,9 @@ def _tiled_settings(args) -> dict:
         flag = getattr(args, name)
         out[name] = getattr(node, name) if flag is None else flag == "on"
     out["coarse_scale"] = node.coarse_scale if args.coarse_scale is None else args.coarse_scale
-    out["consensus_power"] = node.consensus_power if args.consensus_power is None else args.consensus_power
-    out["consensus_blur"] = node.consensus_blur if args.consensus_blur is None else args.consensus_blur
+    for name in ("consensus_power", "consensus_blur"):  # the heat map's (evaluate-tracks' flags)
+        flag = getattr(args, name, None)
+        out[name] = getattr(node, name) if flag is None else flag
     out.update(refine_steps=args.refine_steps, refine_clearance=args.refine_clearance, refine_reach=args.refine_reach)
     return out
 
@@ -454,7 +459,7 @@ def _tiled(model, m, key: str, args):
                                       points_per_trajectory=args.points, body_radius=args.body_radius,
                                       max_attempts=args.max_attempts or PredictionSettings().max_attempts,
                                       temperature=args.temperature or 0.0,
-                                      **_tiled_settings(args))
+                                      **{**_tiled_settings(args), "consensus_power": 0.0})  # no heat map: no weights
     except ValueError as e:
         raise OctnetError(str(e)) from None
     try:
@@ -1034,6 +1039,7 @@ def build_parser() -> argparse.ArgumentParser:
     et.add_argument("--method", choices=TRAINABLE, help="which method's shipped model (default: the default model)")
     et.add_argument("--model", help="model path (default: the shipped model of --method)")
     _search_flag(et, tiled=True)
+    _consensus_flags(et)
     _refine_flags(et)
     et.add_argument("--blur", type=_positive_float, default=0.5, help="heat maps' Gaussian blur, metres")
     et.add_argument("--seed", type=int, default=0, help="random seed (prediction, baselines, ties)")

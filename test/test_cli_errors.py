@@ -34,6 +34,9 @@ def _cases(tmp_path):
     """(argv, expected text in the error) for each mistake."""
     out = tmp_path / "out" / "o.json"
     gen = ["generate", "--map", EXAMPLE, "--num", "3"]
+    track_csv = tmp_path / "tracks.csv"
+    track_csv.write_text("t,person,x,y\n0,1,0.0,0.0\n0.4,1,0.5,0.0\n")
+    tracks = ["evaluate-tracks", "--map", EXAMPLE, "--tracks", str(track_csv)]
     a_file = tmp_path / "a_file"
     a_file.write_text("x")
     a_dir = tmp_path / "a_dir"
@@ -55,8 +58,8 @@ def _cases(tmp_path):
         cases.append((["generate", "--map", _yaml(tmp_path, **{key: v}), "--out", out], text))
     cases += [
         (gen + ["--out", out, "--num", "1000000000000"], "expected an integer in [0, 100,000]"),
-        (gen + ["--out", out, "--consensus-blur", "0"], "a number > 0"),
-        (gen + ["--out", out, "--consensus-power", "1000"], "consensus_power must be in [0.0, 100.0]"),
+        (tracks + ["--consensus-blur", "0"], "a number > 0"),
+        (tracks + ["--consensus-power", "1000"], "consensus_power must be in [0.0, 100.0]"),
         (gen + ["--out", out, "--num", str(2 ** 63)], "expected an integer in [0, 100,000]"),
         (gen + ["--out", out, "--points", "1000000000"], "expected an integer in [2, 10,000]"),
         (gen + ["--out", out, "--points", str(2 ** 63)], "expected an integer in [2, 10,000]"),
