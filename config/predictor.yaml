@@ -43,6 +43,8 @@ predictor:
     consensus_power: 8.0          # heat map: each sample weighs (2 a)^this, a in [0, 1] its agreement in heading with the
                                   # other windows' samples near it (0.5: no direction there); 0.0 = every sample counts 1
     consensus_blur: 6.0           # metres (sigma): how far the other windows' samples reach that agreement
+    clearance_power: 1.0          # heat map: the samples' density times each cell's distance to the nearest wall to this
+                                  # power (people keep clear of walls; people seen are added as they are); 0.0 = off
     observed_weight: 10.0         # finished tracks: the model's prior counts as this many observed people per window
     max_cells: 25000000           # maps with more cells are rejected with a warning
     heatmap_resolution: 0.25      # metres per cell of predicted_paths/heatmap; 0.0 = the map's own (slow on big maps)

@@ -348,6 +348,9 @@ def _consensus_flags(parser) -> None:
     parser.add_argument("--consensus-blur", type=_float_where(lambda v: v > 0, "a number > 0"), metavar="M",
                         help="metres (Gaussian sigma) the other windows' samples reach that agreement (default: "
                              "the node's consensus_blur, 6)")
+    parser.add_argument("--clearance-power", type=_float_where(lambda v: 0 <= v <= 10, "a number in [0, 10]"),
+                        metavar="B", help="the heat map's model density times each cell's clearance from walls to "
+                                          "the power B (0: the density alone; default: the node's clearance_power, 1)")
 
 
 def cmd_generate(args) -> int:
@@ -424,7 +427,7 @@ def _tiled_settings(args) -> dict:
         flag = getattr(args, name)
         out[name] = getattr(node, name) if flag is None else flag == "on"
     out["coarse_scale"] = node.coarse_scale if args.coarse_scale is None else args.coarse_scale
-    for name in ("consensus_power", "consensus_blur"):  # the heat map's (evaluate-tracks' flags)
+    for name in ("consensus_power", "consensus_blur", "clearance_power"):  # the heat map's (evaluate-tracks' flags)
         flag = getattr(args, name, None)
         out[name] = getattr(node, name) if flag is None else flag
     out.update(refine_steps=args.refine_steps, refine_clearance=args.refine_clearance, refine_reach=args.refine_reach)
@@ -548,7 +551,7 @@ def cmd_evaluate(args) -> int:
 def cmd_evaluate_tracks(args) -> int:
     from .maps import read_map_server_yaml
     from .prediction import NoFreeSpaceError, PredictionSettings, predict
-    from .heatmap import heat_map
+    from .heatmap import prior_heat
     from .track_eval import Prior, baselines, score_prior
     from .tracks import path_length, read_tracks
 
@@ -563,7 +566,7 @@ def cmd_evaluate_tracks(args) -> int:
     try:
         p = predict(model, m, settings, args.seed, observed=observed)
         # as the node: the published paths (routes) and the heat map of every valid sample
-        paths, samples, weights = p.paths, list(p.trajectories), p.weights
+        paths, samples, weights, n_obs = p.paths, list(p.trajectories), p.weights, p.n_observed
         coarse = f" and {p.n_coarse_windows} of {p.coarse_cell_size:g} m" if p.n_coarse_windows else ""
         note = (f"{p.n_windows - p.n_coarse_windows} windows of {p.cell_size:g} m cells{coarse}, "
                 f"{len(samples)} samples, {p.n_routes} routes, {p.n_read_both} windows with unknown cells read both "
@@ -571,9 +574,11 @@ def cmd_evaluate_tracks(args) -> int:
         if observed:
             note += f", {len(observed)} observed tracks ({p.n_observed} runs through windows)"
     except NoFreeSpaceError as e:
-        paths, samples, weights, note = [], [], None, f"no prediction: {e}"
+        paths, samples, weights, n_obs, note = [], [], None, 0, f"no prediction: {e}"
     length = float(np.median([path_length(q) for q in paths])) if paths else 10.0
-    priors = [Prior(f"{method} (the node's defaults)", paths, heat_map(m, samples, args.blur, weights))]
+    heat = prior_heat(m, samples, args.blur, weights, n_obs, settings.clearance_power,
+                      occupied_threshold=settings.occupied_threshold)
+    priors = [Prior(f"{method} (the node's defaults)", paths, heat)]
     priors += baselines(m, paths, reference, args.seed)
     rows = {pr.name: score_prior(m, pr, [t.xy for t in held], length, args.blur, args.seed) for pr in priors}
     print(f"{Path(args.map).name}: {len(held)} held-out people ({args.split or 'all'}), {len(paths)} predicted paths "

@@ -1,9 +1,11 @@
 """Heat maps of paths: how many paths pass through each cell, as a field or as a costmap grid.
 
 :func:`visits` counts, per cell of a map, the paths through it (each path counts a cell once);
-:func:`heat_map` blurs those counts; :func:`density_grid` gives a prior's density of people on a
-grid of any resolution over the map, as OccupancyGrid values (0..100, -1 where the map is
-unknown), for a nav2 costmap filter or layer.
+:func:`heat_map` blurs those counts; :func:`prior_heat` is a prediction's heat map, the model's
+samples' density shaped by the clearance from walls (people keep clear of them) and the observed
+people's runs added as they are; :func:`density_grid` gives it on a grid of any resolution over
+the map, as OccupancyGrid values (0..100, -1 where the map is unknown), for a nav2 costmap
+filter or layer.
 """
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ import numpy as np
 from scipy import ndimage
 
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
+from .windows import resample_blocked
 
 
 def visits(m: OccupancyMap, polylines: list[np.ndarray], weights: np.ndarray | None = None) -> np.ndarray:
@@ -62,6 +65,55 @@ def heat_map(m: OccupancyMap, polylines: list[np.ndarray], blur: float = 0.5,
                                    mode="constant")
 
 
+def clearance_grid(m: OccupancyMap, resolution: float = 0.0,
+                   occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> np.ndarray:
+    """Return ``(h, w)`` metres from each cell of a grid over ``m`` to the nearest blocked cell (0 in those).
+
+    The grid is :func:`grid_shape`'s (``resolution`` 0: ``m``'s own cells); a grid cell is
+    blocked where any part of it is occupied, unknown or off the map (``resample_blocked``), so
+    on ``m``'s own cells this is the distance transform of ``m``'s free space.
+    """
+    res, (h, w) = grid_shape(m, resolution)
+    blocked = np.ones((h, w), bool)
+    got = resample_blocked(m, res, occupied_threshold)[:h, :w]
+    blocked[:got.shape[0], :got.shape[1]] = got
+    return ndimage.distance_transform_edt(~blocked) * res
+
+
+def prior_heat(m: OccupancyMap, polylines: list[np.ndarray], blur: float = 0.5, weights: np.ndarray | None = None,
+               n_observed: int = 0, clearance_power: float = 0.0, resolution: float = 0.0,
+               occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> np.ndarray:
+    """Return a prediction's heat map ``(h, w)`` on a grid over ``m`` (``resolution`` metres; 0: ``m``'s cells).
+
+    ``polylines`` (metres) the prediction's samples, the last ``n_observed`` of them runs of
+    observed people, with their heat-map ``weights`` (None: all 1). The model's samples' blurred
+    visits are multiplied by :func:`clearance_grid` to ``clearance_power`` (people keep clear of
+    walls: a product of the model's density and that of a geometric expert) and rescaled to their
+    total before; the observed runs' blurred visits are added as they are, so what people were
+    seen doing is not reshaped and keeps its share of the mass. ``clearance_power`` 0: the plain
+    sum, :func:`heat_map`'s.
+    """
+    if not clearance_power >= 0:
+        raise ValueError(f"clearance power must be a number >= 0, got {clearance_power}")
+    res, (h, w) = grid_shape(m, resolution)
+    grid = m if (h, w) == m.shape and res == m.resolution else OccupancyMap(np.zeros((h, w), np.int8), res,
+                                                                          m.origin, m.name)
+    polylines = list(polylines)
+    n = len(polylines) - int(n_observed)
+    if not 0 <= n <= len(polylines):
+        raise ValueError(f"n_observed must be in [0, {len(polylines)}], got {n_observed}")
+    weights = None if weights is None else np.asarray(weights, float)
+    heat = heat_map(grid, polylines[:n], blur, None if weights is None else weights[:n])
+    if clearance_power > 0 and heat.any():
+        shaped = heat * clearance_grid(m, res, occupied_threshold) ** clearance_power
+        total = shaped.sum()
+        if total > 0:  # else every sample lies where nothing is clear: kept as it is
+            heat = shaped * (heat.sum() / total)
+    if n < len(polylines):
+        heat = heat + heat_map(grid, polylines[n:], blur, None if weights is None else weights[n:])
+    return heat
+
+
 def grid_shape(m: OccupancyMap, resolution: float = 0.0) -> tuple[float, tuple[int, int]]:
     """Return the resolution (metres; 0: ``m``'s own) and ``(h, w)`` of a grid over ``m`` on its origin."""
     res = float(resolution) or m.resolution
@@ -78,13 +130,13 @@ def no_prior_grid(m: OccupancyMap, resolution: float = 0.0) -> tuple[np.ndarray,
 
 
 def density_grid(m: OccupancyMap, polylines: list[np.ndarray], resolution: float = 0.0, blur: float = 0.5,
-                 weights: np.ndarray | None = None, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD
-                 ) -> tuple[np.ndarray, float]:
+                 weights: np.ndarray | None = None, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD,
+                 n_observed: int = 0, clearance_power: float = 0.0) -> tuple[np.ndarray, float]:
     """Return a prior's density of people as OccupancyGrid values, and the grid's resolution.
 
     The grid has ``m``'s origin and axes and cells of ``resolution`` metres (0: ``m``'s own);
-    values ``(h, w)`` int8: 0..100, the blurred (weighted) path counts scaled so the densest cell is
-    100, and at least 1 wherever they are above 0, so a cell that any path's blur reaches is never
+    values ``(h, w)`` int8: 0..100, :func:`prior_heat` (``n_observed``, ``clearance_power``) scaled
+    so the densest cell is 100, and at least 1 wherever it is above 0, so a cell that any path's blur reaches is never
     read as no people (0: none within the blur's reach; all 0 without paths); -1 where ``m`` is
     unknown at the cell's centre; 0 in walls, so the blur puts no people there: where ``m`` is
     occupied (value >= ``occupied_threshold``) at the cell's centre and at the centre of every cell
@@ -93,8 +145,7 @@ def density_grid(m: OccupancyMap, polylines: list[np.ndarray], resolution: float
     """
     res, (h, w) = grid_shape(m, resolution)
     hs, ws = m.shape
-    grid = OccupancyMap(np.zeros((h, w), np.int8), res, m.origin, m.name)
-    heat = heat_map(grid, polylines, blur, weights)
+    heat = prior_heat(m, polylines, blur, weights, n_observed, clearance_power, res, occupied_threshold)
     # the source cell under each heat cell's centre decides what is a wall and what is unknown
     rr, cc = np.mgrid[0:h, 0:w]
     src = ((np.stack([cc, rr], -1) + 0.5) * (res / m.resolution)).astype(np.intp)

@@ -131,6 +131,10 @@ class PredictionSettings:
                                      "that several views support count more; 0: every sample counts 1")
     consensus_blur: float = setting(6.0, 0.05, 100.0, "metres (Gaussian sigma): how far the other windows' samples "
                                     "reach a sample's agreement (consensus_power)")
+    clearance_power: float = setting(1.0, 0.0, 10.0, "the heat map's density of the model's samples is multiplied "
+                                     "by each cell's distance to the nearest wall or unknown cell to this power "
+                                     "(people keep clear of walls; heatmap.prior_heat), its total kept; people seen "
+                                     "are added as they are; 0: the samples' density alone")
     observed_weight: float = setting(10.0, 0.0, 1e6, "how many observed people the model's prior is worth in a "
                                      "window: a window crossed by n observed tracks takes n / (observed_weight + n) "
                                      "of its density from them and its total grows as observed_weight + n (a "

@@ -30,7 +30,7 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import ConvexHull, QhullError
 from scipy.stats import rankdata
 
-from .heatmap import heat_map, visits
+from .heatmap import clearance_grid, heat_map, visits
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
 from .metrics import distance_matrix
 from .tracks import cut_segments, path_length, resample_by_length
@@ -53,7 +53,7 @@ class Prior:
 
 def clearance(m: OccupancyMap, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> np.ndarray:
     """Return the distance (metres) of every free cell to the nearest blocked (or unknown) cell."""
-    return ndimage.distance_transform_edt(~m.blocked(occupied_threshold)) * m.resolution
+    return clearance_grid(m, 0.0, occupied_threshold)
 
 
 def random_shortest_paths(m: OccupancyMap, lengths: np.ndarray, seed: int = 0, cell: float = 0.25,

@@ -346,8 +346,9 @@ class Predictor(Node):
         seed = self.get_parameter("seed").value
         seed = None if seed < 0 else seed + self._count
         self._count += 1
+        settings = self._settings()
         try:
-            p = predict(self.model, m, self._settings(), seed, cancelled=lambda: self._stop or self._superseded,
+            p = predict(self.model, m, settings, seed, cancelled=lambda: self._stop or self._superseded,
                         observed=observed)
         except OctnetError as e:
             self.get_logger().warning(f"no prediction for the {i.width}x{i.height} map: {e}")
@@ -368,7 +369,7 @@ class Predictor(Node):
             self.markers_pub.publish(trajectories_to_markers(p.paths, frame, stamp, width))
         data, res = density_grid(m, list(p.trajectories), self.get_parameter("heatmap_resolution").value,
                                  self.get_parameter("heatmap_blur").value, p.weights,
-                                 self.get_parameter("occupied_threshold").value)
+                                 self.get_parameter("occupied_threshold").value, p.n_observed, settings.clearance_power)
         self.heatmap_pub.publish(density_to_grid(data, res, m.origin, frame, stamp))
         self._last_digest = digest
         self.get_logger().info(

@@ -43,7 +43,7 @@ def main() -> None:
     import numpy as np
     import torch
 
-    from octnet_core.heatmap import heat_map
+    from octnet_core.heatmap import heat_map, prior_heat
     from octnet_core.maps import read_map_server_yaml
     from octnet_core.methods import load_model
     from octnet_core.prediction import PredictionSettings, predict
@@ -63,8 +63,9 @@ def main() -> None:
         ms = 1000 * (time.perf_counter() - t0)
         length = float(np.median([path_length(q) for q in p.paths])) if p.paths else 10.0
         for blur in args.blurs:
-            r = score_prior(m, Prior("model", p.paths, heat_map(m, list(p.trajectories), blur, p.weights)), held,
-                            length)
+            settings = PredictionSettings(**{**given, **kw})
+            heat = prior_heat(m, list(p.trajectories), blur, p.weights, p.n_observed, settings.clearance_power)
+            r = score_prior(m, Prior("model", p.paths, heat), held, length)
             print(f"{args.scene} seed {args.seed} {json.dumps(kw)} blur {blur:g}: {len(p.trajectories)} samples, "
                   f"{p.n_routes} routes, segments {length:.1f} m, AUC tracked {r['auc_tracked']:.3f}, "
                   f"recall {r['recall_m']:.2f} m, precision {r['precision_m']:.2f} m ({ms:.0f} ms)", flush=True)

@@ -330,18 +330,25 @@ def test_evaluate_tracks_learns_from_observed_tracks(tmp_path, capsys):
     yaml, csv = _scene(tmp_path)
     js0, js1 = tmp_path / "0.json", tmp_path / "1.json"
     name = "octnet-normal (the node's defaults)"
-    # the posterior alone (every model sample counting 1), then with the node's consensus weights; the
-    # heat map moves toward the people: more of their cells among its highest 10 % (the path measures are
-    # not monotone in this: the observed runs join the routes and change the segment length)
-    for flags, gain in ((["--consensus-power", "0"], 0.1), ([], 0.02)):
+    # the posterior alone (every model sample counting 1, the density unshaped), with the node's consensus
+    # weights, then the node's defaults (clearance shaping too); the heat map moves toward the people: more
+    # of their cells among its highest 10 % (the path measures are not monotone in this: the observed runs
+    # join the routes and change the segment length). Shaped by clearance, the model's density peaks on
+    # the 4 m hall's centre line, between the two lanes, and 6 people (the prior counts as 10) do not
+    # take the top 10 % from it: AUC alone there
+    arms = ((["--consensus-power", "0", "--clearance-power", "0"], 0, 0.1), (["--clearance-power", "0"], 8, 0.02),
+            ([], 8, None))
+    for flags, power, gain in arms:
         base = ["evaluate-tracks", "--map", str(yaml), "--tracks", str(csv), "--split", "test"] + flags
         assert main(base + ["--json", str(js0)]) == 0
         assert main(base + ["--observed", str(csv), "--observed-split", "reference", "--json", str(js1)]) == 0
         r0, r1 = (json.loads(p.read_text()) for p in (js0, js1))
-        assert r1["observed_tracks"] == 6 and r1["prediction"]["consensus_power"] == (0 if flags else 8)
+        assert r1["observed_tracks"] == 6 and r1["prediction"]["consensus_power"] == power
         assert r1["prediction"]["consensus_blur"] == 6.0
+        assert r1["prediction"]["clearance_power"] == (1.0 if not flags else 0.0)
         assert r1["rows"][name]["auc_tracked"] > r0["rows"][name]["auc_tracked"] + 0.05
-        assert r1["rows"][name]["top10_share"] > r0["rows"][name]["top10_share"] + gain
+        if gain is not None:
+            assert r1["rows"][name]["top10_share"] > r0["rows"][name]["top10_share"] + gain
     assert main(base + ["--observed-fraction", "0.5"]) == 2
     assert "need --observed" in capsys.readouterr().err
 

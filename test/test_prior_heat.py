@@ -1,0 +1,75 @@
+"""The prediction's heat map: the model's density shaped by clearance, people seen added as they are."""
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from octnet_core.heatmap import clearance_grid, density_grid, heat_map, prior_heat
+from octnet_core.maps import OccupancyMap
+
+
+def _corridor() -> OccupancyMap:
+    """Return a 20 m long, 4 m wide corridor at 0.05 m (free rows 40..119: y 2..6 m, centre line y = 4 m)."""
+    data = np.full((160, 400), 100, np.int8)
+    data[40:120, :] = 0
+    return OccupancyMap(data, 0.05)
+
+
+def _lanes(ys) -> list[np.ndarray]:
+    x = np.linspace(1.0, 19.0, 40)
+    return [np.stack([x, np.full_like(x, y)], axis=1) for y in ys]
+
+
+def test_clearance_grid_is_the_free_space_distance_on_the_map_and_conservative_on_coarser_cells():
+    m = _corridor()
+    own = clearance_grid(m)
+    assert np.array_equal(own, ndimage.distance_transform_edt(~m.blocked()) * 0.05)
+    coarse = clearance_grid(m, 0.25)
+    assert coarse.shape == (32, 80)
+    assert coarse[:8].max() == 0 and coarse[24:].max() == 0  # the walls' cells
+    assert np.isclose(coarse[15:17, 40].max(), 2.0) and coarse[8, 40] == 0.25  # centre line, cell by the wall
+    with pytest.raises(ValueError, match="resolution"):
+        clearance_grid(m, -1.0)
+
+
+def test_the_shaped_density_moves_toward_the_middle_and_keeps_its_total():
+    m = _corridor()
+    paths = _lanes(np.linspace(2.3, 5.7, 12))  # people spread evenly across the corridor
+    plain = prior_heat(m, paths, 0.5)
+    assert np.array_equal(plain, heat_map(m, paths, 0.5))  # power 0: the samples' density alone
+    shaped = prior_heat(m, paths, 0.5, clearance_power=1.0)
+    assert np.isclose(shaped.sum(), plain.sum())
+
+    def off_centre(h):  # mean distance from the centre line (m), weighted by the heat
+        rows = np.arange(m.shape[0]) * 0.05 + 0.025
+        return (h.sum(axis=1) * np.abs(rows - 4.0)).sum() / h.sum()
+    assert off_centre(shaped) < off_centre(plain) - 0.2
+    steeper = prior_heat(m, paths, 0.5, clearance_power=2.0)
+    assert off_centre(steeper) < off_centre(shaped)
+    col = shaped[:, 200]
+    assert 76 <= np.argmax(col) <= 83  # the peak on the centre line, rows 80 +- the lanes' spacing
+
+
+def test_people_seen_are_added_as_they_are_and_keep_their_weight():
+    m = _corridor()
+    model, seen = _lanes([3.0, 4.0, 5.0]), _lanes([2.5])
+    w = np.array([1.0, 2.0, 1.0, 3.0])
+    got = prior_heat(m, model + seen, 0.5, w, n_observed=1, clearance_power=1.0)
+    want = prior_heat(m, model, 0.5, w[:3], clearance_power=1.0) + heat_map(m, seen, 0.5, w[3:])
+    assert np.allclose(got, want)
+    assert np.allclose(prior_heat(m, seen, 0.5, w[3:], n_observed=1, clearance_power=1.0),
+                       heat_map(m, seen, 0.5, w[3:]))  # people seen alone: nothing is reshaped
+    with pytest.raises(ValueError, match="n_observed"):
+        prior_heat(m, model, 0.5, n_observed=4)
+    with pytest.raises(ValueError, match="clearance power"):
+        prior_heat(m, model, 0.5, clearance_power=-1.0)
+
+
+def test_density_grid_publishes_the_shaped_prior():
+    m = _corridor()
+    paths = _lanes(np.linspace(2.3, 5.7, 12))
+    plain, res = density_grid(m, paths, 0.25, 0.5)
+    shaped, _ = density_grid(m, paths, 0.25, 0.5, clearance_power=1.0)
+    assert res == 0.25 and shaped.shape == plain.shape == (32, 80)
+    assert (shaped[:8] == 0).all() and (shaped[24:] == 0).all()  # no people in the walls
+    assert ((shaped > 0) == (plain > 0)).all()  # the same cells have people, in other proportions
+    assert shaped[9, 40] < plain[9, 40] and shaped[15:17, 40].max() == 100  # less by the wall, the peak mid-way
