@@ -70,7 +70,7 @@ def heat_figure(scene: Path, model_path: str, png: Path) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from octnet_core.heatmap import heat_map
+    from octnet_core.heatmap import prior_heat
     from octnet_core.maps import read_map_server_yaml
     from octnet_core.methods import load_model
     from octnet_core.prediction import PredictionSettings, predict
@@ -85,8 +85,9 @@ def heat_figure(scene: Path, model_path: str, png: Path) -> None:
     h, w = m.shape
     for ax, f in zip(axes, FRACTIONS):
         pick = np.sort(order[:int(round(float(f) * len(ref)))])
-        p = predict(model, m, PredictionSettings(), 0, observed=[ref[i].xy for i in pick])
-        heat = heat_map(m, list(p.trajectories), 0.5, p.weights)
+        settings = PredictionSettings()
+        p = predict(model, m, settings, 0, observed=[ref[i].xy for i in pick])
+        heat = prior_heat(m, list(p.trajectories), 0.5, p.weights, p.n_observed, settings.clearance_power)
         heat = np.where(m.blocked(), np.nan, heat)
         ax.imshow(heat, origin="lower", cmap="magma", interpolation="nearest")
         for t in test:
