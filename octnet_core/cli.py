@@ -388,7 +388,9 @@ def cmd_generate(args) -> int:
                            refine=_refinement(args))
             extra = {}
         else:  # tiled as the node tiles it, with the node's settings: the same prior for the same seed
-            r, extra = _tiled(tiled_model, m, key, args)
+            r, extra, hint = _tiled(tiled_model, m, key, args)
+            if hint:
+                print(f"octnet: warning: {key}: {hint}", file=sys.stderr)
         ms = 1000 * (time.perf_counter() - t)
         out["maps"][key] = {"trajectories": [np.round(t, 4).tolist() for t in r.trajectories],
                             "accept_rate": round(r.accept_rate, 4), "fallback": r.fallback, **extra}
@@ -453,9 +455,9 @@ def _refinement(args) -> Refinement | None:
 
 
 def _tiled(model, m, key: str, args):
-    """Predict on a map of any size as the node does (``--cell-size``, ``--per-window``, ``--body-radius``)."""
+    """Predict on a map of any size as the node does: (generation, summary, a warning if no path was valid)."""
     from .methods import Generation
-    from .prediction import NoFreeSpaceError, PredictionSettings, predict
+    from .prediction import NoFreeSpaceError, PredictionSettings, no_paths_hint, predict
 
     try:
         settings = PredictionSettings(model_cell_size=args.cell_size, trajectories_per_window=args.per_window,
@@ -474,7 +476,8 @@ def _tiled(model, m, key: str, args):
             {"windows": p.n_windows, "cell_size": p.cell_size, "per_window": args.per_window,
              "window_samples": len(p.trajectories), "routes": p.n_routes, "windows_read_both": p.n_read_both,
              "samples_cut_at_unknown": p.n_cut, "coarse_windows": p.n_coarse_windows,
-             "coarse_cell_size": p.coarse_cell_size})
+             "coarse_cell_size": p.coarse_cell_size},
+            None if len(p.trajectories) else no_paths_hint(p, settings))
 
 
 # --- evaluate ---------------------------------------------------------------------------------
@@ -550,7 +553,7 @@ def cmd_evaluate(args) -> int:
 # --- evaluate-tracks ----------------------------------------------------------------------------
 def cmd_evaluate_tracks(args) -> int:
     from .maps import read_map_server_yaml
-    from .prediction import NoFreeSpaceError, PredictionSettings, predict
+    from .prediction import NoFreeSpaceError, PredictionSettings, no_paths_hint, predict
     from .heatmap import prior_heat
     from .track_eval import Prior, baselines, score_prior
     from .tracks import path_length, read_tracks
@@ -573,6 +576,8 @@ def cmd_evaluate_tracks(args) -> int:
                 f"ways, {p.n_cut} samples cut at unknown space")
         if observed:
             note += f", {len(observed)} observed tracks ({p.n_observed} runs through windows)"
+        if not len(samples):
+            print(f"octnet: warning: {Path(args.map).name}: {no_paths_hint(p, settings)}", file=sys.stderr)
     except NoFreeSpaceError as e:
         paths, samples, weights, n_obs, note = [], [], None, 0, f"no prediction: {e}"
     length = float(np.median([path_length(q) for q in paths])) if paths else 10.0

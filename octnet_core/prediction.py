@@ -191,6 +191,15 @@ class _Scale:
     n_cut: int
 
 
+def no_paths_hint(p: Prediction, s: PredictionSettings) -> str:
+    """Say why prediction ``p`` (made with ``s``) has no valid sample and what would draw some, for a warning."""
+    windows = f"{p.n_windows} window" + ("s" if p.n_windows != 1 else "")
+    return (f"no valid path: none of {p.attempts} candidates in {windows} of {p.cell_size:g} m cells kept "
+            f"{s.body_radius:g} m (body_radius) clear of walls and unknown cells inside the map; its free space is "
+            f"too small or narrow for people-sized windows: a smaller model cell size (model_cell_size, generate's "
+            f"--cell-size; e.g. {p.cell_size / 2:g}) or body_radius draws in it")
+
+
 def samples_per_window(win, mean: int) -> np.ndarray:
     """Return ``(K,)`` samples per window: ``mean`` on average, in proportion to each window's free area.
 

@@ -39,7 +39,7 @@ from octnet_core.errors import OctnetError
 from octnet_core.heatmap import density_grid, no_prior_grid
 from octnet_core.maps import same_building
 from octnet_core.methods import default_model_path, load_model
-from octnet_core.prediction import TILED_SYMMETRY_SEARCH, PredictionSettings, predict, setting
+from octnet_core.prediction import TILED_SYMMETRY_SEARCH, PredictionSettings, no_paths_hint, predict, setting
 from octnet_core.windows import DEFAULT_CELL_SIZE
 
 from .cdr import encoding_matches, markers_cdr, path_cdr
@@ -361,6 +361,8 @@ class Predictor(Node):
         if self._stop or self._superseded:  # cut short by shutdown or a newer map: publish nothing partial
             self.get_logger().debug("prediction superseded before it was complete")
             return True
+        if not len(p.trajectories):
+            self.get_logger().warning(f"the {i.width}x{i.height} map: {no_paths_hint(p, settings)}")
         self._publish_paths(p.paths, frame, stamp)
         width = max(2 * float(i.resolution), 0.02)
         if self._raw_paths:

@@ -166,6 +166,17 @@ def test_generate_on_a_yaml_map_gives_metres_in_the_map_frame(trained, dataset, 
     assert not read_map(tmp_path / "y.yaml").cells_blocked(m.world_to_grid(t)).any()
 
 
+def test_generate_on_a_map_with_no_valid_path_says_why_and_what_to_change(trained, tmp_path, capsys):
+    data = np.full((80, 220), 100, np.int8)
+    data[34:46, 10:210] = 0  # a 0.6 m wide, 10 m long corridor: no path keeps 0.25 m clear of both walls
+    write_map_server_yaml(OccupancyMap(data, 0.05, name="slot"), tmp_path / "slot.yaml")
+    out = tmp_path / "slot.json"
+    assert main(["generate", "--model", str(trained), "--map", str(tmp_path / "slot.yaml"), "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "slot.yaml: no valid path: none of" in err and "0.25 m (body_radius)" in err and "--cell-size" in err
+    assert json.loads(out.read_text())["maps"]["slot.yaml"]["trajectories"] == []  # the JSON as before: no hint
+
+
 def _generate_on_and_off(trained, tmp_path, m: OccupancyMap, flag: str, *extra: str) -> dict:
     """Run ``octnet generate --map`` on ``m`` with ``flag`` on and off -> {"on"|"off": the map's JSON, as arrays}."""
     write_map_server_yaml(m, tmp_path / f"{m.name}.yaml")
