@@ -127,15 +127,15 @@ def test_bad_observed_tracks_get_their_warnings_and_the_node_keeps_serving(ros_e
     assert "Traceback" not in log
 
 
-def _heat_on_corridor(grid: OccupancyGrid, m) -> float:
-    """Mean heat (0..100) of the heat map's cells along the corridor line over the mean of its free cells."""
+def _heat_on_corridor(grid: OccupancyGrid, m, y: float = CORRIDOR_Y) -> float:
+    """Mean heat (0..100) of the heat map's cells along the line at ``y`` (m) over the mean of its free cells."""
     h, w = grid.info.height, grid.info.width
     data = np.array(grid.data, np.int16).reshape(h, w)
     res, ox, oy = grid.info.resolution, grid.info.origin.position.x, grid.info.origin.position.y
     rr, cc = np.mgrid[0:h, 0:w]
     centres = np.stack([ox + (cc + 0.5) * res, oy + (rr + 0.5) * res], -1)
     free = ~m.cells_blocked(m.world_to_grid(centres))
-    line = free & (np.abs(centres[..., 1] - CORRIDOR_Y) < 0.3) & (np.abs(centres[..., 0]) < 7.5)
+    line = free & (np.abs(centres[..., 1] - y) < 0.3) & (np.abs(centres[..., 0]) < 7.5)
     return float(data[line].mean() / max(data[free].mean(), 1e-9))
 
 
@@ -149,14 +149,17 @@ def test_finished_tracks_move_the_next_prediction_towards_them(ros_env, listener
     try:
         assert listener.spin_until(lambda: len(heat) >= 1, 60), "no first prediction"
         m = read_map_server_yaml(EXAMPLE)
-        before = _heat_on_corridor(heat[-1], m)
+        # a lane 0.6 m from the corridor's lower wall, off its centre line where the prior (shaped by
+        # clearance) already peaks
+        lane = CORRIDOR_Y - 1.15
+        before = _heat_on_corridor(heat[-1], m, lane)
         assert listener.spin_until(lambda: node.count_subscribers("/observed_tracks/complete") >= 1, 20, 0.1)
         for i in range(5):  # five people walked the corridor end to end
             xy, t = walker(200.0 + 30 * i, n=41, x0=-8.0)
-            xy[:, 1] += 0.1 * np.sin(np.arange(41) + i)
+            xy[:, 1] = lane + 0.1 * np.sin(np.arange(41) + i)
             done_pub.publish(track_msg(xy, t))
         assert listener.spin_until(lambda: len(heat) >= 2, 60), "no prediction after 5 finished tracks"
-        after = _heat_on_corridor(heat[-1], m)
+        after = _heat_on_corridor(heat[-1], m, lane)
         # the same building, grown (unknown all round it, as a SLAM map grows): the tracks are kept;
         # then another building (the map somewhere else): they are dropped
         from octnet_core.maps import OccupancyMap
