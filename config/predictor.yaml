@@ -45,6 +45,8 @@ predictor:
     consensus_blur: 6.0           # metres (sigma): how far the other windows' samples reach that agreement
     clearance_power: 1.0          # heat map: the samples' density times each cell's distance to the nearest wall to this
                                   # power (people keep clear of walls; people seen are added as they are); 0.0 = off
+    clearance_cap: 3.0            # metres: a cell's clearance counts at most this much there (a free exterior's tens of
+                                  # metres do not draw the heat map out of the building); 0.0 = no cap
     observed_weight: 10.0         # finished tracks: the model's prior counts as this many observed people per window
     max_cells: 25000000           # maps with more cells are rejected with a warning
     heatmap_resolution: 0.25      # metres per cell of predicted_paths/heatmap; 0.0 = the map's own (slow on big maps)

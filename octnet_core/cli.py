@@ -351,6 +351,9 @@ def _consensus_flags(parser) -> None:
     parser.add_argument("--clearance-power", type=_float_where(lambda v: 0 <= v <= 10, "a number in [0, 10]"),
                         metavar="B", help="the heat map's model density times each cell's clearance from walls to "
                                           "the power B (0: the density alone; default: the node's clearance_power, 1)")
+    parser.add_argument("--clearance-cap", type=_nonneg_float, metavar="M",
+                        help="metres a cell's clearance counts at most in that shaping (0: no cap; default: the "
+                             "node's clearance_cap, 3)")
 
 
 def cmd_generate(args) -> int:
@@ -429,7 +432,7 @@ def _tiled_settings(args) -> dict:
         flag = getattr(args, name)
         out[name] = getattr(node, name) if flag is None else flag == "on"
     out["coarse_scale"] = node.coarse_scale if args.coarse_scale is None else args.coarse_scale
-    for name in ("consensus_power", "consensus_blur", "clearance_power"):  # the heat map's (evaluate-tracks' flags)
+    for name in ("consensus_power", "consensus_blur", "clearance_power", "clearance_cap"):  # evaluate-tracks' flags
         flag = getattr(args, name, None)
         out[name] = getattr(node, name) if flag is None else flag
     out.update(refine_steps=args.refine_steps, refine_clearance=args.refine_clearance, refine_reach=args.refine_reach)
@@ -582,7 +585,7 @@ def cmd_evaluate_tracks(args) -> int:
         paths, samples, weights, n_obs, note = [], [], None, 0, f"no prediction: {e}"
     length = float(np.median([path_length(q) for q in paths])) if paths else 10.0
     heat = prior_heat(m, samples, args.blur, weights, n_obs, settings.clearance_power,
-                      occupied_threshold=settings.occupied_threshold)
+                      occupied_threshold=settings.occupied_threshold, clearance_cap=settings.clearance_cap)
     priors = [Prior(f"{method} (the node's defaults)", paths, heat)]
     priors += baselines(m, paths, reference, args.seed)
     rows = {pr.name: score_prior(m, pr, [t.xy for t in held], length, args.blur, args.seed) for pr in priors}

@@ -82,19 +82,22 @@ def clearance_grid(m: OccupancyMap, resolution: float = 0.0,
 
 def prior_heat(m: OccupancyMap, polylines: list[np.ndarray], blur: float = 0.5, weights: np.ndarray | None = None,
                n_observed: int = 0, clearance_power: float = 0.0, resolution: float = 0.0,
-               occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> np.ndarray:
+               occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD, clearance_cap: float = 0.0) -> np.ndarray:
     """Return a prediction's heat map ``(h, w)`` on a grid over ``m`` (``resolution`` metres; 0: ``m``'s cells).
 
     ``polylines`` (metres) the prediction's samples, the last ``n_observed`` of them runs of
     observed people, with their heat-map ``weights`` (None: all 1). The model's samples' blurred
-    visits are multiplied by :func:`clearance_grid` to ``clearance_power`` (people keep clear of
-    walls: a product of the model's density and that of a geometric expert) and rescaled to their
-    total before; the observed runs' blurred visits are added as they are, so what people were
-    seen doing is not reshaped and keeps its share of the mass. ``clearance_power`` 0: the plain
-    sum, :func:`heat_map`'s.
+    visits are multiplied by :func:`clearance_grid`, capped at ``clearance_cap`` metres (0: no
+    cap), to ``clearance_power`` (people keep clear of walls: a product of the model's density and
+    that of a geometric expert; the cap keeps a free exterior's tens of metres from drawing the
+    heat out of the building) and rescaled to their total before; the observed runs' blurred
+    visits are added as they are, so what people were seen doing is not reshaped and keeps its
+    share of the mass. ``clearance_power`` 0: the plain sum, :func:`heat_map`'s.
     """
     if not clearance_power >= 0:
         raise ValueError(f"clearance power must be a number >= 0, got {clearance_power}")
+    if not clearance_cap >= 0:
+        raise ValueError(f"clearance cap must be a number of metres >= 0, got {clearance_cap}")
     res, (h, w) = grid_shape(m, resolution)
     grid = m if (h, w) == m.shape and res == m.resolution else OccupancyMap(np.zeros((h, w), np.int8), res,
                                                                           m.origin, m.name)
@@ -105,7 +108,8 @@ def prior_heat(m: OccupancyMap, polylines: list[np.ndarray], blur: float = 0.5, 
     weights = None if weights is None else np.asarray(weights, float)
     heat = heat_map(grid, polylines[:n], blur, None if weights is None else weights[:n])
     if clearance_power > 0 and heat.any():
-        shaped = heat * clearance_grid(m, res, occupied_threshold) ** clearance_power
+        clear = clearance_grid(m, res, occupied_threshold)
+        shaped = heat * (np.minimum(clear, clearance_cap) if clearance_cap > 0 else clear) ** clearance_power
         total = shaped.sum()
         if total > 0:  # else every sample lies where nothing is clear: kept as it is
             heat = shaped * (heat.sum() / total)
@@ -131,11 +135,12 @@ def no_prior_grid(m: OccupancyMap, resolution: float = 0.0) -> tuple[np.ndarray,
 
 def density_grid(m: OccupancyMap, polylines: list[np.ndarray], resolution: float = 0.0, blur: float = 0.5,
                  weights: np.ndarray | None = None, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD,
-                 n_observed: int = 0, clearance_power: float = 0.0) -> tuple[np.ndarray, float]:
+                 n_observed: int = 0, clearance_power: float = 0.0, clearance_cap: float = 0.0
+                 ) -> tuple[np.ndarray, float]:
     """Return a prior's density of people as OccupancyGrid values, and the grid's resolution.
 
     The grid has ``m``'s origin and axes and cells of ``resolution`` metres (0: ``m``'s own);
-    values ``(h, w)`` int8: 0..100, :func:`prior_heat` (``n_observed``, ``clearance_power``) scaled
+    values ``(h, w)`` int8: 0..100, :func:`prior_heat` (``n_observed``, ``clearance_*``) scaled
     so the densest cell is 100, and at least 1 wherever it is above 0, so a cell that any path's blur reaches is never
     read as no people (0: none within the blur's reach; all 0 without paths); -1 where ``m`` is
     unknown at the cell's centre; 0 in walls, so the blur puts no people there: where ``m`` is
@@ -145,7 +150,8 @@ def density_grid(m: OccupancyMap, polylines: list[np.ndarray], resolution: float
     """
     res, (h, w) = grid_shape(m, resolution)
     hs, ws = m.shape
-    heat = prior_heat(m, polylines, blur, weights, n_observed, clearance_power, res, occupied_threshold)
+    heat = prior_heat(m, polylines, blur, weights, n_observed, clearance_power, res, occupied_threshold,
+                      clearance_cap)
     # the source cell under each heat cell's centre decides what is a wall and what is unknown
     rr, cc = np.mgrid[0:h, 0:w]
     src = ((np.stack([cc, rr], -1) + 0.5) * (res / m.resolution)).astype(np.intp)

@@ -135,6 +135,9 @@ class PredictionSettings:
                                      "by each cell's distance to the nearest wall or unknown cell to this power "
                                      "(people keep clear of walls; heatmap.prior_heat), its total kept; people seen "
                                      "are added as they are; 0: the samples' density alone")
+    clearance_cap: float = setting(3.0, 0.0, 1e6, "metres: a cell's clearance counts at most this much in the heat "
+                                   "map's shaping (clearance_power: walls matter near them; a free exterior's tens "
+                                   "of metres do not draw the heat out of the building); 0: no cap")
     observed_weight: float = setting(10.0, 0.0, 1e6, "how many observed people the model's prior is worth in a "
                                      "window: a window crossed by n observed tracks takes n / (observed_weight + n) "
                                      "of its density from them and its total grows as observed_weight + n (a "

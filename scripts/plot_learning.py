@@ -87,7 +87,8 @@ def heat_figure(scene: Path, model_path: str, png: Path) -> None:
         pick = np.sort(order[:int(round(float(f) * len(ref)))])
         settings = PredictionSettings()
         p = predict(model, m, settings, 0, observed=[ref[i].xy for i in pick])
-        heat = prior_heat(m, list(p.trajectories), 0.5, p.weights, p.n_observed, settings.clearance_power)
+        heat = prior_heat(m, list(p.trajectories), 0.5, p.weights, p.n_observed, settings.clearance_power,
+                          clearance_cap=settings.clearance_cap)
         heat = np.where(m.blocked(), np.nan, heat)
         ax.imshow(heat, origin="lower", cmap="magma", interpolation="nearest")
         for t in test:

@@ -64,7 +64,8 @@ def main() -> None:
         length = float(np.median([path_length(q) for q in p.paths])) if p.paths else 10.0
         for blur in args.blurs:
             settings = PredictionSettings(**{**given, **kw})
-            heat = prior_heat(m, list(p.trajectories), blur, p.weights, p.n_observed, settings.clearance_power)
+            heat = prior_heat(m, list(p.trajectories), blur, p.weights, p.n_observed, settings.clearance_power,
+                              clearance_cap=settings.clearance_cap)
             r = score_prior(m, Prior("model", p.paths, heat), held, length)
             print(f"{args.scene} seed {args.seed} {json.dumps(kw)} blur {blur:g}: {len(p.trajectories)} samples, "
                   f"{p.n_routes} routes, segments {length:.1f} m, AUC tracked {r['auc_tracked']:.3f}, "

@@ -73,3 +73,28 @@ def test_density_grid_publishes_the_shaped_prior():
     assert (shaped[:8] == 0).all() and (shaped[24:] == 0).all()  # no people in the walls
     assert ((shaped > 0) == (plain > 0)).all()  # the same cells have people, in other proportions
     assert shaped[9, 40] < plain[9, 40] and shaped[15:17, 40].max() == 100  # less by the wall, the peak mid-way
+
+
+def test_the_cap_keeps_a_free_exterior_from_drawing_the_heat_out_of_the_building():
+    data = np.zeros((400, 400), np.int8)  # a 20 m field at 0.05 m, free all round
+    data[180:220, 100:300] = 100  # two walls 2 m apart make a 10 m long corridor...
+    data[190:210, 100:300] = 0  # ...y 9.5..10.5 m: 1 m wide (rows 190..209)
+    m = OccupancyMap(data, 0.05)
+    inside, outside = _lanes([10.0])[0] * [0.5, 1.0] + [5.0, 0.0], _lanes([3.0])[0]  # along the corridor; in the field
+    paths = [inside] * 3 + [outside]
+    corridor = np.zeros(m.shape, bool)
+    corridor[190:210, 100:300] = True
+
+    def share(**kw):
+        h = prior_heat(m, paths, 0.2, clearance_power=1.0, **kw)
+        return h[corridor].sum() / h.sum()
+    plain = prior_heat(m, paths, 0.2)
+    base = plain[corridor].sum() / plain.sum()
+    uncapped, capped = share(), share(clearance_cap=0.5)
+    assert uncapped < 0.5 * base  # uncapped, the field's 5-7 m of clearance outweigh the corridor's 0.5 m
+    assert capped > 0.8 * base and capped > 2 * uncapped  # capped at the corridor's half width: near as drawn
+    c = clearance_grid(m)
+    h = plain * np.minimum(c, 2.0)
+    assert np.allclose(prior_heat(m, paths, 0.2, clearance_power=1.0, clearance_cap=2.0), h * plain.sum() / h.sum())
+    with pytest.raises(ValueError, match="clearance cap"):
+        prior_heat(m, paths, 0.2, clearance_power=1.0, clearance_cap=-1.0)
