@@ -87,8 +87,9 @@ def prior_heat(m: OccupancyMap, polylines: list[np.ndarray], blur: float = 0.5, 
 
     ``polylines`` (metres) the prediction's samples, the last ``n_observed`` of them runs of
     observed people, with their heat-map ``weights`` (None: all 1). The model's samples' blurred
-    visits are multiplied by :func:`clearance_grid`, capped at ``clearance_cap`` metres (0: no
-    cap), to ``clearance_power`` (people keep clear of walls: a product of the model's density and
+    visits are multiplied by :func:`clearance_grid` (at least half a cell), capped at
+    ``clearance_cap`` metres (0: no cap), to ``clearance_power`` (people keep clear of walls: a
+    product of the model's density and
     that of a geometric expert; the cap keeps a free exterior's tens of metres from drawing the
     heat out of the building) and rescaled to their total before; the observed runs' blurred
     visits are added as they are, so what people were seen doing is not reshaped and keeps its
@@ -108,7 +109,9 @@ def prior_heat(m: OccupancyMap, polylines: list[np.ndarray], blur: float = 0.5, 
     weights = None if weights is None else np.asarray(weights, float)
     heat = heat_map(grid, polylines[:n], blur, None if weights is None else weights[:n])
     if clearance_power > 0 and heat.any():
-        clear = clearance_grid(m, res, occupied_threshold)
+        # a cell any part of which is blocked counts half a cell: people walk in the rest of it (a coarse
+        # cell that a thin wall crosses keeps its density); on the map's own cells those are its walls
+        clear = np.maximum(clearance_grid(m, res, occupied_threshold), 0.5 * res)
         shaped = heat * (np.minimum(clear, clearance_cap) if clearance_cap > 0 else clear) ** clearance_power
         total = shaped.sum()
         if total > 0:  # else every sample lies where nothing is clear: kept as it is

@@ -94,7 +94,7 @@ def test_the_cap_keeps_a_free_exterior_from_drawing_the_heat_out_of_the_building
     assert uncapped < 0.5 * base  # uncapped, the field's 5-7 m of clearance outweigh the corridor's 0.5 m
     assert capped > 0.8 * base and capped > 2 * uncapped  # capped at the corridor's half width: near as drawn
     c = clearance_grid(m)
-    h = plain * np.minimum(c, 2.0)
+    h = plain * np.minimum(np.maximum(c, 0.025), 2.0)  # a blocked cell counts half a cell (0.025 m)
     assert np.allclose(prior_heat(m, paths, 0.2, clearance_power=1.0, clearance_cap=2.0), h * plain.sum() / h.sum())
     with pytest.raises(ValueError, match="clearance cap"):
         prior_heat(m, paths, 0.2, clearance_power=1.0, clearance_cap=-1.0)

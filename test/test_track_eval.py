@@ -130,9 +130,10 @@ def test_density_grid_zeroes_whole_walls_and_keeps_coarse_cells_a_thin_wall_cros
     m = OccupancyMap(data, 0.1, (0.0, 0.0, 0.0))
     path = np.stack([np.linspace(0.5, 5.5, 40), np.full(40, 2.3)], axis=1)  # beside the thin wall
     path2 = np.stack([np.linspace(0.5, 5.5, 40), np.full(40, 3.7)], axis=1)  # beside the thick one
-    grid, _ = density_grid(m, [path, path2], resolution=0.5, blur=0.4)
-    assert (grid[5] > 0).all()  # its centre is in the thin wall, the rest of it is open
-    assert (grid[8:10] == 0).all() and (grid[4] > 0).all() and (grid[7] > 0).all()
+    for power in (0.0, 1.0):  # as drawn, and shaped by clearance (the cell the thin wall crosses counts half a cell)
+        grid, _ = density_grid(m, [path, path2], resolution=0.5, blur=0.4, clearance_power=power, clearance_cap=3.0)
+        assert (grid[5] > 0).all()  # its centre is in the thin wall, the rest of it is open
+        assert (grid[8:10] == 0).all() and (grid[4] > 0).all() and (grid[7] > 0).all()
 
 
 def test_open_centres_counts_as_a_loop_does():
