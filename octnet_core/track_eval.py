@@ -155,6 +155,19 @@ def _grid_graph(blocked: np.ndarray, cell: float, cost: np.ndarray | None = None
                              shape=(h * w, h * w))
 
 
+def drawn_buildings(envs, cell: float = 0.5, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD):
+    """Yield Occ-Traj120 environments drawn as buildings: ``(map, free, walked)`` per environment.
+
+    The map at ``cell`` metres per cell (0.5: a 40-cell map is a 20 m building), its free cells
+    and the free cells its own (simulated) trajectories cross, ``(H, W)`` bool each: the building
+    check of ``scripts/consensus_probe.py`` and ``scripts/clearance_probe.py``.
+    """
+    for e in envs:
+        m = OccupancyMap(e.map.data, cell)
+        free = ~m.blocked(occupied_threshold)
+        yield m, free, (visits(m, [np.asarray(t) * cell for t in e.trajectories]) > 0) & free
+
+
 def auc(score: np.ndarray, positive: np.ndarray) -> float:
     """Return the ROC AUC of ``score`` for ``positive`` (1-D arrays; ties count one half)."""
     n_pos, n_neg = int(positive.sum()), int((~positive).sum())

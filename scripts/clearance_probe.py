@@ -92,20 +92,16 @@ def scenes(args) -> None:
 
 def buildings(args) -> None:
     from octnet_core.datasets import load_environments, read_ids
-    from octnet_core.heatmap import heat_map, visits
-    from octnet_core.maps import OccupancyMap
+    from octnet_core.heatmap import heat_map
     from octnet_core.methods import load_model
     from octnet_core.prediction import PredictionSettings, predict
-    from octnet_core.track_eval import auc, clearance, random_shortest_paths
+    from octnet_core.track_eval import auc, clearance, drawn_buildings, random_shortest_paths
     from octnet_core.tracks import path_length
 
     model = load_model(args.buildings[0])
     res: dict[str, list[float]] = {}
-    for e in load_environments(SCENES.parent / "occtraj120", read_ids(args.buildings[1])):
-        m = OccupancyMap(e.map.data, 0.5)
-        people = [np.asarray(t) * 0.5 for t in e.trajectories]  # cells -> metres
-        free = ~m.blocked(65)
-        walked = (visits(m, people) > 0) & free
+    envs = load_environments(SCENES.parent / "occtraj120", read_ids(args.buildings[1]))
+    for m, free, walked in drawn_buildings(envs):
         p = predict(model, m, PredictionSettings(), 0)
         if not len(p.trajectories):
             continue

@@ -87,19 +87,15 @@ def buildings(args) -> None:
     import octnet_core.prediction as prediction
     from octnet_core.consensus import consensus_weights
     from octnet_core.datasets import load_environments, read_ids
-    from octnet_core.heatmap import heat_map, visits
-    from octnet_core.maps import OccupancyMap
+    from octnet_core.heatmap import heat_map
     from octnet_core.methods import load_model
-    from octnet_core.track_eval import auc
+    from octnet_core.track_eval import auc, drawn_buildings
 
     torch.set_num_threads(1)
     model = load_model(args.buildings[0])
+    envs = load_environments(SCENES.parent / "occtraj120", read_ids(args.buildings[1]))
     res: dict[tuple, list[float]] = {}
-    for e in load_environments(SCENES.parent / "occtraj120", read_ids(args.buildings[1])):
-        m = OccupancyMap(e.map.data, 0.5)
-        people = [np.asarray(t) * 0.5 for t in e.trajectories]  # cells -> metres
-        free = ~m.blocked(65)
-        walked = (visits(m, people) > 0) & free
+    for m, free, walked in drawn_buildings(envs):
         p = prediction.predict(model, m, prediction.PredictionSettings(consensus_power=0.0), 0)
         if not len(p.trajectories):
             continue
