@@ -178,3 +178,16 @@ def test_clearance_paths_keep_off_walls_by_their_weight():
 
     (c0, l0), (c8, l8) = (along(clearance_paths(m, np.full(20, 10.0), seed=1, keep_off=a)) for a in (0.0, 8.0))
     assert c8 > c0 + 0.2 and l0 <= l8  # the shortest routes hug the walls; weighted ones keep off them
+
+
+def test_drawn_buildings_give_each_map_at_half_a_metre_with_its_walked_free_cells(synthetic_envs):
+    from octnet_core.heatmap import visits
+    from octnet_core.track_eval import drawn_buildings
+
+    got = list(drawn_buildings(synthetic_envs[:2]))
+    assert len(got) == 2
+    for e, (m, free, walked) in zip(synthetic_envs, got):
+        assert m.resolution == 0.5 and m.shape == e.map.data.shape
+        assert np.array_equal(free, ~e.map.blocked(65)) and walked.any() and not (walked & ~free).any()
+        cells = OccupancyMap(e.map.data, 1.0)  # the trajectories in cells cross the same cells
+        assert np.array_equal(walked, (visits(cells, [np.asarray(t) for t in e.trajectories]) > 0) & free)
