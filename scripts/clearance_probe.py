@@ -12,7 +12,7 @@ beside mid-corridor clearance itself:
   on none of them: ``runs/i31/dev_img``), AUC over the free cells against the maps' own simulated
   trajectories; random shortest paths too (as many and as long as the routes).
 
-    python scripts/clearance_probe.py [--powers 0 0.5 1 1.5 2] [--caps 0 3] [--seeds 3]
+    python scripts/clearance_probe.py [--powers 0 0.5 1 1.5 2] [--caps 0 3] [--seeds 3] [--settings JSON]
         [--buildings runs/i31/dev_img.json runs/i31/dev_val.txt] [--no-scenes]
 """
 from __future__ import annotations
@@ -33,6 +33,8 @@ def main() -> None:
     ap.add_argument("--powers", type=float, nargs="+", default=[0.0, 0.5, 1.0, 1.5, 2.0])
     ap.add_argument("--caps", type=float, nargs="+", help="clearance caps, metres (0: none; default: the node's)")
     ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--settings", default="{}", help="JSON object of PredictionSettings fields the predictions use "
+                                                     "(default: the node's)")
     ap.add_argument("--buildings", nargs=2, metavar=("MODEL", "IDS"), help="also the Occ-Traj120 building check")
     ap.add_argument("--no-scenes", action="store_true", help="only the building check")
     args = ap.parse_args()
@@ -40,7 +42,10 @@ def main() -> None:
 
     from octnet_core.prediction import PredictionSettings
 
+    import json
+
     args.caps = args.caps or [PredictionSettings().clearance_cap]
+    args.settings = PredictionSettings(**json.loads(args.settings))
 
     torch.set_num_threads(1)
     if not args.no_scenes:
@@ -67,7 +72,7 @@ def scenes(args) -> None:
     from octnet_core.heatmap import visits
     from octnet_core.maps import read_map_server_yaml
     from octnet_core.methods import default_model_path, load_model
-    from octnet_core.prediction import PredictionSettings, predict
+    from octnet_core.prediction import predict
     from octnet_core.track_eval import auc, clearance, hull_mask
     from octnet_core.tracks import read_tracks
 
@@ -81,7 +86,7 @@ def scenes(args) -> None:
         inside = hull_mask(m, np.concatenate(held)) & free
         res: dict[str, list[float]] = {"clearance": [auc(clearance(m)[inside], walked[inside])]}
         for seed in range(args.seeds):
-            p = predict(model, m, PredictionSettings(), seed)
+            p = predict(model, m, args.settings, seed)
             for name, h in _shaped(m, p, args):
                 res.setdefault(name, []).append(auc(h[inside], walked[inside]))
         print(f"{scene} (reference half, seeds 0-{args.seeds - 1}): {_line(res)}", flush=True)
@@ -94,7 +99,7 @@ def buildings(args) -> None:
     from octnet_core.datasets import load_environments, read_ids
     from octnet_core.heatmap import heat_map
     from octnet_core.methods import load_model
-    from octnet_core.prediction import PredictionSettings, predict
+    from octnet_core.prediction import predict
     from octnet_core.track_eval import auc, clearance, drawn_buildings, random_shortest_paths
     from octnet_core.tracks import path_length
 
@@ -102,7 +107,7 @@ def buildings(args) -> None:
     res: dict[str, list[float]] = {}
     envs = load_environments(SCENES.parent / "occtraj120", read_ids(args.buildings[1]))
     for m, free, walked in drawn_buildings(envs):
-        p = predict(model, m, PredictionSettings(), 0)
+        p = predict(model, m, args.settings, 0)
         if not len(p.trajectories):
             continue
         res.setdefault("clearance", []).append(auc(clearance(m)[free], walked[free]))
