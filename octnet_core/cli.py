@@ -556,8 +556,7 @@ def cmd_evaluate(args) -> int:
 # --- evaluate-tracks ----------------------------------------------------------------------------
 def cmd_evaluate_tracks(args) -> int:
     from .maps import read_map_server_yaml
-    from .prediction import NoFreeSpaceError, PredictionSettings, no_paths_hint, predict
-    from .heatmap import prior_heat
+    from .prediction import NoFreeSpaceError, PredictionSettings, no_paths_hint, predict, prediction_heat
     from .track_eval import Prior, baselines, score_prior
     from .tracks import path_length, read_tracks
 
@@ -572,7 +571,7 @@ def cmd_evaluate_tracks(args) -> int:
     try:
         p = predict(model, m, settings, args.seed, observed=observed)
         # as the node: the published paths (routes) and the heat map of every valid sample
-        paths, samples, weights, n_obs = p.paths, list(p.trajectories), p.weights, p.n_observed
+        paths, samples, heat = p.paths, list(p.trajectories), prediction_heat(m, p, settings, args.blur)
         coarse = f" and {p.n_coarse_windows} of {p.coarse_cell_size:g} m" if p.n_coarse_windows else ""
         note = (f"{p.n_windows - p.n_coarse_windows} windows of {p.cell_size:g} m cells{coarse}, "
                 f"{len(samples)} samples, {p.n_routes} routes, {p.n_read_both} windows with unknown cells read both "
@@ -582,10 +581,8 @@ def cmd_evaluate_tracks(args) -> int:
         if not len(samples):
             print(f"octnet: warning: {Path(args.map).name}: {no_paths_hint(p, settings)}", file=sys.stderr)
     except NoFreeSpaceError as e:
-        paths, samples, weights, n_obs, note = [], [], None, 0, f"no prediction: {e}"
+        paths, samples, heat, note = [], [], np.zeros(m.shape), f"no prediction: {e}"
     length = float(np.median([path_length(q) for q in paths])) if paths else 10.0
-    heat = prior_heat(m, samples, args.blur, weights, n_obs, settings.clearance_power,
-                      occupied_threshold=settings.occupied_threshold, clearance_cap=settings.clearance_cap)
     priors = [Prior(f"{method} (the node's defaults)", paths, heat)]
     priors += baselines(m, paths, reference, args.seed)
     rows = {pr.name: score_prior(m, pr, [t.xy for t in held], length, args.blur, args.seed) for pr in priors}

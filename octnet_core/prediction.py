@@ -21,6 +21,7 @@ from scipy import ndimage
 
 from .consensus import consensus_weights
 from .errors import OctnetError
+from .heatmap import prior_heat
 from .interface import Draws, TrajectoryModel
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
 from .orientation import MIN_TURN, aligned, wall_angle
@@ -192,6 +193,18 @@ class _Scale:
     valid: int
     n_read_both: int
     n_cut: int
+
+
+def prediction_heat(m: OccupancyMap, p: Prediction, s: PredictionSettings, blur: float = 0.5,
+                    resolution: float = 0.0) -> np.ndarray:
+    """Return the heat map of prediction ``p`` (made with ``s``) on ``m``: what the node publishes, unencoded.
+
+    :func:`~octnet_core.heatmap.prior_heat` of every sample with its weight, the observed runs
+    unshaped, the model's samples shaped by ``s``'s clearance settings; ``(h, w)`` on a grid of
+    ``resolution`` metres over ``m`` (0: ``m``'s own cells), ``blur`` metres.
+    """
+    return prior_heat(m, list(p.trajectories), blur, p.weights, p.n_observed, s.clearance_power, resolution,
+                      s.occupied_threshold, s.clearance_cap)
 
 
 def no_paths_hint(p: Prediction, s: PredictionSettings) -> str:

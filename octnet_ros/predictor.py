@@ -370,9 +370,9 @@ class Predictor(Node):
         else:
             self.markers_pub.publish(trajectories_to_markers(p.paths, frame, stamp, width))
         data, res = density_grid(m, list(p.trajectories), self.get_parameter("heatmap_resolution").value,
-                                 self.get_parameter("heatmap_blur").value, p.weights,
-                                 self.get_parameter("occupied_threshold").value, p.n_observed, settings.clearance_power,
-                                 settings.clearance_cap)
+                                 self.get_parameter("heatmap_blur").value, p.weights, settings.occupied_threshold,
+                                 n_observed=p.n_observed, clearance_power=settings.clearance_power,
+                                 clearance_cap=settings.clearance_cap)
         self.heatmap_pub.publish(density_to_grid(data, res, m.origin, frame, stamp))
         self._last_digest = digest
         self.get_logger().info(

@@ -70,10 +70,9 @@ def heat_figure(scene: Path, model_path: str, png: Path) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from octnet_core.heatmap import prior_heat
     from octnet_core.maps import read_map_server_yaml
     from octnet_core.methods import load_model
-    from octnet_core.prediction import PredictionSettings, predict
+    from octnet_core.prediction import PredictionSettings, predict, prediction_heat
     from octnet_core.tracks import read_tracks
 
     m = read_map_server_yaml(scene / "map.yaml")
@@ -87,8 +86,7 @@ def heat_figure(scene: Path, model_path: str, png: Path) -> None:
         pick = np.sort(order[:int(round(float(f) * len(ref)))])
         settings = PredictionSettings()
         p = predict(model, m, settings, 0, observed=[ref[i].xy for i in pick])
-        heat = prior_heat(m, list(p.trajectories), 0.5, p.weights, p.n_observed, settings.clearance_power,
-                          clearance_cap=settings.clearance_cap)
+        heat = prediction_heat(m, p, settings)
         heat = np.where(m.blocked(), np.nan, heat)
         ax.imshow(heat, origin="lower", cmap="magma", interpolation="nearest")
         for t in test:

@@ -43,10 +43,10 @@ def main() -> None:
     import numpy as np
     import torch
 
-    from octnet_core.heatmap import heat_map, prior_heat
+    from octnet_core.heatmap import heat_map
     from octnet_core.maps import read_map_server_yaml
     from octnet_core.methods import load_model
-    from octnet_core.prediction import PredictionSettings, predict
+    from octnet_core.prediction import PredictionSettings, predict, prediction_heat
     from octnet_core.track_eval import Prior, baselines, score_prior
     from octnet_core.tracks import path_length, read_tracks
 
@@ -59,13 +59,12 @@ def main() -> None:
     for i, kw in enumerate(json.loads(args.settings)):
         t0 = time.perf_counter()
         given = {} if args.symmetry_average is None else {"symmetry_average": args.symmetry_average}
-        p = predict(model, m, PredictionSettings(**{**given, **kw}), args.seed)
+        settings = PredictionSettings(**{**given, **kw})
+        p = predict(model, m, settings, args.seed)
         ms = 1000 * (time.perf_counter() - t0)
         length = float(np.median([path_length(q) for q in p.paths])) if p.paths else 10.0
         for blur in args.blurs:
-            settings = PredictionSettings(**{**given, **kw})
-            heat = prior_heat(m, list(p.trajectories), blur, p.weights, p.n_observed, settings.clearance_power,
-                              clearance_cap=settings.clearance_cap)
+            heat = prediction_heat(m, p, settings, blur)
             r = score_prior(m, Prior("model", p.paths, heat), held, length)
             print(f"{args.scene} seed {args.seed} {json.dumps(kw)} blur {blur:g}: {len(p.trajectories)} samples, "
                   f"{p.n_routes} routes, segments {length:.1f} m, AUC tracked {r['auc_tracked']:.3f}, "
