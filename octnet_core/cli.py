@@ -337,6 +337,10 @@ def _search_flag(parser, tiled: bool = False) -> None:
                         help="on a map tiled as the node tiles it: also tile it at X times the model cell size "
                              "and pool those windows' samples (0 or 1: one scale; default: the node's "
                              "coarse_scale, 2)")
+    parser.add_argument("--min-obstacle-area", type=_nonneg_float, metavar="A",
+                        help="on a map tiled as the node tiles it: read occupied specks (8-connected groups of "
+                             "occupied cells) smaller than A m^2 as free, a SLAM map's noise (default: the node's "
+                             "min_obstacle_area, 0: every occupied cell is an obstacle)")
 
 
 def _consensus_flags(parser) -> None:
@@ -432,6 +436,7 @@ def _tiled_settings(args) -> dict:
         flag = getattr(args, name)
         out[name] = getattr(node, name) if flag is None else flag == "on"
     out["coarse_scale"] = node.coarse_scale if args.coarse_scale is None else args.coarse_scale
+    out["min_obstacle_area"] = node.min_obstacle_area if args.min_obstacle_area is None else args.min_obstacle_area
     for name in ("consensus_power", "consensus_blur", "clearance_power", "clearance_cap"):  # evaluate-tracks' flags
         flag = getattr(args, name, None)
         out[name] = getattr(node, name) if flag is None else flag
@@ -479,7 +484,7 @@ def _tiled(model, m, key: str, args):
             {"windows": p.n_windows, "cell_size": p.cell_size, "per_window": args.per_window,
              "window_samples": len(p.trajectories), "routes": p.n_routes, "windows_read_both": p.n_read_both,
              "samples_cut_at_unknown": p.n_cut, "coarse_windows": p.n_coarse_windows,
-             "coarse_cell_size": p.coarse_cell_size},
+             "coarse_cell_size": p.coarse_cell_size, "specks_read_as_free": p.n_specks},
             None if len(p.trajectories) else no_paths_hint(p, settings))
 
 
@@ -578,6 +583,8 @@ def cmd_evaluate_tracks(args) -> int:
                 f"ways, {p.n_cut} samples cut at unknown space")
         if observed:
             note += f", {len(observed)} observed tracks ({p.n_observed} runs through windows)"
+        if p.n_specks:
+            note += f", {p.n_specks} occupied specks read as free"
         if not len(samples):
             print(f"octnet: warning: {Path(args.map).name}: {no_paths_hint(p, settings)}", file=sys.stderr)
     except NoFreeSpaceError as e:

@@ -120,6 +120,30 @@ def blocked_at(blocked: np.ndarray, g: np.ndarray) -> np.ndarray:
     return out
 
 
+def without_specks(m: OccupancyMap, min_area: float, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD
+                   ) -> tuple[OccupancyMap, int]:
+    """Read occupied specks smaller than ``min_area`` m^2 as free -> (the map, how many specks).
+
+    A speck is an 8-connected group of occupied cells (value >= ``occupied_threshold``); one of
+    fewer than ``min_area / resolution^2`` cells becomes free (0), as a SLAM map's noise would be
+    cleaned by hand for nav2. Unknown cells stay unknown. ``min_area`` 0: ``m`` itself, 0 specks.
+    """
+    if not min_area > 0:
+        return m, 0
+    from scipy import ndimage
+
+    occupied = m.occupied(occupied_threshold)
+    labels, n = ndimage.label(occupied, np.ones((3, 3), bool))
+    cells = np.bincount(labels.ravel(), minlength=n + 1)  # cells per group; [0]: the unoccupied cells
+    small = cells * m.resolution ** 2 < min_area
+    small[0] = False
+    if not small.any():
+        return m, 0
+    data = m.data.copy()
+    data[small[labels]] = 0
+    return OccupancyMap(data, m.resolution, m.origin, m.name), int(small.sum())
+
+
 def same_building(old: OccupancyMap, new: OccupancyMap, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD,
                   agreement: float = 0.9, max_checked: int = 200_000) -> bool:
     """Tell whether ``new`` is the building ``old`` is a map of, possibly grown or refined (a SLAM map).

@@ -23,7 +23,7 @@ from .consensus import consensus_weights
 from .errors import OctnetError
 from .heatmap import prior_heat
 from .interface import Draws, TrajectoryModel
-from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
+from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap, without_specks
 from .orientation import MIN_TURN, aligned, wall_angle
 from .routes import join_routes, representative
 from .refine import DEFAULT_CLEARANCE, DEFAULT_REACH, DEFAULT_STEPS, refinement
@@ -101,6 +101,11 @@ class PredictionSettings:
     max_attempts: int = setting(2000, 1, 1_000_000, "candidates drawn per window at most")
     occupied_threshold: int = setting(DEFAULT_OCCUPIED_THRESHOLD, 1, 100, "a cell at or above this value is "
                                       "occupied (nav2: 65); -1 is never free")
+    min_obstacle_area: float = setting(0.0, 0.0, 1e6, "m^2: occupied specks (8-connected groups of occupied "
+                                       "cells) smaller than this are read as free for the whole prediction and "
+                                       "its heat map (a SLAM map's noise; at the default cell size and "
+                                       "body_radius each speck keeps paths out of about 0.75 m square); 0: every "
+                                       "occupied cell is an obstacle (a pillar may show as one cell)")
     temperature: float = setting(0.0, 0.0, 10.0, "sampling temperature; 0 uses the model's default")
     rescue_components: bool = setting(False, description="OCTNet: a mixture component whose pilot draws in a "
                                       "window are all invalid is drawn there hotter, up to the model's "
@@ -173,6 +178,7 @@ class Prediction:
     n_cut: int = 0  # samples cut where they ran on into unknown space or off the map (cut_at_unknown)
     coarse_cell_size: float = 0.0  # metres per model cell of the coarse tiling (coarse_scale; 0: none)
     n_coarse_windows: int = 0  # of the n_windows, those of the coarse tiling (their indices come last)
+    n_specks: int = 0  # occupied specks read as free (min_obstacle_area)
 
 
 @dataclass(frozen=True)
@@ -203,8 +209,16 @@ def prediction_heat(m: OccupancyMap, p: Prediction, s: PredictionSettings, blur:
     unshaped, the model's samples shaped by ``s``'s clearance settings; ``(h, w)`` on a grid of
     ``resolution`` metres over ``m`` (0: ``m``'s own cells), ``blur`` metres.
     """
-    return prior_heat(m, list(p.trajectories), blur, p.weights, p.n_observed, s.clearance_power, resolution,
-                      s.occupied_threshold, s.clearance_cap)
+    return prior_heat(predicted_map(m, s)[0], list(p.trajectories), blur, p.weights, p.n_observed,
+                      s.clearance_power, resolution, s.occupied_threshold, s.clearance_cap)
+
+
+def predicted_map(m: OccupancyMap, s: PredictionSettings) -> tuple[OccupancyMap, int]:
+    """Return the map a prediction with ``s`` reads for ``m``, and how many specks it read as free.
+
+    ``m`` with its occupied specks under ``min_obstacle_area`` free (:func:`~octnet_core.maps.without_specks`).
+    """
+    return without_specks(m, s.min_obstacle_area, s.occupied_threshold)
 
 
 def no_paths_hint(p: Prediction, s: PredictionSettings) -> str:
@@ -252,6 +266,7 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     (:func:`~octnet_core.consensus.consensus_weights`); the samples and routes are the same.
     """
     t0 = time.perf_counter()
+    m, n_specks = predicted_map(m, s)
     if s.align_to_walls:
         turn = wall_angle(m, s.occupied_threshold)
         if abs(turn) >= MIN_TURN:  # the same map, on a grid along its walls (same map frame)
@@ -291,7 +306,7 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     return Prediction(world, which, sum(q.attempts for q in parts), sum(q.valid for q in parts), n_windows,
                       1000 * (time.perf_counter() - t0), cell, [routes[i] for i in keep], len(routes), weights,
                       sum(q.n_obs for q in parts), sum(q.n_read_both for q in parts), sum(q.n_cut for q in parts),
-                      coarse, n_windows - parts[0].n_windows)
+                      coarse, n_windows - parts[0].n_windows, n_specks)
 
 
 def _sample_tilings(model: TrajectoryModel, m: OccupancyMap, cell: float, coarse: float, s: PredictionSettings,

@@ -39,7 +39,8 @@ from octnet_core.errors import OctnetError
 from octnet_core.heatmap import density_grid, no_prior_grid
 from octnet_core.maps import same_building
 from octnet_core.methods import default_model_path, load_model
-from octnet_core.prediction import TILED_SYMMETRY_SEARCH, PredictionSettings, no_paths_hint, predict, setting
+from octnet_core.prediction import (TILED_SYMMETRY_SEARCH, PredictionSettings, no_paths_hint, predict,
+                                    predicted_map, setting)
 from octnet_core.windows import DEFAULT_CELL_SIZE
 
 from .cdr import encoding_matches, markers_cdr, path_cdr
@@ -369,7 +370,8 @@ class Predictor(Node):
             self.markers_pub.publish(markers_cdr(marker_parts(p.paths, frame, stamp, width)))
         else:
             self.markers_pub.publish(trajectories_to_markers(p.paths, frame, stamp, width))
-        data, res = density_grid(m, list(p.trajectories), self.get_parameter("heatmap_resolution").value,
+        data, res = density_grid(predicted_map(m, settings)[0], list(p.trajectories),
+                                 self.get_parameter("heatmap_resolution").value,
                                  self.get_parameter("heatmap_blur").value, p.weights, settings.occupied_threshold,
                                  n_observed=p.n_observed, clearance_power=settings.clearance_power,
                                  clearance_cap=settings.clearance_cap)
@@ -384,7 +386,8 @@ class Predictor(Node):
             f"{p.n_read_both} windows with unknown cells read both ways, seed {seed}, "
             f"{p.ms:.0f} ms "
             f"(received -> published {1000 * (time.perf_counter() - received):.0f} ms), "
-            f"{p.n_cut} samples cut at unknown space")
+            f"{p.n_cut} samples cut at unknown space"
+            + (f", {p.n_specks} occupied specks read as free" if p.n_specks else ""))
         return False
 
     def _publish_paths(self, trajs: list[np.ndarray], frame: str, stamp) -> None:

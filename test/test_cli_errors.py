@@ -70,6 +70,8 @@ def _cases(tmp_path):
         (gen + ["--out", out, "--refine-reach", "-2"], "expected a number >= 0, or -1, got -2"),
         (gen + ["--out", out, "--refine-steps", "101"], "expected an integer in [0, 100]"),
         (gen + ["--out", out, "--refine-clearance", "-1"], "expected a number >= 0, got -1"),
+        (gen + ["--out", out, "--min-obstacle-area", "-1"], "expected a number >= 0, got -1"),
+        (tracks + ["--min-obstacle-area", "2e6"], "min_obstacle_area must be in [0.0, 1000000.0]"),
         (["generate", "--map", _yaml(tmp_path, image=str(big)), "--out", out], "is too large for a map"),
         (["generate", "--map", binary, "--out", out], "binary file"),
         (["generate", "--map", binary_txt, "--out", out], "binary file"),

@@ -7,7 +7,7 @@ from PIL import Image
 from conftest import FIXTURES
 from octnet_core.datasets import SYMMETRIES, read_trajectories, transform_grid, transform_points
 from octnet_core.errors import DatasetError, MapFormatError
-from octnet_core.maps import (OccupancyMap, from_occupancy_grid, read_map, read_map_server_yaml,
+from octnet_core.maps import (OccupancyMap, from_occupancy_grid, read_map, read_map_server_yaml, without_specks,
                               write_map_server_yaml)
 
 
@@ -90,6 +90,24 @@ def test_occupancy_grid_arrays_and_unknown_is_never_free():
         from_occupancy_grid(np.zeros(6, np.int8), 3, 2, float("nan"))
     with pytest.raises(MapFormatError, match="origin"):
         from_occupancy_grid(np.zeros(6, np.int8), 3, 2, 0.5, origin=(0.0, math.inf, 0.0))
+
+
+def test_specks_under_the_area_are_read_as_free_and_nothing_else_changes():
+    data = np.zeros((12, 12), np.int8)
+    data[0, :] = 100  # a wall: 12 cells, 0.12 m^2 at 0.1 m
+    data[5, 5] = 100  # a speck of one cell (0.01 m^2)
+    data[8:10, 2:4] = 70  # a 2 x 2 block (0.04 m^2), occupied at the default threshold 65
+    data[3, 9], data[4, 10] = 100, 100  # two cells touching at a corner: one 8-connected speck (0.02 m^2)
+    data[10:, 8:] = -1  # unknown stays unknown
+    m = OccupancyMap(data, 0.1, (1.0, 2.0, 0.3), "specks")
+    out, n = without_specks(m, 0.03)  # the one-cell and the corner-touching pair; not the block, not the wall
+    assert n == 2 and out.origin == m.origin and out.resolution == m.resolution and out.name == m.name
+    expected = data.copy()
+    expected[5, 5] = expected[3, 9] = expected[4, 10] = 0
+    assert np.array_equal(out.data, expected)
+    assert without_specks(m, 0.05)[1] == 3 and (without_specks(m, 0.05)[0].data[8:10, 2:4] == 0).all()
+    assert without_specks(m, 0.05, occupied_threshold=80)[1] == 2  # the 70s are not occupied at 80
+    assert without_specks(m, 0.0) == (m, 0) and without_specks(m, 0.005) == (m, 0)  # off / nothing that small
 
 
 def test_world_grid_transforms_honour_origin_and_yaw():

@@ -36,6 +36,28 @@ def test_every_pose_lies_in_free_space_of_the_input_map(tiny_model, shape, res, 
         model_cell_size=0.5, trajectories_per_window=3, max_attempts=300), seed=1).trajectories)
 
 
+def test_specks_read_as_free_give_the_clean_maps_prediction_and_heat_map(tiny_model):
+    from octnet_core.prediction import prediction_heat
+
+    clean = _corridors(300, 450, 0.1, (3.0, -7.0, 0.0))
+    data = clean.data.copy()
+    rows, cols = np.nonzero(data[1:-1, 1:-1] == 0)
+    apart = np.array([(data[r:r + 3, c:c + 3] == 0).all() and r % 3 == c % 3 == 0 for r, c in zip(rows, cols)])
+    pick = np.random.default_rng(3).choice(np.flatnonzero(apart), 60, replace=False)  # none touches another
+    data[rows[pick] + 1, cols[pick] + 1] = 100  # 60 one-cell specks of SLAM noise in the corridors
+    noisy = OccupancyMap(data, clean.resolution, clean.origin, "noisy")
+    s = PredictionSettings(model_cell_size=0.5, trajectories_per_window=3, max_attempts=300)
+    cleaned = dataclasses.replace(s, min_obstacle_area=0.02)  # one cell is 0.01 m^2
+    a, b = predict(tiny_model, clean, s, seed=1), predict(tiny_model, noisy, cleaned, seed=1)
+    assert b.n_specks == 60
+    assert a.n_specks == 0 and len(a.trajectories) > 0
+    assert np.array_equal(a.trajectories, b.trajectories) and np.array_equal(a.window, b.window)
+    heat = prediction_heat(clean, a, s, resolution=0.5)
+    assert np.array_equal(heat, prediction_heat(noisy, b, cleaned, resolution=0.5))
+    as_walls = predict(tiny_model, noisy, s, seed=1)  # read as walls, the specks move the samples
+    assert as_walls.n_specks == 0 and not np.array_equal(as_walls.trajectories, a.trajectories)
+
+
 def test_maps_without_free_windows_raise_a_named_error(tiny_model):
     m = OccupancyMap(np.full((50, 50), 100, np.int8), 0.05)
     with pytest.raises(NoFreeSpaceError, match="free space"):

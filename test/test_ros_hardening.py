@@ -292,6 +292,31 @@ def test_a_map_with_no_prediction_replaces_the_last_heat_map_with_no_information
     assert "no prediction for the 24x30 map" in log, log[-2000:]
 
 
+def test_specks_under_min_obstacle_area_are_read_as_free_by_the_node(ros_env, listener):
+    node = listener.node
+    map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
+    heat: list[OccupancyGrid] = []
+    node.create_subscription(OccupancyGrid, "predicted_paths/heatmap", heat.append, MAP_QOS)
+    office = read_map_server_yaml(EXAMPLE)  # 0.5 m cells: a one-cell speck is 0.25 m^2
+    data = office.data.copy()
+    specks = [(5, 6), (11, 25), (20, 8), (20, 31), (34, 6)]
+    assert all((data[r - 1:r + 2, c - 1:c + 2] == 0).all() for r, c in specks)  # free all round: five specks
+    for r, c in specks:
+        data[r, c] = 100
+    pred = start_node("octnet_ros.predictor", ros_env, "min_obstacle_area:=0.3", "heatmap_resolution:=0.5",
+                      "coarse_scale:=0.0")
+    try:
+        listener.wait_for_predictor("/predicted_paths/heatmap")
+        map_pub.publish(map_to_grid(OccupancyMap(data, office.resolution, office.origin), "map",
+                                    node.get_clock().now().to_msg()))
+        assert listener.spin_until(lambda: heat, 30), "no heat map"
+    finally:
+        log = stop_node(pred)
+    assert "5 occupied specks read as free" in log, log[-2000:]
+    h = np.frombuffer(bytes(heat[-1].data), np.int8).reshape(40, 40)
+    assert all(h[r, c] > 0 for r, c in specks), [h[r, c] for r, c in specks]  # read as walls, they would be 0
+
+
 def test_the_heat_map_is_latched_in_the_maps_frame_and_origin(ros_env, listener):
     node = listener.node
     map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
