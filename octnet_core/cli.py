@@ -401,7 +401,8 @@ def cmd_generate(args) -> int:
         ms = 1000 * (time.perf_counter() - t)
         out["maps"][key] = {"trajectories": [np.round(t, 4).tolist() for t in r.trajectories],
                             "accept_rate": round(r.accept_rate, 4), "fallback": r.fallback, **extra}
-        summary.append((key, len(r.trajectories), r.fallback, r.attempts, r.accept_rate, ms))
+        summary.append((key, len(r.trajectories), r.fallback, r.attempts, r.accept_rate, ms,
+                        extra.get("specks_read_as_free", 0)))
         if r.fallback:
             print(f"octnet: warning: {key}: {r.fallback} of {len(r.trajectories)} trajectories are the "
                   f"least-overlap fallback (not valid): fewer were valid within {args.max_attempts or 20000} attempts",
@@ -416,10 +417,11 @@ def cmd_generate(args) -> int:
             trajs = [np.asarray(t) for t in out["maps"][key]["trajectories"]]
             plot_map(m, trajs, staged.path(plot_path), title=f"{key}: {len(trajs)} generated trajectories",
                      truth=truth)
-    for key, n, fb, att, rate, ms in summary[:20]:
+    for key, n, fb, att, rate, ms, specks in summary[:20]:
         kind = f"{n - fb} valid + {fb} fallback trajectories" if fb else f"{n} valid trajectories"
         print(f"{key}: {method}: {kind} of {args.points} points, {att} drawn "
-              f"(acceptance {100 * rate:.1f} %), {ms:.0f} ms")
+              f"(acceptance {100 * rate:.1f} %), {ms:.0f} ms"
+              + (f", {specks} occupied specks read as free" if specks else ""))
     if len(summary) > 20:
         print(f"... and {len(summary) - 20} more maps")
     print(f"wrote {args.out}" + (f" and {args.plot}" if args.plot else "") + f" (units: {units})")

@@ -177,6 +177,24 @@ def test_generate_on_a_map_with_no_valid_path_says_why_and_what_to_change(traine
     assert json.loads(out.read_text())["maps"]["slot.yaml"]["trajectories"] == []  # the JSON as before: no hint
 
 
+def test_generate_reads_specks_as_free_with_min_obstacle_area_and_says_how_many(trained, dataset, tmp_path, capsys):
+    data = read_map(dataset / "occtraj_synthetic10_map.txt").data.copy()
+    rows, cols = np.nonzero(data[1:-1, 1:-1] == 0)
+    apart = [(r + 1, c + 1) for r, c in zip(rows, cols) if (data[r:r + 3, c:c + 3] == 0).all() and r % 3 == c % 3 == 0]
+    for r, c in apart[:4]:  # four one-cell specks, none touching a wall or another
+        data[r, c] = 100
+    write_map_server_yaml(OccupancyMap(data, 0.25, name="specks"), tmp_path / "specks.yaml")
+    got = {}
+    for area in ("0", "0.1"):  # one cell is 0.0625 m^2
+        out = tmp_path / f"specks_{area}.json"
+        assert main(["generate", "--model", str(trained), "--map", str(tmp_path / "specks.yaml"),
+                     "--min-obstacle-area", area, "--out", str(out)]) == 0
+        got[area] = json.loads(out.read_text())["maps"]["specks.yaml"]
+    assert got["0"]["specks_read_as_free"] == 0 and got["0.1"]["specks_read_as_free"] == 4
+    assert got["0"]["trajectories"] != got["0.1"]["trajectories"]  # the flag reaches the prediction
+    assert "4 occupied specks read as free" in capsys.readouterr().out
+
+
 def _generate_on_and_off(trained, tmp_path, m: OccupancyMap, flag: str, *extra: str) -> dict:
     """Run ``octnet generate --map`` on ``m`` with ``flag`` on and off -> {"on"|"off": the map's JSON, as arrays}."""
     write_map_server_yaml(m, tmp_path / f"{m.name}.yaml")
