@@ -17,8 +17,8 @@ predictor:
     min_free_fraction: 0.05       # windows with less free space are skipped (0..1)
     occupied_threshold: 65        # OccupancyGrid value at or above which a cell is occupied (nav2's); -1 is never free
     min_obstacle_area: 0.0        # m^2: occupied specks (8-connected groups of occupied cells) smaller than this read as
-                                  # free, for the prediction and its heat map (a SLAM map's noise); 0 = every occupied
-                                  # cell is an obstacle (a pillar may show as one cell: so off by default)
+                                  # free, for the prediction, its heat map and the completions (a SLAM map's noise);
+                                  # 0 = every occupied cell is an obstacle (a pillar may show as one cell: off by default)
     trajectories_per_window: 20   # trajectories sampled in each window
     samples_by_free_area: false   # true: per window in proportion to its share of the free area (20 on average)
     body_radius: 0.25             # metres every path keeps from blocked and unknown cells (half a shoulder width); 0 = may touch

@@ -646,7 +646,7 @@ def _completion_settings(args):
 
 def cmd_complete(args) -> int:
     from .completion import MapFrame, Observation, complete
-    from .maps import read_map_server_yaml
+    from .maps import read_map_server_yaml, without_specks
     from .tracks import read_tracks
 
     out_path = check_output(args.out, "--out")
@@ -658,7 +658,7 @@ def cmd_complete(args) -> int:
             raise OctnetError(f"{args.track}: no person '{args.person}'")
     model, method = _model_for(args.method, args.model, args.symmetry_search, args.symmetry_average, tiled=True)
     s = _completion_settings(args)
-    frame = MapFrame.build(m)
+    frame = MapFrame.build(without_specks(m, args.min_obstacle_area)[0])
     t0 = time.perf_counter()
     obs = [Observation(t.t, t.xy) for t in tracks]
     done = complete(model, frame, obs, s, args.seed)
@@ -685,7 +685,7 @@ def cmd_evaluate_completions(args) -> int:
     from .completion import CompletionSettings, History, MapFrame, complete, prior_completions
     from .completion_eval import (at_times, constant_velocity, fit_velocity_noise, min_ade_fde, noisy_velocity,
                                   track_cases)
-    from .maps import read_map_server_yaml
+    from .maps import read_map_server_yaml, without_specks
     from .tracks import read_tracks
 
     json_path = check_output(args.json, "--json") if args.json is not None else None
@@ -703,7 +703,7 @@ def cmd_evaluate_completions(args) -> int:
     s = _completion_settings(args)
     s = dataclasses.replace(s, heading_sd=heading_sd if args.heading_sd is None else s.heading_sd,
                             log_speed_sd=log_speed_sd if args.log_speed_sd is None else s.log_speed_sd)
-    frame = MapFrame.build(m)
+    frame = MapFrame.build(without_specks(m, args.min_obstacle_area)[0])
     k = s.conditioned_per_track
 
     def scored(done) -> np.ndarray:  # (N, K, F, 2); a case with fewer than K repeats its own (min unchanged)
@@ -1085,6 +1085,10 @@ def build_parser() -> argparse.ArgumentParser:
                                                                 "(imprecise maps; default 0: free space only)")
         c.add_argument("--walk-on", choices=("on", "off"), help="one completion walks straight on at the person's "
                        "heading and speed, turning only round obstacles (default on)")
+        c.add_argument("--min-obstacle-area", type=_nonneg_float, default=0.0, metavar="A",
+                       help="read occupied specks (8-connected groups of occupied cells) smaller than A m^2 as free, "
+                            "a SLAM map's noise (the node's min_obstacle_area; default 0: every occupied cell is an "
+                            "obstacle)")
         c.add_argument("--seed", type=int, default=0, help="random seed")
 
     cp = sub.add_parser("complete", formatter_class=fmt, help="complete observed tracks of people on a map",

@@ -102,10 +102,10 @@ class PredictionSettings:
     occupied_threshold: int = setting(DEFAULT_OCCUPIED_THRESHOLD, 1, 100, "a cell at or above this value is "
                                       "occupied (nav2: 65); -1 is never free")
     min_obstacle_area: float = setting(0.0, 0.0, 1e6, "m^2: occupied specks (8-connected groups of occupied "
-                                       "cells) smaller than this are read as free for the whole prediction and "
-                                       "its heat map (a SLAM map's noise; at the default cell size and "
-                                       "body_radius each speck keeps paths out of about 0.75 m square); 0: every "
-                                       "occupied cell is an obstacle (a pillar may show as one cell)")
+                                       "cells) smaller than this are read as free for the prediction, its heat "
+                                       "map and the completions (a SLAM map's noise; at the default cell size "
+                                       "and body_radius each speck keeps paths out of about 0.75 m square); 0: "
+                                       "every occupied cell is an obstacle (a pillar may show as one cell)")
     temperature: float = setting(0.0, 0.0, 10.0, "sampling temperature; 0 uses the model's default")
     rescue_components: bool = setting(False, description="OCTNet: a mixture component whose pilot draws in a "
                                       "window are all invalid is drawn there hotter, up to the model's "

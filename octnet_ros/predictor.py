@@ -279,7 +279,8 @@ class Predictor(Node):
         """Predict again when a parameter that shapes the prediction was changed."""
         if any(p.name in _REPREDICT for p in params):
             self._repredict(supersede=True)
-        if any(p.name in ("model_cell_size", "align_to_walls", "occupied_threshold", "max_cells") for p in params):
+        if any(p.name in ("model_cell_size", "align_to_walls", "occupied_threshold", "max_cells", "min_obstacle_area")
+               for p in params):
             with self._obs_cond:  # the completions' map frame is built again with them
                 self._frame = None
                 self._obs_cond.notify()
@@ -428,7 +429,7 @@ class Predictor(Node):
         """Prepare the latest map for completions (its grid along the walls at the model's cell size)."""
         ps = self._settings()
         try:
-            m = grid_to_map(map_msg, self.get_parameter("max_cells").value)
+            m = predicted_map(grid_to_map(map_msg, self.get_parameter("max_cells").value), ps)[0]
             frame = MapFrame.build(m, ps.model_cell_size or DEFAULT_CELL_SIZE, ps.align_to_walls,
                                    ps.occupied_threshold)
             frame.clearance  # computed here, once per map, before a track waits for it

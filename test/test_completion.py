@@ -297,6 +297,24 @@ def _scene(tmp_path):
     return tmp_path / "hall.yaml", tmp_path / "tracks.csv"
 
 
+def test_complete_reads_specks_as_free_with_min_obstacle_area(tmp_path):
+    yaml, csv = _scene(tmp_path)
+    noisy = _hall()
+    data = noisy.data.copy()
+    for r, c in ((70, 185), (70, 190), (68, 195), (72, 195)):  # one-cell specks ahead of person 3 (y = 7 m)
+        data[r, c] = 100
+    write_map_server_yaml(OccupancyMap(data, noisy.resolution), tmp_path / "noisy.yaml")
+    got = {}
+    for name, map_yaml, area in (("clean", yaml, "0"), ("walls", tmp_path / "noisy.yaml", "0"),
+                                 ("free", tmp_path / "noisy.yaml", "0.02")):  # one cell is 0.01 m^2
+        out = tmp_path / f"{name}.json"
+        assert main(["complete", "--map", str(map_yaml), "--track", str(csv), "--person", "3", "--out", str(out),
+                     "--min-obstacle-area", area]) == 0
+        got[name] = np.array(json.loads(out.read_text())["people"]["3"]["paths"])
+    assert np.array_equal(got["clean"], got["free"])
+    assert not (got["walls"].shape == got["clean"].shape and np.array_equal(got["walls"], got["clean"]))
+
+
 def test_complete_and_evaluate_completions_commands(tmp_path, capsys):
     yaml, csv = _scene(tmp_path)
     out = tmp_path / "c.json"

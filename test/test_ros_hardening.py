@@ -18,8 +18,8 @@ from nav_msgs.msg import OccupancyGrid, Path  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from octnet_core.maps import OccupancyMap, read_map_server_yaml  # noqa: E402
-from octnet_ros.conversions import map_to_grid  # noqa: E402
-from octnet_ros.qos import MAP_QOS, MARKERS_QOS, PATHS_QOS  # noqa: E402
+from octnet_ros.conversions import map_to_grid, track_to_path  # noqa: E402
+from octnet_ros.qos import CONDITIONED_QOS, MAP_QOS, MARKERS_QOS, OBSERVED_QOS, PATHS_QOS  # noqa: E402
 from octnet_ros.testing import start_node, stop_node  # noqa: E402
 
 EXAMPLE = ROOT / "octnet_core/data/example_office.yaml"
@@ -303,6 +303,9 @@ def test_specks_under_min_obstacle_area_are_read_as_free_by_the_node(ros_env, li
     assert all((data[r - 1:r + 2, c - 1:c + 2] == 0).all() for r, c in specks)  # free all round: five specks
     for r, c in specks:
         data[r, c] = 100
+    got: list[Path] = []
+    node.create_subscription(Path, "predicted_paths/conditioned", got.append, CONDITIONED_QOS)
+    obs_pub = node.create_publisher(Path, "observed_tracks", OBSERVED_QOS)
     pred = start_node("octnet_ros.predictor", ros_env, "min_obstacle_area:=0.3", "heatmap_resolution:=0.5",
                       "coarse_scale:=0.0")
     try:
@@ -310,11 +313,23 @@ def test_specks_under_min_obstacle_area_are_read_as_free_by_the_node(ros_env, li
         map_pub.publish(map_to_grid(OccupancyMap(data, office.resolution, office.origin), "map",
                                     node.get_clock().now().to_msg()))
         assert listener.spin_until(lambda: heat, 30), "no heat map"
+        # a person walking the corridor's centre line (y 0.25 m) at 1 m/s towards the speck at cell (20, 8)
+        t = 100.0 + 0.4 * np.arange(8)
+        track = track_to_path(np.stack([-9.0 + (t - 100.0), np.full(8, 0.25)], axis=1), t, "map")
+        end = time.time() + 30
+        while not got and time.time() < end:  # until the completions' map frame is built
+            obs_pub.publish(track)
+            listener.spin_until(lambda: got, 2)
+        assert got, "no completions"
     finally:
         log = stop_node(pred)
     assert "5 occupied specks read as free" in log, log[-2000:]
     h = np.frombuffer(bytes(heat[-1].data), np.int8).reshape(40, 40)
     assert all(h[r, c] > 0 for r, c in specks), [h[r, c] for r, c in specks]  # read as walls, they would be 0
+    # the completions read it as free too: the one that walks on passes through its cell
+    cells = {tuple(np.floor(office.world_to_grid(np.array([q.pose.position.x, q.pose.position.y])))[::-1].astype(int))
+             for p in got for q in p.poses}
+    assert (20, 8) in cells
 
 
 def test_the_heat_map_is_latched_in_the_maps_frame_and_origin(ros_env, listener):
