@@ -32,7 +32,8 @@ def main() -> None:
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rates", type=float, nargs="+", default=[0.0005, 0.001])
-    ap.add_argument("--area", type=float, default=0.01, help="min_obstacle_area, m^2 (0.01: 4 cells at 0.05 m)")
+    ap.add_argument("--area", type=float, default=0.01,
+                    help="min_obstacle_area, m^2 (0.01: groups of up to 3 cells at 0.05 m)")
     args = ap.parse_args()
     model = load_model(default_model_path())
     office = read_map_server_yaml(ROOT / "octnet_core/data/example_office.yaml")
