@@ -3,15 +3,17 @@
 Each scene's map is turned by each angle (re-gridded with octnet_core.orientation.aligned, then
 given origin yaw 0, as if the building had been mapped at that angle; its tracks turned with it)
 and predicted on with the node's defaults, with ``align_to_walls`` on and off: windows, valid
-samples, acceptance, published paths, and the heat map's AUC inside the tracked area against
-the scene's test half (octnet_core.track_eval).
+samples, acceptance, published paths, and, against the scene's test half (octnet_core.track_eval,
+as ``octnet evaluate-tracks`` scores it: the node's heat map, segments as long as the paths'
+median), the heat map's AUC inside the tracked area and path recall, beside mid-corridor
+clearance's AUC on the same turned map; with ``--seeds N``, means over seeds 0..N-1.
 
 With ``--occtraj DIR --ids FILE``, the same on Occ-Traj120 maps (walls everywhere) instead: each
 map drawn at 0.05 m per cell (5 x 5 cells per map cell: a 10 x 10 m building at the node's
 0.25 m model cells), turned, predicted on, and scored by MTD and coverage (Hausdorff, metres)
 against its own true trajectories turned with it.
 
-    python bench/bench_rotation.py [--model MODEL] [--angles 0,20,40] [--scenes DIR ...]
+    python bench/bench_rotation.py [--model MODEL] [--angles 0,20,40] [--seeds 1] [--scenes DIR ...]
     python bench/bench_rotation.py --occtraj ../shared/datasets/occtraj120 --ids config/splits/occtraj120_val.txt
 """
 from __future__ import annotations
@@ -32,6 +34,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", help="model path (default: the shipped default model)")
     ap.add_argument("--angles", default="0,20,40")
+    ap.add_argument("--seeds", type=int, default=1, help="scenes: seeds 0..N-1, means (default 1)")
     ap.add_argument("--scenes", nargs="*", default=[str(REAL / s) for s in ("eth", "hotel", "zara01", "zara02")])
     ap.add_argument("--occtraj", help="Occ-Traj120 folder: measure on its maps instead of the scenes")
     ap.add_argument("--ids", help="with --occtraj: file of map ids")
@@ -40,19 +43,19 @@ def main() -> None:
         return occtraj(args)
     import torch
 
-    from octnet_core.heatmap import heat_map
     from octnet_core.maps import OccupancyMap, read_map
     from octnet_core.methods import default_model_path, load_model
     from octnet_core.orientation import aligned
-    from octnet_core.prediction import PredictionSettings, predict
-    from octnet_core.track_eval import Prior, score_prior
-    from octnet_core.tracks import read_tracks
+    from octnet_core.prediction import PredictionSettings, predict, prediction_heat
+    from octnet_core.track_eval import Prior, clearance, score_prior
+    from octnet_core.tracks import path_length, read_tracks
 
     torch.set_num_threads(1)
     model = load_model(args.model or default_model_path())
-    print(f"model {args.model or default_model_path()}\n")
-    print("| scene | turned | align_to_walls | windows | samples | acceptance | paths | AUC tracked |")
-    print("|---|---|---|---|---|---|---|---|")
+    print(f"model {args.model or default_model_path()}, seeds 0-{args.seeds - 1}\n")
+    print("| scene | turned | align_to_walls | windows | samples | acceptance | paths | AUC tracked | recall (m) | "
+          "clearance's AUC |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for folder in args.scenes:
         m0 = read_map(Path(folder) / "map.yaml")
         held0 = [t.xy for t in read_tracks(Path(folder) / "tracks.csv", "test")]
@@ -60,13 +63,20 @@ def main() -> None:
             turned = aligned(m0, math.radians(deg))
             flat = OccupancyMap(turned.data, turned.resolution, (0.0, 0.0, 0.0), turned.name)
             held = [flat.grid_to_world(turned.world_to_grid(t)) for t in held0]  # the tracks, turned with the map
+            base = score_prior(flat, Prior("clearance", [], clearance(flat)), held, 10.0)["auc_tracked"]
             for align in (True, False):
-                p = predict(model, flat, PredictionSettings(align_to_walls=align), seed=0)
-                heat = heat_map(flat, list(p.trajectories), 0.5)
-                r = score_prior(flat, Prior("model", p.paths, heat), held, 10.0)
-                rate = p.valid / p.attempts if p.attempts else 0.0
-                print(f"| {Path(folder).name} | {deg:g} deg | {align} | {p.n_windows} | {len(p.trajectories)} | "
-                      f"{100 * rate:.1f} % | {len(p.paths)} | {r['auc_tracked']:.3f} |", flush=True)
+                s = PredictionSettings(align_to_walls=align)
+                rows = []
+                for seed in range(args.seeds):
+                    p = predict(model, flat, s, seed=seed)
+                    length = float(np.median([path_length(q) for q in p.paths])) if p.paths else 10.0
+                    r = score_prior(flat, Prior("model", p.paths, prediction_heat(flat, p, s, 0.5)), held, length,
+                                    seed=seed)
+                    rows.append((p.n_windows, len(p.trajectories), p.valid / p.attempts if p.attempts else 0.0,
+                                 len(p.paths), r["auc_tracked"], r["recall_m"]))
+                w, k, rate, n, a, rec = np.mean(rows, axis=0)
+                print(f"| {Path(folder).name} | {deg:g} deg | {align} | {w:.0f} | {k:.0f} | {100 * rate:.1f} % | "
+                      f"{n:.0f} | {a:.3f} | {rec:.2f} | {base:.3f} |", flush=True)
 
 
 def occtraj(args) -> None:

@@ -1,0 +1,71 @@
+"""How much a real scene's score depends on where its map's grid happens to fall (RESULTS: "the grid's phase").
+
+Each scene's map is given 0..9 rows and columns of unknown cells (0.05 m each) below and to the
+left, its origin moved with them: the same ground, the same tracks, and every phase of the
+0.25 m and 0.5 m grids the two tilings resample it to. Each is predicted with the node's
+defaults at seeds 0..``--seeds``-1 and scored as ``octnet evaluate-tracks`` scores it (the
+node's heat map, segments as long as the paths' median) against the ``--split`` half: AUC inside
+the tracked area and path recall, per phase (mean of the seeds) and over all of them, beside
+mid-corridor clearance's AUC (computed on every padded map: it does not move).
+
+    python scripts/grid_phase.py [--scenes eth hotel zara01 zara02] [--split test] [--seeds 3] [--pads 10]
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+SCENES = ROOT.parent / "shared" / "datasets" / "realtracks-dev"
+
+
+def main() -> None:
+    import torch
+
+    from octnet_core.maps import OccupancyMap, read_map_server_yaml
+    from octnet_core.methods import default_model_path, load_model
+    from octnet_core.prediction import PredictionSettings, predict, prediction_heat
+    from octnet_core.track_eval import Prior, clearance, score_prior
+    from octnet_core.tracks import path_length, read_tracks
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenes", nargs="+", default=["eth", "hotel", "zara01", "zara02"])
+    ap.add_argument("--split", default="test", choices=("test", "reference"))
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--pads", type=int, default=10, help="pads 0..N-1 cells (default 10: every phase of both grids)")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    model = load_model(default_model_path())
+    s = PredictionSettings()
+    for scene in args.scenes:
+        m0 = read_map_server_yaml(SCENES / scene / "map.yaml")
+        held = [t.xy for t in read_tracks(SCENES / scene / "tracks.csv", args.split)]
+        print(f"\n{scene}, {args.split} half:\n\n| pad (cells) | AUC tracked, seeds | mean | recall (m) | "
+              "clearance's AUC |\n|---|---|---|---|---|")
+        per = []
+        for pad in range(args.pads):
+            r = m0.resolution
+            m = OccupancyMap(np.pad(m0.data, ((pad, 0), (pad, 0)), constant_values=-1), r,
+                             (m0.origin[0] - pad * r, m0.origin[1] - pad * r, m0.origin[2]), m0.name)
+            base = score_prior(m, Prior("clearance", [], clearance(m)), held, 10.0)["auc_tracked"]
+            rows = []
+            for seed in range(args.seeds):
+                p = predict(model, m, s, seed)
+                length = float(np.median([path_length(q) for q in p.paths])) if p.paths else 10.0
+                got = score_prior(m, Prior("model", p.paths, prediction_heat(m, p, s, 0.5)), held, length, seed=seed)
+                rows.append((got["auc_tracked"], got["recall_m"]))
+            a, rec = np.array(rows).T
+            per.append((a.mean(), rec.mean(), base))
+            print(f"| {pad} | {' / '.join(f'{v:.3f}' for v in a)} | {a.mean():.3f} | {rec.mean():.2f} | {base:.3f} |",
+                  flush=True)
+        a, rec, base = np.array(per).T
+        print(f"{scene}: over the {args.pads} phases, AUC {a.mean():.3f} (phase means {a.min():.3f}-{a.max():.3f}, "
+              f"sd {a.std():.3f}), recall {rec.mean():.2f} m; clearance's AUC {base.min():.3f}-{base.max():.3f}")
+
+
+if __name__ == "__main__":
+    main()
