@@ -70,7 +70,7 @@ def main() -> None:
                 for seed in range(args.seeds):
                     p = predict(model, flat, s, seed=seed)
                     length = float(np.median([path_length(q) for q in p.paths])) if p.paths else 10.0
-                    r = score_prior(flat, Prior("model", p.paths, prediction_heat(flat, p, s, 0.5)), held, length,
+                    r = score_prior(flat, Prior("model", p.paths, prediction_heat(p, s, 0.5)), held, length,
                                     seed=seed)
                     rows.append((p.n_windows, len(p.trajectories), p.valid / p.attempts if p.attempts else 0.0,
                                  len(p.paths), r["auc_tracked"], r["recall_m"]))

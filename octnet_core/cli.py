@@ -578,7 +578,7 @@ def cmd_evaluate_tracks(args) -> int:
     try:
         p = predict(model, m, settings, args.seed, observed=observed)
         # as the node: the published paths (routes) and the heat map of every valid sample
-        paths, samples, heat = p.paths, list(p.trajectories), prediction_heat(m, p, settings, args.blur)
+        paths, samples, heat = p.paths, list(p.trajectories), prediction_heat(p, settings, args.blur)
         coarse = f" and {p.n_coarse_windows} of {p.coarse_cell_size:g} m" if p.n_coarse_windows else ""
         note = (f"{p.n_windows - p.n_coarse_windows} windows of {p.cell_size:g} m cells{coarse}, "
                 f"{len(samples)} samples, {p.n_routes} routes, {p.n_read_both} windows with unknown cells read both "

@@ -89,9 +89,9 @@ def prior_heat(m: OccupancyMap, polylines: list[np.ndarray], blur: float = 0.5, 
     observed people, with their heat-map ``weights`` (None: all 1). The model's samples' blurred
     visits are multiplied by :func:`clearance_grid` (at least half a cell), capped at
     ``clearance_cap`` metres (0: no cap), to ``clearance_power`` (people keep clear of walls: a
-    product of the model's density and
-    that of a geometric expert; the cap keeps a free exterior's tens of metres from drawing the
-    heat out of the building) and rescaled to their total before; the observed runs' blurred
+    product of the model's density and that of a geometric expert; the cap keeps a free
+    exterior's tens of metres from drawing the heat out of the building) and rescaled to their
+    total before; the observed runs' blurred
     visits are added as they are, so what people were seen doing is not reshaped and keeps its
     share of the mass. ``clearance_power`` 0: the plain sum, :func:`heat_map`'s.
     """

@@ -21,7 +21,7 @@ from scipy import ndimage
 
 from .consensus import consensus_weights
 from .errors import OctnetError
-from .heatmap import prior_heat
+from .heatmap import density_grid, prior_heat
 from .interface import Draws, TrajectoryModel
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap, without_specks
 from .orientation import MIN_TURN, aligned, wall_angle
@@ -179,6 +179,7 @@ class Prediction:
     coarse_cell_size: float = 0.0  # metres per model cell of the coarse tiling (coarse_scale; 0: none)
     n_coarse_windows: int = 0  # of the n_windows, those of the coarse tiling (their indices come last)
     n_specks: int = 0  # occupied specks read as free (min_obstacle_area)
+    map: OccupancyMap | None = None  # the map predicted on: the input, its specks read as free (predicted_map)
 
 
 @dataclass(frozen=True)
@@ -201,16 +202,26 @@ class _Scale:
     n_cut: int
 
 
-def prediction_heat(m: OccupancyMap, p: Prediction, s: PredictionSettings, blur: float = 0.5,
-                    resolution: float = 0.0) -> np.ndarray:
-    """Return the heat map of prediction ``p`` (made with ``s``) on ``m``: what the node publishes, unencoded.
+def prediction_heat(p: Prediction, s: PredictionSettings, blur: float = 0.5, resolution: float = 0.0) -> np.ndarray:
+    """Return the heat map of prediction ``p`` (made with ``s``): what the node publishes, unencoded.
 
     :func:`~octnet_core.heatmap.prior_heat` of every sample with its weight, the observed runs
     unshaped, the model's samples shaped by ``s``'s clearance settings; ``(h, w)`` on a grid of
-    ``resolution`` metres over ``m`` (0: ``m``'s own cells), ``blur`` metres.
+    ``resolution`` metres over the map predicted on (``p.map``; 0: its own cells), ``blur`` metres.
     """
-    return prior_heat(predicted_map(m, s)[0], list(p.trajectories), blur, p.weights, p.n_observed,
-                      s.clearance_power, resolution, s.occupied_threshold, s.clearance_cap)
+    return prior_heat(p.map, list(p.trajectories), blur=blur, resolution=resolution, **_heat_settings(p, s))
+
+
+def prediction_grid(p: Prediction, s: PredictionSettings, resolution: float = 0.0,
+                    blur: float = 0.5) -> tuple[np.ndarray, float]:
+    """Return :func:`prediction_heat` as the node publishes it: ``density_grid``'s values and resolution."""
+    return density_grid(p.map, list(p.trajectories), resolution=resolution, blur=blur, **_heat_settings(p, s))
+
+
+def _heat_settings(p: Prediction, s: PredictionSettings) -> dict:
+    """Return the heat map's arguments that ``p`` and its settings ``s`` fix (prior_heat's and density_grid's)."""
+    return dict(weights=p.weights, n_observed=p.n_observed, clearance_power=s.clearance_power,
+                clearance_cap=s.clearance_cap, occupied_threshold=s.occupied_threshold)
 
 
 def predicted_map(m: OccupancyMap, s: PredictionSettings) -> tuple[OccupancyMap, int]:
@@ -267,6 +278,7 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     """
     t0 = time.perf_counter()
     m, n_specks = predicted_map(m, s)
+    read = m  # before any turn: the map the samples' metres and the heat map refer to
     if s.align_to_walls:
         turn = wall_angle(m, s.occupied_threshold)
         if abs(turn) >= MIN_TURN:  # the same map, on a grid along its walls (same map frame)
@@ -306,7 +318,7 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     return Prediction(world, which, sum(q.attempts for q in parts), sum(q.valid for q in parts), n_windows,
                       1000 * (time.perf_counter() - t0), cell, [routes[i] for i in keep], len(routes), weights,
                       sum(q.n_obs for q in parts), sum(q.n_read_both for q in parts), sum(q.n_cut for q in parts),
-                      coarse, n_windows - parts[0].n_windows, n_specks)
+                      coarse, n_windows - parts[0].n_windows, n_specks, read)
 
 
 def _sample_tilings(model: TrajectoryModel, m: OccupancyMap, cell: float, coarse: float, s: PredictionSettings,

@@ -36,11 +36,11 @@ from visualization_msgs.msg import MarkerArray
 
 from octnet_core.completion import CompletionSettings, History, MapFrame, complete, warm_up
 from octnet_core.errors import OctnetError
-from octnet_core.heatmap import density_grid, no_prior_grid
+from octnet_core.heatmap import no_prior_grid
 from octnet_core.maps import same_building
 from octnet_core.methods import default_model_path, load_model
 from octnet_core.prediction import (TILED_SYMMETRY_SEARCH, PredictionSettings, no_paths_hint, predict,
-                                    predicted_map, setting)
+                                    predicted_map, prediction_grid, setting)
 from octnet_core.windows import DEFAULT_CELL_SIZE
 
 from .cdr import encoding_matches, markers_cdr, path_cdr
@@ -371,11 +371,8 @@ class Predictor(Node):
             self.markers_pub.publish(markers_cdr(marker_parts(p.paths, frame, stamp, width)))
         else:
             self.markers_pub.publish(trajectories_to_markers(p.paths, frame, stamp, width))
-        data, res = density_grid(predicted_map(m, settings)[0], list(p.trajectories),
-                                 self.get_parameter("heatmap_resolution").value,
-                                 self.get_parameter("heatmap_blur").value, p.weights, settings.occupied_threshold,
-                                 n_observed=p.n_observed, clearance_power=settings.clearance_power,
-                                 clearance_cap=settings.clearance_cap)
+        data, res = prediction_grid(p, settings, self.get_parameter("heatmap_resolution").value,
+                                    self.get_parameter("heatmap_blur").value)
         self.heatmap_pub.publish(density_to_grid(data, res, m.origin, frame, stamp))
         self._last_digest = digest
         self.get_logger().info(

@@ -56,7 +56,7 @@ def main() -> None:
             for seed in range(args.seeds):
                 p = predict(model, m, s, seed)
                 length = float(np.median([path_length(q) for q in p.paths])) if p.paths else 10.0
-                got = score_prior(m, Prior("model", p.paths, prediction_heat(m, p, s, 0.5)), held, length, seed=seed)
+                got = score_prior(m, Prior("model", p.paths, prediction_heat(p, s, 0.5)), held, length, seed=seed)
                 rows.append((got["auc_tracked"], got["recall_m"]))
             a, rec = np.array(rows).T
             per.append((a.mean(), rec.mean(), base))

@@ -60,7 +60,7 @@ def main() -> None:
         s = dataclasses.replace(PredictionSettings(), consensus_power=power)
         rows = []
         for seed in range(args.seeds):
-            h = prediction_heat(m, predict(model, m, s, seed), s, 0.5)  # (H, W) on the map's cells
+            h = prediction_heat(predict(model, m, s, seed), s, 0.5)  # (H, W) on the map's cells
             total = h[inside].sum()
             rows.append((h[near].sum() / total, h[top].sum() / total, h[inside].max() / h[inside].mean()))
         r = np.mean(rows, axis=0)

@@ -86,7 +86,7 @@ def heat_figure(scene: Path, model_path: str, png: Path) -> None:
         pick = np.sort(order[:int(round(float(f) * len(ref)))])
         settings = PredictionSettings()
         p = predict(model, m, settings, 0, observed=[ref[i].xy for i in pick])
-        heat = prediction_heat(m, p, settings)
+        heat = prediction_heat(p, settings)
         heat = np.where(m.blocked(), np.nan, heat)
         ax.imshow(heat, origin="lower", cmap="magma", interpolation="nearest")
         for t in test:

@@ -64,7 +64,7 @@ def main() -> None:
         ms = 1000 * (time.perf_counter() - t0)
         length = float(np.median([path_length(q) for q in p.paths])) if p.paths else 10.0
         for blur in args.blurs:
-            heat = prediction_heat(m, p, settings, blur)
+            heat = prediction_heat(p, settings, blur)
             r = score_prior(m, Prior("model", p.paths, heat), held, length)
             print(f"{args.scene} seed {args.seed} {json.dumps(kw)} blur {blur:g}: {len(p.trajectories)} samples, "
                   f"{p.n_routes} routes, segments {length:.1f} m, AUC tracked {r['auc_tracked']:.3f}, "

@@ -43,7 +43,7 @@ def main() -> None:
         m = OccupancyMap(data, 0.05, (-10.0, -10.0, 0.0), "office")
         s = PredictionSettings(min_obstacle_area=area)
         p = predict(model, m, s, seed)
-        return prediction_heat(m, p, s, 0.5, 0.25).ravel(), p
+        return prediction_heat(p, s, 0.5, 0.25).ravel(), p
 
     def rho(a: np.ndarray, b: np.ndarray) -> float:
         return float(spearmanr(a, b).statistic)

@@ -52,8 +52,8 @@ def test_specks_read_as_free_give_the_clean_maps_prediction_and_heat_map(tiny_mo
     assert b.n_specks == 60
     assert a.n_specks == 0 and len(a.trajectories) > 0
     assert np.array_equal(a.trajectories, b.trajectories) and np.array_equal(a.window, b.window)
-    heat = prediction_heat(clean, a, s, resolution=0.5)
-    assert np.array_equal(heat, prediction_heat(noisy, b, cleaned, resolution=0.5))
+    heat = prediction_heat(a, s, resolution=0.5)
+    assert np.array_equal(heat, prediction_heat(b, cleaned, resolution=0.5))
     as_walls = predict(tiny_model, noisy, s, seed=1)  # read as walls, the specks move the samples
     assert as_walls.n_specks == 0 and not np.array_equal(as_walls.trajectories, a.trajectories)
 
