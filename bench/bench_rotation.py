@@ -47,8 +47,8 @@ def main() -> None:
     from octnet_core.methods import default_model_path, load_model
     from octnet_core.orientation import aligned
     from octnet_core.prediction import PredictionSettings, predict, prediction_heat
-    from octnet_core.track_eval import Prior, clearance, score_prior
-    from octnet_core.tracks import path_length, read_tracks
+    from octnet_core.track_eval import Prior, clearance, score_prior, segment_length
+    from octnet_core.tracks import read_tracks
 
     torch.set_num_threads(1)
     model = load_model(args.model or default_model_path())
@@ -69,7 +69,7 @@ def main() -> None:
                 rows = []
                 for seed in range(args.seeds):
                     p = predict(model, flat, s, seed=seed)
-                    length = float(np.median([path_length(q) for q in p.paths])) if p.paths else 10.0
+                    length = segment_length(p.paths)
                     r = score_prior(flat, Prior("model", p.paths, prediction_heat(p, s, 0.5)), held, length,
                                     seed=seed)
                     rows.append((p.n_windows, len(p.trajectories), p.valid / p.attempts if p.attempts else 0.0,

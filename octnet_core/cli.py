@@ -564,8 +564,8 @@ def cmd_evaluate(args) -> int:
 def cmd_evaluate_tracks(args) -> int:
     from .maps import read_map_server_yaml
     from .prediction import NoFreeSpaceError, PredictionSettings, no_paths_hint, predict, prediction_heat
-    from .track_eval import Prior, baselines, score_prior
-    from .tracks import path_length, read_tracks
+    from .track_eval import Prior, baselines, score_prior, segment_length
+    from .tracks import read_tracks
 
     json_path = check_output(args.json, "--json") if args.json is not None else None
     m = read_map_server_yaml(args.map)
@@ -591,7 +591,7 @@ def cmd_evaluate_tracks(args) -> int:
             print(f"octnet: warning: {Path(args.map).name}: {no_paths_hint(p, settings)}", file=sys.stderr)
     except NoFreeSpaceError as e:
         paths, samples, heat, note = [], [], np.zeros(m.shape), f"no prediction: {e}"
-    length = float(np.median([path_length(q) for q in paths])) if paths else 10.0
+    length = segment_length(paths)
     priors = [Prior(f"{method} (the node's defaults)", paths, heat)]
     priors += baselines(m, paths, reference, args.seed)
     rows = {pr.name: score_prior(m, pr, [t.xy for t in held], length, args.blur, args.seed) for pr in priors}

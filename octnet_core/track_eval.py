@@ -191,6 +191,11 @@ def hull_mask(m: OccupancyMap, points: np.ndarray) -> np.ndarray:
     return PolyPath(points[hull.vertices]).contains_points(centres).reshape(h, w)
 
 
+def segment_length(paths: list[np.ndarray], default: float = 10.0) -> float:
+    """Return the metres ``evaluate-tracks`` cuts tracks into: the median length of ``paths`` (none: ``default``)."""
+    return float(np.median([path_length(q) for q in paths])) if len(paths) else default
+
+
 def score_prior(m: OccupancyMap, prior: Prior, held_out: list[np.ndarray], segment_length: float,
                 blur: float = 0.5, seed: int = 0,
                 occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> dict[str, float]:

@@ -29,8 +29,8 @@ def main() -> None:
     from octnet_core.maps import OccupancyMap, read_map_server_yaml
     from octnet_core.methods import default_model_path, load_model
     from octnet_core.prediction import PredictionSettings, predict, prediction_heat
-    from octnet_core.track_eval import Prior, clearance, score_prior
-    from octnet_core.tracks import path_length, read_tracks
+    from octnet_core.track_eval import Prior, clearance, score_prior, segment_length
+    from octnet_core.tracks import read_tracks
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", nargs="+", default=["eth", "hotel", "zara01", "zara02"])
@@ -55,7 +55,7 @@ def main() -> None:
             rows = []
             for seed in range(args.seeds):
                 p = predict(model, m, s, seed)
-                length = float(np.median([path_length(q) for q in p.paths])) if p.paths else 10.0
+                length = segment_length(p.paths)
                 got = score_prior(m, Prior("model", p.paths, prediction_heat(p, s, 0.5)), held, length, seed=seed)
                 rows.append((got["auc_tracked"], got["recall_m"]))
             a, rec = np.array(rows).T

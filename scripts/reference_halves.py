@@ -40,15 +40,14 @@ def main() -> None:
     ap.add_argument("--blurs", type=float, nargs="+", default=[0.5],
                     help="heat-map blurs (metres) to score the model's and the path baselines' AUC at")
     args = ap.parse_args()
-    import numpy as np
     import torch
 
     from octnet_core.heatmap import heat_map
     from octnet_core.maps import read_map_server_yaml
     from octnet_core.methods import load_model
     from octnet_core.prediction import PredictionSettings, predict, prediction_heat
-    from octnet_core.track_eval import Prior, baselines, score_prior
-    from octnet_core.tracks import path_length, read_tracks
+    from octnet_core.track_eval import Prior, baselines, score_prior, segment_length
+    from octnet_core.tracks import read_tracks
 
     torch.set_num_threads(1)
     m = read_map_server_yaml(SCENES / args.scene / "map.yaml")
@@ -62,7 +61,7 @@ def main() -> None:
         settings = PredictionSettings(**{**given, **kw})
         p = predict(model, m, settings, args.seed)
         ms = 1000 * (time.perf_counter() - t0)
-        length = float(np.median([path_length(q) for q in p.paths])) if p.paths else 10.0
+        length = segment_length(p.paths)
         for blur in args.blurs:
             heat = prediction_heat(p, settings, blur)
             r = score_prior(m, Prior("model", p.paths, heat), held, length)

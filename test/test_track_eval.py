@@ -8,7 +8,8 @@ from octnet_core.cli import main
 from octnet_core.errors import DatasetError
 from octnet_core.maps import OccupancyMap, write_map_server_yaml
 from octnet_core.heatmap import visits
-from octnet_core.track_eval import Prior, auc, baselines, clearance, random_shortest_paths, score_prior
+from octnet_core.track_eval import (Prior, auc, baselines, clearance, random_shortest_paths, score_prior,
+                                    segment_length)
 from octnet_core.tracks import cut_segments, path_length, read_tracks
 
 
@@ -50,6 +51,11 @@ def test_reading_tracks_by_split_and_its_errors(tmp_path):
 def test_cut_segments_have_the_length_asked():
     seg = cut_segments([np.array([[0.0, 0.0], [10.0, 0.0]])], 3.0, 5)
     assert seg.shape == (3, 5, 2) and np.allclose([path_length(s) for s in seg], 3.0)
+
+
+def test_segments_are_as_long_as_the_paths_median():
+    paths = [np.array([[0.0, 0.0], [float(n), 0.0]]) for n in (2, 3, 10)]
+    assert segment_length(paths) == 3.0 and segment_length([]) == 10.0 and segment_length([], 7.0) == 7.0
 
 
 def test_auc_and_visits():
