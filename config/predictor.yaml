@@ -50,6 +50,8 @@ predictor:
                                   # power (people keep clear of walls; people seen are added as they are); 0.0 = off
     clearance_cap: 3.0            # metres: a cell's clearance counts at most this much there (a free exterior's tens of
                                   # metres do not draw the heat map out of the building); 0.0 = no cap
+    blur_per_clearance: 0.25      # heat map: the samples' blur grows to this times a cell's clearance where that is more
+                                  # than heatmap_blur, up to 2 m (lanes in open space); 0.0 = heatmap_blur everywhere
     observed_weight: 10.0         # finished tracks: the model's prior counts as this many observed people per window
     max_cells: 25000000           # maps with more cells are rejected with a warning
     heatmap_resolution: 0.25      # metres per cell of predicted_paths/heatmap; 0.0 = the map's own (slow on big maps)

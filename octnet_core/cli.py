@@ -358,6 +358,10 @@ def _consensus_flags(parser) -> None:
     parser.add_argument("--clearance-cap", type=_nonneg_float, metavar="M",
                         help="metres a cell's clearance counts at most in that shaping (0: no cap; default: the "
                              "node's clearance_cap, 3)")
+    parser.add_argument("--blur-per-clearance", type=_float_where(lambda v: 0 <= v <= 10, "a number in [0, 10]"),
+                        metavar="K", help="the heat map's blur of the model's samples grows to K times each cell's "
+                                          "clearance where that is more than the blur, up to 2 m (0: the blur "
+                                          "everywhere; default: the node's blur_per_clearance, 0.25)")
 
 
 def cmd_generate(args) -> int:
@@ -439,7 +443,8 @@ def _tiled_settings(args) -> dict:
         out[name] = getattr(node, name) if flag is None else flag == "on"
     out["coarse_scale"] = node.coarse_scale if args.coarse_scale is None else args.coarse_scale
     out["min_obstacle_area"] = node.min_obstacle_area if args.min_obstacle_area is None else args.min_obstacle_area
-    for name in ("consensus_power", "consensus_blur", "clearance_power", "clearance_cap"):  # evaluate-tracks' flags
+    for name in ("consensus_power", "consensus_blur", "clearance_power", "clearance_cap",
+                 "blur_per_clearance"):  # evaluate-tracks' flags
         flag = getattr(args, name, None)
         out[name] = getattr(node, name) if flag is None else flag
     out.update(refine_steps=args.refine_steps, refine_clearance=args.refine_clearance, refine_reach=args.refine_reach)

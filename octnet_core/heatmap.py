@@ -17,6 +17,10 @@ from scipy import ndimage
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
 from .windows import resample_blocked
 
+#: metres: the heat map's blur grown with a cell's clearance (``blur_per_clearance``) stops here: a
+#: free exterior's tens of metres would smear a building's heat over its car park
+MAX_GROWN_BLUR = 2.0
+
 
 def visits(m: OccupancyMap, polylines: list[np.ndarray], weights: np.ndarray | None = None) -> np.ndarray:
     """Return ``(H, W)`` counts: how many polylines (metres) pass through each cell, each once.
@@ -82,23 +86,29 @@ def clearance_grid(m: OccupancyMap, resolution: float = 0.0,
 
 def prior_heat(m: OccupancyMap, polylines: list[np.ndarray], blur: float = 0.5, weights: np.ndarray | None = None,
                n_observed: int = 0, clearance_power: float = 0.0, resolution: float = 0.0,
-               occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD, clearance_cap: float = 0.0) -> np.ndarray:
+               occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD, clearance_cap: float = 0.0,
+               blur_per_clearance: float = 0.0) -> np.ndarray:
     """Return a prediction's heat map ``(h, w)`` on a grid over ``m`` (``resolution`` metres; 0: ``m``'s cells).
 
     ``polylines`` (metres) the prediction's samples, the last ``n_observed`` of them runs of
-    observed people, with their heat-map ``weights`` (None: all 1). The model's samples' blurred
-    visits are multiplied by :func:`clearance_grid` (at least half a cell), capped at
+    observed people, with their heat-map ``weights`` (None: all 1). The model's samples' visits
+    are blurred by ``blur`` metres, or, with ``blur_per_clearance`` k > 0, by ``k`` times each
+    cell's clearance where that is more (at most ``MAX_GROWN_BLUR``; :func:`grown_blur`: a
+    sample's lane in open space is known only relative to walls that are far away). They are
+    then multiplied by :func:`clearance_grid` (at least half a cell), capped at
     ``clearance_cap`` metres (0: no cap), to ``clearance_power`` (people keep clear of walls: a
     product of the model's density and that of a geometric expert; the cap keeps a free
     exterior's tens of metres from drawing the heat out of the building) and rescaled to their
     total before; the observed runs' blurred
     visits are added as they are, so what people were seen doing is not reshaped and keeps its
-    share of the mass. ``clearance_power`` 0: the plain sum, :func:`heat_map`'s.
+    share of the mass. ``clearance_power`` and ``blur_per_clearance`` 0: the plain sum, :func:`heat_map`'s.
     """
     if not clearance_power >= 0:
         raise ValueError(f"clearance power must be a number >= 0, got {clearance_power}")
     if not clearance_cap >= 0:
         raise ValueError(f"clearance cap must be a number of metres >= 0, got {clearance_cap}")
+    if not blur_per_clearance >= 0:
+        raise ValueError(f"blur per clearance must be a number >= 0, got {blur_per_clearance}")
     res, (h, w) = grid_shape(m, resolution)
     grid = m if (h, w) == m.shape and res == m.resolution else OccupancyMap(np.zeros((h, w), np.int8), res,
                                                                           m.origin, m.name)
@@ -107,11 +117,16 @@ def prior_heat(m: OccupancyMap, polylines: list[np.ndarray], blur: float = 0.5, 
     if not 0 <= n <= len(polylines):
         raise ValueError(f"n_observed must be in [0, {len(polylines)}], got {n_observed}")
     weights = None if weights is None else np.asarray(weights, float)
-    heat = heat_map(grid, polylines[:n], blur, None if weights is None else weights[:n])
+    clear = clearance_grid(m, res, occupied_threshold) if clearance_power > 0 or blur_per_clearance > 0 else None
+    if blur_per_clearance > 0:
+        heat = grown_blur(visits(grid, polylines[:n], None if weights is None else weights[:n]), clear, blur,
+                          blur_per_clearance, res)
+    else:
+        heat = heat_map(grid, polylines[:n], blur, None if weights is None else weights[:n])
     if clearance_power > 0 and heat.any():
         # a cell any part of which is blocked counts half a cell: people walk in the rest of it (a coarse
         # cell that a thin wall crosses keeps its density); on the map's own cells those are its walls
-        clear = np.maximum(clearance_grid(m, res, occupied_threshold), 0.5 * res)
+        clear = np.maximum(clear, 0.5 * res)
         shaped = heat * (np.minimum(clear, clearance_cap) if clearance_cap > 0 else clear) ** clearance_power
         total = shaped.sum()
         if total > 0:  # else every sample lies where nothing is clear: kept as it is
@@ -119,6 +134,31 @@ def prior_heat(m: OccupancyMap, polylines: list[np.ndarray], blur: float = 0.5, 
     if n < len(polylines):
         heat = heat + heat_map(grid, polylines[n:], blur, None if weights is None else weights[n:])
     return heat
+
+
+def grown_blur(counts: np.ndarray, clear: np.ndarray, blur: float, per_clearance: float, res: float,
+               max_blur: float = MAX_GROWN_BLUR) -> np.ndarray:
+    """Return ``counts`` ``(h, w)`` blurred at each cell by ``max(blur, per_clearance x clear)`` metres (sigma).
+
+    ``clear`` ``(h, w)`` metres, each cell's clearance; the blur stops growing at ``max_blur``
+    (never under ``blur``). A balloon estimator: the Gaussian blur at each cell is its own,
+    interpolated in log sigma between blurs of the whole grid at ``blur`` x 1, 2, 4, ... and the
+    top one (a few ``gaussian_filter`` passes, not one per cell). Where the grown blur is ``blur`` (near walls),
+    the cells are :func:`heat_map`'s to rounding. ``res`` metres per cell.
+    """
+    top = max(blur, min(max_blur, per_clearance * float(clear.max()) if clear.size else 0.0))
+    if not (blur > 0 and top > blur):
+        return ndimage.gaussian_filter(counts, sigma=max(blur / res, 1e-6), mode="constant")
+    n = 1 + math.ceil(math.log2(top / blur) - 1e-9)
+    levels = np.minimum(blur * 2.0 ** np.arange(n), top)  # blur, 2 blur, ..., top
+    stack = np.stack([ndimage.gaussian_filter(counts, sigma=b / res, mode="constant") for b in levels])
+    want = np.clip(per_clearance * clear, blur, top)
+    pos = np.interp(np.log(want), np.log(levels), np.arange(n, dtype=float))  # (h, w) place among the levels
+    lo = np.minimum(np.floor(pos).astype(np.intp), n - 2)
+    t = pos - lo
+    below = np.take_along_axis(stack, lo[None], 0)[0]
+    above = np.take_along_axis(stack, lo[None] + 1, 0)[0]
+    return (1.0 - t) * below + t * above
 
 
 def grid_shape(m: OccupancyMap, resolution: float = 0.0) -> tuple[float, tuple[int, int]]:
@@ -138,12 +178,12 @@ def no_prior_grid(m: OccupancyMap, resolution: float = 0.0) -> tuple[np.ndarray,
 
 def density_grid(m: OccupancyMap, polylines: list[np.ndarray], resolution: float = 0.0, blur: float = 0.5,
                  weights: np.ndarray | None = None, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD,
-                 n_observed: int = 0, clearance_power: float = 0.0, clearance_cap: float = 0.0
-                 ) -> tuple[np.ndarray, float]:
+                 n_observed: int = 0, clearance_power: float = 0.0, clearance_cap: float = 0.0,
+                 blur_per_clearance: float = 0.0) -> tuple[np.ndarray, float]:
     """Return a prior's density of people as OccupancyGrid values, and the grid's resolution.
 
     The grid has ``m``'s origin and axes and cells of ``resolution`` metres (0: ``m``'s own);
-    values ``(h, w)`` int8: 0..100, :func:`prior_heat` (``n_observed``, ``clearance_*``) scaled
+    values ``(h, w)`` int8: 0..100, :func:`prior_heat` (``n_observed``, ``clearance_*``, ``blur_per_clearance``) scaled
     so the densest cell is 100, and at least 1 wherever it is above 0, so a cell that any path's blur reaches is never
     read as no people (0: none within the blur's reach; all 0 without paths); -1 where ``m`` is
     unknown at the cell's centre; 0 in walls, so the blur puts no people there: where ``m`` is
@@ -154,7 +194,7 @@ def density_grid(m: OccupancyMap, polylines: list[np.ndarray], resolution: float
     res, (h, w) = grid_shape(m, resolution)
     hs, ws = m.shape
     heat = prior_heat(m, polylines, blur, weights, n_observed, clearance_power, res, occupied_threshold,
-                      clearance_cap)
+                      clearance_cap, blur_per_clearance)
     # the source cell under each heat cell's centre decides what is a wall and what is unknown
     rr, cc = np.mgrid[0:h, 0:w]
     src = ((np.stack([cc, rr], -1) + 0.5) * (res / m.resolution)).astype(np.intp)

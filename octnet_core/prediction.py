@@ -144,6 +144,11 @@ class PredictionSettings:
     clearance_cap: float = setting(3.0, 0.0, 1e6, "metres: a cell's clearance counts at most this much in the heat "
                                    "map's shaping (clearance_power: walls matter near them; a free exterior's tens "
                                    "of metres do not draw the heat out of the building); 0: no cap")
+    blur_per_clearance: float = setting(0.25, 0.0, 10.0, "the heat map's blur of the model's samples grows to this "
+                                        "times each cell's clearance from walls and unknown cells where that is more "
+                                        "than the node's heatmap_blur, up to 2 m (a sample's lane in open space is "
+                                        "known only relative to walls that are far away; heatmap.grown_blur); "
+                                        "people seen keep heatmap_blur; 0: heatmap_blur everywhere")
     observed_weight: float = setting(10.0, 0.0, 1e6, "how many observed people the model's prior is worth in a "
                                      "window: a window crossed by n observed tracks takes n / (observed_weight + n) "
                                      "of its density from them and its total grows as observed_weight + n (a "
@@ -221,7 +226,8 @@ def prediction_grid(p: Prediction, s: PredictionSettings, resolution: float = 0.
 def _heat_settings(p: Prediction, s: PredictionSettings) -> dict:
     """Return the heat map's arguments that ``p`` and its settings ``s`` fix (prior_heat's and density_grid's)."""
     return dict(weights=p.weights, n_observed=p.n_observed, clearance_power=s.clearance_power,
-                clearance_cap=s.clearance_cap, occupied_threshold=s.occupied_threshold)
+                clearance_cap=s.clearance_cap, occupied_threshold=s.occupied_threshold,
+                blur_per_clearance=s.blur_per_clearance)
 
 
 def predicted_map(m: OccupancyMap, s: PredictionSettings) -> tuple[OccupancyMap, int]:

@@ -65,7 +65,8 @@ def _shaped(m, p, args):
     for b in args.powers:
         for cap in args.caps if b > 0 else args.caps[:1]:
             name = f"power {b:g}" + (f" cap {cap:g}" if len(args.caps) > 1 and b > 0 else "")
-            yield name, prior_heat(m, list(p.trajectories), 0.5, p.weights, p.n_observed, b, clearance_cap=cap)
+            yield name, prior_heat(m, list(p.trajectories), 0.5, p.weights, p.n_observed, b, clearance_cap=cap,
+                                   blur_per_clearance=args.settings.blur_per_clearance)
 
 
 def scenes(args) -> None:

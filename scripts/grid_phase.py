@@ -9,10 +9,12 @@ the tracked area and path recall, per phase (mean of the seeds) and over all of 
 mid-corridor clearance's AUC (computed on every padded map: it does not move).
 
     python scripts/grid_phase.py [--scenes eth hotel zara01 zara02] [--split test] [--seeds 3] [--pads 10]
+        [--settings '{"window_phases": true}']
 """
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -37,10 +39,13 @@ def main() -> None:
     ap.add_argument("--split", default="test", choices=("test", "reference"))
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--pads", type=int, default=10, help="pads 0..N-1 cells (default 10: every phase of both grids)")
+    ap.add_argument("--settings", default="{}", help="JSON object of PredictionSettings fields changed from the "
+                    "node's defaults")
     args = ap.parse_args()
     torch.set_num_threads(1)
     model = load_model(default_model_path())
-    s = PredictionSettings()
+    s = PredictionSettings(**json.loads(args.settings))
+    print(f"settings changed from the node's defaults: {args.settings}")
     for scene in args.scenes:
         m0 = read_map_server_yaml(SCENES / scene / "map.yaml")
         held = [t.xy for t in read_tracks(SCENES / scene / "tracks.csv", args.split)]

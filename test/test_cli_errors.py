@@ -61,6 +61,7 @@ def _cases(tmp_path):
         (tracks + ["--consensus-blur", "0"], "a number > 0"),
         (tracks + ["--consensus-power", "1000"], "consensus_power must be in [0.0, 100.0]"),
         (tracks + ["--clearance-power", "-1"], "a number in [0, 10]"),
+        (tracks + ["--blur-per-clearance", "11"], "a number in [0, 10]"),
         (gen + ["--out", out, "--num", str(2 ** 63)], "expected an integer in [0, 100,000]"),
         (gen + ["--out", out, "--points", "1000000000"], "expected an integer in [2, 10,000]"),
         (gen + ["--out", out, "--points", str(2 ** 63)], "expected an integer in [2, 10,000]"),

@@ -98,3 +98,39 @@ def test_the_cap_keeps_a_free_exterior_from_drawing_the_heat_out_of_the_building
     assert np.allclose(prior_heat(m, paths, 0.2, clearance_power=1.0, clearance_cap=2.0), h * plain.sum() / h.sum())
     with pytest.raises(ValueError, match="clearance cap"):
         prior_heat(m, paths, 0.2, clearance_power=1.0, clearance_cap=-1.0)
+
+
+def _hall() -> OccupancyMap:
+    """Return a 20 x 20 m free hall at 0.1 m with a wall along its bottom edge (rows 0..4)."""
+    data = np.zeros((200, 200), np.int8)
+    data[:5] = 100
+    return OccupancyMap(data, 0.1)
+
+
+def test_the_blur_grows_with_the_clearance_in_open_space_and_stays_by_the_walls():
+    from octnet_core.heatmap import MAX_GROWN_BLUR, grown_blur, visits
+
+    m = _hall()
+    by_wall = _lanes([1.0])[0]  # y = 1 m: 0.5 m from the wall's face
+    middle = _lanes([4.0])[0]  # y = 4 m: 3.5 m from it (the map's edge is not a wall)
+    plain = prior_heat(m, [by_wall, middle], 0.3)
+    grown = prior_heat(m, [by_wall, middle], 0.3, blur_per_clearance=0.25)
+    assert np.array_equal(prior_heat(m, [by_wall, middle], 0.3, blur_per_clearance=0.0), plain)
+    clear = clearance_grid(m)
+    near = 0.25 * clear <= 0.3  # cells whose grown blur is the plain one
+    assert near[5:15].all() and not near[35:45].any()
+    assert np.allclose(grown[near], plain[near])
+    col = 100  # across the middle lane: a lower, wider peak (about 0.9 m of blur there, not 0.3)
+    assert grown[40, col] < 0.5 * plain[40, col]
+    assert grown[55, col] > 100 * plain[55, col]  # 1.5 m off the lane
+    assert np.isclose(grown[20:60, col].sum(), plain[20:60, col].sum(), rtol=0.15)  # about the same mass
+    # the growth stops at MAX_GROWN_BLUR: a huge factor blurs the middle as a plain 2 m blur does
+    counts = visits(m, [middle])
+    capped = grown_blur(counts, clear, 0.3, 100.0, m.resolution)
+    wide = ndimage.gaussian_filter(counts, MAX_GROWN_BLUR / m.resolution, mode="constant")
+    far = 100.0 * clear >= MAX_GROWN_BLUR
+    assert np.allclose(capped[far], wide[far])
+    with pytest.raises(ValueError, match="blur per clearance"):
+        prior_heat(m, [middle], 0.3, blur_per_clearance=-1.0)
+    assert np.allclose(grown_blur(counts, clear, 0.3, 0.0, m.resolution),
+                       ndimage.gaussian_filter(counts, 3.0, mode="constant"))  # no growth: the plain blur
