@@ -143,22 +143,27 @@ def grown_blur(counts: np.ndarray, clear: np.ndarray, blur: float, per_clearance
     ``clear`` ``(h, w)`` metres, each cell's clearance; the blur stops growing at ``max_blur``
     (never under ``blur``). A balloon estimator: the Gaussian blur at each cell is its own,
     interpolated in log sigma between blurs of the whole grid at ``blur`` x 1, 2, 4, ... and the
-    top one (a few ``gaussian_filter`` passes, not one per cell). Where the grown blur is ``blur`` (near walls),
-    the cells are :func:`heat_map`'s to rounding. ``res`` metres per cell.
+    top one (a few ``gaussian_filter`` passes, not one per cell; two grids held at a time). Where
+    the grown blur is ``blur`` (near walls), the cells are :func:`heat_map`'s to rounding. ``res``
+    metres per cell.
     """
     top = max(blur, min(max_blur, per_clearance * float(clear.max()) if clear.size else 0.0))
     if not (blur > 0 and top > blur):
         return ndimage.gaussian_filter(counts, sigma=max(blur / res, 1e-6), mode="constant")
     n = 1 + math.ceil(math.log2(top / blur) - 1e-9)
     levels = np.minimum(blur * 2.0 ** np.arange(n), top)  # blur, 2 blur, ..., top
-    stack = np.stack([ndimage.gaussian_filter(counts, sigma=b / res, mode="constant") for b in levels])
     want = np.clip(per_clearance * clear, blur, top)
     pos = np.interp(np.log(want), np.log(levels), np.arange(n, dtype=float))  # (h, w) place among the levels
     lo = np.minimum(np.floor(pos).astype(np.intp), n - 2)
     t = pos - lo
-    below = np.take_along_axis(stack, lo[None], 0)[0]
-    above = np.take_along_axis(stack, lo[None] + 1, 0)[0]
-    return (1.0 - t) * below + t * above
+    out = np.empty(counts.shape)
+    below = ndimage.gaussian_filter(counts, sigma=levels[0] / res, mode="constant")
+    for i in range(n - 1):  # two blurred grids at a time, not all n: a big map's heat map at its own cells
+        above = ndimage.gaussian_filter(counts, sigma=levels[i + 1] / res, mode="constant")
+        here = lo == i
+        out[here] = (1.0 - t[here]) * below[here] + t[here] * above[here]
+        below = above
+    return out
 
 
 def grid_shape(m: OccupancyMap, resolution: float = 0.0) -> tuple[float, tuple[int, int]]:
