@@ -55,7 +55,8 @@ predictor:
     observed_weight: 10.0         # finished tracks: the model's prior counts as this many observed people per window
     max_cells: 25000000           # maps with more cells are rejected with a warning
     heatmap_resolution: 0.25      # metres per cell of predicted_paths/heatmap; 0.0 = the map's own (slow on big maps)
-    heatmap_blur: 0.5             # Gaussian blur (sigma, metres) of the paths' density in the heat map
+    heatmap_blur: 0.5             # Gaussian blur (sigma, metres) of the paths' density in the heat map (grown in open
+                                  # space by blur_per_clearance)
     filter_type: 1                # CostmapFilterInfo for the heat map, when nav2_msgs is importable: 1 = speed limit (%)
     filter_base: 100.0            # ... speed limit = base + multiplier x heat value (0..100)
     filter_multiplier: -0.5       # ... -0.5: half speed where the prior is densest

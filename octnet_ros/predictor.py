@@ -71,7 +71,8 @@ class NodeSettings:
     heatmap_resolution: float = setting(0.25, 0.0, 100.0, "metres per cell of predicted_paths/heatmap; 0: the "
                                         "map's own resolution (slow on large maps: 1.3 s for 2000x2000 cells)")
     heatmap_blur: float = setting(0.5, 0.0, 100.0, "Gaussian blur (sigma, metres) of the paths' density in "
-                                  "predicted_paths/heatmap")
+                                  "predicted_paths/heatmap (the model's samples' grows in open space: "
+                                  "blur_per_clearance)")
     filter_type: int = setting(1, 0, 255, "CostmapFilterInfo.type published for predicted_paths/heatmap when "
                                "nav2_msgs is importable (nav2: 1 = speed limit in percent)", read_only=True)
     filter_base: float = setting(100.0, -1e6, 1e6, "CostmapFilterInfo.base (nav2 speed filter: limit = base + "
