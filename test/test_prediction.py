@@ -329,3 +329,29 @@ def test_components_are_rescued_only_when_the_node_asks(tiny_model, monkeypatch,
     on = predict(hot, m, PredictionSettings(rescue_components=True, **kw), seed=2)
     assert calls and sum(calls) == on.n_windows  # every window piloted (3 components, 24 averaged: small enough)
     assert len(on.trajectories) and not m.cells_blocked(m.world_to_grid(on.trajectories)).any()
+
+
+def test_the_node_heat_map_grows_its_blur_in_open_space_only(tiny_model):
+    from octnet_core.heatmap import clearance_grid, density_grid
+    from octnet_core.prediction import prediction_grid, prediction_heat
+
+    data = np.zeros((240, 240), np.int8)  # a 24 m square hall at 0.1 m, walled
+    data[:3], data[-3:], data[:, :3], data[:, -3:] = 100, 100, 100, 100
+    m = OccupancyMap(data, 0.1, (1.0, 2.0, 0.0), "hall")
+    s = PredictionSettings(model_cell_size=0.5, trajectories_per_window=5, max_attempts=300)
+    p = predict(tiny_model, m, s, seed=0)
+    assert len(p.trajectories) > 0
+    flat = dataclasses.replace(s, blur_per_clearance=0.0)
+    grown, res = prediction_grid(p, s, 0.25)
+    plain, _ = prediction_grid(p, flat, 0.25)
+    want, _ = density_grid(m, list(p.trajectories), 0.25, 0.5, p.weights, s.occupied_threshold, p.n_observed,
+                           s.clearance_power, s.clearance_cap, s.blur_per_clearance)
+    assert s.blur_per_clearance == 0.25 and np.array_equal(grown, want)  # the node's grid takes the setting
+    open_space = clearance_grid(m, res) > 4.0  # where a quarter of the clearance is over heatmap_blur's 0.5 m
+    assert open_space.any() and not np.array_equal(grown[open_space], plain[open_space])
+    heat, flat_heat = prediction_heat(p, s, resolution=0.25), prediction_heat(p, flat, resolution=0.25)
+    near = clearance_grid(m, 0.25) * 0.25 <= 0.5
+    assert not np.allclose(heat, flat_heat)
+    # by the walls the blur is heatmap_blur's; the shaping's rescaling to the total moves them alike
+    ratio = heat[near & (flat_heat > 1e-9)] / flat_heat[near & (flat_heat > 1e-9)]
+    assert np.allclose(ratio, ratio[0], rtol=1e-6)
