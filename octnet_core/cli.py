@@ -602,6 +602,11 @@ def cmd_evaluate_tracks(args) -> int:
     rows = {pr.name: score_prior(m, pr, [t.xy for t in held], length, args.blur, args.seed) for pr in priors}
     print(f"{Path(args.map).name}: {len(held)} held-out people ({args.split or 'all'}), {len(paths)} predicted paths "
           f"({note}), segments of {length:.1f} m, heat maps blurred {args.blur:g} m\n")
+    node = dataclasses.asdict(PredictionSettings())
+    changed = {k: v for k, v in dataclasses.asdict(settings).items() if v != node[k]}  # the row keeps its name
+    if changed:
+        print("the model's row: " + ", ".join(f"{k} {v}" for k, v in changed.items()) + " (flags; the node's "
+              "defaults otherwise)\n")
     cols = ["auc_free", "auc_tracked", "top10_share", "recall_m", "recall_1m", "precision_m", "paths"]
     print("| prior | " + " | ".join(cols) + " |\n|" + "---|" * (len(cols) + 1))
     for name, r in rows.items():
@@ -617,6 +622,7 @@ def cmd_evaluate_tracks(args) -> int:
                                                           "model": str(args.model) if args.model else None,
                                                           "seed": args.seed,
                                                           "prediction": dataclasses.asdict(settings),
+                                                          "changed_from_node_defaults": changed,
                                                           "rows": rows}, indent=1))
     return 0
 

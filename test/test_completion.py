@@ -365,6 +365,9 @@ def test_evaluate_tracks_learns_from_observed_tracks(tmp_path, capsys):
         assert r1["prediction"]["consensus_blur"] == 6.0
         assert r1["prediction"]["clearance_power"] == (1.0 if not flags else 0.0)
         assert r1["prediction"]["blur_per_clearance"] == (0.0 if power == 0 else 0.25)
+        changed = {"consensus_power": 0.0, "clearance_power": 0.0, "blur_per_clearance": 0.0} if power == 0 \
+            else ({"clearance_power": 0.0} if flags else {})
+        assert r1["changed_from_node_defaults"] == changed  # the model's row keeps its name; the JSON says
         assert r1["rows"][name]["auc_tracked"] > r0["rows"][name]["auc_tracked"] + 0.05
         if gain is not None:
             assert r1["rows"][name]["top10_share"] > r0["rows"][name]["top10_share"] + gain
