@@ -9,7 +9,7 @@ the tracked area and path recall, per phase (mean of the seeds) and over all of 
 mid-corridor clearance's AUC (computed on every padded map: it does not move).
 
     python scripts/grid_phase.py [--scenes eth hotel zara01 zara02] [--split test] [--seeds 3] [--pads 10]
-        [--settings '{"window_phases": true}']
+        [--settings '{"blur_per_clearance": 0}']
 """
 from __future__ import annotations
 
@@ -54,8 +54,9 @@ def main() -> None:
         per = []
         for pad in range(args.pads):
             r = m0.resolution
-            m = OccupancyMap(np.pad(m0.data, ((pad, 0), (pad, 0)), constant_values=-1), r,
-                             (m0.origin[0] - pad * r, m0.origin[1] - pad * r, m0.origin[2]), m0.name)
+            x, y = m0.grid_to_world(np.array([-pad, -pad], float))  # the old origin, pad cells back (its yaw too)
+            m = OccupancyMap(np.pad(m0.data, ((pad, 0), (pad, 0)), constant_values=-1), r, (x, y, m0.origin[2]),
+                             m0.name)
             base = score_prior(m, Prior("clearance", [], clearance(m)), held, 10.0)["auc_tracked"]
             rows = []
             for seed in range(args.seeds):
