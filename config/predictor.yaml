@@ -19,6 +19,10 @@ predictor:
     min_obstacle_area: 0.0        # m^2: occupied specks (8-connected groups of occupied cells) smaller than this read as
                                   # free, for the prediction, its heat map and the completions (a SLAM map's noise);
                                   # 0 = every occupied cell is an obstacle (a pillar may show as one cell: off by default)
+    unknown_hole_area: 0.1        # m^2: holes of unknown in free space (8-connected groups of unknown cells with no
+                                  # occupied neighbour, clear of the map's edge) smaller than this read as free, for the
+                                  # prediction, its heat map and the completions (beams passed between them); 0 = every
+                                  # unknown cell blocks
     trajectories_per_window: 20   # trajectories sampled in each window
     samples_by_free_area: false   # true: per window in proportion to its share of the free area (20 on average)
     body_radius: 0.25             # metres every path keeps from blocked and unknown cells (half a shoulder width); 0 = may touch

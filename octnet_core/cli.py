@@ -341,6 +341,11 @@ def _search_flag(parser, tiled: bool = False) -> None:
                         help="on a map tiled as the node tiles it: read occupied specks (8-connected groups of "
                              "occupied cells) smaller than A m^2 as free, a SLAM map's noise (default: the node's "
                              "min_obstacle_area, 0: every occupied cell is an obstacle)")
+    parser.add_argument("--unknown-hole-area", type=_nonneg_float, metavar="A",
+                        help="on a map tiled as the node tiles it: read holes of unknown in free space (8-connected "
+                             "groups of unknown cells with no occupied neighbour, clear of the map's edge) smaller "
+                             "than A m^2 as free (default: the node's unknown_hole_area, 0.1; 0: every unknown "
+                             "cell blocks)")
 
 
 def _consensus_flags(parser) -> None:
@@ -406,7 +411,7 @@ def cmd_generate(args) -> int:
         out["maps"][key] = {"trajectories": [np.round(t, 4).tolist() for t in r.trajectories],
                             "accept_rate": round(r.accept_rate, 4), "fallback": r.fallback, **extra}
         summary.append((key, len(r.trajectories), r.fallback, r.attempts, r.accept_rate, ms,
-                        extra.get("specks_read_as_free", 0)))
+                        extra.get("specks_read_as_free", 0), extra.get("holes_read_as_free", 0)))
         if r.fallback:
             print(f"octnet: warning: {key}: {r.fallback} of {len(r.trajectories)} trajectories are the "
                   f"least-overlap fallback (not valid): fewer were valid within {args.max_attempts or 20000} attempts",
@@ -421,11 +426,12 @@ def cmd_generate(args) -> int:
             trajs = [np.asarray(t) for t in out["maps"][key]["trajectories"]]
             plot_map(m, trajs, staged.path(plot_path), title=f"{key}: {len(trajs)} generated trajectories",
                      truth=truth)
-    for key, n, fb, att, rate, ms, specks in summary[:20]:
+    for key, n, fb, att, rate, ms, specks, holes in summary[:20]:
         kind = f"{n - fb} valid + {fb} fallback trajectories" if fb else f"{n} valid trajectories"
         print(f"{key}: {method}: {kind} of {args.points} points, {att} drawn "
               f"(acceptance {100 * rate:.1f} %), {ms:.0f} ms"
-              + (f", {specks} occupied specks read as free" if specks else ""))
+              + (f", {specks} occupied specks read as free" if specks else "")
+              + (f", {holes} holes of unknown read as free" if holes else ""))
     if len(summary) > 20:
         print(f"... and {len(summary) - 20} more maps")
     print(f"wrote {args.out}" + (f" and {args.plot}" if args.plot else "") + f" (units: {units})")
@@ -443,6 +449,7 @@ def _tiled_settings(args) -> dict:
         out[name] = getattr(node, name) if flag is None else flag == "on"
     out["coarse_scale"] = node.coarse_scale if args.coarse_scale is None else args.coarse_scale
     out["min_obstacle_area"] = node.min_obstacle_area if args.min_obstacle_area is None else args.min_obstacle_area
+    out["unknown_hole_area"] = node.unknown_hole_area if args.unknown_hole_area is None else args.unknown_hole_area
     for name in ("consensus_power", "consensus_blur", "clearance_power", "clearance_cap",
                  "blur_per_clearance"):  # evaluate-tracks' flags
         flag = getattr(args, name, None)
@@ -491,7 +498,8 @@ def _tiled(model, m, key: str, args):
             {"windows": p.n_windows, "cell_size": p.cell_size, "per_window": args.per_window,
              "window_samples": len(p.trajectories), "routes": p.n_routes, "windows_read_both": p.n_read_both,
              "samples_cut_at_unknown": p.n_cut, "coarse_windows": p.n_coarse_windows,
-             "coarse_cell_size": p.coarse_cell_size, "specks_read_as_free": p.n_specks},
+             "coarse_cell_size": p.coarse_cell_size, "specks_read_as_free": p.n_specks,
+             "holes_read_as_free": p.n_holes},
             None if len(p.trajectories) else no_paths_hint(p, settings))
 
 
@@ -592,6 +600,8 @@ def cmd_evaluate_tracks(args) -> int:
             note += f", {len(observed)} observed tracks ({p.n_observed} runs through windows)"
         if p.n_specks:
             note += f", {p.n_specks} occupied specks read as free"
+        if p.n_holes:
+            note += f", {p.n_holes} holes of unknown read as free"
         if not len(samples):
             print(f"octnet: warning: {Path(args.map).name}: {no_paths_hint(p, settings)}", file=sys.stderr)
     except NoFreeSpaceError as e:
@@ -655,9 +665,19 @@ def _completion_settings(args):
     return CompletionSettings(**kw)
 
 
+def _completion_map(m, args):
+    """Return ``m`` as the node's completions read it: specks and holes read as free (``prediction.predicted_map``)."""
+    from .prediction import PredictionSettings, predicted_map
+
+    node = PredictionSettings()
+    holes = node.unknown_hole_area if args.unknown_hole_area is None else args.unknown_hole_area
+    return predicted_map(m, dataclasses.replace(node, min_obstacle_area=args.min_obstacle_area,
+                                                unknown_hole_area=holes))[0]
+
+
 def cmd_complete(args) -> int:
     from .completion import MapFrame, Observation, complete
-    from .maps import read_map_server_yaml, without_specks
+    from .maps import read_map_server_yaml
     from .tracks import read_tracks
 
     out_path = check_output(args.out, "--out")
@@ -669,7 +689,7 @@ def cmd_complete(args) -> int:
             raise OctnetError(f"{args.track}: no person '{args.person}'")
     model, method = _model_for(args.method, args.model, args.symmetry_search, args.symmetry_average, tiled=True)
     s = _completion_settings(args)
-    frame = MapFrame.build(without_specks(m, args.min_obstacle_area)[0])
+    frame = MapFrame.build(_completion_map(m, args))
     t0 = time.perf_counter()
     obs = [Observation(t.t, t.xy) for t in tracks]
     done = complete(model, frame, obs, s, args.seed)
@@ -696,7 +716,7 @@ def cmd_evaluate_completions(args) -> int:
     from .completion import CompletionSettings, History, MapFrame, complete, prior_completions
     from .completion_eval import (at_times, constant_velocity, fit_velocity_noise, min_ade_fde, noisy_velocity,
                                   track_cases)
-    from .maps import read_map_server_yaml, without_specks
+    from .maps import read_map_server_yaml
     from .tracks import read_tracks
 
     json_path = check_output(args.json, "--json") if args.json is not None else None
@@ -714,7 +734,7 @@ def cmd_evaluate_completions(args) -> int:
     s = _completion_settings(args)
     s = dataclasses.replace(s, heading_sd=heading_sd if args.heading_sd is None else s.heading_sd,
                             log_speed_sd=log_speed_sd if args.log_speed_sd is None else s.log_speed_sd)
-    frame = MapFrame.build(without_specks(m, args.min_obstacle_area)[0])
+    frame = MapFrame.build(_completion_map(m, args))
     k = s.conditioned_per_track
 
     def scored(done) -> np.ndarray:  # (N, K, F, 2); a case with fewer than K repeats its own (min unchanged)
@@ -1100,6 +1120,10 @@ def build_parser() -> argparse.ArgumentParser:
                        help="read occupied specks (8-connected groups of occupied cells) smaller than A m^2 as free, "
                             "a SLAM map's noise (the node's min_obstacle_area; default 0: every occupied cell is an "
                             "obstacle)")
+        c.add_argument("--unknown-hole-area", type=_nonneg_float, metavar="A",
+                       help="read holes of unknown in free space (groups of unknown cells with no occupied "
+                            "neighbour, clear of the map's edge) smaller than A m^2 as free (the node's "
+                            "unknown_hole_area; default 0.1; 0: every unknown cell blocks)")
         c.add_argument("--seed", type=int, default=0, help="random seed")
 
     cp = sub.add_parser("complete", formatter_class=fmt, help="complete observed tracks of people on a map",

@@ -144,6 +144,40 @@ def without_specks(m: OccupancyMap, min_area: float, occupied_threshold: int = D
     return OccupancyMap(data, m.resolution, m.origin, m.name), int(small.sum())
 
 
+def without_unknown_holes(m: OccupancyMap, max_area: float, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD
+                          ) -> tuple[OccupancyMap, int]:
+    """Read small holes of unknown in free space as free -> (the map, how many holes).
+
+    A hole is an 8-connected group of unknown cells (value < 0) of fewer than ``max_area /
+    resolution^2`` cells that touches neither the map's edge nor an occupied cell (value >=
+    ``occupied_threshold``) among its 8 neighbours: free cells all round, the cells a SLAM map's
+    beams passed by (far from the robot a room's floor is stippled with them), or the gaps a drawn
+    map leaves between its polygons. It becomes free (0). Unknown inside a pillar (walled round) or
+    beyond the explored space (it reaches the edge, or is larger) stays unknown. ``max_area`` 0:
+    ``m`` itself, 0 holes.
+    """
+    if not max_area > 0:
+        return m, 0
+    from scipy import ndimage
+
+    unknown = m.data < 0
+    labels, n = ndimage.label(unknown, np.ones((3, 3), bool))
+    if n == 0:
+        return m, 0
+    cells = np.bincount(labels.ravel(), minlength=n + 1)  # cells per group; [0]: the known cells
+    hole = cells * m.resolution ** 2 < max_area
+    hole[0] = False
+    hole[np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))] = False  # the edge
+    # a group with an occupied cell among its 8 neighbours has a cell within one cell of an occupied one
+    near = ndimage.binary_dilation(m.occupied(occupied_threshold), np.ones((3, 3), bool)) & unknown
+    hole[labels[near]] = False
+    if not hole.any():
+        return m, 0
+    data = m.data.copy()
+    data[hole[labels]] = 0
+    return OccupancyMap(data, m.resolution, m.origin, m.name), int(hole.sum())
+
+
 def same_building(old: OccupancyMap, new: OccupancyMap, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD,
                   agreement: float = 0.9, max_checked: int = 200_000) -> bool:
     """Tell whether ``new`` is the building ``old`` is a map of, possibly grown or refined (a SLAM map).

@@ -23,7 +23,7 @@ from .consensus import consensus_weights
 from .errors import OctnetError
 from .heatmap import density_grid, prior_heat
 from .interface import Draws, TrajectoryModel
-from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap, without_specks
+from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap, without_specks, without_unknown_holes
 from .orientation import MIN_TURN, aligned, wall_angle
 from .routes import join_routes, representative
 from .refine import DEFAULT_CLEARANCE, DEFAULT_REACH, DEFAULT_STEPS, refinement
@@ -106,6 +106,12 @@ class PredictionSettings:
                                        "map and the completions (a SLAM map's noise; at the default cell size "
                                        "and body_radius each speck keeps paths out of about 0.75 m square); 0: "
                                        "every occupied cell is an obstacle (a pillar may show as one cell)")
+    unknown_hole_area: float = setting(0.1, 0.0, 1e6, "m^2: holes of unknown in free space (8-connected groups of "
+                                       "unknown cells with free cells all round: no occupied neighbour, clear of the "
+                                       "map's edge) smaller than this are read as free, for the prediction, its heat "
+                                       "map and the completions (a SLAM map's floor far from the robot is stippled "
+                                       "with them; at the default cell size each would block a 0.25 m model cell and "
+                                       "cut the paths through it); 0: every unknown cell blocks")
     temperature: float = setting(0.0, 0.0, 10.0, "sampling temperature; 0 uses the model's default")
     rescue_components: bool = setting(False, description="OCTNet: a mixture component whose pilot draws in a "
                                       "window are all invalid is drawn there hotter, up to the model's "
@@ -184,7 +190,9 @@ class Prediction:
     coarse_cell_size: float = 0.0  # metres per model cell of the coarse tiling (coarse_scale; 0: none)
     n_coarse_windows: int = 0  # of the n_windows, those of the coarse tiling (their indices come last)
     n_specks: int = 0  # occupied specks read as free (min_obstacle_area)
-    map: OccupancyMap | None = None  # the map predicted on: the input, its specks read as free (predicted_map)
+    n_holes: int = 0  # holes of unknown read as free (unknown_hole_area)
+    map: OccupancyMap | None = None  # the map predicted on: the input, its specks and holes read as free
+    # (predicted_map)
 
 
 @dataclass(frozen=True)
@@ -230,12 +238,16 @@ def _heat_settings(p: Prediction, s: PredictionSettings) -> dict:
                 blur_per_clearance=s.blur_per_clearance)
 
 
-def predicted_map(m: OccupancyMap, s: PredictionSettings) -> tuple[OccupancyMap, int]:
-    """Return the map a prediction with ``s`` reads for ``m``, and how many specks it read as free.
+def predicted_map(m: OccupancyMap, s: PredictionSettings) -> tuple[OccupancyMap, int, int]:
+    """Return the map a prediction with ``s`` reads for ``m``, and how many specks and holes it read as free.
 
-    ``m`` with its occupied specks under ``min_obstacle_area`` free (:func:`~octnet_core.maps.without_specks`).
+    ``m`` with its occupied specks under ``min_obstacle_area`` free (:func:`~octnet_core.maps.without_specks`),
+    then its holes of unknown under ``unknown_hole_area`` free (:func:`~octnet_core.maps.without_unknown_holes`;
+    a speck's cells read as free first, so a hole walled only by specks is one too).
     """
-    return without_specks(m, s.min_obstacle_area, s.occupied_threshold)
+    m, specks = without_specks(m, s.min_obstacle_area, s.occupied_threshold)
+    m, holes = without_unknown_holes(m, s.unknown_hole_area, s.occupied_threshold)
+    return m, specks, holes
 
 
 def no_paths_hint(p: Prediction, s: PredictionSettings) -> str:
@@ -283,7 +295,7 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     (:func:`~octnet_core.consensus.consensus_weights`); the samples and routes are the same.
     """
     t0 = time.perf_counter()
-    m, n_specks = predicted_map(m, s)
+    m, n_specks, n_holes = predicted_map(m, s)
     read = m  # before any turn: the map the samples' metres and the heat map refer to
     if s.align_to_walls:
         turn = wall_angle(m, s.occupied_threshold)
@@ -324,7 +336,7 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     return Prediction(world, which, sum(q.attempts for q in parts), sum(q.valid for q in parts), n_windows,
                       1000 * (time.perf_counter() - t0), cell, [routes[i] for i in keep], len(routes), weights,
                       sum(q.n_obs for q in parts), sum(q.n_read_both for q in parts), sum(q.n_cut for q in parts),
-                      coarse, n_windows - parts[0].n_windows, n_specks, read)
+                      coarse, n_windows - parts[0].n_windows, n_specks, n_holes, read)
 
 
 def _sample_tilings(model: TrajectoryModel, m: OccupancyMap, cell: float, coarse: float, s: PredictionSettings,

@@ -280,8 +280,8 @@ class Predictor(Node):
         """Predict again when a parameter that shapes the prediction was changed."""
         if any(p.name in _REPREDICT for p in params):
             self._repredict(supersede=True)
-        if any(p.name in ("model_cell_size", "align_to_walls", "occupied_threshold", "max_cells", "min_obstacle_area")
-               for p in params):
+        if any(p.name in ("model_cell_size", "align_to_walls", "occupied_threshold", "max_cells", "min_obstacle_area",
+                          "unknown_hole_area") for p in params):
             with self._obs_cond:  # the completions' map frame is built again with them
                 self._frame = None
                 self._obs_cond.notify()
@@ -386,7 +386,8 @@ class Predictor(Node):
             f"{p.ms:.0f} ms "
             f"(received -> published {1000 * (time.perf_counter() - received):.0f} ms), "
             f"{p.n_cut} samples cut at unknown space"
-            + (f", {p.n_specks} occupied specks read as free" if p.n_specks else ""))
+            + (f", {p.n_specks} occupied specks read as free" if p.n_specks else "")
+            + (f", {p.n_holes} holes of unknown read as free" if p.n_holes else ""))
         return False
 
     def _publish_paths(self, trajs: list[np.ndarray], frame: str, stamp) -> None:

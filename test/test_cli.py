@@ -195,6 +195,25 @@ def test_generate_reads_specks_as_free_with_min_obstacle_area_and_says_how_many(
     assert "4 occupied specks read as free" in capsys.readouterr().out
 
 
+def test_generate_reads_holes_of_unknown_as_free_by_default_and_says_how_many(trained, dataset, tmp_path, capsys):
+    data = read_map(dataset / "occtraj_synthetic10_map.txt").data.copy()
+    rows, cols = np.nonzero(data[1:-1, 1:-1] == 0)
+    apart = [(r + 1, c + 1) for r, c in zip(rows, cols) if (data[r:r + 3, c:c + 3] == 0).all() and r % 3 == c % 3 == 0]
+    for r, c in apart[:4]:  # four one-cell holes of unknown, none touching a wall or another
+        data[r, c] = -1
+    write_map_server_yaml(OccupancyMap(data, 0.25, name="holes"), tmp_path / "holes.yaml")
+    got = {}
+    for area in (None, "0"):  # one cell is 0.0625 m^2, under the default 0.1
+        out = tmp_path / f"holes_{area}.json"
+        flag = [] if area is None else ["--unknown-hole-area", area]
+        assert main(["generate", "--model", str(trained), "--map", str(tmp_path / "holes.yaml"), "--out", str(out)]
+                    + flag) == 0
+        got[area] = json.loads(out.read_text())["maps"]["holes.yaml"]
+    assert got[None]["holes_read_as_free"] == 4 and got["0"]["holes_read_as_free"] == 0
+    assert got[None]["trajectories"] != got["0"]["trajectories"]  # the flag reaches the prediction
+    assert "4 holes of unknown read as free" in capsys.readouterr().out
+
+
 def _generate_on_and_off(trained, tmp_path, m: OccupancyMap, flag: str, *extra: str) -> dict:
     """Run ``octnet generate --map`` on ``m`` with ``flag`` on and off -> {"on"|"off": the map's JSON, as arrays}."""
     write_map_server_yaml(m, tmp_path / f"{m.name}.yaml")

@@ -73,6 +73,8 @@ def _cases(tmp_path):
         (gen + ["--out", out, "--refine-clearance", "-1"], "expected a number >= 0, got -1"),
         (gen + ["--out", out, "--min-obstacle-area", "-1"], "expected a number >= 0, got -1"),
         (tracks + ["--min-obstacle-area", "2e6"], "min_obstacle_area must be in [0.0, 1000000.0]"),
+        (gen + ["--out", out, "--unknown-hole-area", "-1"], "expected a number >= 0, got -1"),
+        (tracks + ["--unknown-hole-area", "2e6"], "unknown_hole_area must be in [0.0, 1000000.0]"),
         (["generate", "--map", _yaml(tmp_path, image=str(big)), "--out", out], "is too large for a map"),
         (["generate", "--map", binary, "--out", out], "binary file"),
         (["generate", "--map", binary_txt, "--out", out], "binary file"),

@@ -315,6 +315,24 @@ def test_complete_reads_specks_as_free_with_min_obstacle_area(tmp_path):
     assert not (got["walls"].shape == got["clean"].shape and np.array_equal(got["walls"], got["clean"]))
 
 
+def test_complete_reads_holes_of_unknown_as_free_by_default(tmp_path):
+    yaml, csv = _scene(tmp_path)
+    holey = _hall()
+    data = holey.data.copy()
+    for r, c in ((70, 185), (70, 190), (68, 195), (72, 195)):  # one-cell holes ahead of person 3 (y = 7 m)
+        data[r, c] = -1
+    write_map_server_yaml(OccupancyMap(data, holey.resolution), tmp_path / "holey.yaml")
+    got = {}
+    for name, map_yaml, flag in (("clean", yaml, []), ("free", tmp_path / "holey.yaml", []),
+                                 ("unknown", tmp_path / "holey.yaml", ["--unknown-hole-area", "0"])):
+        out = tmp_path / f"{name}.json"
+        assert main(["complete", "--map", str(map_yaml), "--track", str(csv), "--person", "3", "--out", str(out)]
+                    + flag) == 0
+        got[name] = np.array(json.loads(out.read_text())["people"]["3"]["paths"])
+    assert np.array_equal(got["clean"], got["free"])
+    assert not (got["unknown"].shape == got["clean"].shape and np.array_equal(got["unknown"], got["clean"]))
+
+
 def test_complete_and_evaluate_completions_commands(tmp_path, capsys):
     yaml, csv = _scene(tmp_path)
     out = tmp_path / "c.json"

@@ -8,6 +8,7 @@ from conftest import FIXTURES
 from octnet_core.datasets import SYMMETRIES, read_trajectories, transform_grid, transform_points
 from octnet_core.errors import DatasetError, MapFormatError
 from octnet_core.maps import (OccupancyMap, from_occupancy_grid, read_map, read_map_server_yaml, without_specks,
+                              without_unknown_holes,
                               write_map_server_yaml)
 
 
@@ -108,6 +109,42 @@ def test_specks_under_the_area_are_read_as_free_and_nothing_else_changes():
     assert without_specks(m, 0.05)[1] == 3 and (without_specks(m, 0.05)[0].data[8:10, 2:4] == 0).all()
     assert without_specks(m, 0.05, occupied_threshold=80)[1] == 2  # the 70s are not occupied at 80
     assert without_specks(m, 0.0) == (m, 0) and without_specks(m, 0.005) == (m, 0)  # off / nothing that small
+
+
+def test_holes_of_unknown_in_free_space_are_read_as_free_and_nothing_else_changes():
+    data = np.zeros((16, 16), np.int8)
+    data[5, 5] = -1  # a hole of one cell (0.01 m^2 at 0.1 m), free all round
+    data[2, 9], data[3, 10] = -1, -1  # two cells touching at a corner: one 8-connected hole (0.02 m^2)
+    data[9, 2] = -1  # unknown beside an occupied cell at a corner: a wall's edge, not a hole
+    data[10, 3] = 100
+    data[8:11, 10:13] = 100  # a pillar whose inside nobody saw
+    data[9, 11] = -1
+    data[13, 6] = -1  # beside a cell at 70: occupied at the default threshold 65, not at 80
+    data[14, 7] = 70
+    data[0, 13:15] = -1  # on the map's edge: where the explored space ends
+    data[12:14, 12:14] = -1  # a 2 x 2 group (0.04 m^2), free all round
+    m = OccupancyMap(data, 0.1, (1.0, 2.0, 0.3), "holes")
+    out, n = without_unknown_holes(m, 0.03)  # the one-cell and the corner-touching pair; not the 2 x 2
+    assert n == 2 and out.origin == m.origin and out.resolution == m.resolution and out.name == m.name
+    expected = data.copy()
+    expected[5, 5] = expected[2, 9] = expected[3, 10] = 0
+    assert np.array_equal(out.data, expected)
+    assert without_unknown_holes(m, 0.05)[1] == 3 and (without_unknown_holes(m, 0.05)[0].data[12:14, 12:14] == 0).all()
+    at80, n80 = without_unknown_holes(m, 0.05, occupied_threshold=80)  # the 70 is free at 80: its neighbour a hole
+    assert n80 == 4 and at80.data[13, 6] == 0 and at80.data[9, 2] == -1 and at80.data[9, 11] == -1
+    assert (at80.data[0, 13:15] == -1).all()
+    assert without_unknown_holes(m, 0.0) == (m, 0) and without_unknown_holes(m, 0.005) == (m, 0)
+    assert without_unknown_holes(OccupancyMap(np.zeros((4, 4), np.int8), 0.1), 1.0)[1] == 0  # no unknown at all
+
+
+def test_a_hole_beside_an_occupied_cell_that_borders_other_holes_stays():
+    data = np.zeros((9, 9), np.int8)
+    data[4, 4] = 100  # one occupied cell with four separate unknown groups at its corners
+    for r, c in ((3, 3), (3, 5), (5, 3), (5, 5)):
+        data[r, c] = -1
+    data[1, 7] = -1  # and a hole away from it
+    out, n = without_unknown_holes(OccupancyMap(data, 0.1), 0.05)
+    assert n == 1 and out.data[1, 7] == 0 and all(out.data[r, c] == -1 for r, c in ((3, 3), (3, 5), (5, 3), (5, 5)))
 
 
 def test_world_grid_transforms_honour_origin_and_yaw():

@@ -58,6 +58,27 @@ def test_specks_read_as_free_give_the_clean_maps_prediction_and_heat_map(tiny_mo
     assert as_walls.n_specks == 0 and not np.array_equal(as_walls.trajectories, a.trajectories)
 
 
+def test_holes_of_unknown_read_as_free_give_the_clean_maps_prediction_and_heat_map(tiny_model):
+    from octnet_core.prediction import prediction_heat
+
+    clean = _corridors(300, 450, 0.1, (3.0, -7.0, 0.0))
+    data = clean.data.copy()
+    rows, cols = np.nonzero(data[1:-1, 1:-1] == 0)
+    apart = np.array([(data[r:r + 3, c:c + 3] == 0).all() and r % 3 == c % 3 == 0 for r, c in zip(rows, cols)])
+    pick = np.random.default_rng(4).choice(np.flatnonzero(apart), 60, replace=False)  # none touches another
+    data[rows[pick] + 1, cols[pick] + 1] = -1  # 60 one-cell holes: cells a SLAM map's beams passed between
+    holey = OccupancyMap(data, clean.resolution, clean.origin, "holey")
+    s = PredictionSettings(model_cell_size=0.5, trajectories_per_window=3, max_attempts=300)  # holes under 0.1 m^2
+    a, b = predict(tiny_model, clean, s, seed=1), predict(tiny_model, holey, s, seed=1)
+    assert b.n_holes == 60 and a.n_holes == 0 and len(a.trajectories) > 0
+    assert np.array_equal(a.trajectories, b.trajectories) and np.array_equal(a.window, b.window)
+    assert np.array_equal(prediction_heat(a, s, resolution=0.5), prediction_heat(b, s, resolution=0.5))
+    blocking = dataclasses.replace(s, unknown_hole_area=0.0)  # read as unknown, the holes move the samples
+    as_unknown = predict(tiny_model, holey, blocking, seed=1)
+    assert as_unknown.n_holes == 0 and not np.array_equal(as_unknown.trajectories, a.trajectories)
+    assert predict(tiny_model, holey, dataclasses.replace(s, unknown_hole_area=0.005), seed=1).n_holes == 0
+
+
 def test_maps_without_free_windows_raise_a_named_error(tiny_model):
     m = OccupancyMap(np.full((50, 50), 100, np.int8), 0.05)
     with pytest.raises(NoFreeSpaceError, match="free space"):

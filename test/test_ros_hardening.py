@@ -292,7 +292,7 @@ def test_a_map_with_no_prediction_replaces_the_last_heat_map_with_no_information
     assert "no prediction for the 24x30 map" in log, log[-2000:]
 
 
-def test_specks_under_min_obstacle_area_are_read_as_free_by_the_node(ros_env, listener):
+def test_specks_and_holes_of_unknown_are_read_as_free_by_the_node(ros_env, listener):
     node = listener.node
     map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
     heat: list[OccupancyGrid] = []
@@ -303,11 +303,15 @@ def test_specks_under_min_obstacle_area_are_read_as_free_by_the_node(ros_env, li
     assert all((data[r - 1:r + 2, c - 1:c + 2] == 0).all() for r, c in specks)  # free all round: five specks
     for r, c in specks:
         data[r, c] = 100
+    holes = [(5, 12), (11, 30), (25, 8), (28, 31)]  # and four one-cell holes of unknown (0.25 m^2 each)
+    assert all((data[r - 1:r + 2, c - 1:c + 2] == 0).all() for r, c in holes)
+    for r, c in holes:
+        data[r, c] = -1
     got: list[Path] = []
     node.create_subscription(Path, "predicted_paths/conditioned", got.append, CONDITIONED_QOS)
     obs_pub = node.create_publisher(Path, "observed_tracks", OBSERVED_QOS)
-    pred = start_node("octnet_ros.predictor", ros_env, "min_obstacle_area:=0.3", "heatmap_resolution:=0.5",
-                      "coarse_scale:=0.0")
+    pred = start_node("octnet_ros.predictor", ros_env, "min_obstacle_area:=0.3", "unknown_hole_area:=0.3",
+                      "heatmap_resolution:=0.5", "coarse_scale:=0.0")
     try:
         listener.wait_for_predictor("/predicted_paths/heatmap")
         map_pub.publish(map_to_grid(OccupancyMap(data, office.resolution, office.origin), "map",
@@ -326,6 +330,8 @@ def test_specks_under_min_obstacle_area_are_read_as_free_by_the_node(ros_env, li
     assert "5 occupied specks read as free" in log, log[-2000:]
     h = np.frombuffer(bytes(heat[-1].data), np.int8).reshape(40, 40)
     assert all(h[r, c] > 0 for r, c in specks), [h[r, c] for r, c in specks]  # read as walls, they would be 0
+    assert "4 holes of unknown read as free" in log, log[-2000:]
+    assert all(h[r, c] > 0 for r, c in holes), [h[r, c] for r, c in holes]  # read as unknown, they would be -1
     # the completions read it as free too: the one that walks on passes through its cell
     cells = {tuple(np.floor(office.world_to_grid(np.array([q.pose.position.x, q.pose.position.y])))[::-1].astype(int))
              for p in got for q in p.poses}
