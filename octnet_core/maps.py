@@ -161,9 +161,9 @@ def without_unknown_holes(m: OccupancyMap, max_area: float, occupied_threshold: 
     from scipy import ndimage
 
     unknown = m.data < 0
-    labels, n = ndimage.label(unknown, np.ones((3, 3), bool))
-    if n == 0:
+    if not unknown.any():
         return m, 0
+    labels, n = ndimage.label(unknown, np.ones((3, 3), bool))
     cells = np.bincount(labels.ravel(), minlength=n + 1)  # cells per group; [0]: the known cells
     hole = cells * m.resolution ** 2 < max_area
     hole[0] = False
