@@ -36,16 +36,21 @@ def test_every_pose_lies_in_free_space_of_the_input_map(tiny_model, shape, res, 
         model_cell_size=0.5, trajectories_per_window=3, max_attempts=300), seed=1).trajectories)
 
 
-def test_specks_read_as_free_give_the_clean_maps_prediction_and_heat_map(tiny_model):
-    from octnet_core.prediction import prediction_heat
-
+def _dotted_corridors(value: int, seed: int) -> tuple[OccupancyMap, OccupancyMap]:
+    """Return a corridor map at 0.1 m and the same with 60 one-cell dots of ``value``, free all round, apart."""
     clean = _corridors(300, 450, 0.1, (3.0, -7.0, 0.0))
     data = clean.data.copy()
     rows, cols = np.nonzero(data[1:-1, 1:-1] == 0)
     apart = np.array([(data[r:r + 3, c:c + 3] == 0).all() and r % 3 == c % 3 == 0 for r, c in zip(rows, cols)])
-    pick = np.random.default_rng(3).choice(np.flatnonzero(apart), 60, replace=False)  # none touches another
-    data[rows[pick] + 1, cols[pick] + 1] = 100  # 60 one-cell specks of SLAM noise in the corridors
-    noisy = OccupancyMap(data, clean.resolution, clean.origin, "noisy")
+    pick = np.random.default_rng(seed).choice(np.flatnonzero(apart), 60, replace=False)  # none touches another
+    data[rows[pick] + 1, cols[pick] + 1] = value
+    return clean, OccupancyMap(data, clean.resolution, clean.origin, "dotted")
+
+
+def test_specks_read_as_free_give_the_clean_maps_prediction_and_heat_map(tiny_model):
+    from octnet_core.prediction import prediction_heat
+
+    clean, noisy = _dotted_corridors(100, 3)  # 60 one-cell specks of SLAM noise in the corridors
     s = PredictionSettings(model_cell_size=0.5, trajectories_per_window=3, max_attempts=300)
     cleaned = dataclasses.replace(s, min_obstacle_area=0.02)  # one cell is 0.01 m^2
     a, b = predict(tiny_model, clean, s, seed=1), predict(tiny_model, noisy, cleaned, seed=1)
@@ -61,13 +66,7 @@ def test_specks_read_as_free_give_the_clean_maps_prediction_and_heat_map(tiny_mo
 def test_holes_of_unknown_read_as_free_give_the_clean_maps_prediction_and_heat_map(tiny_model):
     from octnet_core.prediction import prediction_heat
 
-    clean = _corridors(300, 450, 0.1, (3.0, -7.0, 0.0))
-    data = clean.data.copy()
-    rows, cols = np.nonzero(data[1:-1, 1:-1] == 0)
-    apart = np.array([(data[r:r + 3, c:c + 3] == 0).all() and r % 3 == c % 3 == 0 for r, c in zip(rows, cols)])
-    pick = np.random.default_rng(4).choice(np.flatnonzero(apart), 60, replace=False)  # none touches another
-    data[rows[pick] + 1, cols[pick] + 1] = -1  # 60 one-cell holes: cells a SLAM map's beams passed between
-    holey = OccupancyMap(data, clean.resolution, clean.origin, "holey")
+    clean, holey = _dotted_corridors(-1, 4)  # 60 one-cell holes: cells a SLAM map's beams passed between
     s = PredictionSettings(model_cell_size=0.5, trajectories_per_window=3, max_attempts=300)  # holes under 0.1 m^2
     a, b = predict(tiny_model, clean, s, seed=1), predict(tiny_model, holey, s, seed=1)
     assert b.n_holes == 60 and a.n_holes == 0 and len(a.trajectories) > 0
