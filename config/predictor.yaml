@@ -16,9 +16,10 @@ predictor:
     window_stride: 20             # step between overlapping 40x40-cell windows, model cells (1..40)
     min_free_fraction: 0.05       # windows with less free space are skipped (0..1)
     occupied_threshold: 65        # OccupancyGrid value at or above which a cell is occupied (nav2's); -1 is never free
-    min_obstacle_area: 0.0        # m^2: occupied specks (8-connected groups of occupied cells) smaller than this read as
-                                  # free, for the prediction, its heat map and the completions (a SLAM map's noise);
-                                  # 0 = every occupied cell is an obstacle (a pillar may show as one cell: off by default)
+    min_obstacle_area: 0.005      # m^2: occupied specks (8-connected groups of occupied cells) smaller than this read as
+                                  # free, for the prediction, its heat map and the completions (a SLAM map's noise;
+                                  # 0.005: single cells of a 0.05 m map, not nav2 depot's 2-4 cell pillars);
+                                  # 0 = every occupied cell is an obstacle
     unknown_hole_area: 0.1        # m^2: holes of unknown in free space (8-connected groups of unknown cells with no
                                   # occupied neighbour, clear of the map's edge) smaller than this read as free, for the
                                   # prediction, its heat map and the completions (beams passed between them); 0 = every

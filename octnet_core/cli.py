@@ -340,7 +340,8 @@ def _search_flag(parser, tiled: bool = False) -> None:
     parser.add_argument("--min-obstacle-area", type=_nonneg_float, metavar="A",
                         help="on a map tiled as the node tiles it: read occupied specks (8-connected groups of "
                              "occupied cells) smaller than A m^2 as free, a SLAM map's noise (default: the node's "
-                             "min_obstacle_area, 0: every occupied cell is an obstacle)")
+                             "min_obstacle_area, 0.005: one cell of a 0.05 m map; 0: every occupied cell is an "
+                             "obstacle)")
     parser.add_argument("--unknown-hole-area", type=_nonneg_float, metavar="A",
                         help="on a map tiled as the node tiles it: read holes of unknown in free space (8-connected "
                              "groups of unknown cells with no occupied neighbour, clear of the map's edge) smaller "
@@ -670,9 +671,9 @@ def _completion_map(m, args):
     from .prediction import PredictionSettings, predicted_map
 
     node = PredictionSettings()
+    specks = node.min_obstacle_area if args.min_obstacle_area is None else args.min_obstacle_area
     holes = node.unknown_hole_area if args.unknown_hole_area is None else args.unknown_hole_area
-    return predicted_map(m, dataclasses.replace(node, min_obstacle_area=args.min_obstacle_area,
-                                                unknown_hole_area=holes))[0]
+    return predicted_map(m, dataclasses.replace(node, min_obstacle_area=specks, unknown_hole_area=holes))[0]
 
 
 def cmd_complete(args) -> int:
@@ -1116,10 +1117,10 @@ def build_parser() -> argparse.ArgumentParser:
                                                                 "(imprecise maps; default 0: free space only)")
         c.add_argument("--walk-on", choices=("on", "off"), help="one completion walks straight on at the person's "
                        "heading and speed, turning only round obstacles (default on)")
-        c.add_argument("--min-obstacle-area", type=_nonneg_float, default=0.0, metavar="A",
+        c.add_argument("--min-obstacle-area", type=_nonneg_float, metavar="A",
                        help="read occupied specks (8-connected groups of occupied cells) smaller than A m^2 as free, "
-                            "a SLAM map's noise (the node's min_obstacle_area; default 0: every occupied cell is an "
-                            "obstacle)")
+                            "a SLAM map's noise (the node's min_obstacle_area; default 0.005: one cell of a 0.05 m "
+                            "map; 0: every occupied cell is an obstacle)")
         c.add_argument("--unknown-hole-area", type=_nonneg_float, metavar="A",
                        help="read holes of unknown in free space (groups of unknown cells with no occupied "
                             "neighbour, clear of the map's edge) smaller than A m^2 as free (the node's "

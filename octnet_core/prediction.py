@@ -101,11 +101,12 @@ class PredictionSettings:
     max_attempts: int = setting(2000, 1, 1_000_000, "candidates drawn per window at most")
     occupied_threshold: int = setting(DEFAULT_OCCUPIED_THRESHOLD, 1, 100, "a cell at or above this value is "
                                       "occupied (nav2: 65); -1 is never free")
-    min_obstacle_area: float = setting(0.0, 0.0, 1e6, "m^2: occupied specks (8-connected groups of occupied "
+    min_obstacle_area: float = setting(0.005, 0.0, 1e6, "m^2: occupied specks (8-connected groups of occupied "
                                        "cells) smaller than this are read as free for the prediction, its heat "
                                        "map and the completions (a SLAM map's noise; at the default cell size "
-                                       "and body_radius each speck keeps paths out of about 0.75 m square); 0: "
-                                       "every occupied cell is an obstacle (a pillar may show as one cell)")
+                                       "and body_radius each speck keeps paths out of about 0.75 m square); the "
+                                       "default 0.005 reads single cells of a 0.05 m map as free, not the 2-4 "
+                                       "cell pillars of nav2's depot map; 0: every occupied cell is an obstacle")
     unknown_hole_area: float = setting(0.1, 0.0, 1e6, "m^2: holes of unknown in free space (8-connected groups of "
                                        "unknown cells with free cells all round: no occupied neighbour, clear of the "
                                        "map's edge) smaller than this are read as free, for the prediction, its heat "

@@ -11,8 +11,11 @@ map with one-cell holes added at random free cells (whose 8 neighbours are free)
 the holes read as they are (``unknown_hole_area`` 0) and as free (``--area``), and scored as
 ``octnet evaluate-tracks`` scores (test half, the node's heat map, segments as long as the paths'
 median) on the map as given; means of seeds 0..N-1, and clearance's AUC on the map as given.
+With ``--specks``, one-cell occupied specks instead, read as walls (``min_obstacle_area`` 0) and as
+free (``--area``; scripts/speckle_probe.py measures them on the example office).
 
     python scripts/unknown_hole_probe.py [--scenes eth hotel] [--rates 0 0.001 0.005] [--area 0.1] [--seeds 3]
+    python scripts/unknown_hole_probe.py --specks --area 0.005
 """
 from __future__ import annotations
 
@@ -34,11 +37,12 @@ def main() -> None:
     ap.add_argument("--rates", type=float, nargs="+", default=[0.0, 0.001, 0.005])
     ap.add_argument("--area", type=float, default=0.1, help="unknown_hole_area read as free, m^2")
     ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--specks", action="store_true", help="occupied specks and min_obstacle_area instead")
     args = ap.parse_args()
     import torch
     from scipy import ndimage
 
-    from octnet_core.maps import OccupancyMap, read_map_server_yaml, without_unknown_holes
+    from octnet_core.maps import OccupancyMap, read_map_server_yaml, without_specks, without_unknown_holes
     from octnet_core.methods import default_model_path, load_model
     from octnet_core.prediction import PredictionSettings, predict, prediction_heat
     from octnet_core.track_eval import Prior, clearance, score_prior, segment_length
@@ -46,9 +50,11 @@ def main() -> None:
 
     torch.set_num_threads(1)
     model = load_model(default_model_path())
-    print(f"model {default_model_path()}, seeds 0-{args.seeds - 1}, holes read as free under {args.area:g} m^2\n")
-    print("| scene | added holes (share of free cells) | holes read as free | AUC tracked / recall (m), holes "
-          "as they are | the same, holes read as free | clearance's AUC (map as given) |")
+    what, field, value = ("specks", "min_obstacle_area", 100) if args.specks else ("holes", "unknown_hole_area", -1)
+    count = without_specks if args.specks else without_unknown_holes
+    print(f"model {default_model_path()}, seeds 0-{args.seeds - 1}, {what} read as free under {args.area:g} m^2\n")
+    print(f"| scene | added {what} (share of free cells) | {what} read as free | AUC tracked / recall (m), {what} "
+          f"as they are | the same, {what} read as free | clearance's AUC (map as given) |")
     print("|---|---|---|---|---|---|")
     for scene in args.scenes:
         m0 = read_map_server_yaml(REAL / scene / "map.yaml")
@@ -60,12 +66,12 @@ def main() -> None:
             data = m0.data.copy()
             cand = np.flatnonzero(inner.ravel())
             pick = np.random.default_rng(7).choice(cand, int(round(rate * free.sum())), replace=False)
-            data.ravel()[pick] = -1
+            data.ravel()[pick] = value
             m = OccupancyMap(data, m0.resolution, m0.origin, m0.name)
-            n_holes = without_unknown_holes(m, args.area)[1]
+            n_read = count(m, args.area)[1]
             cells = []
             for area in (0.0, args.area):
-                s = dataclasses.replace(PredictionSettings(), unknown_hole_area=area)
+                s = dataclasses.replace(PredictionSettings(), **{field: area})
                 rows = []
                 for seed in range(args.seeds):
                     p = predict(model, m, s, seed=seed)
@@ -74,7 +80,7 @@ def main() -> None:
                     rows.append((r["auc_tracked"], r["recall_m"]))
                 a, rec = np.mean(rows, axis=0)
                 cells.append(f"{a:.3f} / {rec:.2f}")
-            print(f"| {scene} | {rate:g} ({len(pick)} cells) | {n_holes} | {cells[0]} | {cells[1]} | {base:.3f} |",
+            print(f"| {scene} | {rate:g} ({len(pick)} cells) | {n_read} | {cells[0]} | {cells[1]} | {base:.3f} |",
                   flush=True)
 
 

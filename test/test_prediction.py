@@ -159,7 +159,9 @@ def test_default_parameters_give_paths_on_a_large_map_with_a_free_exterior():
     p = predict(load_model(default_model_path()), m, PredictionSettings(), seed=0)
     assert p.cell_size == 0.25 and p.n_windows > 200
     assert 50 <= len(p.paths) <= PredictionSettings().max_paths < p.n_routes
-    assert not m.cells_blocked(m.world_to_grid(np.concatenate(p.paths))).any()
+    assert p.n_specks > 1000  # its laser speckle, single cells, is read as free (min_obstacle_area's default)...
+    assert not p.map.cells_blocked(p.map.world_to_grid(np.concatenate(p.paths))).any()  # ...and nothing else
+    assert np.array_equal(p.map.data != m.data, (m.data == 100) & (p.map.data == 0))
     inside = [q for q in p.paths if ((q[:, 0] > 21) & (q[:, 0] < 119) & (q[:, 1] > 13) & (q[:, 1] < 47)).all()]
     assert inside  # the building's concourse and shops, not only the car park
 
