@@ -444,17 +444,13 @@ def _tiled_settings(args) -> dict:
     from .prediction import PredictionSettings
 
     node = PredictionSettings()
-    out = {"symmetry_average": node.symmetry_average if args.symmetry_average is None else args.symmetry_average}
+    out = {}
     for name in ("unknown_as_open", "cut_at_unknown", "rescue_components"):  # on|off flags of the same names
         flag = getattr(args, name)
         out[name] = getattr(node, name) if flag is None else flag == "on"
-    out["coarse_scale"] = node.coarse_scale if args.coarse_scale is None else args.coarse_scale
-    out["min_obstacle_area"] = node.min_obstacle_area if args.min_obstacle_area is None else args.min_obstacle_area
-    out["unknown_hole_area"] = node.unknown_hole_area if args.unknown_hole_area is None else args.unknown_hole_area
-    for name in ("consensus_power", "consensus_blur", "clearance_power", "clearance_cap",
-                 "blur_per_clearance"):  # evaluate-tracks' flags
-        flag = getattr(args, name, None)
-        out[name] = getattr(node, name) if flag is None else flag
+    out.update(_node_or_flags(args, ("symmetry_average", "coarse_scale", "min_obstacle_area", "unknown_hole_area",
+                                     "consensus_power", "consensus_blur", "clearance_power", "clearance_cap",
+                                     "blur_per_clearance")))  # the last five: evaluate-tracks' flags only
     out.update(refine_steps=args.refine_steps, refine_clearance=args.refine_clearance, refine_reach=args.refine_reach)
     return out
 
@@ -666,14 +662,19 @@ def _completion_settings(args):
     return CompletionSettings(**kw)
 
 
+def _node_or_flags(args, names) -> dict:
+    """Return each named PredictionSettings field: its flag's value where given (not None), else the node's."""
+    from .prediction import PredictionSettings
+
+    node = PredictionSettings()
+    return {name: getattr(node, name) if getattr(args, name, None) is None else getattr(args, name) for name in names}
+
+
 def _completion_map(m, args):
     """Return ``m`` as the node's completions read it: specks and holes read as free (``prediction.predicted_map``)."""
     from .prediction import PredictionSettings, predicted_map
 
-    node = PredictionSettings()
-    specks = node.min_obstacle_area if args.min_obstacle_area is None else args.min_obstacle_area
-    holes = node.unknown_hole_area if args.unknown_hole_area is None else args.unknown_hole_area
-    return predicted_map(m, dataclasses.replace(node, min_obstacle_area=specks, unknown_hole_area=holes))[0]
+    return predicted_map(m, PredictionSettings(**_node_or_flags(args, ("min_obstacle_area", "unknown_hole_area"))))[0]
 
 
 def cmd_complete(args) -> int:
