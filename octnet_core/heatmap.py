@@ -58,7 +58,10 @@ def crossed_cells(m: OccupancyMap, polylines: list[np.ndarray]) -> tuple[np.ndar
     owner = np.concatenate([pid[start], pid])
     c, r = np.floor(pts[:, 0]).astype(np.int64), np.floor(pts[:, 1]).astype(np.int64)
     ok = (c >= 0) & (c < w) & (r >= 0) & (r < h)
-    keys = np.unique(owner[ok] * (h * w) + r[ok] * w + c[ok])  # each polyline's cell once
+    keys = np.sort(owner[ok] * (h * w) + r[ok] * w + c[ok])
+    # each polyline's cell once. Not np.unique: numpy 2.4's hash table takes about 40 times a sort's
+    # time on these millions of keys (1 s against 0.03 s on the 2000 x 2000 benchmark map)
+    keys = keys[np.r_[True, keys[1:] != keys[:-1]]] if len(keys) else keys
     return keys // (h * w), keys % (h * w)
 
 

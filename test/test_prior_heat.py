@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from octnet_core.heatmap import clearance_grid, density_grid, heat_map, prior_heat
+from octnet_core.heatmap import clearance_grid, crossed_cells, density_grid, heat_map, prior_heat
 from octnet_core.maps import OccupancyMap
 
 
@@ -17,6 +17,32 @@ def _corridor() -> OccupancyMap:
 def _lanes(ys) -> list[np.ndarray]:
     x = np.linspace(1.0, 19.0, 40)
     return [np.stack([x, np.full_like(x, y)], axis=1) for y in ys]
+
+
+def test_crossed_cells_are_each_polylines_cells_once_sorted_as_a_plain_set_gives_them():
+    """Paths that turn back over their own cells, leave the map, or are empty: each (path, cell) once."""
+    m = OccupancyMap(np.zeros((30, 40), np.int8), 0.1)
+    rng = np.random.default_rng(3)
+    lines = [np.cumsum(rng.normal(0, 0.25, (int(k), 2)), axis=0) + [2.0, 1.5] for k in rng.integers(0, 60, 40)]
+    lines[5] = np.array([[0.5, 0.5], [3.5, 0.5], [0.52, 0.55], [3.5, 0.6]])  # back and forth over one row
+    lines[6] = np.zeros((0, 2))
+    owner, cell = crossed_cells(m, lines)
+    h, w = m.shape
+    want = set()
+    for i, p in enumerate(lines):  # every segment sampled every half cell, as the docstring says, one path at a time
+        for a, b in zip(p[:-1], p[1:]):
+            ga, gb = m.world_to_grid(np.array([a, b]))
+            n = max(1, int(np.ceil(2 * np.linalg.norm(gb - ga))))
+            for t in np.arange(n) / n:
+                c, r = np.floor(ga + (gb - ga) * t).astype(int)
+                if 0 <= c < w and 0 <= r < h:
+                    want.add((i, r * w + c))
+        for c, r in np.floor(m.world_to_grid(p)).astype(int) if len(p) else []:
+            if 0 <= c < w and 0 <= r < h:
+                want.add((i, r * w + c))
+    got = list(zip(owner.tolist(), cell.tolist()))
+    assert got == sorted(want)  # once each, sorted by path (and cell)
+    assert len(got) > 500 and 6 not in owner
 
 
 def test_clearance_grid_is_the_free_space_distance_on_the_map_and_conservative_on_coarser_cells():
