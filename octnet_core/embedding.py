@@ -74,7 +74,7 @@ class RBFEmbedding:
         w = np.asarray(weights, dtype=np.float64)
         m = self.n_basis
         if tau.ndim == 2:  # a tau row per curve; many curves share theirs (a whole curve's): the basis once per row
-            rows, which = np.unique(tau, axis=0, return_inverse=True)
+            rows, which = _distinct_rows(tau)
             k = self.basis(rows.reshape(-1)).reshape(len(rows), tau.shape[1], m)[which.reshape(-1)]  # (B, P, M)
             return np.einsum("bpm,bcm->bpc", k, w.reshape(len(w), 2, m))  # the x block, then the y block
         k = self.basis(tau)  # (P, M)
@@ -82,6 +82,23 @@ class RBFEmbedding:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+def _distinct_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``a``'s distinct rows ``(U, P)`` and each row's place among them ``(B,)``: ``a == rows[which]``.
+
+    As ``np.unique(a, axis=0, return_inverse=True)`` but for the order of the rows, faster where a
+    batch has few distinct rows (a sampler's tau, thousands of rows, a handful distinct): rows are
+    grouped by one number each (a fixed weighted sum), checked equal within each group, and
+    ``np.unique`` (whose row sort took 60 % of the curves' evaluation) is the fallback where two
+    rows share a number and differ.
+    """
+    key = a @ np.linspace(1.0, 2.0, a.shape[1])
+    _, first, which = np.unique(key, return_index=True, return_inverse=True)
+    rows = a[first]
+    if np.array_equal(rows[which], a, equal_nan=True):
+        return rows, which
+    return np.unique(a, axis=0, return_inverse=True)
 
 
 def resample(trajectories: list[np.ndarray], n_points: int) -> np.ndarray:

@@ -69,3 +69,16 @@ def test_curves_sharing_a_tau_row_get_what_each_would_alone():
     got = emb.evaluate(w, tau)
     for i in range(9):
         assert np.array_equal(got[i], emb.evaluate(w[i:i + 1], tau[i:i + 1])[0])
+
+
+def test_distinct_rows_give_every_row_back_where_two_rows_share_their_number():
+    from octnet_core.embedding import _distinct_rows
+
+    rng = np.random.default_rng(0)
+    spans = rng.choice([0.0, 0.25, 0.5], (300, 2))
+    a = spans[:, :1] + (1.0 - spans[:, :1] - spans[:, 1:]) * np.linspace(0.0, 1.0, 7)[None]  # few distinct rows
+    rows, which = _distinct_rows(a)
+    assert np.array_equal(rows[which], a) and len(rows) == len(np.unique(a, axis=0))
+    clash = np.array([[1.0, 0.0, 1.0], [0.0, 2.0, 0.0], [1.0, 0.0, 1.0]])  # equal weighted sums (1, 1.5, 2)
+    rows, which = _distinct_rows(clash)
+    assert np.array_equal(rows[which], clash) and len(rows) == 2
