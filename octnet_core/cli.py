@@ -333,6 +333,11 @@ def _search_flag(parser, tiled: bool = False) -> None:
                         help="octnet, on a map tiled as the node tiles it: draw a component whose pilot draws in a "
                              "window are all invalid hotter there, up to the model's rescue_temperature (default: "
                              "off, the node's rescue_components; a single map always uses the model's own)")
+    parser.add_argument("--stable-windows", choices=("on", "off"),
+                        help="octnet, on a map tiled as the node tiles it: windows on a lattice fixed in the map's "
+                             "frame, each drawing from a random stream of its own keyed by the seed and its place, "
+                             "so that a changed or grown map re-draws only the windows it changes (default: off, "
+                             "the node's stable_windows)")
     parser.add_argument("--coarse-scale", type=float, metavar="X",
                         help="on a map tiled as the node tiles it: also tile it at X times the model cell size "
                              "and pool those windows' samples (0 or 1: one scale; default: the node's "
@@ -445,7 +450,7 @@ def _tiled_settings(args) -> dict:
 
     node = PredictionSettings()
     out = {}
-    for name in ("unknown_as_open", "cut_at_unknown", "rescue_components"):  # on|off flags of the same names
+    for name in ("unknown_as_open", "cut_at_unknown", "rescue_components", "stable_windows"):  # on|off flags
         flag = getattr(args, name)
         out[name] = getattr(node, name) if flag is None else flag == "on"
     out.update(_node_or_flags(args, ("symmetry_average", "coarse_scale", "min_obstacle_area", "unknown_hole_area",

@@ -24,6 +24,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
+from scipy.special import ndtri
 from torch import nn
 from torch.distributions import Categorical, Independent, Laplace, LowRankMultivariateNormal, MixtureSameFamily, Normal
 
@@ -159,8 +160,8 @@ class MDN(nn.Module):
     @torch.no_grad()
     def draw(self, params: tuple[torch.Tensor, ...], n: int,
              generator: torch.Generator | None = None, temperature: float | torch.Tensor = 1.0,
-             mixture_temperature: float = 1.0, stratified: bool = False, rows: torch.Tensor | None = None
-             ) -> tuple[torch.Tensor, torch.Tensor]:
+             mixture_temperature: float = 1.0, stratified: bool = False, rows: torch.Tensor | None = None,
+             uniforms: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Draw weights from the mixtures.
 
         ``n`` draws for each row of the mixture parameters ``self(phi)`` (computed once, so
@@ -175,13 +176,23 @@ class MDN(nn.Module):
         ``rows`` ``(B,)`` long: draw for these rows of ``params`` only, the same as drawing from
         ``tuple(t[rows] for t in params)`` without copying their whole mixtures (only the drawn
         components are gathered).
+        ``uniforms`` (``(B, n)``, ``(B, n, D [+ rank])``) in (0, 1): the numbers to draw with instead of
+        ``generator``'s (a window's own stream, :class:`~octnet_core.streams.KeyedNoise`): draw j's
+        component from the first (by the cumulative weights; not with ``stratified``), its noise
+        from the second by the inverse CDF.
         """
         logits, mu, scale = params[:3]
         if rows is not None:
             logits = logits[rows]
         b, d = len(logits), mu.shape[-1]
         probs = torch.softmax(logits / mixture_temperature, -1)
-        if stratified:
+        if uniforms is not None:
+            if stratified:  # its Sobol points are indexed within a call: a window's draw j would depend on the calls
+                raise ValueError("keyed draws (stable_windows) cannot choose components stratified")
+            at = torch.from_numpy(np.asarray(uniforms[0], np.float64))
+            cdf = torch.cumsum(probs.double(), -1)
+            comp = torch.searchsorted(cdf, at.contiguous(), right=True).clamp(max=probs.shape[-1] - 1)
+        elif stratified:
             comp = stratified_components(probs, n, generator)
         else:
             comp = torch.multinomial(probs, n, replacement=True, generator=generator)  # (B, n)
@@ -193,17 +204,21 @@ class MDN(nn.Module):
         if torch.is_tensor(temperature):  # (B, Q) -> (B, n, 1): each draw its component's
             temperature = torch.gather(temperature.to(scale.dtype), 1, comp)[..., None]
         s = s * temperature
+        keyed = None if uniforms is None else np.asarray(uniforms[1], np.float64)
         if self.config.distribution == "normal":
-            eps = torch.randn(m.shape, generator=generator, dtype=m.dtype)
+            eps = torch.randn(m.shape, generator=generator, dtype=m.dtype) if keyed is None else \
+                torch.from_numpy(ndtri(keyed[..., :d])).to(m.dtype)
         else:  # Laplace by inverse CDF of a uniform on (-1/2, 1/2)
-            u = torch.rand(m.shape, generator=generator, dtype=m.dtype) - 0.5
+            u = torch.rand(m.shape, generator=generator, dtype=m.dtype) - 0.5 if keyed is None else \
+                torch.from_numpy(keyed[..., :d] - 0.5).to(m.dtype)
             u = u.clamp(-0.5 + 1e-7, 0.5 - 1e-7)
             eps = -torch.sign(u) * torch.log1p(-2.0 * u.abs())
         w = m + s * eps
         if len(params) == 4:  # + F z, z ~ N(0, I_rank)
             factor = params[3] if rows is None else params[3][rows]
             f = torch.gather(factor, 1, comp[..., None, None].expand(b, n, d, factor.shape[-1]))
-            z = torch.randn((b, n, f.shape[-1]), generator=generator, dtype=m.dtype)
+            z = torch.randn((b, n, f.shape[-1]), generator=generator, dtype=m.dtype) if keyed is None else \
+                torch.from_numpy(ndtri(keyed[..., d:d + f.shape[-1]])).to(m.dtype)
             w = w + temperature * (f @ z[..., None])[..., 0]
         return w, comp
 

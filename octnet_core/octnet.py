@@ -24,6 +24,7 @@ from .interface import Draws, check_ensemble, check_windows, torch_generator
 from .mdn import MDN, EnsembleMDN, GatedMDN, MDNConfig
 from .persistence import ModelFile, module_arrays, write_model
 from .sampler import curves_valid
+from .streams import KeyedNoise
 from .symmetry import chosen_windows, encode_versions, weights_back
 
 
@@ -348,7 +349,7 @@ class OCTNet:
 
     def draws(self, blocked: np.ndarray, seed: int | None, temperature: float | None = None,
               symmetry_average: float | None = None, open_reading: np.ndarray | None = None,
-              rescue_temperature: float | None = None) -> Draws:
+              rescue_temperature: float | None = None, keys: np.ndarray | None = None) -> Draws:
         """Return draws from p(w | phi) of each window.
 
         Draws from p(w | phi) of each window; the network runs once here, every later round
@@ -371,6 +372,11 @@ class OCTNet:
         are all invalid at the temperature are drawn there hotter (:meth:`rescued_temperatures`),
         in the first proposal only, where the mixture is small enough for a pilot to judge
         (:func:`rescuable`: not a symmetry average's).
+
+        ``keys`` ``(K,)`` uint64 (:func:`~octnet_core.streams.window_keys`): each window draws from
+        its own stream (:class:`~octnet_core.streams.KeyedNoise`) instead of ``seed``'s one for all,
+        so its draws do not depend on the other windows (what else is in the batch moves the
+        network's output only by float rounding).
         """
         power = self.config.symmetry_average if symmetry_average is None else float(symmetry_average)
         check_symmetry_average(power, self.config.mdn.rank)
@@ -389,6 +395,12 @@ class OCTNet:
                     second[:, ~same] = self._raw_versions(read[~same], True)
                 versions = np.concatenate([versions, second])  # (16, K, N)
             params, choice = self._averaged_params(versions, power, same), None
+            if keys is not None and same is not None and same.any():
+                # a window whose readings agree draws from its first 8 versions alone (its second 8 are copies, the
+                # same mixture): as it would on a map where no window reads unknown cells both ways
+                logits = params[0].clone()
+                logits[torch.from_numpy(same), logits.shape[1] // 2:] = -torch.inf
+                params = (logits, *params[1:])
         else:
             raw, choice = _chosen(versions, n_ref)
             with torch.no_grad():
@@ -397,19 +409,32 @@ class OCTNet:
         temp = self.config.temperature if temperature is None else float(temperature)
         mix = self.config.mixture_temperature
         size = self.window_shape[0]
+        noise = None if keys is None else KeyedNoise(keys)
+        if noise is not None and len(noise.keys) != n_win:
+            raise ValueError(f"keys: {len(noise.keys)} for {n_win} windows")
+        width = 2 * self.config.n_basis + self.config.mdn.rank  # the noise per draw
+
+        def keyed(windows: np.ndarray, b: int, purpose: str, sub: int | None = None) -> tuple | None:
+            if noise is None:
+                return None
+            u = noise.uniform(windows, b, 1, f"{purpose} components", sub)[..., 0]
+            e = noise.uniform(windows, b, width, f"{purpose} normal", sub)
+            return u.reshape(-1, b), e.reshape(-1, b, width)
 
         def sample(p: tuple, b: int, turn: np.ndarray | None = None, t: float | torch.Tensor = temp,
-                   g: torch.Generator = gen, rows: np.ndarray | None = None
+                   g: torch.Generator = gen, rows: np.ndarray | None = None, uniforms: tuple | None = None
                    ) -> tuple[np.ndarray, np.ndarray]:  # (rows, b, 2M) cells, (rows, b) comps
             z, comp = self.network.draw(p, b, generator=g, temperature=t, mixture_temperature=mix,
                                         stratified=self.config.stratified_components,
-                                        rows=None if rows is None else torch.from_numpy(np.asarray(rows, np.int64)))
+                                        rows=None if rows is None else torch.from_numpy(np.asarray(rows, np.int64)),
+                                        uniforms=uniforms)
             w = self.units.to_cells(z.double().numpy())
             return (w if turn is None else weights_back(w, turn, size, self.embedding)), comp.numpy()  # turned back
 
-        def first(active: np.ndarray, b: int, t: float | torch.Tensor = temp, g: torch.Generator = gen
-                  ) -> tuple[np.ndarray, np.ndarray]:
-            return sample(params, b, None if choice is None else choice[active], t, g, rows=active)
+        def first(active: np.ndarray, b: int, t: float | torch.Tensor = temp, g: torch.Generator = gen,
+                  purpose: str = "") -> tuple[np.ndarray, np.ndarray]:
+            return sample(params, b, None if choice is None else choice[active], t, g, rows=active,
+                          uniforms=keyed(active, b, purpose or "draw"))
 
         ceiling = self.config.rescue_temperature if rescue_temperature is None else float(rescue_temperature)
         per_component = None  # (K, Q) temperatures, where some component is rescued
@@ -417,7 +442,8 @@ class OCTNet:
             # the pilot on a stream of its own: the draws are those without it, but hotter where rescued
             pilot = torch_generator(None if seed is None else seed + RESCUE_SEED_OFFSET)
             per_component = torch.from_numpy(self.rescued_temperatures(
-                functools.partial(first, g=pilot), np.asarray(blocked, bool), temp, ceiling, params[0].shape[1]))
+                functools.partial(first, g=pilot, purpose="pilot"), np.asarray(blocked, bool), temp, ceiling,
+                params[0].shape[1]))
 
         def draw(active: np.ndarray, b: int) -> np.ndarray:
             if per_component is None:
@@ -439,9 +465,11 @@ class OCTNet:
 
             def alternative(active: np.ndarray, b: int) -> np.ndarray:
                 # only windows whose own proposal failed get here; each reference's mixture is computed once (a call)
-                w = sample(mixtures(top[active].reshape(-1)), b)[0]
+                w = sample(mixtures(top[active].reshape(-1)), b, uniforms=keyed(active, b, "alternative", k))[0]
                 w = w.reshape(len(active), k, b, -1)
-                src = np.minimum((rng.random((len(active), b, 1)) > cdf[active, None, :]).sum(axis=-1), k - 1)
+                u = rng.random((len(active), b, 1)) if noise is None else \
+                    noise.uniform(active, b, 1, "alternative source")
+                src = np.minimum((u > cdf[active, None, :]).sum(axis=-1), k - 1)
                 return np.take_along_axis(w, src[:, None, :, None], axis=1)[:, 0]  # (A, b, 2M)
 
         return Draws(draw, None, alternative, np.ones(n_win, bool) if alternative is not None else None)

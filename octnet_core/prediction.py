@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import inspect
+import math
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -19,6 +21,7 @@ from typing import Callable
 import numpy as np
 from scipy import ndimage
 
+from . import streams
 from .consensus import consensus_weights
 from .errors import OctnetError
 from .heatmap import density_grid, prior_heat
@@ -40,6 +43,10 @@ EDGE_CELLS = 3.0  # a path's end this close to its window's border (model cells)
 #: ``symmetry_search`` default and the CLI's on tiled maps; a model's own ``symmetry_search`` is for
 #: windows drawn as its references are (Occ-Traj120's).
 TILED_SYMMETRY_SEARCH = True
+
+
+class StableWindowsError(OctnetError, ValueError):
+    """``stable_windows`` asked of a model whose windows cannot draw from streams of their own."""
 
 
 class NoFreeSpaceError(OctnetError):
@@ -80,6 +87,11 @@ class PredictionSettings:
     parallel_tilings: bool = setting(True, description="sample the coarse tiling on a second thread while the "
                                      "first tiling is sampled (the same samples; on two cores 17-24 % off a "
                                      "2000 x 2000 map's time in the node); false: one after the other, one thread")
+    stable_windows: bool = setting(False, description="each window draws from a random stream of its own, keyed "
+                                   "by the seed and the window's place in the map frame, instead of one stream for "
+                                   "all windows: a map update (a SLAM map growing) then re-draws only the windows "
+                                   "it changes, not the whole prior; OCTNet only; false: one stream (the figures "
+                                   "of record)")
     window_stride: int = setting(20, 1, 40, "step between overlapping model windows, in model cells")
     min_free_fraction: float = setting(0.05, 0.0, 1.0, "windows with a smaller free fraction are skipped")
     trajectories_per_window: int = setting(20, 1, 1000, "trajectories sampled in each model window (on average, "
@@ -384,8 +396,11 @@ def _sample_scale(model: TrajectoryModel, m: OccupancyMap, cell: float, s: Predi
                   cancelled: Callable[[], bool] | None, observed: list[np.ndarray] | None) -> _Scale:
     """Tile ``m`` (already along its walls) into windows of ``cell``-metre model cells and sample them all."""
     size = model.window_shape[0]
-    grid = resample_blocked(m, cell, s.occupied_threshold)
-    win = tile(grid, size, s.window_stride, s.min_free_fraction, cell)
+    before, anchor, geo = (0, 0), None, m  # geo: the map whose cells the model grid starts at
+    if s.stable_windows:
+        before, anchor, geo = _on_lattice(m, cell)
+    grid = resample_blocked(m, cell, s.occupied_threshold, before=before)
+    win = tile(grid, size, s.window_stride, s.min_free_fraction, cell, anchor=anchor)
     if len(win.offsets) == 0:
         free = float((~grid).sum()) * cell ** 2  # m^2 of free space at the model's cells
         need = size * size * cell ** 2 * s.min_free_fraction
@@ -395,17 +410,18 @@ def _sample_scale(model: TrajectoryModel, m: OccupancyMap, cell: float, s: Predi
     # unknown and padding count as occupied; with unknown_as_open the features also read unknown as open
     open_reading, n_read_both = None, 0
     if s.unknown_as_open and _averaging(model, s):
-        opened = resample_blocked(m, cell, s.occupied_threshold, unknown=False)
+        opened = resample_blocked(m, cell, s.occupied_threshold, unknown=False, before=before)
         if (opened != grid).any():
             open_reading = windows_like(opened, win)
             n_read_both = int((open_reading != win.blocked).any(axis=(1, 2)).sum())
             open_reading = open_reading if n_read_both else None
-    draws = _draws(model, win.blocked, seed, s, open_reading)
+    keys = window_keys(seed, 0, _lattice_corners(geo, win)) if s.stable_windows else None
+    draws = _draws(model, win.blocked, seed, s, open_reading, keys)
     per_window = samples_per_window(win, s.trajectories_per_window) if s.samples_by_free_area \
         else s.trajectories_per_window
     # a sample must keep body_radius clear of blocked cells; the features see the map itself
     walkable = windows_like(inflate(grid, s.body_radius / cell), win) if s.body_radius > 0 else win.blocked
-    soft = _leavable(m, win, walkable, cell, s) if s.cut_at_unknown else None
+    soft = _leavable(m, win, walkable, cell, s, before) if s.cut_at_unknown else None
     refine = refinement(s.refine_steps, s.refine_clearance, s.refine_reach)
     r = sample_windows(draws, model.embedding, walkable, per_window, s.points_per_trajectory,
                        s.max_attempts, cancelled=cancelled, soft=soft, refine=refine)
@@ -413,8 +429,8 @@ def _sample_scale(model: TrajectoryModel, m: OccupancyMap, cell: float, s: Predi
     pts = r.evaluate(model.embedding, n) if len(r.weights) else np.zeros((0, n, 2))
     which, weights, n_obs = r.window, None, 0
     if observed:
-        pts, which, weights, n_obs = _with_observed(pts, which, win, m, observed, s, seed)
-    world = window_to_world(m, win, which, pts) if len(pts) else pts
+        pts, which, weights, n_obs = _with_observed(pts, which, win, geo, observed, s, seed)
+    world = window_to_world(geo, win, which, pts) if len(pts) else pts
     edge = np.minimum(pts, size - pts).min(axis=-1) if len(pts) else np.zeros((0, n))  # (K, P) cells to the border
     open_ends = edge[:, [0, -1]] < EDGE_CELLS  # a path leaves its window there
     n_cut = 0 if r.spans is None else int(((r.spans[:, 0] > 0) | (r.spans[:, 1] < 1)).sum())
@@ -422,14 +438,15 @@ def _sample_scale(model: TrajectoryModel, m: OccupancyMap, cell: float, s: Predi
                   r.n_valid, n_read_both, n_cut)
 
 
-def _leavable(m: OccupancyMap, win, walkable: np.ndarray, cell: float, s: PredictionSettings) -> np.ndarray | None:
+def _leavable(m: OccupancyMap, win, walkable: np.ndarray, cell: float, s: PredictionSettings,
+              before: tuple[int, int] = (0, 0)) -> np.ndarray | None:
     """Return ``(K, S, S)`` bool: the windows' blocked cells a path may run on into (None: there are none).
 
     Unknown cells and beyond the map, with the body radius about them; not the cells near an
     occupied one. None also where no such cell touches a free one (a closed map): a curve cannot
     reach them without touching a wall first, so the whole-curve check says the same, faster.
     """
-    occupied = resample_blocked(m, cell, s.occupied_threshold, unknown=False, outside=False)
+    occupied = resample_blocked(m, cell, s.occupied_threshold, unknown=False, outside=False, before=before)
     walls = inflate(occupied, s.body_radius / cell, border=False) if s.body_radius > 0 else occupied
     soft = walkable & ~windows_like(walls, win, pad=False)
     near_free = ndimage.binary_dilation(~walkable, np.ones((1, 3, 3), bool))  # (K, S, S): free or next to it
@@ -449,19 +466,70 @@ def _averaging(model: TrajectoryModel, s: PredictionSettings) -> str | None:
     return "even" if weighs is None else ("weighted" if weighs else None)
 
 
+def _on_lattice(m: OccupancyMap, cell: float) -> tuple[tuple[int, int], tuple[int, int], OccupancyMap]:
+    """Put ``m``'s model grid on a lattice of ``cell``-metre cells fixed in its frame (``stable_windows``).
+
+    Returns (rows, cols) of ``m``'s cells the grid starts before the map (under one model cell),
+    so that its first cell's corner falls on the lattice (to half a map cell where the cell size
+    is not a whole number of map cells); that corner's (col, row) on the lattice, for
+    :func:`~octnet_core.windows.tile`'s anchor; and the map padded so (unknown cells, for its
+    geometry only: the grid's cells before the map are read as outside it).
+    """
+    along = _along(m, np.array(m.origin[:2], float)[None])[0] / cell  # the origin in lattice cells
+    f = cell / m.resolution
+    pad = [int(round(f * (v - math.floor(v)))) for v in along]  # map cells back to the lattice line
+    pad = [0 if p >= round(f) else p for p in pad]
+    c, sn = math.cos(m.origin[2]), math.sin(m.origin[2])
+    back = np.array([pad[0], pad[1]], float) * m.resolution  # metres along the grid's axes
+    origin = (m.origin[0] - c * back[0] + sn * back[1], m.origin[1] - sn * back[0] - c * back[1], m.origin[2])
+    geo = OccupancyMap(np.pad(m.data, ((pad[1], 0), (pad[0], 0)), constant_values=-1), m.resolution, origin, m.name)
+    corner = np.round(_along(geo, np.array(origin[:2])[None])[0] / cell).astype(np.int64)
+    return (pad[1], pad[0]), (int(corner[0]), int(corner[1])), geo
+
+
+def _along(m: OccupancyMap, p: np.ndarray) -> np.ndarray:
+    """Return map-frame points ``(N, 2)`` metres turned back by ``m``'s origin yaw (along its grid's axes)."""
+    c, sn = math.cos(m.origin[2]), math.sin(m.origin[2])
+    return np.stack([c * p[:, 0] + sn * p[:, 1], -sn * p[:, 0] + c * p[:, 1]], axis=1)
+
+
+def _lattice_corners(m: OccupancyMap, win) -> np.ndarray:
+    """Return ``(K, 2)`` int64: each window's corner in whole model cells of a lattice fixed in ``m``'s frame.
+
+    The corner in metres, turned back by the origin's yaw, over the cell size, rounded: a map that
+    grew (its origin moved by whole map cells, its yaw the same) gives a window at the same place
+    the same corner.
+    """
+    p = window_to_world(m, win, np.arange(len(win.offsets)), np.zeros((len(win.offsets), 2)))  # (K, 2) metres
+    return np.round(_along(m, p) / win.cell_size).astype(np.int64)
+
+
+def window_keys(seed: int | None, tiling: int, corners: np.ndarray) -> np.ndarray:
+    """:func:`~octnet_core.streams.window_keys`, with ``seed`` None a fresh random one."""
+    return streams.window_keys(int(np.random.SeedSequence().entropy % 2**63) if seed is None else seed, tiling,
+                               corners)
+
+
 def _draws(model: TrajectoryModel, blocked: np.ndarray, seed: int | None, s: PredictionSettings,
-           open_reading: np.ndarray | None = None) -> Draws:
+           open_reading: np.ndarray | None = None, keys: np.ndarray | None = None) -> Draws:
     """Return the model's draws for windows ``(K, H, W)``, averaged over their 8 symmetries if ``symmetry_average``.
 
     A real map's windows have no canonical orientation (:func:`_averaging` says how the model
     averages them; with the even mixture its own search is off). ``open_reading``: the windows
     with unknown read as open, averaged in beside ``blocked`` (both readings' 8 versions).
+    ``keys`` ``(K,)``: each window's own stream (``stable_windows``), for models that take them.
     """
     temperature = s.temperature or None
     how = _averaging(model, s)
     # OCTNet's rescue: models whose config has it take rescue_temperature (None: the model's own, 0: off)
     rescue = {"rescue_temperature": None if s.rescue_components else 0.0} \
         if hasattr(model.config, "rescue_temperature") else {}
+    if keys is not None:
+        if "keys" not in inspect.signature(model.draws).parameters or how == "even":
+            raise StableWindowsError(f"stable_windows needs a model whose windows draw from streams of their own "
+                                     f"(OCTNet); the {model.method} model draws from one stream: set "
+                                     f"stable_windows false")
+        rescue["keys"] = keys
     if how == "weighted":
         return model.draws(blocked, seed, temperature, symmetry_average=s.symmetry_average,
                            open_reading=open_reading, **rescue)

@@ -25,18 +25,22 @@ DEFAULT_CELL_SIZE = 0.25
 
 def resample_blocked(m: OccupancyMap, cell_size: float,
                      occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD, unknown: bool = True,
-                     outside: bool = True) -> np.ndarray:
+                     outside: bool = True, before: tuple[int, int] = (0, 0)) -> np.ndarray:
     """Resample a map's blocked cells conservatively to another cell size.
 
     ``(h, w)`` bool blocked grid at ``cell_size`` metres per cell, same origin and axes as ``m``:
     True where any part of the cell is blocked or unknown in ``m`` or lies outside it
     (``unknown`` False: unknown cells count as free, occupied ones and the outside still block;
     ``outside`` False: the part of the last row and column beyond the map does not block).
+    ``before`` (rows, cols): the grid starts this many of ``m``'s cells before its first row and
+    column (outside the map, as ``outside`` says): its origin is ``m``'s moved back by them.
     """
     if not (math.isfinite(cell_size) and cell_size > 0):
         raise ValueError(f"cell size must be a positive number of metres, got {cell_size}")
     f = cell_size / m.resolution  # source cells per model cell
     blocked = m.blocked(occupied_threshold) if unknown else m.occupied(occupied_threshold)
+    if any(before):
+        blocked = np.pad(blocked, ((int(before[0]), 0), (int(before[1]), 0)), constant_values=outside)
     hs, ws = blocked.shape
     h, w = max(1, math.ceil(hs / f - 1e-6)), max(1, math.ceil(ws / f - 1e-6))
     k = round(f)
@@ -124,7 +128,7 @@ class Windows:
 
 
 def tile(blocked: np.ndarray, size: int, stride: int, min_free_fraction: float = 0.05,
-         cell_size: float = 1.0) -> Windows:
+         cell_size: float = 1.0, anchor: tuple[int, int] | None = None) -> Windows:
     """Cover a blocked grid with model-sized windows.
 
     Cover the free cells of a blocked grid ``(h, w)`` with ``size``-cell windows every ``stride``
@@ -132,6 +136,14 @@ def tile(blocked: np.ndarray, size: int, stride: int, min_free_fraction: float =
     far edge of the free cells, so every free cell is covered; a free extent smaller than a window
     gets one window centred on it); pad a smaller grid as blocked; keep the windows whose free
     fraction is at least ``min_free_fraction``.
+
+    ``anchor`` (col, row): the grid's first cell's place in a lattice fixed in the map's frame
+    (whole cells). Along each axis the first and last windows are flush with the free cells'
+    extent, as without it, and those between start where that lattice's column and row are
+    multiples of ``stride``: a map that grows (SLAM)
+    keeps its inner windows where they were, and only those at the side that grew move. A free
+    extent smaller than a window gets one window centred on it; beyond the grid is blocked, and
+    offsets may be negative.
     """
     if size < 1 or stride < 1:
         raise ValueError("window size and stride must be >= 1")
@@ -149,10 +161,28 @@ def tile(blocked: np.ndarray, size: int, stride: int, min_free_fraction: float =
             s.append(hi - size)
         return np.clip(np.array(s), 0, n - size)
 
-    rows, cols = starts(ph, (~grid).any(axis=1)), starts(pw, (~grid).any(axis=0))
+    def anchored(n: int, free: np.ndarray, at: int) -> np.ndarray:
+        """Window starts covering ``free``: flush with its extent at both ends, on the lattice in between.
+
+        ``at``: cell 0's place on the lattice. The windows between the two flush ones start on
+        every multiple of ``stride`` of the lattice after the first and before the last (as
+        without an anchor, one may start a few cells from a flush one).
+        """
+        idx = np.flatnonzero(free)
+        lo, hi = (int(idx[0]), int(idx[-1]) + 1) if len(idx) else (0, n)
+        if hi - lo <= size:  # one window, centred on the free extent (it moves as the extent grows)
+            return np.array([lo - (size - (hi - lo)) // 2])
+        first = lo + 1 + (-at - lo - 1) % stride  # the first multiple after lo
+        return np.concatenate([[lo], np.arange(first, hi - size, stride), [hi - size]])
+
+    if anchor is None:
+        rows, cols = starts(ph, (~grid).any(axis=1)), starts(pw, (~grid).any(axis=0))
+    else:
+        rows = anchored(blocked.shape[0], (~blocked).any(axis=1), int(anchor[1]))
+        cols = anchored(blocked.shape[1], (~blocked).any(axis=0), int(anchor[0]))
     rr, cc = np.meshgrid(rows, cols, indexing="ij")
     offsets = np.stack([cc.ravel(), rr.ravel()], axis=1)
-    views = _cut(grid, offsets, size)
+    views = _cut_around(blocked, offsets, size, True) if anchor is not None else _cut(grid, offsets, size)
     free = 1.0 - views.reshape(len(views), -1).mean(axis=1)
     keep = free >= min_free_fraction
     return Windows(views[keep].copy(), offsets[keep], float(cell_size))
@@ -164,6 +194,17 @@ def _padded(blocked: np.ndarray, size: int, pad: bool = True) -> np.ndarray:
     grid = np.full((max(h, size), max(w, size)), pad, dtype=bool)
     grid[:h, :w] = blocked
     return grid
+
+
+def _cut_around(grid: np.ndarray, offsets: np.ndarray, size: int, pad: bool) -> np.ndarray:
+    """As :func:`_cut`, the windows anywhere (offsets negative, or reaching past the grid): beyond it is ``pad``."""
+    h, w = grid.shape
+    before = np.maximum(0, -offsets.min(axis=0))  # (col, row)
+    after = np.maximum(0, offsets.max(axis=0) + size - (w, h))
+    if not (before.any() or after.any()):
+        return _cut(grid, offsets, size)
+    padded = np.pad(grid, ((before[1], after[1]), (before[0], after[0])), constant_values=pad)
+    return _cut(padded, offsets + before, size)
 
 
 def _cut(grid: np.ndarray, offsets: np.ndarray, size: int) -> np.ndarray:
@@ -204,7 +245,7 @@ def windows_like(grid: np.ndarray, windows: Windows, pad: bool = True) -> np.nda
     size = windows.blocked.shape[-1]
     if len(windows.offsets) == 0:
         return windows.blocked.copy() if pad else np.zeros_like(windows.blocked)
-    return _cut(_padded(grid, size, pad), windows.offsets, size).copy()
+    return _cut_around(grid, windows.offsets, size, pad).copy()  # anchored windows may start before the grid
 
 
 def free_shares(windows: Windows) -> np.ndarray:
@@ -216,7 +257,7 @@ def free_shares(windows: Windows) -> np.ndarray:
     k, size = len(windows.offsets), windows.blocked.shape[-1]
     if k == 0:
         return np.zeros(0)
-    cols, rows = windows.offsets[:, 0], windows.offsets[:, 1]
+    cols, rows = (windows.offsets - windows.offsets.min(axis=0)).T  # anchored windows' offsets may be negative
     h, w = int(rows.max()) + size, int(cols.max()) + size
     cover = np.zeros((h + 1, w + 1), np.int32)  # windows over each cell, by a 2-D difference array
     np.add.at(cover, (rows, cols), 1)

@@ -66,7 +66,8 @@ class NodeSettings:
     map_durability: str = setting("transient_local", description="QoS durability of the map subscription: "
                                   "transient_local (map_server, slam_toolbox) or volatile", read_only=True)
     seed: int = setting(0, -1, 2**31 - 1, "random seed of the first prediction (-1: random); each later "
-                        "prediction adds 1")
+                        "prediction adds 1, but with stable_windows every prediction draws from the same seed "
+                        "(-1: one drawn at start-up)")
     max_cells: int = setting(25_000_000, 1, 2**31 - 1, "maps with more cells than this are rejected")
     heatmap_resolution: float = setting(0.25, 0.0, 100.0, "metres per cell of predicted_paths/heatmap; 0: the "
                                         "map's own resolution (slow on large maps: 1.3 s for 2000x2000 cells)")
@@ -156,6 +157,7 @@ class Predictor(Node):
         self._by_map = False  # the running prediction was superseded by a newer map (not a changed parameter)
         self._current_digest: bytes | None = None  # message_digest of _current
         self._count = 0
+        self._stable_seed = int(np.random.SeedSequence().entropy % 2**31)  # seed -1 with stable_windows
         self._stop = False
         # completions: observed tracks queue here for their own worker; finished tracks are kept
         self._obs_cond = threading.Condition()
@@ -347,9 +349,12 @@ class Predictor(Node):
             self._building = m
             observed = list(self._finished)
         seed = self.get_parameter("seed").value
-        seed = None if seed < 0 else seed + self._count
-        self._count += 1
         settings = self._settings()
+        if settings.stable_windows:  # one seed for every map: the windows a map update leaves alone keep their draws
+            seed = self._stable_seed if seed < 0 else seed
+        else:
+            seed = None if seed < 0 else seed + self._count
+        self._count += 1
         try:
             p = predict(self.model, m, settings, seed, cancelled=lambda: self._stop or self._superseded,
                         observed=observed)

@@ -368,3 +368,37 @@ def test_the_heat_map_is_latched_in_the_maps_frame_and_origin(ros_env, listener)
     finally:
         log = stop_node(pred)
     assert "CostmapFilterInfo" in log
+
+
+def test_with_stable_windows_a_grown_slam_map_keeps_its_heat_far_from_the_growth(ros_env, listener):
+    from test_stable_windows import _halls
+
+    node = listener.node
+    map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
+    heat: list[OccupancyGrid] = []
+    node.create_subscription(OccupancyGrid, "predicted_paths/heatmap", heat.append, MAP_QOS)
+    m = _halls()  # unknown all round, as a SLAM map; first seen beyond x = 12 m, its origin 17.2 m further right
+    after = OccupancyMap(np.pad(m.data, 37, constant_values=-1), 0.05, (m.origin[0] - 1.85, m.origin[1] - 1.85, 0.0))
+    seen = after.data[:, 344:].copy()
+    seen[:, :37] = -1
+    before = OccupancyMap(seen, 0.05, (after.origin[0] + 344 * 0.05, after.origin[1], 0.0))
+    pred = start_node("octnet_ros.predictor", ros_env, "stable_windows:=true", "heatmap_resolution:=0.05")
+    try:
+        listener.wait_for_predictor("/predicted_paths/heatmap")
+        grids = []
+        for g in (before, after):
+            map_pub.publish(map_to_grid(g, "map", node.get_clock().now().to_msg()))
+            assert listener.spin_until(lambda: heat and heat[-1].info.width == g.shape[1], 60), "no heat map"
+            grids.append(np.frombuffer(bytes(heat[-1].data), np.int8).reshape(g.shape).astype(float))
+    finally:
+        log = stop_node(pred)
+    # the same ground, 40-55 m along the halls (28 m from where the map grew), in each grid's cells
+    xx, yy = np.meshgrid(np.arange(40.0, 55.0, 0.05) + 0.025, np.arange(3.0, 13.0, 0.05) + 0.025)
+    vals = [g[((yy - mm.origin[1]) / 0.05).astype(int), ((xx - mm.origin[0]) / 0.05).astype(int)]
+            for g, mm in zip(grids, (before, after))]
+    ok = (vals[0] >= 0) & (vals[1] >= 0)
+    p, q = vals[0][ok] / vals[0][ok].sum(), vals[1][ok] / vals[1][ok].sum()
+    assert ok.sum() > 50000
+    # total variation: 0.015 measured in-process (0-100 rounding, the peak rescaled); seed + 1 and one stream: 0.19
+    assert 0.5 * np.abs(p - q).sum() < 0.05, log[-2000:]
+    assert log.count("seed 0,") == 2, log[-2000:]  # every prediction from the same seed
