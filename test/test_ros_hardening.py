@@ -399,6 +399,6 @@ def test_with_stable_windows_a_grown_slam_map_keeps_its_heat_far_from_the_growth
     ok = (vals[0] >= 0) & (vals[1] >= 0)
     p, q = vals[0][ok] / vals[0][ok].sum(), vals[1][ok] / vals[1][ok].sum()
     assert ok.sum() > 50000
-    # total variation: 0.015 measured in-process (0-100 rounding, the peak rescaled); seed + 1 and one stream: 0.19
+    # total variation: 0.013 measured in-process (0-100 rounding, the peak rescaled); seed + 1, one stream: 0.16
     assert 0.5 * np.abs(p - q).sum() < 0.05, log[-2000:]
     assert log.count("seed 0,") == 2, log[-2000:]  # every prediction from the same seed
