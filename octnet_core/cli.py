@@ -334,7 +334,7 @@ def _search_flag(parser, tiled: bool = False) -> None:
                              "window are all invalid hotter there, up to the model's rescue_temperature (default: "
                              "off, the node's rescue_components; a single map always uses the model's own)")
     parser.add_argument("--stable-windows", choices=("on", "off"),
-                        help="octnet, on a map tiled as the node tiles it: windows on a lattice fixed in the map's "
+                        help="on a map tiled as the node tiles it: windows on a lattice fixed in the map's "
                              "frame, each drawing from a random stream of its own keyed by the seed and its place, "
                              "so that a changed or grown map re-draws only the windows it changes (default: off, "
                              "the node's stable_windows)")

@@ -22,6 +22,7 @@ from .embedding import RBFEmbedding
 from .errors import DatasetError
 from .interface import Draws, check_ensemble, check_windows, torch_generator
 from .persistence import ModelFile, module_arrays, write_model
+from .streams import KeyedNoise
 from .training import MapBatches
 
 
@@ -147,18 +148,28 @@ def _member_draws(net: nn.Module, images: torch.Tensor, gen: torch.Generator, w_
         from_cond = cond @ first.weight[:, net.latent:].T + first.bias  # (K, hidden)
         w_z = first.weight[:, :net.latent].T.contiguous()  # (latent, hidden)
 
-    @torch.no_grad()
-    def draw(active: np.ndarray, b: int) -> np.ndarray:
-        a = torch.from_numpy(np.asarray(active, np.int64))
-        z = torch.randn(len(a) * b, net.latent, generator=gen)
-        h = (z @ w_z).view(len(a), b, -1).add_(from_cond[a][:, None, :]).view(len(a) * b, -1)
+    def rest_of(h: torch.Tensor) -> torch.Tensor:
         for weight, bias in layers:  # Linear layers, LeakyReLU(0.2) in place between them
             if weight is None:
                 torch.nn.functional.leaky_relu_(h, 0.2)
             else:
                 h = torch.addmm(bias, h, weight)
-        return h.view(len(a), b, -1).double().numpy()  # (A, b, 2M) cells
+        return h
 
+    @torch.no_grad()
+    def draw(active: np.ndarray, b: int) -> np.ndarray:
+        a = torch.from_numpy(np.asarray(active, np.int64))
+        z = torch.randn(len(a) * b, net.latent, generator=gen)
+        h = (z @ w_z).view(len(a), b, -1).add_(from_cond[a][:, None, :]).view(len(a) * b, -1)
+        return rest_of(h).view(len(a), b, -1).double().numpy()  # (A, b, 2M) cells
+
+    @torch.no_grad()
+    def decode(windows: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """``(N,)`` windows and their ``(N, latent)`` latent draws -> ``(N, 2M)`` weights in cells."""
+        a = torch.from_numpy(np.asarray(windows, np.int64))
+        return rest_of((torch.from_numpy(np.asarray(z, np.float32)) @ w_z).add_(from_cond[a])).double().numpy()
+
+    draw.decode, draw.latent = decode, net.latent  # for keyed draws (:meth:`WeightGenerator.draws`)
     return draw
 
 
@@ -210,17 +221,24 @@ class WeightGenerator:
         """Median clearance (cells) of the training maps' free space, if training recorded it."""
         return float(self.info.get("reference_clearance", float("nan")))
 
-    def draws(self, blocked: np.ndarray, seed: int | None, temperature: float | None = None) -> Draws:
+    def draws(self, blocked: np.ndarray, seed: int | None, temperature: float | None = None,
+              keys: np.ndarray | None = None) -> Draws:
         """Return raw candidates for windows from the generator.
 
         Draws for windows ``(K, H, W)``; the map encoder runs once here. ``temperature`` is
         accepted for the common interface and ignored. Of an ensemble, each of a window's b draws
         comes from one member: b // E from each, the remainder from members chosen at random, in
         an order shuffled per window (so any draw is one from the equal-weight mixture).
+
+        ``keys`` ``(K,)`` (:func:`~octnet_core.streams.window_keys`): each window draws from its own
+        stream instead (:class:`~octnet_core.streams.KeyedNoise`): draw j's latent from it, and of
+        an ensemble its member too (each draw's member chosen at random, equally).
         """
         blocked = check_windows(blocked, self.window_shape)
         gen = torch_generator(seed)
         images = torch.from_numpy(blocked.astype(np.float32)[:, None])
+        if keys is not None:
+            return self._keyed_draws(images, KeyedNoise(keys))
         if not isinstance(self.network, GeneratorEnsemble):
             return Draws(_member_draws(self.network, images, gen, self.w_mean, self.w_std))
         fns = [_member_draws(net, images, gen, self.w_mean, self.w_std) for net in self.network.members]
@@ -233,6 +251,30 @@ class WeightGenerator:
             w = np.concatenate([fn(active, int(n)) for fn, n in zip(fns, counts) if n], axis=1)  # (A, b, 2M)
             order = np.argsort(rng.random((len(active), b)), axis=1)
             return np.take_along_axis(w, order[..., None], axis=1)
+
+        return Draws(draw)
+
+    def _keyed_draws(self, images: torch.Tensor, noise: KeyedNoise) -> Draws:
+        """Draws from each window's own stream (:meth:`draws` with ``keys``)."""
+        if len(noise.keys) != len(images):
+            raise ValueError(f"keys: {len(noise.keys)} for {len(images)} windows")
+        nets = self.network.members if isinstance(self.network, GeneratorEnsemble) else [self.network]
+        fns = [_member_draws(net, images, None, self.w_mean, self.w_std) for net in nets]
+
+        def draw(active: np.ndarray, b: int) -> np.ndarray:
+            active = np.asarray(active, np.intp)
+            z = noise.normal(active, b, fns[0].latent, "draw normal").reshape(len(active) * b, -1)
+            rows = np.repeat(active, b)
+            if len(fns) == 1:
+                return fns[0].decode(rows, z).reshape(len(active), b, -1)
+            member = np.minimum((noise.uniform(active, b, 1, "draw components") * len(fns)).astype(np.intp),
+                                len(fns) - 1).reshape(-1)
+            out = np.empty((len(rows), len(self.w_mean)))
+            for i, fn in enumerate(fns):
+                at = np.flatnonzero(member == i)
+                if len(at):
+                    out[at] = fn.decode(rows[at], z[at])
+            return out.reshape(len(active), b, -1)
 
         return Draws(draw)
 

@@ -20,6 +20,7 @@ from .embedding import RBFEmbedding
 from .features import HausdorffEncoder
 from .interface import Draws, check_windows
 from .persistence import ModelFile, write_model
+from .streams import KeyedNoise
 from .symmetry import chosen_windows, encode_versions, turned_back
 from .training import Log
 
@@ -69,14 +70,19 @@ class NearestMapModel:
 
         return median_clearance(self.reference_occupied)
 
-    def draws(self, blocked: np.ndarray, seed: int | None, temperature: float | None = None) -> Draws:
+    def draws(self, blocked: np.ndarray, seed: int | None, temperature: float | None = None,
+              keys: np.ndarray | None = None) -> Draws:
         """Return stored weights for windows, most similar map first.
 
         Stored weights for windows ``(K, H, W)``, most similar reference map first; each
         window can give as many as are stored for the maps other than itself (``capacity``).
+        ``keys`` ``(K,)`` (:func:`~octnet_core.streams.window_keys`): each window shuffles within
+        each map by its own stream, not the seed's.
         """
         blocked = check_windows(blocked, self.window_shape)
         rng = np.random.default_rng(seed)
+        if keys is not None and len(keys) != len(blocked):
+            raise ValueError(f"keys: {len(keys)} for {len(blocked)} windows")
         choice = None
         if self.config.symmetry_search:  # the version of each window nearest a reference other than itself
             every = encode_versions(self.encoder.distances, blocked)  # (8, K, N) cells
@@ -90,7 +96,9 @@ class NearestMapModel:
         # each map, the window's own map's last
         key = np.where(usable, to_owner, np.inf)
         owner = np.broadcast_to(self.owner, key.shape)
-        order = np.lexsort((rng.random(key.shape), owner, key), axis=-1).astype(np.int32)  # (K, R)
+        shuffle = rng.random(key.shape) if keys is None else \
+            KeyedNoise(keys).uniform(np.arange(len(blocked)), key.shape[1], 1, "order")[..., 0]
+        order = np.lexsort((shuffle, owner, key), axis=-1).astype(np.int32)  # (K, R)
         capacity = usable.sum(axis=1)
         pos = np.zeros(len(blocked), np.intp)
 

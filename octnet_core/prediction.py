@@ -90,8 +90,7 @@ class PredictionSettings:
     stable_windows: bool = setting(False, description="each window draws from a random stream of its own, keyed "
                                    "by the seed and the window's place in the map frame, instead of one stream for "
                                    "all windows: a map update (a SLAM map growing) then re-draws only the windows "
-                                   "it changes, not the whole prior; OCTNet only; false: one stream (the figures "
-                                   "of record)")
+                                   "it changes, not the whole prior; false: one stream (the figures of record)")
     window_stride: int = setting(20, 1, 40, "step between overlapping model windows, in model cells")
     min_free_fraction: float = setting(0.05, 0.0, 1.0, "windows with a smaller free fraction are skipped")
     trajectories_per_window: int = setting(20, 1, 1000, "trajectories sampled in each model window (on average, "
@@ -525,10 +524,9 @@ def _draws(model: TrajectoryModel, blocked: np.ndarray, seed: int | None, s: Pre
     rescue = {"rescue_temperature": None if s.rescue_components else 0.0} \
         if hasattr(model.config, "rescue_temperature") else {}
     if keys is not None:
-        if "keys" not in inspect.signature(model.draws).parameters or how == "even":
-            raise StableWindowsError(f"stable_windows needs a model whose windows draw from streams of their own "
-                                     f"(OCTNet); the {model.method} model draws from one stream: set "
-                                     f"stable_windows false")
+        if "keys" not in inspect.signature(model.draws).parameters:
+            raise StableWindowsError(f"stable_windows needs a model whose windows draw from streams of their own; "
+                                     f"the {model.method} model draws from one stream: turn stable_windows off")
         rescue["keys"] = keys
     if how == "weighted":
         return model.draws(blocked, seed, temperature, symmetry_average=s.symmetry_average,
@@ -537,8 +535,10 @@ def _draws(model: TrajectoryModel, blocked: np.ndarray, seed: int | None, s: Pre
         plain = copy.copy(model)  # the same arrays, its own config: no search within the versions
         if hasattr(plain.config, "symmetry_search"):
             plain.config = dataclasses.replace(plain.config, symmetry_search=False)
-        return averaged_draws(lambda g: plain.draws(g, seed, temperature), blocked, seed, model.embedding,
-                              open_reading)
+        def draws_for(g: np.ndarray, k: np.ndarray | None = None) -> Draws:
+            return plain.draws(g, seed, temperature, **({} if k is None else {"keys": k}))
+
+        return averaged_draws(draws_for, blocked, seed, model.embedding, open_reading, keys)
     return model.draws(blocked, seed, temperature, **rescue)
 
 

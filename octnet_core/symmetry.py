@@ -19,6 +19,7 @@ from .datasets import SYMMETRIES, transform_grid, transform_points
 from .embedding import RBFEmbedding
 from .features import distance_transforms
 from .interface import Draws
+from .streams import KeyedNoise, mix
 
 
 def symmetric_windows(blocked: np.ndarray) -> np.ndarray:
@@ -109,8 +110,9 @@ def turned_back(draws: Draws, choice: np.ndarray, size: int, embedding: RBFEmbed
     return Draws(draw, draws.capacity)
 
 
-def averaged_draws(draws_for: Callable[[np.ndarray], Draws], blocked: np.ndarray, seed: int | None,
-                   embedding: RBFEmbedding, open_reading: np.ndarray | None = None) -> Draws:
+def averaged_draws(draws_for: Callable[..., Draws], blocked: np.ndarray, seed: int | None,
+                   embedding: RBFEmbedding, open_reading: np.ndarray | None = None,
+                   keys: np.ndarray | None = None) -> Draws:
     """Draws from the even mixture of K square windows' 8 symmetries, for a model that cannot weigh them itself.
 
     ``draws_for(windows (K', H, W)) -> Draws`` is the model's own draws (without a search of its
@@ -123,6 +125,12 @@ def averaged_draws(draws_for: Callable[[np.ndarray], Draws], blocked: np.ndarray
     ``open_reading`` ``(K, H, W)``: the same windows with their unknown cells read as open; a
     window whose two readings differ then takes the even mixture of both readings' 8 versions
     (V = 16), the others keep their 8 (the same mixture, encoded once).
+
+    ``keys`` ``(K,)`` (:func:`~octnet_core.streams.window_keys`): each window draws from streams of
+    its own. ``draws_for(windows, keys)`` is then asked with a key per version (the window's and the
+    version's), and draw j of a window comes from version ``(j + o) mod V`` (``o`` the window's
+    own, at random), each version's draws in turn from its stream: still every version equally,
+    and nothing depends on the other windows or on how the calls are sized.
     """
     walls = symmetric_windows(blocked)  # (8, K, H, W)
     v, k = walls.shape[:2]
@@ -133,8 +141,15 @@ def averaged_draws(draws_for: Callable[[np.ndarray], Draws], blocked: np.ndarray
         differ = (np.asarray(open_reading, bool) != np.asarray(blocked, bool)).any(axis=(1, 2))
     opened = symmetric_windows(np.asarray(open_reading)[differ]) if differ.any() else walls[:, :0]  # (8, Kd, ...)
     kd = opened.shape[1]
-    inner = draws_for(np.concatenate([walls.reshape(v * k, *walls.shape[2:]),
-                                      opened.reshape(v * kd, *walls.shape[2:])]))
+    windows = np.concatenate([walls.reshape(v * k, *walls.shape[2:]), opened.reshape(v * kd, *walls.shape[2:])])
+    if keys is None:
+        inner = draws_for(windows)
+    else:
+        keys = np.asarray(keys, np.uint64)
+        if len(keys) != k:
+            raise ValueError(f"keys: {len(keys)} for {k} windows")
+        own = [mix(keys[None, :], np.arange(v)[:, None]), mix(keys[differ][None, :], np.arange(v, 2 * v)[:, None])]
+        inner = draws_for(windows, np.concatenate([o.reshape(-1) for o in own]))  # version s of a window: its own
     if inner.alternative is not None:
         raise ValueError("averaged_draws wraps draws with one proposal")
     size = walls.shape[-1]
@@ -164,4 +179,26 @@ def averaged_draws(draws_for: Callable[[np.ndarray], Draws], blocked: np.ndarray
             out[~two] = stratified(active[~two], b, v)
         return out
 
-    return Draws(draw, capacity)
+    if keys is None:
+        return Draws(draw, capacity)
+    offset = (KeyedNoise(keys).uniform(np.arange(k), 1, 1, "versions")[:, 0, 0] * 2 * v).astype(np.int64)
+    count = np.zeros(k, np.int64)  # draws so far, per window
+
+    def keyed(active: np.ndarray, b: int) -> np.ndarray:
+        active = np.asarray(active, np.intp)
+        n_versions = np.where(differ[active], 2 * v, v)
+        version = (count[active][:, None] + offset[active][:, None] + np.arange(b)) % n_versions[:, None]  # (A, b)
+        count[active] += b
+        out = np.empty((len(active), b, 2 * embedding.n_basis))
+        for s in range(2 * v):
+            mine = version == s
+            per = mine.sum(axis=1)  # (A,) this call's draws of version s, per window
+            for n in np.unique(per[per > 0]):  # one or two sizes
+                aa = np.flatnonzero(per == n)
+                win = active[aa]
+                rows = s * k + win if s < v else v * k + (s - v) * kd + at[win]
+                w = weights_back(inner(rows, int(n)), np.full(len(win), s % v), size, embedding)
+                out[aa[:, None], np.nonzero(mine[aa])[1].reshape(len(aa), n)] = w
+        return out
+
+    return Draws(keyed, capacity)

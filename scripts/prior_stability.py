@@ -16,7 +16,7 @@ there that are drawn again (a twin within 0.1 mm).
    ``stable_windows`` (the same seed, each window's own stream, windows on a lattice), over the
    cells more than 20 m + 3 ``consensus_blur`` from the change.
 
-    python scripts/prior_stability.py [--scenes eth hotel zara01 zara02] [--scenes-dir DIR]
+    python scripts/prior_stability.py [--scenes eth hotel zara01 zara02] [--scenes-dir DIR] [--model PATH]
 """
 from __future__ import annotations
 
@@ -50,13 +50,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", nargs="*", default=["eth", "hotel", "zara01", "zara02"])
     ap.add_argument("--scenes-dir", default=str(ROOT.parent / "shared/datasets/realtracks-dev"))
+    ap.add_argument("--model", help="a model's JSON (default: the shipped default, OCTNet)")
     args = ap.parse_args()
     from octnet_core.maps import OccupancyMap, read_map_server_yaml
     from octnet_core.methods import default_model_path, load_model
     from octnet_core.prediction import PredictionSettings, predict, prediction_heat
     from octnet_core.synthetic import mall_map
 
-    model = load_model(default_model_path())
+    model = load_model(args.model or default_model_path())
     base = PredictionSettings()
     print("| map | change | stable_windows | total variation | samples drawn again |")
     print("|---|---|---|---|---|")

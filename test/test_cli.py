@@ -241,18 +241,16 @@ def test_generate_on_a_map_with_unknown_cells_reads_them_both_ways_unless_told(t
         assert len(d["trajectories"]) and (d["windows_read_both"] > 0) == (value == "on"), d
 
 
-def test_generate_with_stable_windows_draws_each_window_from_its_own_stream(trained, dataset, tmp_path, capsys):
-    """``--stable-windows on`` reaches the prediction; a model without keyed draws is refused with a message."""
+def test_generate_with_stable_windows_draws_each_window_from_its_own_stream(trained, dataset, tmp_path):
+    """``--stable-windows on`` reaches the prediction, for OCTNet and for a baseline (the nearest map)."""
     data = read_map(dataset / "occtraj_synthetic10_map.txt").data.copy()
-    got = _generate_on_and_off(trained, tmp_path, OccupancyMap(data, 0.25, (0.0, 0.0, 0.0), "s"), "--stable-windows")
+    m = OccupancyMap(data, 0.25, (0.0, 0.0, 0.0), "s")
+    got = _generate_on_and_off(trained, tmp_path, m, "--stable-windows")
     assert len(got["on"]["trajectories"]) and len(got["off"]["trajectories"])
     nearest = tmp_path / "nearest"
     assert main(["train", "--method", "nearest-map", "--dataset", str(dataset), "--out", str(nearest)]) == 0
-    capsys.readouterr()
-    assert main(["generate", "--model", str(nearest), "--map", str(tmp_path / "s.yaml"), "--stable-windows", "on",
-                 "--out", str(tmp_path / "n.json")]) == 2
-    err = capsys.readouterr().err
-    assert "stable_windows needs a model" in err and "Traceback" not in err
+    near = _generate_on_and_off(nearest, tmp_path, m, "--stable-windows")
+    assert len(near["on"]["trajectories"])
 
 
 def test_generate_cuts_paths_at_unknown_unless_told(trained, dataset, tmp_path):

@@ -107,12 +107,45 @@ def test_stable_windows_keep_the_samples_and_heat_far_from_a_change_and_a_growth
     assert prediction_grid(a, s, 0.25)[0].shape == heat_a.shape
 
 
+@pytest.mark.parametrize("name", ["octnet-normal", "cvae", "gan", "nearest-map", "unconditional"])
+def test_every_shipped_models_keyed_draws_depend_on_the_window_alone(name):
+    """Draw j of a window: the same in another batch of windows and in calls of other sizes (symmetry average on)."""
+    from octnet_core.prediction import _draws
+
+    model = load_model(default_model_path().parent / f"{name}.json")
+    size = model.window_shape[0]
+    blocked = np.zeros((3, size, size), bool)
+    blocked[:, :, :2] = blocked[:, :2, :] = True
+    blocked[1, 10:20, 5:30] = True
+    blocked[2, 25:, 12:14] = True
+    opened = blocked.copy()
+    opened[2, 25:, 12:14] = False  # window 2's wall is unknown: read both ways
+    keys = window_keys(3, 0, np.array([[0, 0], [1, 0], [0, 1]]))
+    s = PredictionSettings()
+    batch = _draws(model, blocked, 3, s, opened, keys)
+    got = np.concatenate([batch(np.array([0, 1, 2]), 7)[2], batch(np.array([2, 0]), 5)[0]])
+    alone = _draws(model, blocked[2:], 3, s, opened[2:], keys[2:])(np.array([0]), 12)[0]
+    finite = np.isfinite(alone).all(axis=1)
+    assert finite.sum() >= 6 and np.array_equal(np.isfinite(got).all(axis=1), finite)
+    np.testing.assert_allclose(got[finite], alone[finite], atol=1e-4)  # float32 rounding of a network's batch
+    other = _draws(model, blocked[2:], 4, s, opened[2:], window_keys(4, 0, np.array([[0, 1]])))(np.array([0]), 12)[0]
+    assert not np.allclose(other[finite], alone[finite], atol=1e-4)  # another seed, other draws
+
+
 def test_the_default_draws_one_stream_and_stable_windows_are_refused_for_a_model_without_keyed_draws(shipped):
-    from octnet_core.methods import load_model as load
+    class OneStream:  # a model whose draws take no keys
+        def __init__(self, model):
+            self._model = model
+
+        def __getattr__(self, name):
+            return getattr(self._model, name)
+
+        def draws(self, blocked, seed, temperature=None):
+            return self._model.draws(blocked, seed, temperature)
 
     m = _halls()
-    nearest = load(default_model_path().parent / "nearest-map.json")
+    nearest = load_model(default_model_path().parent / "nearest-map.json")
     with pytest.raises(StableWindowsError, match="stable_windows"):
-        predict(nearest, m, dataclasses.replace(PredictionSettings(), stable_windows=True), seed=0)
+        predict(OneStream(nearest), m, dataclasses.replace(PredictionSettings(), stable_windows=True), seed=0)
     s = PredictionSettings(trajectories_per_window=5)
     assert np.array_equal(predict(shipped, m, s, seed=1).trajectories, predict(shipped, m, s, seed=1).trajectories)
