@@ -140,10 +140,9 @@ def tile(blocked: np.ndarray, size: int, stride: int, min_free_fraction: float =
     ``anchor`` (col, row): the grid's first cell's place in a lattice fixed in the map's frame
     (whole cells). Along each axis the first and last windows are flush with the free cells'
     extent, as without it, and those between start where that lattice's column and row are
-    multiples of ``stride``: a map that grows (SLAM)
-    keeps its inner windows where they were, and only those at the side that grew move. A free
-    extent smaller than a window gets one window centred on it; beyond the grid is blocked, and
-    offsets may be negative.
+    multiples of ``stride``: a map that grows (SLAM) keeps its inner windows where they were, and
+    only those at the side that grew move. A free extent smaller than a window gets one window
+    centred on it; beyond the grid is blocked, and offsets may be negative.
     """
     if size < 1 or stride < 1:
         raise ValueError("window size and stride must be >= 1")
