@@ -141,8 +141,8 @@ def tile(blocked: np.ndarray, size: int, stride: int, min_free_fraction: float =
     (whole cells). Along each axis the first and last windows are flush with the free cells'
     extent, as without it, and those between start where that lattice's column and row are
     multiples of ``stride``: a map that grows (SLAM) keeps its inner windows where they were, and
-    only those at the side that grew move. A free extent smaller than a window gets one window
-    centred on it; beyond the grid is blocked, and offsets may be negative.
+    only those at the side that grew move. A free extent smaller than a window gets one window,
+    placed as without an anchor; beyond the grid is blocked, and offsets may be negative.
     """
     if size < 1 or stride < 1:
         raise ValueError("window size and stride must be >= 1")
@@ -169,8 +169,8 @@ def tile(blocked: np.ndarray, size: int, stride: int, min_free_fraction: float =
         """
         idx = np.flatnonzero(free)
         lo, hi = (int(idx[0]), int(idx[-1]) + 1) if len(idx) else (0, n)
-        if hi - lo <= size:  # one window, centred on the free extent (it moves as the extent grows)
-            return np.array([lo - (size - (hi - lo)) // 2])
+        if hi - lo <= size:  # one window, placed as without an anchor (it moves as the extent grows)
+            return np.array([min(max(lo - (size - (hi - lo)) // 2, 0), max(n, size) - size)])
         first = lo + 1 + (-at - lo - 1) % stride  # the first multiple after lo
         return np.concatenate([[lo], np.arange(first, hi - size, stride), [hi - size]])
 

@@ -56,6 +56,16 @@ def test_anchored_windows_lie_on_the_lattice_but_at_the_edges_cover_every_free_c
         assert np.array_equal(later.blocked[i], win.blocked[np.flatnonzero((win.offsets == (c, r)).all(axis=1))[0]])
 
 
+def test_a_free_extent_smaller_than_a_window_gets_the_window_it_gets_without_an_anchor():
+    room = np.ones((14, 14), bool)
+    room[1:13, 1:13] = False  # a 3 x 3 m room at 0.25 m cells: smaller than a window
+    big = np.ones((90, 90), bool)
+    big[50:62, 30:42] = False  # the same room on a larger grid
+    for grid in (room, big):
+        a, b = tile(grid, 40, 20, 0.05, 1.0), tile(grid, 40, 20, 0.05, 1.0, anchor=(7, -3))
+        assert np.array_equal(a.offsets, b.offsets) and np.array_equal(a.blocked, b.blocked)
+
+
 def _halls() -> OccupancyMap:
     """Return a 60 x 14 m building at 0.05 m: a long hall with rooms off it, walls with doors."""
     data = np.full((280, 1200), 100, np.int8)
