@@ -36,7 +36,8 @@ predictor:
                                   # free space move, none is rescued; -1 = every path)
     points_per_trajectory: 50     # poses per published nav_msgs/Path
     seed: 0                       # seed of the first prediction (-1: random); each later prediction adds 1
-                                  # (with stable_windows every prediction draws from this seed)
+                                  # (with stable_windows every prediction draws from this seed, plus one per
+                                  # ~/regenerate call)
     max_attempts: 2000            # candidates drawn per window at most
     temperature: 0.0              # sampling temperature; 0 = the model's own default
     rescue_components: false      # OCTNet: components whose pilot draws in a window are all invalid drawn hotter there,

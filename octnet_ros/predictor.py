@@ -67,7 +67,7 @@ class NodeSettings:
                                   "transient_local (map_server, slam_toolbox) or volatile", read_only=True)
     seed: int = setting(0, -1, 2**31 - 1, "random seed of the first prediction (-1: random); each later "
                         "prediction adds 1, but with stable_windows every prediction draws from the same seed "
-                        "(-1: one drawn at start-up)")
+                        "(-1: one drawn at start-up) until ~/regenerate asks for the next")
     max_cells: int = setting(25_000_000, 1, 2**31 - 1, "maps with more cells than this are rejected")
     heatmap_resolution: float = setting(0.25, 0.0, 100.0, "metres per cell of predicted_paths/heatmap; 0: the "
                                         "map's own resolution (slow on large maps: 1.3 s for 2000x2000 cells)")
@@ -158,6 +158,7 @@ class Predictor(Node):
         self._current_digest: bytes | None = None  # message_digest of _current
         self._count = 0
         self._stable_seed = int(np.random.SeedSequence().entropy % 2**31)  # seed -1 with stable_windows
+        self._regenerations = 0  # ~/regenerate calls answered: with stable_windows, added to the seed
         self._stop = False
         # completions: observed tracks queue here for their own worker; finished tracks are kept
         self._obs_cond = threading.Condition()
@@ -272,7 +273,9 @@ class Predictor(Node):
             self._repredict(supersede=False)
 
     def _on_regenerate(self, request, response):
+        self._regenerations += 1  # with stable_windows, a fresh sample set is the next seed's
         if not self._repredict(supersede=False):
+            self._regenerations -= 1
             response.success, response.message = False, "no map received yet"
             return response
         response.success, response.message = True, "a fresh sample set was requested"
@@ -351,7 +354,7 @@ class Predictor(Node):
         seed = self.get_parameter("seed").value
         settings = self._settings()
         if settings.stable_windows:  # one seed for every map: the windows a map update leaves alone keep their draws
-            seed = self._stable_seed if seed < 0 else seed
+            seed = (self._stable_seed if seed < 0 else seed) + self._regenerations
         else:
             seed = None if seed < 0 else seed + self._count
         self._count += 1

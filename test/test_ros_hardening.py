@@ -390,6 +390,14 @@ def test_with_stable_windows_a_grown_slam_map_keeps_its_heat_far_from_the_growth
             map_pub.publish(map_to_grid(g, "map", node.get_clock().now().to_msg()))
             assert listener.spin_until(lambda: heat and heat[-1].info.width == g.shape[1], 60), "no heat map"
             grids.append(np.frombuffer(bytes(heat[-1].data), np.int8).reshape(g.shape).astype(float))
+        from std_srvs.srv import Trigger
+
+        regen = node.create_client(Trigger, "/predictor/regenerate")
+        assert regen.wait_for_service(timeout_sec=10)
+        n = len(heat)
+        fut = regen.call_async(Trigger.Request())  # once: each call moves the seed on
+        assert listener.spin_until(fut.done, 20) and fut.result().success
+        assert listener.spin_until(lambda: len(heat) > n, 60), "no heat map after ~/regenerate"
     finally:
         log = stop_node(pred)
     # the same ground, 40-55 m along the halls (28 m from where the map grew), in each grid's cells
@@ -402,3 +410,4 @@ def test_with_stable_windows_a_grown_slam_map_keeps_its_heat_far_from_the_growth
     # total variation: 0.013 measured in-process (0-100 rounding, the peak rescaled); seed + 1, one stream: 0.16
     assert 0.5 * np.abs(p - q).sum() < 0.05, log[-2000:]
     assert log.count("seed 0,") == 2, log[-2000:]  # every prediction from the same seed
+    assert log.count("seed 1,") == 1, log[-2000:]  # until ~/regenerate asks for a fresh sample set
