@@ -414,7 +414,7 @@ def _sample_scale(model: TrajectoryModel, m: OccupancyMap, cell: float, s: Predi
             open_reading = windows_like(opened, win)
             n_read_both = int((open_reading != win.blocked).any(axis=(1, 2)).sum())
             open_reading = open_reading if n_read_both else None
-    keys = window_keys(seed, 0, _lattice_corners(geo, win)) if s.stable_windows else None
+    keys = window_keys(seed, 0, np.asarray(anchor) + win.offsets) if s.stable_windows else None  # lattice corners
     draws = _draws(model, win.blocked, seed, s, open_reading, keys)
     per_window = samples_per_window(win, s.trajectories_per_window) if s.samples_by_free_area \
         else s.trajectories_per_window
@@ -474,33 +474,17 @@ def _on_lattice(m: OccupancyMap, cell: float) -> tuple[tuple[int, int], tuple[in
     :func:`~octnet_core.windows.tile`'s anchor; and the map padded so (unknown cells, for its
     geometry only: the grid's cells before the map are read as outside it).
     """
-    along = _along(m, np.array(m.origin[:2], float)[None])[0] / cell  # the origin in lattice cells
+    c, sn = math.cos(m.origin[2]), math.sin(m.origin[2])
+    ox, oy = m.origin[0], m.origin[1]
+    along = np.array([c * ox + sn * oy, -sn * ox + c * oy]) / cell  # the origin along the grid's axes, in cells
     f = cell / m.resolution
     pad = [int(round(f * (v - math.floor(v)))) for v in along]  # map cells back to the lattice line
     pad = [0 if p >= round(f) else p for p in pad]
-    c, sn = math.cos(m.origin[2]), math.sin(m.origin[2])
-    back = np.array([pad[0], pad[1]], float) * m.resolution  # metres along the grid's axes
-    origin = (m.origin[0] - c * back[0] + sn * back[1], m.origin[1] - sn * back[0] - c * back[1], m.origin[2])
+    back = np.array(pad, float) * m.resolution  # metres along the grid's axes
+    origin = (ox - c * back[0] + sn * back[1], oy - sn * back[0] - c * back[1], m.origin[2])
     geo = OccupancyMap(np.pad(m.data, ((pad[1], 0), (pad[0], 0)), constant_values=-1), m.resolution, origin, m.name)
-    corner = np.round(_along(geo, np.array(origin[:2])[None])[0] / cell).astype(np.int64)
+    corner = np.round(along - np.array(pad) / f).astype(np.int64)  # a window's lattice corner: this + its offset
     return (pad[1], pad[0]), (int(corner[0]), int(corner[1])), geo
-
-
-def _along(m: OccupancyMap, p: np.ndarray) -> np.ndarray:
-    """Return map-frame points ``(N, 2)`` metres turned back by ``m``'s origin yaw (along its grid's axes)."""
-    c, sn = math.cos(m.origin[2]), math.sin(m.origin[2])
-    return np.stack([c * p[:, 0] + sn * p[:, 1], -sn * p[:, 0] + c * p[:, 1]], axis=1)
-
-
-def _lattice_corners(m: OccupancyMap, win) -> np.ndarray:
-    """Return ``(K, 2)`` int64: each window's corner in whole model cells of a lattice fixed in ``m``'s frame.
-
-    The corner in metres, turned back by the origin's yaw, over the cell size, rounded: a map that
-    grew (its origin moved by whole map cells, its yaw the same) gives a window at the same place
-    the same corner.
-    """
-    p = window_to_world(m, win, np.arange(len(win.offsets)), np.zeros((len(win.offsets), 2)))  # (K, 2) metres
-    return np.round(_along(m, p) / win.cell_size).astype(np.int64)
 
 
 def window_keys(seed: int | None, tiling: int, corners: np.ndarray) -> np.ndarray:
@@ -523,14 +507,15 @@ def _draws(model: TrajectoryModel, blocked: np.ndarray, seed: int | None, s: Pre
     # OCTNet's rescue: models whose config has it take rescue_temperature (None: the model's own, 0: off)
     rescue = {"rescue_temperature": None if s.rescue_components else 0.0} \
         if hasattr(model.config, "rescue_temperature") else {}
+    extra = dict(rescue)  # and the windows' streams, for models that take them
     if keys is not None:
         if "keys" not in inspect.signature(model.draws).parameters:
             raise StableWindowsError(f"stable_windows needs a model whose windows draw from streams of their own; "
                                      f"the {model.method} model draws from one stream: turn stable_windows off")
-        rescue["keys"] = keys
+        extra["keys"] = keys
     if how == "weighted":
         return model.draws(blocked, seed, temperature, symmetry_average=s.symmetry_average,
-                           open_reading=open_reading, **rescue)
+                           open_reading=open_reading, **extra)
     if how == "even":
         plain = copy.copy(model)  # the same arrays, its own config: no search within the versions
         if hasattr(plain.config, "symmetry_search"):
@@ -539,7 +524,7 @@ def _draws(model: TrajectoryModel, blocked: np.ndarray, seed: int | None, s: Pre
             return plain.draws(g, seed, temperature, **({} if k is None else {"keys": k}))
 
         return averaged_draws(draws_for, blocked, seed, model.embedding, open_reading, keys)
-    return model.draws(blocked, seed, temperature, **rescue)
+    return model.draws(blocked, seed, temperature, **extra)
 
 
 def _with_observed(pts: np.ndarray, which: np.ndarray, win, m: OccupancyMap, observed: list[np.ndarray],

@@ -38,10 +38,12 @@ def mix(h: np.ndarray, x) -> np.ndarray:
 
 
 def window_keys(seed: int, tiling: int, corners: np.ndarray) -> np.ndarray:
-    """Return ``(K,)`` uint64 keys of windows from the seed, the tiling (0 fine, 1 coarse) and ``(K, 2)`` int corners.
+    """Return ``(K,)`` uint64 keys of windows from the seed, a further integer key and ``(K, 2)`` int corners.
 
     ``corners``: each window's place, in whole model cells of a lattice fixed in the map's frame,
-    so that the same window of a grown map gets the same key.
+    so that the same window of a grown map gets the same key. ``tiling``: any further integer to
+    key by (a prediction passes 0: its two tilings draw from ``seed`` and ``seed + 1``, as without
+    keys).
     """
     c = np.asarray(corners, np.int64).reshape(-1, 2)
     h = mix(mix(np.uint64(int(seed) % 2**64), np.uint64(tiling)), c[:, 0].view(np.uint64))
