@@ -32,6 +32,7 @@ from .routes import join_routes, representative
 from .refine import DEFAULT_CLEARANCE, DEFAULT_REACH, DEFAULT_STEPS, refinement
 from .sampler import sample_windows
 from .symmetry import averaged_draws
+from .window_cache import CachedWindow, WindowCache, window_rows
 from .windows import (DEFAULT_CELL_SIZE, free_shares, inflate, matched_cell_size, resample_blocked, tile,
                       window_to_world, windows_like)
 
@@ -205,6 +206,7 @@ class Prediction:
     n_holes: int = 0  # holes of unknown read as free (unknown_hole_area)
     map: OccupancyMap | None = None  # the map predicted on: the input, its specks and holes read as free
     # (predicted_map)
+    n_cached: int = 0  # of the n_windows, those whose samples the window cache kept from the last prediction
 
 
 @dataclass(frozen=True)
@@ -225,6 +227,7 @@ class _Scale:
     valid: int
     n_read_both: int
     n_cut: int
+    n_cached: int = 0  # windows whose samples were the window cache's
 
 
 def prediction_heat(p: Prediction, s: PredictionSettings, blur: float = 0.5, resolution: float = 0.0) -> np.ndarray:
@@ -286,7 +289,7 @@ def samples_per_window(win, mean: int) -> np.ndarray:
 
 def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = PredictionSettings(),
             seed: int | None = 0, cancelled: Callable[[], bool] | None = None,
-            observed: list[np.ndarray] | None = None) -> Prediction:
+            observed: list[np.ndarray] | None = None, cache: WindowCache | None = None) -> Prediction:
     """Predict trajectories over a whole map.
 
     Sample trajectories over the whole of ``m`` (any size, resolution and origin): tiled at the
@@ -305,8 +308,16 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     With ``consensus_power`` > 0, each model sample's heat-map weight (``Prediction.weights``) is
     also multiplied by its agreement with the other windows' samples and the observed runs
     (:func:`~octnet_core.consensus.consensus_weights`); the samples and routes are the same.
+
+    ``cache``, with ``stable_windows``: windows that read what a window of the last prediction
+    with this cache read (same model, settings, seed and place) keep its samples instead of
+    drawing again (:mod:`~octnet_core.window_cache`); the cache then holds this prediction's
+    windows, unless it was cut short. Ignored without ``stable_windows``.
     """
     t0 = time.perf_counter()
+    cache = cache if s.stable_windows else None
+    if cache is not None:
+        cache.begin((model, s))
     m, n_specks, n_holes = predicted_map(m, s)
     read = m  # before any turn: the map the samples' metres and the heat map refer to
     if s.align_to_walls:
@@ -323,7 +334,9 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
         except ValueError:
             raise NoFreeSpaceError("the map has no free space (not one free cell)") from None
     coarse = cell * s.coarse_scale if s.coarse_scale > 1 else 0.0
-    parts, coarse = _sample_tilings(model, m, cell, coarse, s, seed, cancelled, observed)
+    parts, coarse = _sample_tilings(model, m, cell, coarse, s, seed, cancelled, observed, cache)
+    if cache is not None and not (cancelled is not None and cancelled()):
+        cache.commit()
     # one set: every tiling's model samples, then every tiling's observed runs; the windows numbered on
     first = np.cumsum([0] + [q.n_windows for q in parts])[:-1]
     model_rows = [np.arange(len(q.world) - q.n_obs) for q in parts]
@@ -348,12 +361,13 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     return Prediction(world, which, sum(q.attempts for q in parts), sum(q.valid for q in parts), n_windows,
                       1000 * (time.perf_counter() - t0), cell, [routes[i] for i in keep], len(routes), weights,
                       sum(q.n_obs for q in parts), sum(q.n_read_both for q in parts), sum(q.n_cut for q in parts),
-                      coarse, n_windows - parts[0].n_windows, n_specks, n_holes, read)
+                      coarse, n_windows - parts[0].n_windows, n_specks, n_holes, read,
+                      sum(q.n_cached for q in parts))
 
 
 def _sample_tilings(model: TrajectoryModel, m: OccupancyMap, cell: float, coarse: float, s: PredictionSettings,
-                    seed: int | None, cancelled: Callable[[], bool] | None, observed: list[np.ndarray] | None
-                    ) -> tuple[list[_Scale], float]:
+                    seed: int | None, cancelled: Callable[[], bool] | None, observed: list[np.ndarray] | None,
+                    cache: WindowCache | None = None) -> tuple[list[_Scale], float]:
     """Sample the tiling at ``cell`` metres and, if ``coarse`` > 0, the one at ``coarse`` -> (parts, coarse used).
 
     Each tiling draws from its own random stream (``seed``, ``seed + 1``) and changes nothing the
@@ -366,7 +380,7 @@ def _sample_tilings(model: TrajectoryModel, m: OccupancyMap, cell: float, coarse
     """
     def coarse_part(stop: Callable[[], bool] | None) -> _Scale | None:
         try:
-            return _sample_scale(model, m, coarse, s, None if seed is None else seed + 1, stop, observed)
+            return _sample_scale(model, m, coarse, s, None if seed is None else seed + 1, stop, observed, cache)
         except NoFreeSpaceError:  # too small a map for one coarse window: the model's cell size alone
             return None
 
@@ -374,14 +388,14 @@ def _sample_tilings(model: TrajectoryModel, m: OccupancyMap, cell: float, coarse
         return cancelled is not None and cancelled()
 
     if not coarse or not s.parallel_tilings:
-        parts = [_sample_scale(model, m, cell, s, seed, cancelled, observed)]
+        parts = [_sample_scale(model, m, cell, s, seed, cancelled, observed, cache)]
         extra = coarse_part(cancelled) if coarse and not cut_short() else None  # a prediction cut short stops here
     else:
         failed = threading.Event()  # the first tiling failed: the coarse one need not finish
         with ThreadPoolExecutor(1, thread_name_prefix="octnet-coarse") as pool:
             pending = pool.submit(coarse_part, lambda: failed.is_set() or cut_short())
             try:
-                parts = [_sample_scale(model, m, cell, s, seed, cancelled, observed)]
+                parts = [_sample_scale(model, m, cell, s, seed, cancelled, observed, cache)]
             except BaseException:
                 failed.set()
                 raise
@@ -392,8 +406,13 @@ def _sample_tilings(model: TrajectoryModel, m: OccupancyMap, cell: float, coarse
 
 
 def _sample_scale(model: TrajectoryModel, m: OccupancyMap, cell: float, s: PredictionSettings, seed: int | None,
-                  cancelled: Callable[[], bool] | None, observed: list[np.ndarray] | None) -> _Scale:
-    """Tile ``m`` (already along its walls) into windows of ``cell``-metre model cells and sample them all."""
+                  cancelled: Callable[[], bool] | None, observed: list[np.ndarray] | None,
+                  cache: WindowCache | None = None) -> _Scale:
+    """Tile ``m`` (already along its walls) into windows of ``cell``-metre model cells and sample them all.
+
+    With ``stable_windows`` the samples come window by window, each window's in draw order; with
+    ``cache`` too, windows it holds are not drawn again (:mod:`~octnet_core.window_cache`).
+    """
     size = model.window_shape[0]
     before, anchor, geo = (0, 0), None, m  # geo: the map whose cells the model grid starts at
     if s.stable_windows:
@@ -415,26 +434,77 @@ def _sample_scale(model: TrajectoryModel, m: OccupancyMap, cell: float, s: Predi
             n_read_both = int((open_reading != win.blocked).any(axis=(1, 2)).sum())
             open_reading = open_reading if n_read_both else None
     keys = window_keys(seed, 0, np.asarray(anchor) + win.offsets) if s.stable_windows else None  # lattice corners
-    draws = _draws(model, win.blocked, seed, s, open_reading, keys)
     per_window = samples_per_window(win, s.trajectories_per_window) if s.samples_by_free_area \
         else s.trajectories_per_window
     # a sample must keep body_radius clear of blocked cells; the features see the map itself
     walkable = windows_like(inflate(grid, s.body_radius / cell), win) if s.body_radius > 0 else win.blocked
     soft = _leavable(m, win, walkable, cell, s, before) if s.cut_at_unknown else None
-    refine = refinement(s.refine_steps, s.refine_clearance, s.refine_reach)
-    r = sample_windows(draws, model.embedding, walkable, per_window, s.points_per_trajectory,
-                       s.max_attempts, cancelled=cancelled, soft=soft, refine=refine)
     n = s.points_per_trajectory
-    pts = r.evaluate(model.embedding, n) if len(r.weights) else np.zeros((0, n, 2))
-    which, weights, n_obs = r.window, None, 0
+    k = len(win.offsets)
+    if keys is None:
+        pts, which, cut, drawn, valid = _sample_windows(model, win.blocked, walkable, soft, open_reading, None,
+                                                        per_window, seed, s, cancelled)
+    else:
+        per_window = np.broadcast_to(np.asarray(per_window, np.intp), (k,))
+        rows = found = None
+        todo = np.arange(k)
+        if cache is not None:  # everything a window's draws read; unknown read as open, where it is the same
+            rows = window_rows(keys, per_window, win.blocked, win.blocked if open_reading is None else open_reading,
+                               walkable, soft)
+            found = cache.find(cell, rows)
+            todo = np.array([i for i, f in enumerate(found) if f is None], np.intp)
+        if len(todo):
+            pts, which, cut, drawn, valid = _sample_windows(
+                model, win.blocked[todo], walkable[todo], None if soft is None else soft[todo],
+                None if open_reading is None else open_reading[todo], keys[todo], per_window[todo], seed, s,
+                cancelled)
+        else:
+            pts, which, cut = np.zeros((0, n, 2)), np.zeros(0, np.intp), np.zeros(0, bool)
+            drawn = valid = np.zeros(0, np.intp)
+        which = todo[which]
+        order = np.argsort(which, kind="stable")  # window by window, each window's samples in draw order
+        pts, which, cut = pts[order], which[order], cut[order]
+        if cache is not None:
+            per = np.bincount(which, minlength=k)
+            ends = np.cumsum(per)
+            drawn_all, valid_all = np.zeros(k, np.intp), np.zeros(k, np.intp)
+            drawn_all[todo], valid_all[todo] = drawn, valid
+            fresh = [CachedWindow(pts[e - c:e], cut[e - c:e], int(drawn_all[i]), int(valid_all[i]))
+                     for i, (c, e) in enumerate(zip(per, ends))]
+            windows = [f if f is not None else w for f, w in zip(found, fresh)]
+            cache.keep(cell, rows, windows)
+            pts = np.concatenate([w.points for w in windows]) if windows else pts
+            cut = np.concatenate([w.cut for w in windows]) if windows else cut
+            which = np.repeat(np.arange(k), [len(w.points) for w in windows]).astype(np.intp)
+            drawn = np.array([w.drawn for w in windows], np.intp)
+            valid = np.array([w.valid for w in windows], np.intp)
+    n_cached = 0 if keys is None or cache is None else k - len(todo)
+    weights, n_obs = None, 0
     if observed:
         pts, which, weights, n_obs = _with_observed(pts, which, win, geo, observed, s, seed)
     world = window_to_world(geo, win, which, pts) if len(pts) else pts
     edge = np.minimum(pts, size - pts).min(axis=-1) if len(pts) else np.zeros((0, n))  # (K, P) cells to the border
     open_ends = edge[:, [0, -1]] < EDGE_CELLS  # a path leaves its window there
-    n_cut = 0 if r.spans is None else int(((r.spans[:, 0] > 0) | (r.spans[:, 1] < 1)).sum())
-    return _Scale(world, np.asarray(which, np.intp), weights, open_ends, n_obs, len(win.offsets), r.attempts,
-                  r.n_valid, n_read_both, n_cut)
+    return _Scale(world, np.asarray(which, np.intp), weights, open_ends, n_obs, k, int(np.sum(drawn)),
+                  int(np.sum(valid)), n_read_both, int(cut.sum()), n_cached)
+
+
+def _sample_windows(model: TrajectoryModel, blocked: np.ndarray, walkable: np.ndarray, soft: np.ndarray | None,
+                    open_reading: np.ndarray | None, keys: np.ndarray | None, per_window, seed: int | None,
+                    s: PredictionSettings, cancelled: Callable[[], bool] | None):
+    """Draw and sample windows ``(K, S, S)``: the model's draws, the sampler's loop.
+
+    Returns points ``(N, P, 2)`` model cells, window ``(N,)``, cut at unknown space ``(N,)`` bool,
+    and per window drawn and valid ``(K,)``; the samples in the sampler's order.
+    """
+    draws = _draws(model, blocked, seed, s, open_reading, keys)
+    refine = refinement(s.refine_steps, s.refine_clearance, s.refine_reach)
+    r = sample_windows(draws, model.embedding, walkable, per_window, s.points_per_trajectory,
+                       s.max_attempts, cancelled=cancelled, soft=soft, refine=refine)
+    n = s.points_per_trajectory
+    pts = r.evaluate(model.embedding, n) if len(r.weights) else np.zeros((0, n, 2))
+    cut = np.zeros(len(pts), bool) if r.spans is None else (r.spans[:, 0] > 0) | (r.spans[:, 1] < 1)
+    return pts, np.asarray(r.window, np.intp), cut, r.drawn, r.valid
 
 
 def _leavable(m: OccupancyMap, win, walkable: np.ndarray, cell: float, s: PredictionSettings,

@@ -41,6 +41,7 @@ from octnet_core.maps import same_building
 from octnet_core.methods import default_model_path, load_model
 from octnet_core.prediction import (TILED_SYMMETRY_SEARCH, PredictionSettings, no_paths_hint, predict,
                                     predicted_map, prediction_grid, setting)
+from octnet_core.window_cache import WindowCache
 from octnet_core.windows import DEFAULT_CELL_SIZE
 
 from .cdr import encoding_matches, markers_cdr, path_cdr
@@ -159,6 +160,7 @@ class Predictor(Node):
         self._count = 0
         self._stable_seed = int(np.random.SeedSequence().entropy % 2**31)  # seed -1 with stable_windows
         self._regenerations = 0  # ~/regenerate calls answered: with stable_windows, added to the seed
+        self._window_cache = WindowCache()  # with stable_windows: the last map's windows, not drawn again
         self._stop = False
         # completions: observed tracks queue here for their own worker; finished tracks are kept
         self._obs_cond = threading.Condition()
@@ -360,7 +362,7 @@ class Predictor(Node):
         self._count += 1
         try:
             p = predict(self.model, m, settings, seed, cancelled=lambda: self._stop or self._superseded,
-                        observed=observed)
+                        observed=observed, cache=self._window_cache)
         except OctnetError as e:
             self.get_logger().warning(f"no prediction for the {i.width}x{i.height} map: {e}")
             self.markers_pub.publish(clear_markers(frame, stamp))
@@ -394,6 +396,7 @@ class Predictor(Node):
             f"{p.ms:.0f} ms "
             f"(received -> published {1000 * (time.perf_counter() - received):.0f} ms), "
             f"{p.n_cut} samples cut at unknown space"
+            + (f", {p.n_cached} of {p.n_windows} windows kept from the last map" if settings.stable_windows else "")
             + (f", {p.n_specks} occupied specks read as free" if p.n_specks else "")
             + (f", {p.n_holes} holes of unknown read as free" if p.n_holes else ""))
         return False
@@ -500,6 +503,7 @@ class Predictor(Node):
             self._obs_cond.notify()
         self._worker.join(timeout=10.0)
         self._completer.join(timeout=10.0)
+        self._window_cache.clear()  # the last map's samples
         super().destroy_node()
 
 

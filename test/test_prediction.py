@@ -300,11 +300,11 @@ def test_the_first_tilings_error_is_raised_with_the_coarse_one_on_its_thread(tin
     import octnet_core.prediction as prediction
     real, seen = prediction._sample_scale, {}
 
-    def failing(model, m, cell, s, seed, cancelled, observed):
+    def failing(model, m, cell, s, seed, cancelled, observed, cache=None):
         if threading.current_thread() is threading.main_thread():
             raise NoFreeSpaceError("no window (a test)")
         seen["cut"] = cancelled  # the coarse tiling's stop: set once the first one failed
-        return real(model, m, cell, s, seed, cancelled, observed)
+        return real(model, m, cell, s, seed, cancelled, observed, cache)
 
     monkeypatch.setattr(prediction, "_sample_scale", failing)
     m = _corridors(400, 500, 0.05, (0.0, 0.0, 0.0))

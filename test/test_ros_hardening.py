@@ -411,3 +411,7 @@ def test_with_stable_windows_a_grown_slam_map_keeps_its_heat_far_from_the_growth
     assert 0.5 * np.abs(p - q).sum() < 0.05, log[-2000:]
     assert log.count("seed 0,") == 2, log[-2000:]  # every prediction from the same seed
     assert log.count("seed 1,") == 1, log[-2000:]  # until ~/regenerate asks for a fresh sample set
+    # the window cache: the grown map's windows that read what the first map's did are not drawn again
+    kept = [(int(a), int(b)) for a, b in re.findall(r"(\d+) of (\d+) windows kept from the last map", log)]
+    assert len(kept) == 3 and kept[0][0] == 0 and kept[2][0] == 0, log[-2000:]  # the first map; a new seed
+    assert 0 < kept[1][0] < kept[1][1], log[-2000:]

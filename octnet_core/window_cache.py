@@ -1,0 +1,97 @@
+"""The last prediction's windows and their samples, so a map update draws only the windows it changed.
+
+With ``stable_windows`` a window's samples are a function of what it reads (its cells, as the
+model and the sampler see them), its key (the seed and its place on a lattice fixed in the map
+frame) and the settings; not of the other windows. A SLAM node republishes its map every few
+seconds with a small part of it changed. :class:`WindowCache` keeps, per tiling, each window of
+the last prediction by everything it read, with its samples; the next prediction takes the
+windows it finds there as they are and draws only the others. The whole map's steps after the
+sampling (the heat map's consensus, the routes, the published paths) run on every sample as
+before.
+
+A window is found only where every input of its draws is the same to the bit, compared whole
+(not by a hash: no collision can give a window another's samples). What differs from a
+prediction without the cache is float rounding: a network's output for a window moves by a
+rounding error with the batch it is computed in, so a candidate at the very edge of validity can
+fall the other way (measured: ``test/test_window_cache.py``).
+"""
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class CachedWindow:
+    """One window's samples: points ``(n, P, 2)`` model cells, each cut at unknown space ``(n,)`` bool; drawn, valid."""
+
+    points: np.ndarray
+    cut: np.ndarray
+    drawn: int
+    valid: int
+
+
+def window_rows(key: np.ndarray, per_window: np.ndarray, *grids: np.ndarray | None) -> list[bytes]:
+    """Return one bytes row per window: everything a window's draws read, packed.
+
+    ``key`` ``(K,)`` uint64 (the window's stream), ``per_window`` ``(K,)`` int (samples wanted),
+    ``grids`` ``(K, S, S)`` bool each or None (absent: a flag of its own, so that no grid can
+    stand for a missing one).
+    """
+    k = len(key)
+    parts = [np.asarray(key, np.uint64).reshape(k, 1).view(np.uint8),
+             np.asarray(per_window, np.int64).reshape(k, 1).view(np.uint8)]
+    for g in grids:
+        present = np.full((k, 1), g is not None, np.uint8)
+        parts.append(present)
+        if g is not None:
+            parts.append(np.packbits(np.asarray(g, bool).reshape(k, -1), axis=1))
+    packed = np.ascontiguousarray(np.concatenate(parts, axis=1))
+    return [row.tobytes() for row in packed]  # K rows, each a dict key
+
+
+class WindowCache:
+    """Windows of the last prediction by what they read (see the module docstring); thread-safe.
+
+    ``begin(context)`` starts a prediction (a context other than the last one's, such as other
+    settings or another model, empties the cache); ``find`` and ``keep`` per tiling, from any
+    thread; ``commit()`` makes what was kept the cache (the windows of this prediction only: the
+    cache holds one prediction's windows at most). A prediction that is not committed (cut short)
+    leaves the cache as it was.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._context: object = None
+        self._store: dict[object, dict[bytes, CachedWindow]] = {}
+        self._next: dict[object, dict[bytes, CachedWindow]] = {}
+
+    def begin(self, context: object) -> None:
+        with self._lock:
+            if context != self._context:
+                self._store = {}
+            self._context = context
+            self._next = {}
+
+    def find(self, tiling: object, rows: list[bytes]) -> list[CachedWindow | None]:
+        with self._lock:
+            store = self._store.get(tiling, {})
+            return [store.get(r) for r in rows]
+
+    def keep(self, tiling: object, rows: list[bytes], windows: list[CachedWindow]) -> None:
+        with self._lock:
+            self._next.setdefault(tiling, {}).update(zip(rows, windows))
+
+    def commit(self) -> None:
+        with self._lock:
+            self._store, self._next = self._next, {}
+
+    def clear(self) -> None:
+        with self._lock:
+            self._context, self._store, self._next = None, {}, {}
+
+    def __len__(self) -> int:
+        with self._lock:
+            return sum(len(v) for v in self._store.values())

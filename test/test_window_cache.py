@@ -1,0 +1,112 @@
+"""The window cache: with stable_windows, a map update draws only the windows it changed."""
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.spatial.distance import cdist
+
+from octnet_core.maps import OccupancyMap
+from octnet_core.methods import default_model_path, load_model
+from octnet_core.prediction import PredictionSettings, predict, prediction_heat
+from octnet_core.window_cache import WindowCache, window_rows
+from test_stable_windows import _halls
+
+STABLE = dataclasses.replace(PredictionSettings(), stable_windows=True)
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    return load_model(default_model_path())
+
+
+def test_a_windows_row_changes_with_each_thing_it_reads():
+    rng = np.random.default_rng(0)
+    grids = [rng.random((3, 40, 40)) < 0.3 for _ in range(2)]
+    keys, per = np.array([1, 2, 3], np.uint64), np.array([20, 20, 20])
+    base = window_rows(keys, per, *grids, None)
+    assert base == window_rows(keys.copy(), per.copy(), *(g.copy() for g in grids), None)
+    assert len(set(base)) == 3
+    flipped = grids[1].copy()
+    flipped[2, 39, 39] ^= True  # one cell of one grid of one window
+    assert window_rows(keys, per, grids[0], flipped, None)[:2] == base[:2]
+    assert window_rows(keys, per, grids[0], flipped, None)[2] != base[2]
+    assert window_rows(np.array([1, 2, 4], np.uint64), per, *grids, None)[2] != base[2]  # another key
+    assert window_rows(keys, np.array([20, 20, 10]), *grids, None)[2] != base[2]  # another count
+    # a grid absent is not a grid of no cells
+    assert window_rows(keys, per, *grids, np.zeros((3, 40, 40), bool)) != base
+
+
+def _boxed(m: OccupancyMap) -> OccupancyMap:
+    data = m.data.copy()
+    data[40:80, 60:100] = 100  # a 2 m block in the first room
+    return OccupancyMap(data, m.resolution, m.origin, m.name)
+
+
+def test_a_map_update_draws_only_the_windows_it_changed_and_gives_what_a_fresh_prediction_gives(shipped):
+    m, cache = _halls(), WindowCache()
+    first = predict(shipped, m, STABLE, seed=4, cache=cache)
+    assert first.n_cached == 0 and len(cache) == first.n_windows
+    boxed = _boxed(m)
+    update = predict(shipped, boxed, STABLE, seed=4, cache=cache)
+    fresh = predict(shipped, boxed, STABLE, seed=4)
+    assert fresh.n_cached == 0
+    assert 0.6 * update.n_windows < update.n_cached < update.n_windows  # the windows about the block drawn again
+    assert update.n_windows == fresh.n_windows and len(update.trajectories) == len(fresh.trajectories)
+    assert np.array_equal(update.window, fresh.window)
+    # the same samples, but for float32 rounding where a window's network ran in another batch
+    twin = cdist(update.trajectories.reshape(len(update.trajectories), -1),
+                 fresh.trajectories.reshape(len(fresh.trajectories), -1), "chebyshev").min(axis=1)
+    assert np.mean(twin < 1e-4) > 0.99
+    a, b = prediction_heat(update, STABLE), prediction_heat(fresh, STABLE)
+    assert 0.5 * np.abs(a / a.sum() - b / b.sum()).sum() < 1e-3
+    # the windows kept are the first prediction's to the bit: far from the block, the same samples
+    far = (first.trajectories[..., 0] > 22.0).all(axis=1)
+    kept = (update.trajectories[..., 0] > 22.0).all(axis=1)
+    assert far.sum() > 100 and np.array_equal(first.trajectories[far], update.trajectories[kept])
+    again = predict(shipped, boxed, STABLE, seed=4, cache=cache)  # the same map again: every window kept
+    assert again.n_cached == again.n_windows and np.array_equal(again.trajectories, update.trajectories)
+
+
+def test_other_settings_or_seed_draw_again_and_a_prediction_cut_short_leaves_the_cache_as_it_was(shipped):
+    m, cache = _halls(), WindowCache()
+    predict(shipped, m, STABLE, seed=4, cache=cache)
+    n = len(cache)
+    assert predict(shipped, m, STABLE, seed=5, cache=cache).n_cached == 0  # another seed: other streams
+    other = dataclasses.replace(STABLE, trajectories_per_window=10)
+    assert predict(shipped, m, other, seed=5, cache=cache).n_cached == 0  # other settings empty it
+    assert predict(shipped, m, other, seed=5, cache=cache).n_cached == n
+    calls = []
+    predict(shipped, _boxed(m), other, seed=5, cache=cache, cancelled=lambda: calls.append(1) or len(calls) > 2)
+    assert predict(shipped, m, other, seed=5, cache=cache).n_cached == n  # the cut-short one was not kept
+    plain = predict(shipped, m, PredictionSettings(), seed=5, cache=WindowCache())  # no stable_windows: no cache
+    assert plain.n_cached == 0
+
+
+def test_the_observed_runs_join_the_windows_kept(shipped):
+    m, cache = _halls(), WindowCache()
+    walk = np.stack([np.linspace(1.0, 50.0, 200), np.full(200, 9.0)], axis=1)  # along the hall, metres
+    a = predict(shipped, m, STABLE, seed=4, cache=cache)
+    b = predict(shipped, m, STABLE, seed=4, cache=cache, observed=[walk])
+    fresh = predict(shipped, m, STABLE, seed=4, observed=[walk])
+    assert b.n_cached == b.n_windows and b.n_observed > 0 and b.n_observed == fresh.n_observed
+    assert np.array_equal(b.trajectories[:len(a.trajectories)], a.trajectories)
+    np.testing.assert_allclose(b.weights, fresh.weights, atol=1e-9)
+
+
+def test_unknown_seen_to_be_wall_draws_again_the_windows_whose_paths_could_run_on_into_it(shipped):
+    """The same blocked cells, the same walkable ones: only where a path may run on into (unknown) differs."""
+    m = _halls()
+    data = np.pad(m.data, 37, constant_values=-1)
+    data[37:57, 400:600] = -1  # a stretch of the hall's wall not seen yet: paths may run on into it
+    data[37:57, 1000:1100] = -1  # another, still not seen after the update (a SLAM map has such frontiers)
+    before = OccupancyMap(data, 0.05, (m.origin[0] - 1.85, m.origin[1] - 1.85, 0.0), m.name)
+    seen = data.copy()
+    seen[37:57, 400:600] = 100  # ... now seen: wall
+    after = OccupancyMap(seen, 0.05, before.origin, m.name)
+    s = dataclasses.replace(STABLE, unknown_as_open=False)  # unknown reads as wall for the model too
+    cache = WindowCache()
+    predict(shipped, before, s, seed=4, cache=cache)
+    update, fresh = predict(shipped, after, s, seed=4, cache=cache), predict(shipped, after, s, seed=4)
+    assert 0 < update.n_cached < update.n_windows
+    assert len(update.trajectories) == len(fresh.trajectories) and update.n_cut == fresh.n_cut
+    np.testing.assert_allclose(update.trajectories, fresh.trajectories, atol=1e-4)
