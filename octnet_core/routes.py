@@ -17,7 +17,7 @@ import numpy as np
 from scipy.cluster.vq import kmeans2
 from scipy.spatial import cKDTree
 
-from .tracks import path_length, resample_by_length
+from .tracks import path_length, resample_all_by_length
 
 
 def join_routes(paths: list[np.ndarray], join_distance: float, max_length: float,
@@ -46,7 +46,7 @@ def join_routes(paths: list[np.ndarray], join_distance: float, max_length: float
     owner = np.repeat(np.arange(n), sizes)
     index = np.arange(len(pts)) - np.repeat(np.cumsum(sizes) - sizes, sizes)  # each point's place in its path
     arc, own = _arc_lengths(paths, sizes)  # arc length at each point, per path; each path's length
-    tree = cKDTree(pts)
+    tree = cKDTree(pts, balanced_tree=False, compact_nodes=False)  # built in half the time; the same neighbours
     used = np.zeros(n, bool)
     cos_max = np.cos(max_turn)
     routes, lengths = [], []
@@ -54,6 +54,10 @@ def join_routes(paths: list[np.ndarray], join_distance: float, max_length: float
         if used[k]:
             continue
         used[k] = True
+        if not open_ends[k].any():  # the route ends inside its window both ways: the path alone (as the loop
+            routes.append(paths[k][::-1].copy())  # below leaves it: reversed, to extend its start)
+            lengths.append(own[k])
+            continue
         route = [paths[k]]
         length = arc[k][-1]
         # each piece: (path, walked forward); its far end is that path's end (forward) or start
@@ -68,11 +72,12 @@ def join_routes(paths: list[np.ndarray], join_distance: float, max_length: float
                 if not open_ends[last, 1 if fwd else 0]:
                     break  # the route ends inside its window: nothing leaves it there
                 heading = _unit(tail[-1] - tail[max(0, len(tail) - 4)])
-                near = np.array(tree.query_ball_point(tail[-1], join_distance), dtype=np.intp)
+                near = np.array(tree.query_ball_point(tail[-1], join_distance, return_sorted=True), dtype=np.intp)
                 near = near[~used[owner[near]] & (window[owner[near]] != window[last])] if len(near) else near
                 d = pts[near] - tail[-1]
                 found = None
-                for q in near[np.argsort(d[:, 0] ** 2 + d[:, 1] ** 2)]:  # nearest first; usually the first fits
+                # nearest first (ties by index, whatever the tree's build); usually the first fits
+                for q in near[np.argsort(d[:, 0] ** 2 + d[:, 1] ** 2, kind="stable")]:
                     found = _continuation(paths[owner[q]], arc[owner[q]], index[q], heading, cos_max, min_piece,
                                           max_length - length)
                     if found is not None:
@@ -133,7 +138,7 @@ def representative(paths: list[np.ndarray], k: int, seed: int = 0, points: int =
     pool = np.arange(n)
     if n > 20 * k:  # 20 k routes drawn at random stand for all of them in the clustering
         pool = np.sort(np.random.default_rng(seed).choice(n, 20 * k, replace=False))
-    shapes = np.array([resample_by_length(paths[i], points) for i in pool])  # (N, points, 2)
+    shapes = resample_all_by_length([paths[i] for i in pool], points)  # (N, points, 2)
     flip = shapes[:, 0].sum(axis=1) > shapes[:, -1].sum(axis=1)
     shapes[flip] = shapes[flip, ::-1]
     x = shapes.reshape(len(pool), -1)

@@ -80,6 +80,47 @@ def resample_by_length(xy: np.ndarray, n_points: int, start: float = 0.0, end: f
     return np.stack([np.interp(q, s, xy[:, 0]), np.interp(q, s, xy[:, 1])], axis=1)
 
 
+def resample_all_by_length(polylines: list[np.ndarray], n_points: int) -> np.ndarray:
+    """Return :func:`resample_by_length` of each polyline ``(T_i, 2)``, whole, at once -> ``(N, n_points, 2)``.
+
+    The same numbers as polyline by polyline: each one's arc length summed along it alone (padded
+    rows), and ``np.interp``'s arithmetic on the segment it finds (the last whose start is at
+    most the query; a query at a vertex takes the vertex, one at or past the end the end).
+    """
+    n = len(polylines)
+    if n == 0:
+        return np.zeros((0, n_points, 2))
+    sizes = np.array([len(p) for p in polylines])
+    if sizes.min() < 2 or n_points < 2:  # a single point: np.interp's and np.linspace's own rules
+        return np.array([resample_by_length(p, n_points) for p in polylines])
+    t = int(sizes.max())
+    xy = np.zeros((n, t, 2))
+    valid = np.arange(t)[None] < sizes[:, None]  # (N, T)
+    xy[valid] = np.concatenate(polylines)
+    dx, dy = np.diff(xy[..., 0], axis=1), np.diff(xy[..., 1], axis=1)
+    step = np.sqrt(dx * dx + dy * dy)  # (N, T - 1), as np.linalg.norm sums a 2-vector's squares; past a row's end 0
+    step[~valid[:, 1:]] = 0.0
+    s = np.concatenate([np.zeros((n, 1)), np.cumsum(step, axis=1)], axis=1)  # (N, T) arc length at each vertex
+    end = s[np.arange(n), sizes - 1]
+    # (N, n_points): np.linspace(0, end, n_points) row by row (its arrays' form takes another branch for all
+    # rows where any row's step is 0)
+    q = np.arange(n_points)[None, :] * (end / (n_points - 1))[:, None] + 0.0
+    q[:, -1] = end
+    padded = np.where(valid, s, np.inf)
+    j = (padded[:, None, :] <= q[:, :, None]).sum(axis=2) - 1  # (N, n_points): the segment's start
+    j = np.minimum(j, sizes[:, None] - 2)
+    rows = np.arange(n)[:, None]
+    x0, x1 = s[rows, j], s[rows, j + 1]
+    out = np.empty((n, n_points, 2))
+    for c in range(2):
+        f0, f1 = xy[rows, j, c], xy[rows, j + 1, c]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            v = (f1 - f0) / (x1 - x0) * (q - x0) + f0
+        v = np.where(q == x0, f0, v)
+        out[..., c] = np.where(q >= end[:, None], xy[np.arange(n), sizes - 1, c][:, None], v)
+    return out
+
+
 def cut_segments(polylines: list[np.ndarray], length: float, n_points: int = 20) -> np.ndarray:
     """Cut polylines into consecutive pieces of ``length`` metres.
 

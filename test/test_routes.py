@@ -76,3 +76,19 @@ def test_routes_continue_only_where_a_path_leaves_its_window():
     assert len(join_routes([a, b], 0.5, 100.0, window=np.array([0, 0]), open_ends=both_open)) == 2  # one window
     inside = np.array([[True, False], [True, True]])  # a (the longer, joined first) ends inside its window
     assert len(join_routes([a, b], 0.5, 100.0, window=np.array([0, 1]), open_ends=inside)) == 2
+
+
+def test_resampling_all_polylines_at_once_gives_each_ones_numbers_to_the_bit():
+    from octnet_core.tracks import resample_all_by_length, resample_by_length
+
+    rng = np.random.default_rng(5)
+    lines = [np.cumsum(rng.normal(size=(int(rng.integers(2, 120)), 2)), axis=0) for _ in range(300)]
+    lines += [np.repeat(rng.normal(size=(6, 2)), 2, axis=0),  # repeated vertices: zero-length steps
+              np.zeros((4, 2)),  # no length at all (np.linspace's other branch, were it asked for all rows)
+              np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [2.0, 0.0]])]
+    for n in (1, 2, 8, 50):
+        one_by_one = np.array([resample_by_length(x, n) for x in lines])
+        assert np.array_equal(resample_all_by_length(lines, n), one_by_one)
+    assert np.array_equal(resample_all_by_length([np.ones((1, 2)), lines[0]], 8),
+                          np.array([resample_by_length(np.ones((1, 2)), 8), resample_by_length(lines[0], 8)]))
+    assert resample_all_by_length([], 8).shape == (0, 8, 2)
