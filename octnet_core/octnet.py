@@ -31,6 +31,7 @@ from .symmetry import chosen_windows, encode_versions, weights_back
 MAX_IMAGE_FEATURES = 1024  # image_features at most
 MAX_ZOOM_WEIGHT = 4.0  # zoom_weight at most: each zoomed window 4 times a pass
 NEAREST_REFERENCES = 5  # reference maps whose mixtures make a window's second proposal (OCTNet.draws)
+GROUPED_ROWS = 2048  # rows of windows x versions the network reads in one pass where versions are grouped
 MAX_RESCUE_TEMPERATURE = 4.0  # rescue_temperature at most
 # draws per window in each pilot round of the rescue (OCTNet.rescued_temperatures): RESCUE_MIN_DRAWS per
 # component at equal weights, within these bounds (256 for one network of 60 components, as measured). A
@@ -394,7 +395,7 @@ class OCTNet:
                 if not same.all():
                     second[:, ~same] = self._raw_versions(read[~same], True)
                 versions = np.concatenate([versions, second])  # (16, K, N)
-            params, choice = self._averaged_params(versions, power, same), None
+            params, choice = self._averaged_params(versions, power, same, grouped=keys is not None), None
             if keys is not None and same is not None and same.any():
                 # a window whose readings agree draws from its first 8 versions alone (its second 8 are copies, the
                 # same mixture): as it would on a map where no window reads unknown cells both ways
@@ -510,8 +511,8 @@ class OCTNet:
             todo = todo[hot.any(axis=1)]
         return temps
 
-    def _averaged_params(self, versions: np.ndarray, power: float, same: np.ndarray | None = None
-                         ) -> tuple[torch.Tensor, ...]:
+    def _averaged_params(self, versions: np.ndarray, power: float, same: np.ndarray | None = None,
+                         grouped: bool = False) -> tuple[torch.Tensor, ...]:
         """One mixture per window over all its versions' mixtures, turned back: ``(K, VQ, ...)``, V = 8 or 16.
 
         ``versions`` ``(8, K, N)`` unlifted S_H, or ``(16, K, N)`` for two readings of the windows
@@ -522,6 +523,11 @@ class OCTNet:
         frame as RBF weights (a symmetry permutes and mirrors the coordinates, so independent
         components stay independent) and put back into the network's normalised units. The
         logits come scaled by the mixture temperature, so that the draw's division restores them.
+
+        The network reads each version's windows as one batch; with ``grouped`` (windows drawing
+        from keyed streams, where a rounding change moves one candidate, not every later one),
+        as many versions as fit ``GROUPED_ROWS`` rows together: a map update's few windows then
+        take one pass instead of 8 or 16. A row's output moves with its batch by float32 rounding only.
         """
         v, k, _ = versions.shape
         q, d = self.n_components, 2 * self.config.n_basis
@@ -533,17 +539,26 @@ class OCTNet:
         logp = np.empty((k, v, q), np.float32)
         mu_z = np.empty((k, v, q, d), np.float32)
         sd_z = np.empty((k, v, q, d), np.float32)
+        rows_of = [np.arange(k) if s < 8 or same is None else np.flatnonzero(~same) for s in range(v)]
+        outputs: dict[int, tuple] = {}  # version -> its rows' network output, while it is being used
+        group = max(1, GROUPED_ROWS // max(k, 1)) if grouped else 1  # versions per pass
         for s in range(v):  # the 8 (16) fixed versions; each one's rows are one batch (its rounding: the windows')
             turn = np.array([s % 8])
-            rows = np.arange(k) if s < 8 or same is None else np.flatnonzero(~same)
+            rows = rows_of[s]
             if s >= 8 and same is not None:  # the first reading's components, where the readings agree
                 mu_z[same, s], sd_z[same, s] = mu_z[same, s - 8], sd_z[same, s - 8]
                 logp[same, s] = logp[same, s - 8] + mix * (log_alpha[s] - log_alpha[s - 8])[same, None]
             if not len(rows):
                 continue
             n = len(rows)
-            with torch.no_grad():
-                logits, mu, scale = self.network(torch.from_numpy(self._lifted(versions[s][rows])))[:3]
+            if s not in outputs:  # this version's pass, with the next versions' where grouped
+                batch = [u for u in range(s, min(v, s + group)) if len(rows_of[u])]
+                with torch.no_grad():
+                    out = self.network(torch.from_numpy(self._lifted(np.concatenate(
+                        [versions[u][rows_of[u]] for u in batch]))))[:3]
+                ends = np.cumsum([len(rows_of[u]) for u in batch])
+                outputs.update({u: tuple(o[e - len(rows_of[u]):e] for o in out) for u, e in zip(batch, ends)})
+            logits, mu, scale = outputs.pop(s)
             logp[rows, s] = mix * (torch.log_softmax(logits.double() / mix, -1).numpy() + log_alpha[s][rows, None])
             mu_z[rows, s] = self.units.turned_means(mu.double().numpy().reshape(n * q, d), s % 8, size,
                                                     self.embedding).reshape(n, q, d)

@@ -49,12 +49,13 @@ def join_routes(paths: list[np.ndarray], join_distance: float, max_length: float
     tree = cKDTree(pts, balanced_tree=False, compact_nodes=False)  # built in half the time; the same neighbours
     used = np.zeros(n, bool)
     cos_max = np.cos(max_turn)
+    closed = (~open_ends.any(axis=1)).tolist()  # per path: neither end leaves its window
     routes, lengths = [], []
     for k in np.argsort([-a[-1] for a in arc], kind="stable"):
         if used[k]:
             continue
         used[k] = True
-        if not open_ends[k].any():  # the route ends inside its window both ways: the path alone (as the loop
+        if closed[k]:  # the route ends inside its window both ways: the path alone (as the loop
             routes.append(paths[k][::-1].copy())  # below leaves it: reversed, to extend its start)
             lengths.append(own[k])
             continue
