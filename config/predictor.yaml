@@ -15,7 +15,8 @@ predictor:
                                   # false = one after the other on one thread
     stable_windows: false         # beside a SLAM node: windows on a lattice fixed in the map frame, each drawing from
                                   # a random stream of its own (keyed by seed and its place), every prediction from
-                                  # the same seed: a map update re-draws only the windows it changes (every shipped model)
+                                  # the same seed: a map update re-draws only the windows it changes, and keeps the
+                                  # others' samples from the last map (every shipped model)
     window_stride: 20             # step between overlapping 40x40-cell windows, model cells (1..40)
     min_free_fraction: 0.05       # windows with less free space are skipped (0..1)
     occupied_threshold: 65        # OccupancyGrid value at or above which a cell is occupied (nav2's); -1 is never free

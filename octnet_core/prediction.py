@@ -91,7 +91,9 @@ class PredictionSettings:
     stable_windows: bool = setting(False, description="each window draws from a random stream of its own, keyed "
                                    "by the seed and the window's place in the map frame, instead of one stream for "
                                    "all windows: a map update (a SLAM map growing) then re-draws only the windows "
-                                   "it changes, not the whole prior; false: one stream (the figures of record)")
+                                   "it changes, not the whole prior, and the node keeps the other windows' samples "
+                                   "from the last map instead of drawing them again (a small update: about a "
+                                   "quarter of the time); false: one stream (the figures of record)")
     window_stride: int = setting(20, 1, 40, "step between overlapping model windows, in model cells")
     min_free_fraction: float = setting(0.05, 0.0, 1.0, "windows with a smaller free fraction are skipped")
     trajectories_per_window: int = setting(20, 1, 1000, "trajectories sampled in each model window (on average, "
