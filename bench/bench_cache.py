@@ -8,11 +8,16 @@ at the node's 0.25 m, in one process:
   more 1 m box of wall at a random free place (an obstacle seen);
 - ``growth``: the synthetic mall (140 x 60 m, free exterior) with 2 m of unknown all round, seen
   first up to 50 % of its width, then ``--updates`` maps each seeing 10 % more (the map growing
-  to the right, its origin where it was, as slam_toolbox grows a map).
+  to the right, its origin where it was, as slam_toolbox grows a map);
+- ``turned growth``: the same mall mapped at 30 degrees to its walls (a SLAM map's frame is where
+  the robot started), seen first up to 50 % of the turned grid's width, then 10 % more each time:
+  the wall angle estimate moves with every update (the cache holds the last one while it is near).
 
 Each update is predicted with the cache the sequence has built and, alternated with it, fresh
 (no cache): seconds, windows drawn of all, and the total variation between the two heat maps
-(normalised; 0: the same). Then the medians and their ratio.
+(normalised; 0: the same; on the turned mall the fresh prediction turns the map by its own angle
+estimate, not the one the cache holds, so the two differ as two grids of the map do). Then the
+medians and their ratio.
 
     python bench/bench_cache.py [--updates 4]
 """
@@ -20,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import sys
 import time
 from pathlib import Path
@@ -62,6 +68,19 @@ def growth(updates: int):
         yield OccupancyMap(part, mall.resolution, origin, "mall")
 
 
+def turned_growth(updates: int):
+    """Yield the mall with 2 m of unknown all round, mapped at 30 degrees, seen up to 50 %, 60 %, ... of its grid."""
+    from octnet_core.maps import OccupancyMap
+    from octnet_core.orientation import aligned
+
+    full = list(growth(updates))[-1]
+    turned = aligned(full, math.radians(30))
+    for i in range(updates + 1):
+        data = turned.data.copy()
+        data[:, int(round(turned.shape[1] * min(1.0, 0.5 + 0.1 * i))):] = -1
+        yield OccupancyMap(data, full.resolution, (0.0, 0.0, 0.0), "mall at 30 degrees")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--updates", type=int, default=4)
@@ -80,7 +99,8 @@ def main() -> None:
         return time.perf_counter() - t, p, heat
 
     run(next(boxes(0)), None)  # warm-up
-    for name, maps in (("boxes", boxes(args.updates)), ("growth", growth(args.updates))):
+    for name, maps in (("boxes", boxes(args.updates)), ("growth", growth(args.updates)),
+                       ("turned growth", turned_growth(args.updates))):
         cache = WindowCache()
         timed = {True: [], False: []}
         for i, m in enumerate(maps):

@@ -313,8 +313,9 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
 
     ``cache``, with ``stable_windows``: windows that read what a window of the last prediction
     with this cache read (same model, settings, seed and place) keep its samples instead of
-    drawing again (:mod:`~octnet_core.window_cache`); the cache then holds this prediction's
-    windows, unless it was cut short. Ignored without ``stable_windows``.
+    drawing again, and the map is turned by the last prediction's wall angle while the estimate
+    stays near it (:mod:`~octnet_core.window_cache`); the cache then holds this prediction's
+    windows and angle, unless it was cut short. Ignored without ``stable_windows``.
     """
     t0 = time.perf_counter()
     cache = cache if s.stable_windows else None
@@ -324,6 +325,8 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     read = m  # before any turn: the map the samples' metres and the heat map refer to
     if s.align_to_walls:
         turn = wall_angle(m, s.occupied_threshold)
+        if cache is not None:  # a growing map's estimate moves a little: the last one's, while it is near
+            turn = cache.held_angle(turn)
         if abs(turn) >= MIN_TURN:  # the same map, on a grid along its walls (same map frame)
             m = aligned(m, turn)
     cell = s.model_cell_size
@@ -443,44 +446,13 @@ def _sample_scale(model: TrajectoryModel, m: OccupancyMap, cell: float, s: Predi
     soft = _leavable(m, win, walkable, cell, s, before) if s.cut_at_unknown else None
     n = s.points_per_trajectory
     k = len(win.offsets)
+    n_cached = 0
     if keys is None:
         pts, which, cut, drawn, valid = _sample_windows(model, win.blocked, walkable, soft, open_reading, None,
                                                         per_window, seed, s, cancelled)
     else:
-        per_window = np.broadcast_to(np.asarray(per_window, np.intp), (k,))
-        rows = found = None
-        todo = np.arange(k)
-        if cache is not None:  # everything a window's draws read; unknown read as open, where it is the same
-            rows = window_rows(keys, per_window, win.blocked, win.blocked if open_reading is None else open_reading,
-                               walkable, soft)
-            found = cache.find(cell, rows)
-            todo = np.array([i for i, f in enumerate(found) if f is None], np.intp)
-        if len(todo):
-            pts, which, cut, drawn, valid = _sample_windows(
-                model, win.blocked[todo], walkable[todo], None if soft is None else soft[todo],
-                None if open_reading is None else open_reading[todo], keys[todo], per_window[todo], seed, s,
-                cancelled)
-        else:
-            pts, which, cut = np.zeros((0, n, 2)), np.zeros(0, np.intp), np.zeros(0, bool)
-            drawn = valid = np.zeros(0, np.intp)
-        which = todo[which]
-        order = np.argsort(which, kind="stable")  # window by window, each window's samples in draw order
-        pts, which, cut = pts[order], which[order], cut[order]
-        if cache is not None:
-            per = np.bincount(which, minlength=k)
-            ends = np.cumsum(per)
-            drawn_all, valid_all = np.zeros(k, np.intp), np.zeros(k, np.intp)
-            drawn_all[todo], valid_all[todo] = drawn, valid
-            fresh = [CachedWindow(pts[e - c:e], cut[e - c:e], int(drawn_all[i]), int(valid_all[i]))
-                     for i, (c, e) in enumerate(zip(per, ends))]
-            windows = [f if f is not None else w for f, w in zip(found, fresh)]
-            cache.keep(cell, rows, windows)
-            pts = np.concatenate([w.points for w in windows]) if windows else pts
-            cut = np.concatenate([w.cut for w in windows]) if windows else cut
-            which = np.repeat(np.arange(k), [len(w.points) for w in windows]).astype(np.intp)
-            drawn = np.array([w.drawn for w in windows], np.intp)
-            valid = np.array([w.valid for w in windows], np.intp)
-    n_cached = 0 if keys is None or cache is None else k - len(todo)
+        pts, which, cut, drawn, valid, n_cached = _keyed_samples(model, win, walkable, soft, open_reading, keys,
+                                                                 per_window, seed, s, cancelled, cache, cell)
     weights, n_obs = None, 0
     if observed:
         pts, which, weights, n_obs = _with_observed(pts, which, win, geo, observed, s, seed)
@@ -489,6 +461,49 @@ def _sample_scale(model: TrajectoryModel, m: OccupancyMap, cell: float, s: Predi
     open_ends = edge[:, [0, -1]] < EDGE_CELLS  # a path leaves its window there
     return _Scale(world, np.asarray(which, np.intp), weights, open_ends, n_obs, k, int(np.sum(drawn)),
                   int(np.sum(valid)), n_read_both, int(cut.sum()), n_cached)
+
+
+def _keyed_samples(model: TrajectoryModel, win, walkable: np.ndarray, soft: np.ndarray | None,
+                   open_reading: np.ndarray | None, keys: np.ndarray, per_window, seed: int | None,
+                   s: PredictionSettings, cancelled: Callable[[], bool] | None, cache: WindowCache | None,
+                   tiling: float):
+    """As :func:`_sample_windows` for windows with keys (``stable_windows``), window by window.
+
+    With ``cache``, the windows it holds for ``tiling`` (read the same, to the bit) keep their
+    samples and the others are drawn; every window is then kept for the next prediction.
+    Returns points, window, cut, drawn, valid (as :func:`_sample_windows`) and how many windows
+    were the cache's.
+    """
+    k, n = len(keys), s.points_per_trajectory
+    per_window = np.broadcast_to(np.asarray(per_window, np.intp), (k,))
+    rows = found = None
+    todo = np.arange(k)
+    if cache is not None:  # everything a window's draws read; unknown read as open, where it is the same
+        rows = window_rows(keys, per_window, win.blocked, win.blocked if open_reading is None else open_reading,
+                           walkable, soft)
+        found = cache.find(tiling, rows)
+        todo = np.array([i for i, f in enumerate(found) if f is None], np.intp)
+    if len(todo):
+        pts, which, cut, drawn, valid = _sample_windows(
+            model, win.blocked[todo], walkable[todo], None if soft is None else soft[todo],
+            None if open_reading is None else open_reading[todo], keys[todo], per_window[todo], seed, s, cancelled)
+    else:
+        pts, which, cut = np.zeros((0, n, 2)), np.zeros(0, np.intp), np.zeros(0, bool)
+        drawn = valid = np.zeros(0, np.intp)
+    which = todo[which]
+    order = np.argsort(which, kind="stable")  # window by window, each window's samples in draw order
+    pts, which, cut = pts[order], which[order], cut[order]
+    if cache is None:
+        return pts, which, cut, drawn, valid, 0
+    ends = np.cumsum(np.bincount(which, minlength=k))
+    drawn_all, valid_all = np.zeros(k, np.intp), np.zeros(k, np.intp)
+    drawn_all[todo], valid_all[todo] = drawn, valid
+    windows = [f if f is not None else CachedWindow(pts[a:e], cut[a:e], int(drawn_all[i]), int(valid_all[i]))
+               for i, (f, a, e) in enumerate(zip(found, np.r_[0, ends[:-1]], ends))]
+    cache.keep(tiling, rows, windows)
+    return (np.concatenate([w.points for w in windows]), np.repeat(np.arange(k), [len(w.points) for w in windows]),
+            np.concatenate([w.cut for w in windows]), np.array([w.drawn for w in windows], np.intp),
+            np.array([w.valid for w in windows], np.intp), k - len(todo))
 
 
 def _sample_windows(model: TrajectoryModel, blocked: np.ndarray, walkable: np.ndarray, soft: np.ndarray | None,

@@ -9,6 +9,11 @@ windows it finds there as they are and draws only the others. The whole map's st
 sampling (the heat map's consensus, the routes, the published paths) run on every sample as
 before.
 
+The cache also holds the wall angle the last prediction turned the map by (``align_to_walls``):
+a growing map's estimate moves by tenths of a degree between updates, and a grid turned by
+another angle changes every window. :meth:`WindowCache.held_angle` keeps the last angle while
+the estimate stays within ``ANGLE_HOLD`` of it.
+
 A window is found only where every input of its draws is the same to the bit, compared whole
 (not by a hash: no collision can give a window another's samples). What differs from a
 prediction without the cache is float rounding: a network's output for a window moves by a
@@ -17,10 +22,16 @@ fall the other way (measured: ``test/test_window_cache.py``).
 """
 from __future__ import annotations
 
+import math
 import threading
 from dataclasses import dataclass
 
 import numpy as np
+
+#: radians a wall angle estimate may move from the last prediction's and the map is still turned by
+#: the last one: a 40-cell window's far edge moves by half a model cell (atan(0.5 / 40), 0.72
+#: degrees); the estimate of a growing SLAM map moved by 0.01-0.34 degrees per update (docs/RESULTS.md)
+ANGLE_HOLD = math.atan(0.5 / 40)
 
 
 @dataclass(frozen=True)
@@ -67,13 +78,28 @@ class WindowCache:
         self._context: object = None
         self._store: dict[object, dict[bytes, CachedWindow]] = {}
         self._next: dict[object, dict[bytes, CachedWindow]] = {}
+        self._angle: float | None = None  # the wall angle estimate the last committed prediction used
+        self._next_angle: float | None = None
 
     def begin(self, context: object) -> None:
         with self._lock:
             if context != self._context:
-                self._store = {}
+                self._store, self._angle = {}, None
             self._context = context
-            self._next = {}
+            self._next, self._next_angle = {}, None
+
+    def held_angle(self, estimate: float) -> float:
+        """Return the wall angle to use (radians) for a map whose walls are estimated at ``estimate``.
+
+        The last prediction's angle while ``estimate`` is within ``ANGLE_HOLD`` of it (modulo 90
+        degrees, as wall directions are), else ``estimate``.
+        """
+        with self._lock:
+            last = self._angle
+            if last is not None and abs((estimate - last + math.pi / 4) % (math.pi / 2) - math.pi / 4) < ANGLE_HOLD:
+                estimate = last
+            self._next_angle = estimate
+            return estimate
 
     def find(self, tiling: object, rows: list[bytes]) -> list[CachedWindow | None]:
         with self._lock:
@@ -87,10 +113,12 @@ class WindowCache:
     def commit(self) -> None:
         with self._lock:
             self._store, self._next = self._next, {}
+            self._angle = self._next_angle
 
     def clear(self) -> None:
         with self._lock:
             self._context, self._store, self._next = None, {}, {}
+            self._angle = self._next_angle = None
 
     def __len__(self) -> int:
         with self._lock:

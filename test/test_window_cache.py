@@ -110,3 +110,27 @@ def test_unknown_seen_to_be_wall_draws_again_the_windows_whose_paths_could_run_o
     assert 0 < update.n_cached < update.n_windows
     assert len(update.trajectories) == len(fresh.trajectories) and update.n_cut == fresh.n_cut
     np.testing.assert_allclose(update.trajectories, fresh.trajectories, atol=1e-4)
+
+
+def test_a_turned_building_keeps_its_angle_and_windows_as_its_map_grows(shipped):
+    """A SLAM map's frame is where the robot started: its building at any angle, re-estimated at every update."""
+    import math
+
+    from octnet_core.orientation import aligned, wall_angle
+
+    m = _halls()
+    data = np.pad(m.data, 37, constant_values=-1)
+    data[37:57, 1000:1100] = -1  # a stretch of the hall's wall not seen (a frontier, in both maps)
+    turned = aligned(OccupancyMap(data, 0.05, (0.0, 0.0, 0.0), m.name), math.radians(30))
+    after = OccupancyMap(turned.data, 0.05, (-10.0, 4.0, 0.0), m.name)  # mapped at 30 degrees to the building
+    seen = after.data.copy()
+    seen[:, :500] = -1  # first seen: all but its left part
+    before = OccupancyMap(seen, 0.05, after.origin, m.name)
+    a, b = wall_angle(before), wall_angle(after)
+    assert abs(math.degrees(a - b)) > 0.01  # the estimate moves as the map grows
+    cache = WindowCache()
+    predict(shipped, before, STABLE, seed=4, cache=cache)
+    update = predict(shipped, after, STABLE, seed=4, cache=cache)
+    assert update.n_cached > 0.3 * update.n_windows  # turned by the first map's angle: its windows are there
+    far = (update.trajectories[..., 0] > 30.0).all(axis=1)  # 30 m from where the map grew
+    assert far.sum() > 100
