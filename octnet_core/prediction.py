@@ -455,7 +455,7 @@ def _sample_scale(model: TrajectoryModel, m: OccupancyMap, cell: float, s: Predi
                                                                  per_window, seed, s, cancelled, cache, cell)
     weights, n_obs = None, 0
     if observed:
-        pts, which, weights, n_obs = _with_observed(pts, which, win, geo, observed, s, seed)
+        pts, which, weights, n_obs = _with_observed(pts, which, win, geo, observed, s, seed, keys)
     world = window_to_world(geo, win, which, pts) if len(pts) else pts
     edge = np.minimum(pts, size - pts).min(axis=-1) if len(pts) else np.zeros((0, n))  # (K, P) cells to the border
     open_ends = edge[:, [0, -1]] < EDGE_CELLS  # a path leaves its window there
@@ -615,8 +615,12 @@ def _draws(model: TrajectoryModel, blocked: np.ndarray, seed: int | None, s: Pre
 
 
 def _with_observed(pts: np.ndarray, which: np.ndarray, win, m: OccupancyMap, observed: list[np.ndarray],
-                   s: PredictionSettings, seed: int | None):
+                   s: PredictionSettings, seed: int | None, keys: np.ndarray | None = None):
     """Add the observed tracks' runs to a window's samples (cells), with the posterior's weights.
+
+    Where a window has more runs than it keeps, they are drawn at random: from ``seed``'s one
+    stream, or with ``keys`` (``stable_windows``) from each window's own, so that the runs another
+    window keeps do not change with this one's.
 
     -> (points ``(K', P, 2)`` window cells, window of each ``(K',)``, weights ``(K',)``, runs added).
     """
@@ -629,7 +633,12 @@ def _with_observed(pts: np.ndarray, which: np.ndarray, win, m: OccupancyMap, obs
     a = s.observed_weight
     rng = np.random.default_rng(seed)
     cap = 4 * s.trajectories_per_window
-    used = [rng.permutation(len(x))[:cap] for x in runs]  # a handful of windows x runs
+    if keys is None:
+        used = [rng.permutation(len(x))[:cap] for x in runs]  # a handful of windows x runs
+    else:  # each window's runs ranked by its own stream (run j's number the same whatever runs follow)
+        noise = streams.KeyedNoise(keys)
+        used = [np.argsort(noise.uniform(np.array([i]), len(x), 1, "observed runs")[0, :, 0], kind="stable")[:cap]
+                if len(x) > cap else np.arange(len(x)) for i, x in enumerate(runs)]
     run_pts = [resample_by_length(runs[i][j], pts.shape[1]) for i in range(k) for j in used[i]]
     run_win = np.concatenate([np.full(len(u), i) for i, u in enumerate(used)]).astype(np.intp)
     n_used = np.array([len(u) for u in used], float)

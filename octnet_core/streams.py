@@ -25,7 +25,7 @@ _M2 = np.uint64(0x94D049BB133111EB)
 #: each use of a window's stream has its own purpose, so they never share numbers
 PURPOSES = {"draw components": 1, "draw normal": 2, "pilot components": 3, "pilot normal": 4,
             "alternative components": 5, "alternative normal": 6, "alternative source": 7, "order": 8,
-            "versions": 9}
+            "versions": 9, "observed runs": 10}
 
 
 def mix(h: np.ndarray, x) -> np.ndarray:

@@ -134,3 +134,21 @@ def test_a_turned_building_keeps_its_angle_and_windows_as_its_map_grows(shipped)
     assert update.n_cached > 0.3 * update.n_windows  # turned by the first map's angle: its windows are there
     far = (update.trajectories[..., 0] > 30.0).all(axis=1)  # 30 m from where the map grew
     assert far.sum() > 100
+
+
+def test_with_stable_windows_a_windows_observed_runs_do_not_change_with_another_windows(shipped):
+    """More runs than a window keeps (4 x trajectories_per_window): which it keeps is its own draw."""
+    m = _halls()
+    xs = np.linspace(35.0, 55.0, 60)
+    walks = [np.stack([xs, np.full(60, 4.5 + 0.01 * i)], axis=1) for i in range(100)]  # 100 people, far right
+    near = np.stack([np.linspace(0.0, 10.0, 30), np.full(30, 5.0)], axis=1)  # one more, far left
+    s = dataclasses.replace(STABLE, trajectories_per_window=5)  # keeps 20 runs of a window's 100
+
+    def far_runs(observed):
+        p = predict(shipped, m, s, seed=4, observed=observed)
+        runs = p.trajectories[len(p.trajectories) - p.n_observed:]
+        return runs[(runs[..., 0] > 30.0).all(axis=1)]
+
+    a, b = far_runs(walks), far_runs([near] + walks)
+    assert len(a) > 50 and a.shape == b.shape
+    assert np.array_equal(np.sort(a.reshape(len(a), -1), axis=0), np.sort(b.reshape(len(b), -1), axis=0))
