@@ -16,8 +16,8 @@ at the node's 0.25 m, in one process:
 Each update is predicted with the cache the sequence has built and, alternated with it, fresh
 (no cache): seconds, windows drawn of all, and the total variation between the two heat maps
 (normalised; 0: the same; on the turned mall the fresh prediction turns the map by its own angle
-estimate, not the one the cache holds, so the two differ as two grids of the map do). Then the
-medians and their ratio.
+estimate, not the one the cache holds, so the two differ as two grids of the map do), and how
+many of the published paths are the last map's again. Then the medians and their ratio.
 
     python bench/bench_cache.py [--updates 4]
 """
@@ -103,8 +103,11 @@ def main() -> None:
                        ("turned growth", turned_growth(args.updates))):
         cache = WindowCache()
         timed = {True: [], False: []}
+        last: set[bytes] = set()
         for i, m in enumerate(maps):
             sec, p, heat = run(m, cache)
+            published = {np.round(x, 9).tobytes() for x in p.paths}
+            again, last = len(published & last), published
             if i == 0:
                 print(f"{name}: first map {m.shape[1]}x{m.shape[0]}: {sec:.2f} s, {p.n_windows} windows", flush=True)
                 continue
@@ -115,7 +118,8 @@ def main() -> None:
             a, b = heat[known], fresh[known]
             tv = 0.5 * float(np.abs(a / a.sum() - b / b.sum()).sum())
             print(f"{name} update {i}: {sec:.2f} s with the cache ({p.n_windows - p.n_cached} of {p.n_windows} "
-                  f"windows drawn), {fresh_sec:.2f} s without; heat maps' total variation {tv:.4f}", flush=True)
+                  f"windows drawn), {fresh_sec:.2f} s without; heat maps' total variation {tv:.4f}; "
+                  f"{again} of {len(p.paths)} paths published again", flush=True)
         on, off = float(np.median(timed[True])), float(np.median(timed[False]))
         print(f"{name}: median {on:.2f} s with the cache, {off:.2f} s without: ratio {on / off:.2f}x", flush=True)
 

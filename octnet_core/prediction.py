@@ -28,7 +28,7 @@ from .heatmap import density_grid, prior_heat
 from .interface import Draws, TrajectoryModel
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap, without_specks, without_unknown_holes
 from .orientation import MIN_TURN, aligned, wall_angle
-from .routes import join_routes, representative
+from .routes import join_routes, lasting_representative, representative
 from .refine import DEFAULT_CLEARANCE, DEFAULT_REACH, DEFAULT_STEPS, refinement
 from .sampler import sample_windows
 from .symmetry import averaged_draws
@@ -313,9 +313,10 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
 
     ``cache``, with ``stable_windows``: windows that read what a window of the last prediction
     with this cache read (same model, settings, seed and place) keep its samples instead of
-    drawing again, and the map is turned by the last prediction's wall angle while the estimate
-    stays near it (:mod:`~octnet_core.window_cache`); the cache then holds this prediction's
-    windows and angle, unless it was cut short. Ignored without ``stable_windows``.
+    drawing again, the map is turned by the last prediction's wall angle while the estimate
+    stays near it, and the published paths are chosen from the last ones' clusters
+    (:mod:`~octnet_core.window_cache`); the cache then holds this prediction's windows, angle
+    and clusters, unless it was cut short. Ignored without ``stable_windows``.
     """
     t0 = time.perf_counter()
     cache = cache if s.stable_windows else None
@@ -340,8 +341,6 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
             raise NoFreeSpaceError("the map has no free space (not one free cell)") from None
     coarse = cell * s.coarse_scale if s.coarse_scale > 1 else 0.0
     parts, coarse = _sample_tilings(model, m, cell, coarse, s, seed, cancelled, observed, cache)
-    if cache is not None and not (cancelled is not None and cancelled()):
-        cache.commit()
     # one set: every tiling's model samples, then every tiling's observed runs; the windows numbered on
     first = np.cumsum([0] + [q.n_windows for q in parts])[:-1]
     model_rows = [np.arange(len(q.world) - q.n_obs) for q in parts]
@@ -361,7 +360,15 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
         weights = agree if weights is None else weights * agree  # the observed runs keep theirs
     routes = join_routes(list(world), s.route_join_distance, s.max_route_length, window=which,
                          open_ends=open_ends)
-    keep = representative(routes, s.max_paths, seed=0 if seed is None else seed)
+    if not s.stable_windows:
+        keep = representative(routes, s.max_paths, seed=0 if seed is None else seed)
+    else:  # chosen to last: with the cache, the paths far from a map update's change are published again
+        keep, centres = lasting_representative(routes, s.max_paths, 0 if seed is None else seed,
+                                               None if cache is None else cache.centres())
+        if cache is not None:
+            cache.keep_centres(centres)
+            if not (cancelled is not None and cancelled()):
+                cache.commit()
     n_windows = sum(q.n_windows for q in parts)
     return Prediction(world, which, sum(q.attempts for q in parts), sum(q.valid for q in parts), n_windows,
                       1000 * (time.perf_counter() - t0), cell, [routes[i] for i in keep], len(routes), weights,

@@ -12,11 +12,13 @@ flows in proportion to how many paths follow them.
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 from scipy.cluster.vq import kmeans2
 from scipy.spatial import cKDTree
 
+from . import streams
 from .tracks import path_length, resample_all_by_length
 
 
@@ -139,12 +141,64 @@ def representative(paths: list[np.ndarray], k: int, seed: int = 0, points: int =
     pool = np.arange(n)
     if n > 20 * k:  # 20 k routes drawn at random stand for all of them in the clustering
         pool = np.sort(np.random.default_rng(seed).choice(n, 20 * k, replace=False))
-    shapes = resample_all_by_length([paths[i] for i in pool], points)  # (N, points, 2)
+    x = _shapes([paths[i] for i in pool], points)
+    centres, label = kmeans2(x, k, iter=10, minit="++", seed=seed)
+    return np.sort(pool[_nearest_members(x, centres, label)])
+
+
+def lasting_representative(paths: list[np.ndarray], k: int, seed: int = 0, last: np.ndarray | None = None,
+                           points: int = 8) -> tuple[np.ndarray, np.ndarray | None]:
+    """As :func:`representative`, for predictions on a map that changes a little each time (``stable_windows``).
+
+    The same clustering, made to last: where more than ``20 k`` paths are pooled, those pooled are
+    the ``20 k`` whose shapes hash lowest (a bottom-k sample: uniform, as the random draw is,
+    and a path keeps its place in it whatever other paths come or go); the k-means starts
+    from ``last`` (the previous prediction's centres ``(k, 2 points)``, where given) and runs
+    until no path changes cluster (at most 50 iterations), so clusters far from a change keep
+    their centre and their member nearest it. Returns the indices and the centres, for the next.
+    """
+    n = len(paths)
+    if n <= k:
+        return np.arange(n), None
+    x = _shapes(paths, points)
+    pool = np.arange(n)
+    if n > 20 * k:
+        h = np.full(n, streams.mix(np.uint64(int(seed) % 2**64), np.uint64(0)))
+        for column in np.ascontiguousarray(x).view(np.uint64).T:  # a hash of each shape's bits
+            h = streams.mix(h, column)
+        pool = np.sort(np.argsort(h, kind="stable")[:20 * k])
+        x = x[pool]
+    with warnings.catch_warnings():  # a cluster left empty keeps its centre: one path fewer, said nowhere else
+        warnings.simplefilter("ignore")
+        if last is None or last.shape != (k, x.shape[1]):
+            centres, label = kmeans2(x, k, iter=10, minit="++", seed=seed)
+        else:
+            centres, label = last.copy(), None
+            for _ in range(5):  # from the last centres until the clusters settle
+                centres, new = kmeans2(x, centres, iter=10, minit="matrix")
+                empty = np.setdiff1d(np.arange(k), new)
+                if len(empty):  # a cluster whose paths are gone: moved to the paths farthest from their centres
+                    far = np.argsort(-np.linalg.norm(x - centres[new], axis=1), kind="stable")[:len(empty)]
+                    centres[empty] = x[far]
+                elif label is not None and np.array_equal(new, label):
+                    break
+                label = new
+    return np.sort(pool[_nearest_members(x, centres, label)]), centres
+
+
+def _shapes(paths: list[np.ndarray], points: int) -> np.ndarray:
+    """Return each path ``(T_i, 2)`` resampled at ``points`` by arc length -> ``(N, 2 points)``.
+
+    Each starts at its end nearer the map's lower left (people walk both ways).
+    """
+    shapes = resample_all_by_length(paths, points)  # (N, points, 2)
     flip = shapes[:, 0].sum(axis=1) > shapes[:, -1].sum(axis=1)
     shapes[flip] = shapes[flip, ::-1]
-    x = shapes.reshape(len(pool), -1)
-    centres, label = kmeans2(x, k, iter=10, minit="++", seed=seed)
+    return shapes.reshape(len(paths), -1)
+
+
+def _nearest_members(x: np.ndarray, centres: np.ndarray, label: np.ndarray) -> np.ndarray:
+    """Return, per non-empty cluster, the row of ``x`` nearest its centre (ties by row)."""
     d = np.linalg.norm(x - centres[label], axis=1)
     order = np.lexsort((d, label))  # by cluster, nearest first
-    first = order[np.r_[True, label[order][1:] != label[order][:-1]]]  # the member nearest each centre
-    return np.sort(pool[first])
+    return order[np.r_[True, label[order][1:] != label[order][:-1]]]

@@ -14,6 +14,10 @@ a growing map's estimate moves by tenths of a degree between updates, and a grid
 another angle changes every window. :meth:`WindowCache.held_angle` keeps the last angle while
 the estimate stays within ``ANGLE_HOLD`` of it.
 
+And it holds the k-means centres the last prediction chose its published paths by
+(:func:`~octnet_core.routes.lasting_representative` starts from them), so that the paths far
+from a change are published again.
+
 A window is found only where every input of its draws is the same to the bit, compared whole
 (not by a hash: no collision can give a window another's samples). What differs from a
 prediction without the cache is float rounding: a network's output for a window moves by a
@@ -80,13 +84,15 @@ class WindowCache:
         self._next: dict[object, dict[bytes, CachedWindow]] = {}
         self._angle: float | None = None  # the wall angle estimate the last committed prediction used
         self._next_angle: float | None = None
+        self._centres: np.ndarray | None = None  # the k-means centres of its published paths
+        self._next_centres: np.ndarray | None = None
 
     def begin(self, context: object) -> None:
         with self._lock:
             if context != self._context:
-                self._store, self._angle = {}, None
+                self._store, self._angle, self._centres = {}, None, None
             self._context = context
-            self._next, self._next_angle = {}, None
+            self._next, self._next_angle, self._next_centres = {}, None, None
 
     def held_angle(self, estimate: float) -> float:
         """Return the wall angle to use (radians) for a map whose walls are estimated at ``estimate``.
@@ -101,6 +107,15 @@ class WindowCache:
             self._next_angle = estimate
             return estimate
 
+    def centres(self) -> np.ndarray | None:
+        """Return the last committed prediction's k-means centres of its published paths (None: none)."""
+        with self._lock:
+            return self._centres
+
+    def keep_centres(self, centres: np.ndarray | None) -> None:
+        with self._lock:
+            self._next_centres = centres
+
     def find(self, tiling: object, rows: list[bytes]) -> list[CachedWindow | None]:
         with self._lock:
             store = self._store.get(tiling, {})
@@ -113,12 +128,12 @@ class WindowCache:
     def commit(self) -> None:
         with self._lock:
             self._store, self._next = self._next, {}
-            self._angle = self._next_angle
+            self._angle, self._centres = self._next_angle, self._next_centres
 
     def clear(self) -> None:
         with self._lock:
             self._context, self._store, self._next = None, {}, {}
-            self._angle = self._next_angle = None
+            self._angle = self._next_angle = self._centres = self._next_centres = None
 
     def __len__(self) -> int:
         with self._lock:

@@ -92,3 +92,29 @@ def test_resampling_all_polylines_at_once_gives_each_ones_numbers_to_the_bit():
     assert np.array_equal(resample_all_by_length([np.ones((1, 2)), lines[0]], 8),
                           np.array([resample_by_length(np.ones((1, 2)), 8), resample_by_length(lines[0], 8)]))
     assert resample_all_by_length([], 8).shape == (0, 8, 2)
+
+
+def test_lasting_representatives_keep_the_paths_far_from_a_change():
+    from octnet_core.routes import lasting_representative
+
+    rng = np.random.default_rng(2)
+
+    def walk():
+        start, heading = rng.uniform(0, 100, 2), rng.uniform(0, 2 * np.pi)
+        return start + np.outer(np.linspace(0, rng.uniform(3, 15), 20), [np.cos(heading), np.sin(heading)])
+
+    paths = [walk() for _ in range(3000)]
+    first, centres = lasting_representative(paths, 100, seed=1)
+    # with no history and at most 20 k paths, the clustering of representative
+    assert np.array_equal(lasting_representative(paths[:1500], 100, seed=1)[0], representative(paths[:1500], 100, 1))
+    assert len(first) > 90 and centres.shape == (100, 16)
+    again, _ = lasting_representative(paths, 100, seed=1, last=centres)
+    assert len(set(again) & set(first)) >= 0.95 * len(first)  # nothing changed: the same paths
+    changed = list(paths)
+    for i in range(0, 3000, 20):  # 5 % of the paths replaced (a map update's change)
+        changed[i] = walk()
+    later, _ = lasting_representative(changed, 100, seed=1, last=centres)
+    fresh, _ = lasting_representative(changed, 100, seed=1)
+    same = {i for i in first if i % 20} & set(later)
+    assert len(same) >= 0.7 * len(first)  # the unchanged paths chosen before are chosen again (79 of 100)
+    assert len(same) > len({i for i in first if i % 20} & set(fresh)) + 20  # without the last centres: not so

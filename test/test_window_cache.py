@@ -65,6 +65,9 @@ def test_a_map_update_draws_only_the_windows_it_changed_and_gives_what_a_fresh_p
     assert far.sum() > 100 and np.array_equal(first.trajectories[far], update.trajectories[kept])
     again = predict(shipped, boxed, STABLE, seed=4, cache=cache)  # the same map again: every window kept
     assert again.n_cached == again.n_windows and np.array_equal(again.trajectories, update.trajectories)
+    # the published paths are chosen from the last ones' clusters: most of them published again
+    published = [{np.round(x, 9).tobytes() for x in p.paths} for p in (first, update, fresh)]
+    assert len(published[0] & published[1]) >= 65  # 75 of 100 measured; 46 without the last clusters
 
 
 def test_other_settings_or_seed_draw_again_and_a_prediction_cut_short_leaves_the_cache_as_it_was(shipped):
