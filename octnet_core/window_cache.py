@@ -1,4 +1,4 @@
-"""The last prediction's windows and their samples, so a map update draws only the windows it changed.
+"""What the last prediction drew and chose, so a map update draws only the windows it changed.
 
 With ``stable_windows`` a window's samples are a function of what it reads (its cells, as the
 model and the sampler see them), its key (the seed and its place on a lattice fixed in the map
@@ -6,8 +6,8 @@ frame) and the settings; not of the other windows. A SLAM node republishes its m
 seconds with a small part of it changed. :class:`WindowCache` keeps, per tiling, each window of
 the last prediction by everything it read, with its samples; the next prediction takes the
 windows it finds there as they are and draws only the others. The whole map's steps after the
-sampling (the heat map's consensus, the routes, the published paths) run on every sample as
-before.
+sampling (the heat map's consensus, the routes, the choice of published paths) run on every
+sample as before.
 
 The cache also holds the wall angle the last prediction turned the map by (``align_to_walls``):
 a growing map's estimate moves by tenths of a degree between updates, and a grid turned by
@@ -22,7 +22,7 @@ A window is found only where every input of its draws is the same to the bit, co
 (not by a hash: no collision can give a window another's samples). What differs from a
 prediction without the cache is float rounding: a network's output for a window moves by a
 rounding error with the batch it is computed in, so a candidate at the very edge of validity can
-fall the other way (measured: ``test/test_window_cache.py``).
+fall the other way (``test/test_window_cache.py`` bounds it).
 """
 from __future__ import annotations
 
@@ -68,13 +68,14 @@ def window_rows(key: np.ndarray, per_window: np.ndarray, *grids: np.ndarray | No
 
 
 class WindowCache:
-    """Windows of the last prediction by what they read (see the module docstring); thread-safe.
+    """The last prediction's windows by what they read, its wall angle and its paths' clusters; thread-safe.
 
     ``begin(context)`` starts a prediction (a context other than the last one's, such as other
     settings or another model, empties the cache); ``find`` and ``keep`` per tiling, from any
     thread; ``commit()`` makes what was kept the cache (the windows of this prediction only: the
-    cache holds one prediction's windows at most). A prediction that is not committed (cut short)
-    leaves the cache as it was.
+    cache holds one prediction's windows at most); ``held_angle`` and ``centres`` /
+    ``keep_centres`` likewise for the angle and the clusters. A prediction that is not committed
+    (cut short) leaves the cache as it was.
     """
 
     def __init__(self) -> None:

@@ -2,10 +2,11 @@
 from __future__ import annotations
 
 import ctypes
-import faulthandler
 import os
 import signal
 import sys
+import threading
+import traceback
 from typing import Callable, NoReturn
 
 import rclpy
@@ -49,11 +50,43 @@ STACKS_SIGNAL = signal.SIGUSR1
 
 
 def enable_stack_dumps() -> None:
-    """Print every thread's stack to stderr on :data:`STACKS_SIGNAL` (:mod:`faulthandler`; the node goes on)."""
+    """Print every thread's stack to stderr on :data:`STACKS_SIGNAL`; the node goes on.
+
+    Called before any other thread starts: the signal is blocked in this thread and so in every
+    thread started after it, and one thread of its own waits for it (``signal.sigwait``) and
+    prints the stacks holding the GIL, each thread stopped between two bytecodes. Not
+    :mod:`faulthandler`'s handler: it reads the other threads' frames from inside the signal,
+    while they run, and a node crashed with SIGSEGV under it (a clean-clone CI run; a storm of
+    the signal during predictions crashed every process tried, 3 of 3). A thread that holds the
+    GIL and never lets go (a C extension hung in it) is beyond this dump; the others are not.
+    """
     try:
-        faulthandler.register(STACKS_SIGNAL, file=sys.stderr, all_threads=True)
-    except (ValueError, RuntimeError, AttributeError, OSError):  # stderr closed, None or without a file: no dumps
-        pass
+        signal.pthread_sigmask(signal.SIG_BLOCK, {STACKS_SIGNAL})
+    except (ValueError, OSError, AttributeError):  # not the main thread, or no such signal here: no dumps
+        return
+    threading.Thread(target=_dump_stacks_on_signal, name="octnet-stacks", daemon=True).start()
+
+
+def _dump_stacks_on_signal() -> None:
+    while True:
+        signal.sigwait({STACKS_SIGNAL})
+        try:
+            sys.stderr.write(thread_stacks())
+            sys.stderr.flush()
+        except (OSError, ValueError, AttributeError):  # stderr closed or missing: nothing to print to
+            pass
+
+
+def thread_stacks() -> str:
+    """Return every thread's Python stack, each headed as faulthandler heads it ("... (most recent call first):")."""
+    names = {t.ident: t.name for t in threading.enumerate()}
+    out = []
+    for ident, frame in sys._current_frames().items():
+        out.append(f"Thread 0x{ident:016x} ({names.get(ident, '?')}) (most recent call first):\n")
+        out += [f'  File "{f.filename}", line {f.lineno} in {f.name}\n'
+                for f in reversed(traceback.extract_stack(frame))]
+        out.append("\n")
+    return "".join(out)
 
 
 def _spin(make_node: Callable[[], Node], name: str) -> int:
