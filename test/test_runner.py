@@ -1,5 +1,6 @@
 """One SIGINT stops a node with status 0, even when Python delivers it again during the cleanup."""
 import pytest
+from conftest import ROOT
 
 from octnet_ros import runner
 
@@ -105,3 +106,38 @@ def test_stop_node_gets_the_stacks_of_a_process_that_ignores_sigint():
     out = stop_node(p, timeout=1.0)
     assert p.returncode == -9 and time.monotonic() - t < 30  # killed, after its stacks
     assert "most recent call first" in out and "in stuck_here" in out, out
+
+
+def test_a_storm_of_stack_dump_signals_during_predictions_does_not_crash_the_process(tmp_path):
+    """A predicting process took 50-250 SIGUSR1s to crash under faulthandler's handler; none now."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    code = ("import sys; from octnet_ros.runner import enable_stack_dumps; enable_stack_dumps()\n"
+            "from octnet_core.maps import read_map_server_yaml\n"
+            "from octnet_core.methods import default_model_path, load_model\n"
+            "from octnet_core.prediction import PredictionSettings, predict\n"
+            f"m = read_map_server_yaml({str(ROOT / 'octnet_core/data/example_office.yaml')!r})\n"
+            "model = load_model(default_model_path())\n"
+            "s = PredictionSettings(trajectories_per_window=2, max_attempts=50)\n"
+            "print('ready', flush=True)\n"
+            "for n in range(10 ** 6):\n    predict(model, m, s, seed=n)\n")
+    with open(tmp_path / "stderr", "w+") as err:
+        p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=err, text=True,
+                             cwd=str(ROOT))
+        try:
+            assert p.stdout.readline().strip() == "ready"
+            end, sent = time.monotonic() + 3.0, 0
+            while time.monotonic() < end and p.poll() is None:
+                p.send_signal(signal.SIGUSR1)
+                sent += 1
+                time.sleep(0.002)
+            assert p.poll() is None, f"the process died ({p.returncode}) after {sent} signals"
+        finally:
+            p.kill()
+            p.wait()
+            p.stdout.close()
+        err.seek(0)
+        assert err.read().count("most recent call first") > 100  # the stacks were printed, not lost
