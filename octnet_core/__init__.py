@@ -20,6 +20,8 @@ Data flows one way: map -> windows -> features -> model -> samples -> prior.
 - routes: window samples joined into routes, and the representative ones
 - prediction: a whole map's trajectories and routes; heatmap: the prior's density per cell; consensus:
   each sample's weight in it, by how well the other windows' samples run with it
+- streams: random numbers keyed by window (``stable_windows``); window_cache: the last prediction's
+  windows, wall angle and path clusters, so a map update draws only the windows it changed
 - tracks, scenes, track_eval: real tracks; real scenes as training windows; scores against people
 - completion, completion_eval: observed tracks completed (the mixture conditioned on them);
   minADE/minFDE and the constant-velocity baselines

@@ -7,7 +7,8 @@ either way; people walk both ways); no route grows past ``max_length`` metres.
 :func:`representative` picks at most ``k`` paths that stand for all of them: the path nearest
 each of ``k`` k-means centres of the paths' shapes (each path resampled at a few points by arc
 length, in the orientation that starts nearer the map's lower left), so the selection keeps the
-flows in proportion to how many paths follow them.
+flows in proportion to how many paths follow them. :func:`lasting_representative` makes the
+same choice last across predictions on a changing map (``stable_windows``).
 """
 from __future__ import annotations
 
@@ -154,8 +155,9 @@ def lasting_representative(paths: list[np.ndarray], k: int, seed: int = 0, last:
     the ``20 k`` whose shapes hash lowest (a bottom-k sample: uniform, as the random draw is,
     and a path keeps its place in it whatever other paths come or go); the k-means starts
     from ``last`` (the previous prediction's centres ``(k, 2 points)``, where given) and runs
-    until no path changes cluster (at most 50 iterations), so clusters far from a change keep
-    their centre and their member nearest it. Returns the indices and the centres, for the next.
+    until no path changes cluster (at most 50 iterations; a cluster left empty restarts at the
+    path farthest from its centre), so clusters far from a change keep their centre and their
+    member nearest it. Returns the indices and the centres, for the next.
     """
     n = len(paths)
     if n <= k:
@@ -168,7 +170,7 @@ def lasting_representative(paths: list[np.ndarray], k: int, seed: int = 0, last:
             h = streams.mix(h, column)
         pool = np.sort(np.argsort(h, kind="stable")[:20 * k])
         x = x[pool]
-    with warnings.catch_warnings():  # a cluster left empty keeps its centre: one path fewer, said nowhere else
+    with warnings.catch_warnings():  # kmeans2 warns of a cluster left empty (one path fewer; restarted below)
         warnings.simplefilter("ignore")
         if last is None or last.shape != (k, x.shape[1]):
             centres, label = kmeans2(x, k, iter=10, minit="++", seed=seed)
