@@ -13,7 +13,10 @@ slam_toolbox every 5 s by default): how many predictions are published while it 
 interval between them against the one-map latency above (the node cuts short a prediction for a
 newer map, but not twice in a row).
 
-    python bench/bench_ros.py [--repeats 10] [--param symmetry_search:=false ...] [--stream 1.0]
+With ``--boxes`` each map instead has one more 1 m box of wall than the last, at a random free
+place: an update that changes a few windows.
+
+    python bench/bench_ros.py [--repeats 10] [--param symmetry_search:=false ...] [--stream 1.0] [--boxes]
 """
 from __future__ import annotations
 
@@ -48,6 +51,10 @@ def main() -> None:
                     help="a predictor parameter (repeatable), e.g. symmetry_search:=false")
     ap.add_argument("--stream", type=float, metavar="P", help="then publish the 2000x2000 map every P seconds")
     ap.add_argument("--stream-for", type=float, default=60.0, metavar="S", help="for this many seconds (60)")
+    ap.add_argument("--boxes", action="store_true",
+                    help="change each map by one more 1 m box of wall at a random free place (an obstacle a "
+                         "SLAM node saw), not one cell in a corner; with stable_windows the windows about it are "
+                         "drawn again")
     args = ap.parse_args()
     from octnet_core.maps import read_map_server_yaml
     from octnet_ros.testing import peak_memory_mib, ros_session, start_node, stop_node
@@ -74,12 +81,20 @@ def main() -> None:
                 "2000x2000 cells at 0.05 m": corridors(2000, 0.05)}
         results = {}
         peaks = {"idle (model loaded)": peak_memory_mib(pred.pid)}
+        rng = np.random.default_rng(0)
         for label, m in maps.items():
             lat = []
+            boxed = m.data.copy()
+            free = np.argwhere(boxed == 0)
             for r in range(args.repeats + 1):
                 msg = map_to_grid(m, "map", node.get_clock().now().to_msg())
                 data = np.frombuffer(bytes(msg.data), np.int8).copy()
-                data[-1] = 100 if r % 2 else 0  # a changed cell: a new map each time
+                if args.boxes:  # one more box each time, in the message's row order (the grid's)
+                    y, x = free[rng.integers(len(free))]
+                    boxed[y:y + round(1 / m.resolution), x:x + round(1 / m.resolution)] = 100
+                    data = boxed.reshape(-1).copy()
+                else:
+                    data[-1] = 100 if r % 2 else 0  # a changed cell: a new map each time
                 msg.data = data.tobytes()
                 got.clear()
                 t = time.perf_counter()
