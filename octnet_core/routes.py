@@ -152,8 +152,8 @@ def lasting_representative(paths: list[np.ndarray], k: int, seed: int = 0, last:
     """As :func:`representative`, for predictions on a map that changes a little each time (``stable_windows``).
 
     The same clustering, made to last: where more than ``20 k`` paths are pooled, those pooled are
-    the ``20 k`` whose shapes hash lowest (a bottom-k sample: uniform, as the random draw is,
-    and a path keeps its place in it whatever other paths come or go); the k-means starts
+    the ``20 k`` whose ends and point counts hash lowest (a bottom-k sample: uniform, as the
+    random draw is, and a path keeps its place in it whatever other paths come or go); the k-means starts
     from ``last`` (the previous prediction's centres ``(k, 2 points)``, where given) and runs
     until no path changes cluster (at most 50 iterations; a cluster left empty restarts at the
     path farthest from its centre), so clusters far from a change keep their centre and their
@@ -162,14 +162,17 @@ def lasting_representative(paths: list[np.ndarray], k: int, seed: int = 0, last:
     n = len(paths)
     if n <= k:
         return np.arange(n), None
-    x = _shapes(paths, points)
     pool = np.arange(n)
     if n > 20 * k:
-        h = np.full(n, streams.mix(np.uint64(int(seed) % 2**64), np.uint64(0)))
-        for column in np.ascontiguousarray(x).view(np.uint64).T:  # a hash of each shape's bits
+        sizes = np.array([len(p) for p in paths])
+        flat = np.concatenate(paths)
+        ends = np.cumsum(sizes)
+        key = np.concatenate([flat[ends - sizes], flat[ends - 1]], axis=1)  # (N, 4) each path's first and last point
+        h = streams.mix(np.full(n, streams.mix(np.uint64(int(seed) % 2**64), np.uint64(0))), sizes)
+        for column in np.ascontiguousarray(key).view(np.uint64).T:  # a hash of those points' bits
             h = streams.mix(h, column)
         pool = np.sort(np.argsort(h, kind="stable")[:20 * k])
-        x = x[pool]
+    x = _shapes([paths[i] for i in pool], points)
     with warnings.catch_warnings():  # kmeans2 warns of a cluster left empty (one path fewer; restarted below)
         warnings.simplefilter("ignore")
         if last is None or last.shape != (k, x.shape[1]):
