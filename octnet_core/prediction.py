@@ -505,7 +505,10 @@ def _keyed_samples(model: TrajectoryModel, win, walkable: np.ndarray, soft: np.n
     ends = np.cumsum(np.bincount(which, minlength=k))
     drawn_all, valid_all = np.zeros(k, np.intp), np.zeros(k, np.intp)
     drawn_all[todo], valid_all[todo] = drawn, valid
-    windows = [f if f is not None else CachedWindow(pts[a:e], cut[a:e], int(drawn_all[i]), int(valid_all[i]))
+    # each window's own copy: a view would keep the whole batch it was drawn in alive for as long as any one
+    # of its windows stays in the cache (over a long SLAM session, a batch per update)
+    windows = [f if f is not None else CachedWindow(pts[a:e].copy(), cut[a:e].copy(), int(drawn_all[i]),
+                                                    int(valid_all[i]))
                for i, (f, a, e) in enumerate(zip(found, np.r_[0, ends[:-1]], ends))]
     cache.keep(tiling, rows, windows)
     return (np.concatenate([w.points for w in windows]), np.repeat(np.arange(k), [len(w.points) for w in windows]),

@@ -155,3 +155,10 @@ def test_with_stable_windows_a_windows_observed_runs_do_not_change_with_another_
     a, b = far_runs(walks), far_runs([near] + walks)
     assert len(a) > 50 and a.shape == b.shape
     assert np.array_equal(np.sort(a.reshape(len(a), -1), axis=0), np.sort(b.reshape(len(b), -1), axis=0))
+
+
+def test_a_kept_window_holds_its_own_samples_not_a_view_of_the_batch_it_was_drawn_in(shipped):
+    cache = WindowCache()
+    predict(shipped, _halls(), STABLE, seed=4, cache=cache)
+    stored = [w for store in cache._store.values() for w in store.values()]
+    assert stored and all(w.points.base is None and w.cut.base is None for w in stored)
