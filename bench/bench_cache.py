@@ -53,19 +53,30 @@ def boxes(updates: int):
         yield OccupancyMap(data.copy(), m.resolution, m.origin, m.name)
 
 
-def growth(updates: int):
-    """Yield the mall with 2 m of unknown all round, seen up to 50 %, 60 %, ... of its width."""
+PAD = 40  # cells of unknown all round the mall: 2 m
+
+
+def _seen_mall():
+    """Return the whole mall with 2 m of unknown all round (the map a SLAM node ends with)."""
     from octnet_core.maps import OccupancyMap
     from octnet_core.synthetic import mall_map
 
-    mall, pad = mall_map(), 40
-    data = np.pad(mall.data, pad, constant_values=-1)
-    origin = (mall.origin[0] - pad * mall.resolution, mall.origin[1] - pad * mall.resolution, 0.0)
+    mall = mall_map()
+    return OccupancyMap(np.pad(mall.data, PAD, constant_values=-1), mall.resolution,
+                        (mall.origin[0] - PAD * mall.resolution, mall.origin[1] - PAD * mall.resolution, 0.0), "mall")
+
+
+def growth(updates: int):
+    """Yield the mall with 2 m of unknown all round, seen up to 50 %, 60 %, ... of its width."""
+    from octnet_core.maps import OccupancyMap
+
+    full = _seen_mall()
+    width = full.shape[1] - 2 * PAD  # the mall's own
     for i in range(updates + 1):
-        seen = pad + int(round(mall.shape[1] * min(1.0, 0.5 + 0.1 * i)))
-        part = data[:, :seen + pad].copy()
+        seen = PAD + int(round(width * min(1.0, 0.5 + 0.1 * i)))
+        part = full.data[:, :seen + PAD].copy()
         part[:, seen:] = -1
-        yield OccupancyMap(part, mall.resolution, origin, "mall")
+        yield OccupancyMap(part, full.resolution, full.origin, "mall")
 
 
 def turned_growth(updates: int):
@@ -73,7 +84,7 @@ def turned_growth(updates: int):
     from octnet_core.maps import OccupancyMap
     from octnet_core.orientation import aligned
 
-    full = list(growth(updates))[-1]
+    full = _seen_mall()  # the whole mall, turned once
     turned = aligned(full, math.radians(30))
     for i in range(updates + 1):
         data = turned.data.copy()

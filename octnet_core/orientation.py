@@ -38,8 +38,12 @@ def wall_angle(m: OccupancyMap, occupied_threshold: int = DEFAULT_OCCUPIED_THRES
     z = (mag * np.exp(4j * theta)).sum()  # four-fold symmetric: walls at right angles agree
     if abs(z) == 0:
         return 0.0
-    a = np.angle(z) / 4
-    return float((a + math.pi / 4) % (math.pi / 2) - math.pi / 4)
+    return wall_turn(float(np.angle(z) / 4))
+
+
+def wall_turn(angle: float) -> float:
+    """Return ``angle`` (radians) modulo 90 degrees, in [-pi/4, pi/4): walls at right angles agree."""
+    return float((angle + math.pi / 4) % (math.pi / 2) - math.pi / 4)
 
 
 def aligned(m: OccupancyMap, angle: float) -> OccupancyMap:

@@ -367,8 +367,8 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
                                                None if cache is None else cache.centres())
         if cache is not None:
             cache.keep_centres(centres)
-            if not (cancelled is not None and cancelled()):
-                cache.commit()
+    if cache is not None and not (cancelled is not None and cancelled()):
+        cache.commit()  # what this prediction drew and chose, for the next (none of a prediction cut short)
     n_windows = sum(q.n_windows for q in parts)
     return Prediction(world, which, sum(q.attempts for q in parts), sum(q.valid for q in parts), n_windows,
                       1000 * (time.perf_counter() - t0), cell, [routes[i] for i in keep], len(routes), weights,

@@ -32,6 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .orientation import wall_turn
+
 #: radians a wall angle estimate may move from the last prediction's and the map is still turned by
 #: the last one: a 40-cell window's far edge moves by half a model cell (atan(0.5 / 40), 0.72
 #: degrees); the estimate of a growing SLAM map moved by 0.01-0.34 degrees per update (docs/RESULTS.md)
@@ -103,7 +105,7 @@ class WindowCache:
         """
         with self._lock:
             last = self._angle
-            if last is not None and abs((estimate - last + math.pi / 4) % (math.pi / 2) - math.pi / 4) < ANGLE_HOLD:
+            if last is not None and abs(wall_turn(estimate - last)) < ANGLE_HOLD:
                 estimate = last
             self._next_angle = estimate
             return estimate

@@ -47,6 +47,7 @@ def run(make_node: Callable[[], Node], name: str, args: list[str] | None = None)
 #: ``kill -USR1 PID`` makes a running node print every thread's Python stack to stderr and go on: what
 #: a node that does not stop (or answer) is doing, without a debugger
 STACKS_SIGNAL = signal.SIGUSR1
+STACKS_THREAD = "octnet-stacks"  # the thread that waits for it
 
 
 def enable_stack_dumps() -> None:
@@ -60,11 +61,13 @@ def enable_stack_dumps() -> None:
     the signal during predictions crashed every process tried, 3 of 3). A thread that holds the
     GIL and never lets go (a C extension hung in it) is beyond this dump; the others are not.
     """
+    if any(t.name == STACKS_THREAD for t in threading.enumerate()):  # asked before, in this process
+        return
     try:
         signal.pthread_sigmask(signal.SIG_BLOCK, {STACKS_SIGNAL})
     except (ValueError, OSError, AttributeError):  # not the main thread, or no such signal here: no dumps
         return
-    threading.Thread(target=_dump_stacks_on_signal, name="octnet-stacks", daemon=True).start()
+    threading.Thread(target=_dump_stacks_on_signal, name=STACKS_THREAD, daemon=True).start()
 
 
 def _dump_stacks_on_signal() -> None:
