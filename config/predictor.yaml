@@ -54,9 +54,9 @@ predictor:
     route_join_distance: 0.5      # metres: where a path leaves its window, one of another window passing this close continues it
     max_route_length: 200.0       # metres a joined route grows to at most
     max_paths: 100                # Paths published per prediction at most: the most representative (heat map: all)
-    consensus_power: 8.0          # heat map: each sample weighs (2 a)^this, a in [0, 1] its agreement in heading with the
+    consensus_power: 4.0          # heat map: each sample weighs (2 a)^this, a in [0, 1] its agreement in heading with the
                                   # other windows' samples near it (0.5: no direction there); 0.0 = every sample counts 1
-    consensus_blur: 6.0           # metres (sigma): how far the other windows' samples reach that agreement
+    consensus_blur: 8.0           # metres (sigma): how far the other windows' samples reach that agreement
     clearance_power: 1.0          # heat map: the samples' density times each cell's distance to the nearest wall to this
                                   # power (people keep clear of walls; people seen are added as they are); 0.0 = off
     clearance_cap: 3.0            # metres: a cell's clearance counts at most this much there (a free exterior's tens of

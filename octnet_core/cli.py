@@ -359,10 +359,10 @@ def _consensus_flags(parser) -> None:
     parser.add_argument("--consensus-power", type=_nonneg_float, metavar="G",
                         help="the heat map weighs each sample by (2 a)^G, a its heading's agreement with the other "
                              "windows' samples near it (0: every sample counts 1; default: the node's "
-                             "consensus_power, 8)")
+                             "consensus_power, 4)")
     parser.add_argument("--consensus-blur", type=_float_where(lambda v: v > 0, "a number > 0"), metavar="M",
                         help="metres (Gaussian sigma) the other windows' samples reach that agreement (default: "
-                             "the node's consensus_blur, 6)")
+                             "the node's consensus_blur, 8)")
     parser.add_argument("--clearance-power", type=_float_where(lambda v: 0 <= v <= 10, "a number in [0, 10]"),
                         metavar="B", help="the heat map's model density times each cell's clearance from walls to "
                                           "the power B (0: the density alone; default: the node's clearance_power, 1)")

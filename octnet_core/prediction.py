@@ -152,11 +152,11 @@ class PredictionSettings:
     max_route_length: float = setting(200.0, 0.0, 1e6, "metres a route grows to at most")
     max_paths: int = setting(100, 1, 100_000, "paths published per prediction at most: the most representative "
                              "(one per k-means cluster of the routes' shapes); the heat map counts them all")
-    consensus_power: float = setting(8.0, 0.0, 100.0, "the heat map weighs each sample by (2 a) to this power, a "
+    consensus_power: float = setting(4.0, 0.0, 100.0, "the heat map weighs each sample by (2 a) to this power, a "
                                      "in [0, 1] its heading's agreement with the other windows' samples near it "
                                      "(0.5: their flow has no direction there; octnet_core/consensus.py), so paths "
                                      "that several views support count more; 0: every sample counts 1")
-    consensus_blur: float = setting(6.0, 0.05, 100.0, "metres (Gaussian sigma): how far the other windows' samples "
+    consensus_blur: float = setting(8.0, 0.05, 100.0, "metres (Gaussian sigma): how far the other windows' samples "
                                     "reach a sample's agreement (consensus_power)")
     clearance_power: float = setting(1.0, 0.0, 10.0, "the heat map's density of the model's samples is multiplied "
                                      "by each cell's distance to the nearest wall or unknown cell to this power "

@@ -372,15 +372,16 @@ def test_evaluate_tracks_learns_from_observed_tracks(tmp_path, capsys):
     # join the routes and change the segment length). Shaped by clearance, the model's density peaks on
     # the 4 m hall's centre line, between the two lanes, and 6 people (the prior counts as 10) do not
     # take the top 10 % from it: AUC alone there
+    node = PredictionSettings().consensus_power
     arms = ((["--consensus-power", "0", "--clearance-power", "0", "--blur-per-clearance", "0"], 0, 0.1),
-            (["--clearance-power", "0"], 8, 0.02), ([], 8, None))
+            (["--clearance-power", "0"], node, 0.02), ([], node, None))
     for flags, power, gain in arms:
         base = ["evaluate-tracks", "--map", str(yaml), "--tracks", str(csv), "--split", "test"] + flags
         assert main(base + ["--json", str(js0)]) == 0
         assert main(base + ["--observed", str(csv), "--observed-split", "reference", "--json", str(js1)]) == 0
         r0, r1 = (json.loads(p.read_text()) for p in (js0, js1))
         assert r1["observed_tracks"] == 6 and r1["prediction"]["consensus_power"] == power
-        assert r1["prediction"]["consensus_blur"] == 6.0
+        assert r1["prediction"]["consensus_blur"] == PredictionSettings().consensus_blur
         assert r1["prediction"]["clearance_power"] == (1.0 if not flags else 0.0)
         assert r1["prediction"]["blur_per_clearance"] == (0.0 if power == 0 else 0.25)
         changed = {"consensus_power": 0.0, "clearance_power": 0.0, "blur_per_clearance": 0.0} if power == 0 \
