@@ -18,8 +18,14 @@ map's AUC over the free cells scored against the map's own (simulated) trajector
 shipped weights (``octnet_core.consensus``) at each blur and power: buildings with rooms, where
 the scenes' one dominant flow is not the rule.
 
+With ``--node-heat`` the building check scores the heat map as the node makes it
+(``prediction_heat``: the clearance shaping and the grown blur too), each sample weighed by each
+blur and power's weights instead of the node's; ``--temperature`` and ``--rescue-temperature`` set
+MODEL's sampling (the shipped model's are 0.25 and 1; a freshly trained model has 0.5 and 0).
+
     python scripts/consensus_probe.py [--blurs 1.5 2 3 4] [--powers 8 16 32] [--split reference]
         [--buildings runs/i31/dev_img.json runs/i31/dev_val.txt] [--no-scenes]
+        [--node-heat] [--temperature 0.25] [--rescue-temperature 1]
 """
 from __future__ import annotations
 
@@ -73,6 +79,10 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--buildings", nargs=2, metavar=("MODEL", "IDS"), help="also the Occ-Traj120 building check")
     ap.add_argument("--no-scenes", action="store_true", help="only the building check")
+    ap.add_argument("--node-heat", action="store_true",
+                    help="the building check scores the node's heat map (prediction_heat), not the blurred visits")
+    ap.add_argument("--temperature", type=float, help="the building check's MODEL drawn at this temperature")
+    ap.add_argument("--rescue-temperature", type=float, help="and its components rescued up to this temperature")
     args = ap.parse_args()
     if not args.no_scenes:
         scenes(args)
@@ -82,6 +92,8 @@ def main() -> None:
 
 def buildings(args) -> None:
     """Print the heat map's mean AUC over free cells on Occ-Traj120 maps drawn at 0.5 m per (blur, power)."""
+    import dataclasses
+
     import torch
 
     import octnet_core.prediction as prediction
@@ -93,17 +105,28 @@ def buildings(args) -> None:
 
     torch.set_num_threads(1)
     model = load_model(args.buildings[0])
+    sampling = {k: v for k, v in (("temperature", args.temperature), ("rescue_temperature", args.rescue_temperature))
+                if v is not None}
+    if sampling:
+        model.config = dataclasses.replace(model.config, **sampling)
     envs = load_environments(SCENES.parent / "occtraj120", read_ids(args.buildings[1]))
     res: dict[tuple, list[float]] = {}
+    s = prediction.PredictionSettings(consensus_power=0.0)
+
+    def heat(p, w):
+        if args.node_heat:  # the node's heat map with these weights
+            return prediction.prediction_heat(dataclasses.replace(p, weights=w), s)
+        return heat_map(p.map, list(p.trajectories), 0.5, w)
+
     for m, free, walked in drawn_buildings(envs):
-        p = prediction.predict(model, m, prediction.PredictionSettings(consensus_power=0.0), 0)
+        p = prediction.predict(model, m, s, 0)
         if not len(p.trajectories):
             continue
-        res.setdefault((0, 0), []).append(auc(heat_map(m, list(p.trajectories), 0.5)[free], walked[free]))
+        res.setdefault((0, 0), []).append(auc(heat(p, None)[free], walked[free]))
         for blur in args.blurs:
             for g in args.powers:
                 w = consensus_weights(p.trajectories, p.window, blur, g)
-                res.setdefault((blur, g), []).append(auc(heat_map(m, list(p.trajectories), 0.5, w)[free], walked[free]))
+                res.setdefault((blur, g), []).append(auc(heat(p, w)[free], walked[free]))
     names = {k: "every sample 1" if k == (0, 0) else f"blur {k[0]:g} g {k[1]:g}" for k in res}
     print(f"buildings ({len(res[(0, 0)])} maps), AUC over free cells: "
           + ", ".join(f"{names[k]}: {np.mean(v):.3f}" for k, v in res.items()))
