@@ -579,7 +579,7 @@ def cmd_evaluate(args) -> int:
 def cmd_evaluate_tracks(args) -> int:
     from .maps import read_map_server_yaml
     from .prediction import NoFreeSpaceError, PredictionSettings, no_paths_hint, predict, prediction_heat
-    from .track_eval import Prior, baselines, score_prior, segment_length
+    from .track_eval import Prior, baselines, bootstrap, score_prior, segment_length
     from .tracks import read_tracks
 
     json_path = check_output(args.json, "--json") if args.json is not None else None
@@ -623,6 +623,10 @@ def cmd_evaluate_tracks(args) -> int:
     print("| prior | " + " | ".join(cols) + " |\n|" + "---|" * (len(cols) + 1))
     for name, r in rows.items():
         print(f"| {name} | " + " | ".join(f"{r[c]:.3f}" if isinstance(r[c], float) else str(r[c]) for c in cols) + " |")
+    spread = None
+    if args.bootstrap and held:
+        spread = bootstrap(m, priors, [t.xy for t in held], length, args.bootstrap, 0.95, args.blur, args.seed)
+        _print_bootstrap(spread)
     if json_path is not None:
         with Staged() as staged:
             staged.path(json_path).write_text(json.dumps({"map": str(args.map), "tracks": str(args.tracks),
@@ -635,8 +639,31 @@ def cmd_evaluate_tracks(args) -> int:
                                                           "seed": args.seed,
                                                           "prediction": dataclasses.asdict(settings),
                                                           "changed_from_node_defaults": changed,
-                                                          "rows": rows}, indent=1))
+                                                          "rows": rows, "bootstrap": spread}, indent=1))
     return 0
+
+
+def _print_bootstrap(spread: dict) -> None:
+    """Print ``track_eval.bootstrap``'s intervals: each row's, then the model's row minus each other row."""
+    from .track_eval import SCORES
+
+    cols = list(SCORES)
+
+    def span(v, sign=False):
+        f = "{:+.3f}" if sign else "{:.3f}"
+        return "" if np.isnan(v[0]) else f"{f.format(v[0])} to {f.format(v[1])}"
+
+    print(f"\n{100 * spread['level']:g} % intervals over {spread['resamples']} draws of the held-out people with "
+          "replacement (the prediction's own seed and the map's grid phase are not in them):\n")
+    print("| prior | " + " | ".join(cols) + " |\n|" + "---|" * (len(cols) + 1))
+    for name, iv in spread["intervals"].items():
+        print(f"| {name} | " + " | ".join(span(iv[c]) for c in cols) + " |")
+    print("\nthe model's row minus each other row, on the same draws (in brackets: the share of draws on which the "
+          "model's is the better):\n")
+    print("| minus | " + " | ".join(cols) + " |\n|" + "---|" * (len(cols) + 1))
+    for name, d in spread["differences"].items():
+        print(f"| {name} | " + " | ".join(f"{span(d[c]['interval'], True)} ({100 * d[c]['first_better']:.0f} %)"
+                                          if not np.isnan(d[c]["first_better"]) else "" for c in cols) + " |")
 
 
 def _observed_tracks(args) -> list:
@@ -1101,6 +1128,9 @@ def build_parser() -> argparse.ArgumentParser:
     et.add_argument("--blur", type=_positive_float, default=0.5, help="heat maps' Gaussian blur, metres")
     et.add_argument("--seed", type=int, default=0, help="random seed (prediction, baselines, ties)")
     et.add_argument("--json", help="also write the figures as JSON")
+    et.add_argument("--bootstrap", type=_int_in(0, 100_000), default=200, metavar="N",
+                    help="also give 95 %% intervals of the scores, and of the model's row minus each other row, over "
+                         "N draws of the held-out people with replacement (0: off)")
     et.add_argument("--observed", help="CSV of finished tracks of people seen in this building (t,person,x,y[,split]):"
                                        " the prediction learns from them, as the node from observed_tracks/complete")
     et.add_argument("--observed-split", help="with --observed: only the people of this split")

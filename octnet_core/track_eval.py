@@ -14,6 +14,10 @@ number of paths through each map cell (each path counts a cell once), blurred by
   ``recall_1m``: the share of segments with a path within 1 m; ``precision_m``: the mean over the
   prior's paths of the distance to the nearest segment.
 
+:func:`bootstrap` says how much these scores move with the people who happened to be recorded:
+intervals over draws of the held-out people with replacement, and of one prior's scores minus
+another's on the same draws.
+
 Baselines on the same map and free space (:func:`baselines`): uniform; mid-corridor clearance
 (the heat map: the distance to the nearest blocked cell; the paths, for recall: clearance-following
 routes between random free points, as many and as long as the model's); random shortest paths
@@ -30,7 +34,7 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import ConvexHull, QhullError
 from scipy.stats import rankdata
 
-from .heatmap import clearance_grid, heat_map, visits
+from .heatmap import clearance_grid, crossed_cells, heat_map, visits
 from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap
 from .metrics import distance_matrix
 from .tracks import cut_segments, path_length, resample_by_length
@@ -196,31 +200,193 @@ def segment_length(paths: list[np.ndarray], default: float = 10.0) -> float:
     return float(np.median([path_length(q) for q in paths])) if len(paths) else default
 
 
+@dataclass(frozen=True)
+class HeldOut:
+    """Held-out people on a map, ready to score any prior for any multiset of them (the bootstrap).
+
+    ``walked``: the flat indices of the free cells some held-out track crosses ``(C,)``, and
+    ``walkers`` ``(C,)`` how many people cross each; ``owner`` / ``slot``: each (person, walked
+    cell) pair once, the cell as an index into ``walked``. ``free`` / ``inside``: flat indices of
+    the map's free cells and of those inside the convex hull of all the held-out tracks (the
+    tracked area, fixed under resampling). ``segments`` ``(S, 20, 2)`` metres: the tracks cut to
+    ``segment_length``, ``segment_owner`` ``(S,)`` the person of each.
+    """
+
+    free: np.ndarray
+    inside: np.ndarray
+    walked: np.ndarray
+    walkers: np.ndarray
+    owner: np.ndarray
+    slot: np.ndarray
+    segments: np.ndarray
+    segment_owner: np.ndarray
+    n_people: int
+
+    @classmethod
+    def build(cls, m: OccupancyMap, held_out: list[np.ndarray], segment_length: float,
+              occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> HeldOut:
+        """Return the held-out tracks (list of ``(T, 2)`` metres) of map ``m``, cut to ``segment_length`` metres."""
+        free = ~m.blocked(occupied_threshold)
+        owner, cell = crossed_cells(m, held_out)
+        on_free = free.ravel()[cell]
+        owner, cell = owner[on_free], cell[on_free]
+        walked, slot, walkers = np.unique(cell, return_inverse=True, return_counts=True)
+        inside = hull_mask(m, np.concatenate(held_out)) & free if held_out else np.zeros(m.shape, bool)
+        pieces = [cut_segments([t], segment_length, SEGMENT_POINTS) for t in held_out]
+        segments = np.concatenate(pieces) if pieces else np.zeros((0, SEGMENT_POINTS, 2))
+        return cls(np.flatnonzero(free), np.flatnonzero(inside), walked, walkers, owner, slot, segments,
+                   np.repeat(np.arange(len(pieces)), [len(q) for q in pieces]).astype(np.int64), len(held_out))
+
+    def cell_weights(self, counts: np.ndarray) -> np.ndarray:
+        """Return ``(C,)`` each walked cell's weight when person ``i`` counts ``counts[i]`` times.
+
+        The mean count of the people who cross it: 1 for every cell when each person counts once
+        (the scores as defined), 0 where none of its walkers is drawn (the cell is then neither
+        walked nor unwalked), and 1 on average over the bootstrap's draws.
+        """
+        return np.bincount(self.slot, weights=counts[self.owner], minlength=len(self.walked)) / self.walkers
+
+
+@dataclass(frozen=True)
+class _Scorer:
+    """One prior's parts that do not depend on which held-out people are scored.
+
+    For each walked cell: how many unwalked cells the prior ranks below it (ties count one half),
+    over the free cells (``below_free``) and inside the tracked area (``below_inside``, NaN for a
+    walked cell outside it), and whether it lies in the prior's top decile of free cells; the
+    Hausdorff distances from each track segment to each piece of the prior's paths ``(S, P)``
+    (None: no path). An AUC is then the weighted mean of ``below`` over the number of unwalked
+    cells: the Mann-Whitney statistic.
+    """
+
+    below_free: np.ndarray
+    n_unwalked_free: int
+    below_inside: np.ndarray
+    n_unwalked_inside: int
+    top: np.ndarray
+    distance: np.ndarray | None
+    n_paths: int
+
+    @classmethod
+    def build(cls, m: OccupancyMap, prior: Prior, held: HeldOut, segment_length: float, blur: float,
+              seed: int) -> _Scorer:
+        heat = (prior.heat if prior.heat is not None else heat_map(m, prior.paths, blur)).ravel()
+        is_walked = np.zeros(heat.size, bool)
+        is_walked[held.walked] = True
+        f = heat[held.free]
+        order = np.lexsort((np.random.default_rng(seed).random(f.size), -f))  # highest first, ties at random
+        top = np.zeros(heat.size, bool)
+        top[held.free[order[:max(1, int(round(0.1 * f.size)))]]] = True
+        neg_free = np.sort(heat[held.free[~is_walked[held.free]]])
+        neg_inside = np.sort(heat[held.inside[~is_walked[held.inside]]])
+        in_tracked = np.zeros(heat.size, bool)
+        in_tracked[held.inside] = True
+        below_inside = np.where(in_tracked[held.walked], _below(neg_inside, heat[held.walked]), np.nan)
+        distance = None
+        if prior.paths and len(held.segments):
+            pieces = cut_segments(prior.paths, segment_length, SEGMENT_POINTS)
+            pieces = pieces if len(pieces) else np.array([resample_by_length(p, SEGMENT_POINTS) for p in prior.paths])
+            distance = _chunked_hausdorff(held.segments, pieces)
+        return cls(_below(neg_free, heat[held.walked]), len(neg_free), below_inside, len(neg_inside),
+                   top[held.walked], distance, len(prior.paths))
+
+    def score(self, held: HeldOut, counts: np.ndarray, weights: np.ndarray | None = None) -> dict[str, float]:
+        """Return the prior's scores against the held-out people, person ``i`` counted ``counts[i]`` times.
+
+        ``weights``: ``held.cell_weights(counts)``, where the caller has it already.
+        """
+        w = held.cell_weights(counts) if weights is None else weights
+        inside = ~np.isnan(self.below_inside)
+        out = {"auc_free": _weighted_auc(w, self.below_free, self.n_unwalked_free),
+               "auc_tracked": _weighted_auc(w[inside], self.below_inside[inside], self.n_unwalked_inside),
+               "top10_share": float((w * self.top).sum() / w.sum()) if w.sum() > 0 else float("nan"),
+               "paths": self.n_paths}
+        weight = counts[held.segment_owner].astype(float)
+        if self.distance is not None and weight.sum() > 0:
+            nearest = self.distance.min(axis=1)
+            out.update(recall_m=float((weight * nearest).sum() / weight.sum()),
+                       recall_1m=float((weight * (nearest <= 1.0)).sum() / weight.sum()),
+                       precision_m=float(self.distance[weight > 0].min(axis=0).mean()))
+        else:
+            out.update(recall_m=float("nan"), recall_1m=float("nan"), precision_m=float("nan"))
+        return out
+
+
+def _below(sorted_negatives: np.ndarray, scores: np.ndarray) -> np.ndarray:
+    """Return, for each of ``scores``, the number of ``sorted_negatives`` below it, ties counting one half."""
+    lo = np.searchsorted(sorted_negatives, scores, "left")
+    return lo + 0.5 * (np.searchsorted(sorted_negatives, scores, "right") - lo)
+
+
+def _weighted_auc(weights: np.ndarray, below: np.ndarray, n_negative: int) -> float:
+    """Return the ROC AUC of walked cells weighted ``weights`` with ``below`` unwalked cells ranked below each."""
+    total = weights.sum()
+    if total <= 0 or n_negative == 0:
+        return float("nan")
+    return float((weights * below).sum() / (total * n_negative))
+
+
 def score_prior(m: OccupancyMap, prior: Prior, held_out: list[np.ndarray], segment_length: float,
                 blur: float = 0.5, seed: int = 0,
                 occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> dict[str, float]:
     """Score one prior against held-out tracks (list of ``(T, 2)`` metres) on map ``m``."""
-    free = ~m.blocked(occupied_threshold)
-    heat = prior.heat if prior.heat is not None else heat_map(m, prior.paths, blur)
-    walked = (visits(m, held_out) > 0) & free
-    inside = hull_mask(m, np.concatenate(held_out)) & free
-    rng = np.random.default_rng(seed)
-    f = heat[free]
-    order = np.lexsort((rng.random(f.size), -f))  # highest first, ties at random
-    top = np.zeros(f.size, bool)
-    top[order[:max(1, int(round(0.1 * f.size)))]] = True
-    w = walked[free]
-    out = {"auc_free": auc(f, w), "auc_tracked": auc(heat[inside], walked[inside]),
-           "top10_share": float(top[w].mean()) if w.any() else float("nan"), "paths": len(prior.paths)}
-    segments = cut_segments(held_out, segment_length, SEGMENT_POINTS)
-    if prior.paths and len(segments):
-        pieces = cut_segments(prior.paths, segment_length, SEGMENT_POINTS)
-        pieces = pieces if len(pieces) else np.array([resample_by_length(p, SEGMENT_POINTS) for p in prior.paths])
-        d = _chunked_hausdorff(segments, pieces)  # (S, P)
-        out.update(recall_m=float(d.min(axis=1).mean()), recall_1m=float((d.min(axis=1) <= 1.0).mean()),
-                   precision_m=float(d.min(axis=0).mean()))
-    else:
-        out.update(recall_m=float("nan"), recall_1m=float("nan"), precision_m=float("nan"))
+    held = HeldOut.build(m, held_out, segment_length, occupied_threshold)
+    return _Scorer.build(m, prior, held, segment_length, blur, seed).score(held, np.ones(held.n_people, np.int64))
+
+
+#: the scores :func:`bootstrap` resamples, and whether a higher value is the better one. Not
+#: ``precision_m``: a path's distance to the nearest segment of the people drawn can only grow when
+#: some are not drawn, so its bootstrap would lean one way
+SCORES = {"auc_free": True, "auc_tracked": True, "top10_share": True, "recall_m": False, "recall_1m": True}
+
+
+def bootstrap(m: OccupancyMap, priors: list[Prior], held_out: list[np.ndarray], segment_length: float,
+              resamples: int = 200, level: float = 0.95, blur: float = 0.5, seed: int = 0,
+              occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> dict:
+    """Return how much the scores move with the people who happened to be recorded: a paired bootstrap.
+
+    The held-out people (list of ``(T, 2)`` metres) are drawn ``resamples`` times with replacement,
+    and every prior is scored on each draw: a walked cell weighs the mean count of its walkers
+    (:meth:`HeldOut.cell_weights`), a segment its person's count; the tracked area and the
+    unwalked cells stay those of all the people. The priors, their paths and heat maps are fixed:
+    a model's own seed and the map's grid phase are not in it. The scores are :data:`SCORES`.
+
+    Returns ``{"resamples", "level", "intervals": {prior: {score: [lo, hi]}}, "differences":
+    {prior: {score: {"interval": [lo, hi], "first_better": share}}}}``: percentile intervals of
+    each score, and of the first prior's score minus each other prior's on the same draw with the
+    share of draws on which the first is the better (higher AUC and shares, lower metres; NaN
+    where either has no value).
+    """
+    if resamples < 1 or not 0.0 < level < 1.0:
+        raise ValueError(f"bootstrap needs resamples >= 1 and 0 < level < 1, got {resamples} and {level}")
+    held = HeldOut.build(m, held_out, segment_length, occupied_threshold)
+    scorers = [_Scorer.build(m, pr, held, segment_length, blur, seed) for pr in priors]
+    n = held.n_people
+    draws = np.random.default_rng([seed, 20261225]).multinomial(n, np.full(n, 1.0 / n), size=resamples)
+    names = list(SCORES)
+    values = np.empty((resamples, len(priors), len(names)))  # (B, R, K)
+    for b, counts in enumerate(draws):
+        weights = held.cell_weights(counts)
+        for r, sc in enumerate(scorers):
+            row = sc.score(held, counts, weights)
+            values[b, r] = [row[k] for k in names]
+    q = [50 * (1 - level), 50 * (1 + level)]
+
+    def interval(v: np.ndarray) -> list[float]:
+        return [float("nan")] * 2 if np.isnan(v).any() else [float(x) for x in np.percentile(v, q)]
+
+    higher = np.array([SCORES[k] for k in names])
+    out = {"resamples": resamples, "level": level, "intervals": {}, "differences": {}}
+    for r, pr in enumerate(priors):
+        out["intervals"][pr.name] = {k: interval(values[:, r, j]) for j, k in enumerate(names)}
+        if r == 0:
+            continue
+        diff = values[:, 0] - values[:, r]  # (B, K)
+        better = np.where(higher, diff > 0, diff < 0)
+        out["differences"][pr.name] = {
+            k: {"interval": interval(diff[:, j]),
+                "first_better": float("nan") if np.isnan(diff[:, j]).any() else float(better[:, j].mean())}
+            for j, k in enumerate(names)}
     return out
 
 

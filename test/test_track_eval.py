@@ -8,8 +8,8 @@ from octnet_core.cli import main
 from octnet_core.errors import DatasetError
 from octnet_core.maps import OccupancyMap, write_map_server_yaml
 from octnet_core.heatmap import visits
-from octnet_core.track_eval import (Prior, auc, baselines, clearance, random_shortest_paths, score_prior,
-                                    segment_length)
+from octnet_core.track_eval import (SCORES, HeldOut, Prior, auc, baselines, bootstrap, clearance, hull_mask,
+                                    random_shortest_paths, score_prior, segment_length)
 from octnet_core.tracks import cut_segments, path_length, read_tracks
 
 
@@ -85,6 +85,59 @@ def test_baselines_and_scores_order_as_they_should():
     assert elsewhere["auc_free"] < upper["auc_free"] and elsewhere["recall_m"] > 2.0
 
 
+def test_scores_are_the_plain_auc_and_shares_of_the_walked_cells():
+    m = _hall()
+    held = _walkers(12, 0)
+    path = np.array([[2.0, 4.2], [18.0, 4.4]])
+    heat = visits(m, [path]) + 1e-3 * np.arange(m.data.size).reshape(m.shape)  # no ties but the walls'
+    r = score_prior(m, Prior("p", [path], heat), held, 8.0)
+    free = ~m.blocked()
+    walked = (visits(m, held) > 0) & free
+    inside = hull_mask(m, np.concatenate(held)) & free
+    assert r["auc_free"] == pytest.approx(auc(heat[free], walked[free]), abs=1e-12)
+    assert r["auc_tracked"] == pytest.approx(auc(heat[inside], walked[inside]), abs=1e-12)
+    top = heat[free] >= np.sort(heat[free])[::-1][int(round(0.1 * free.sum())) - 1]
+    assert r["top10_share"] == pytest.approx(top[walked[free]].mean(), abs=1e-12)
+
+
+def test_bootstrap_intervals_and_paired_differences():
+    m = _hall()
+    held = _walkers(30, 0)
+    lane = [np.array([[1.0, 4.0], [19.0, 4.0]]), np.array([[19.0, 6.0], [1.0, 6.0]])]
+    priors = [Prior("lanes", lane), Prior("lanes again", lane), Prior("rooms", [np.array([[3.0, 1.0], [7.0, 2.5]])]),
+              Prior("uniform", [], np.zeros(m.shape))]
+    out = bootstrap(m, priors, held, 8.0, resamples=100, seed=3)
+    assert out["resamples"] == 100 and out["level"] == 0.95 and set(out["differences"]) == {p.name for p in priors[1:]}
+    point = score_prior(m, priors[0], held, 8.0, seed=3)
+    for k in SCORES:  # each interval holds its score as defined
+        lo, hi = out["intervals"]["lanes"][k]
+        assert lo <= point[k] <= hi
+    assert np.diff(out["intervals"]["lanes"]["auc_tracked"])[0] > 0.001  # the draws move it
+    same = out["differences"]["lanes again"]
+    assert all(same[k]["interval"] == [0.0, 0.0] and same[k]["first_better"] == 0.0 for k in SCORES)
+    rooms = out["differences"]["rooms"]  # the lanes are where people walk, the rooms not: settled on every draw
+    assert rooms["auc_tracked"]["interval"][0] > 0.2 and rooms["auc_tracked"]["first_better"] == 1.0
+    assert rooms["recall_m"]["interval"][1] < -1.0 and rooms["recall_m"]["first_better"] == 1.0
+    assert np.isnan(out["differences"]["uniform"]["recall_m"]["first_better"])  # uniform has no paths
+    assert np.allclose(out["intervals"]["uniform"]["auc_free"], 0.5)
+    assert json.dumps(bootstrap(m, priors, held, 8.0, resamples=100, seed=3)) == json.dumps(out)  # seeded
+    with pytest.raises(ValueError, match="resamples"):
+        bootstrap(m, priors, held, 8.0, resamples=0)
+
+
+def test_bootstrap_weighs_a_walked_cell_by_its_walkers_mean_count():
+    m = _hall()
+    held = HeldOut.build(m, _walkers(4, 0), 8.0)
+    assert np.all(held.cell_weights(np.ones(4)) == 1.0)  # each person once: the scores as defined
+    w = held.cell_weights(np.array([2.0, 0.0, 0.0, 0.0]))
+    crossed = np.isin(np.arange(len(held.walked)), held.slot[held.owner == 0])
+    assert np.all(w[~crossed] == 0.0) and np.all((w[crossed] > 0) & (w[crossed] <= 2.0))
+    # a draw weighs the cells 1 on average
+    rng = np.random.default_rng(0)
+    mean = np.mean([held.cell_weights(rng.multinomial(4, np.full(4, 0.25)).astype(float)) for _ in range(4000)], axis=0)
+    assert np.allclose(mean, 1.0, atol=0.08)
+
+
 def test_evaluate_tracks_command(tmp_path, capsys):
     m = _hall(0.1)
     write_map_server_yaml(m, tmp_path / "hall.yaml")
@@ -102,6 +155,13 @@ def test_evaluate_tracks_command(tmp_path, capsys):
     assert data["split"] == "test" and len(data["rows"]) == 5
     assert data["seed"] == 0 and data["method"] == "octnet-normal" and data["model"] is None  # the shipped default
     assert data["prediction"]["unknown_as_open"] is True and data["prediction"]["symmetry_average"] == 1.0
+    spread = data["bootstrap"]  # by default: 200 draws of the held-out people
+    assert spread["resamples"] == 200 and set(spread["intervals"]) == set(data["rows"])
+    assert set(spread["differences"]) == set(data["rows"]) - {next(iter(data["rows"]))}
+    assert "95 % intervals over 200 draws" in table and "minus each other row" in table
+    assert main(["evaluate-tracks", "--map", str(tmp_path / "hall.yaml"), "--tracks", str(tmp_path / "tracks.csv"),
+                 "--split", "test", "--bootstrap", "0", "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["bootstrap"] is None and "intervals" not in capsys.readouterr().out
     assert main(["evaluate-tracks", "--map", str(tmp_path / "hall.yaml"), "--tracks", str(tmp_path / "none.csv")]) == 2
 
 
