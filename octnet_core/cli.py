@@ -578,8 +578,8 @@ def cmd_evaluate(args) -> int:
 # --- evaluate-tracks ----------------------------------------------------------------------------
 def cmd_evaluate_tracks(args) -> int:
     from .maps import read_map_server_yaml
-    from .prediction import NoFreeSpaceError, PredictionSettings, no_paths_hint, predict, prediction_heat
-    from .track_eval import Prior, baselines, bootstrap, score_prior, segment_length
+    from .prediction import PredictionSettings
+    from .track_eval import SCORES, bootstrap_scores, summarise_bootstrap
     from .tracks import read_tracks
 
     json_path = check_output(args.json, "--json") if args.json is not None else None
@@ -590,8 +590,66 @@ def cmd_evaluate_tracks(args) -> int:
     model, method = _model_for(args.method, args.model, args.symmetry_search, args.symmetry_average, tiled=True)
     observed = _observed_tracks(args)
     settings = PredictionSettings(**_tiled_settings(args))
+    seeds = [args.seed + k for k in range(args.seeds)]
+    runs = [_tracks_run(m, held, reference, model, method, settings, observed, seed, args) for seed in seeds]
+    node = dataclasses.asdict(PredictionSettings())
+    changed = {k: v for k, v in dataclasses.asdict(settings).items() if v != node[k]}  # the row keeps its name
+    if changed:
+        print("the model's row: " + ", ".join(f"{k} {v}" for k, v in changed.items()) + " (flags; the node's "
+              "defaults otherwise)\n")
+    cols = ["auc_free", "auc_tracked", "top10_share", "recall_m", "recall_1m", "precision_m", "paths"]
+    names = list(runs[0]["rows"])
+    if len(runs) == 1:
+        rows = runs[0]["rows"]
+    else:  # the mean of each score over the seeds
+        rows = {name: {c: float(np.mean([r["rows"][name][c] for r in runs])) for c in cols} for name in names}
+        print(f"the mean over seeds {seeds[0]}-{seeds[-1]}:\n")
+    print("| prior | " + " | ".join(cols) + " |\n|" + "---|" * (len(cols) + 1))
+    for name, r in rows.items():
+        print(f"| {name} | " + " | ".join(f"{r[c]:g}" if c == "paths" else f"{r[c]:.3f}" for c in cols) + " |")
+    if len(runs) > 1:
+        print(f"\nthe model's row at each seed ({', '.join(str(sd) for sd in seeds)}):\n")
+        for c in ("auc_tracked", "recall_m"):
+            print(f"- {c}: " + " / ".join(f"{r['rows'][names[0]][c]:.3f}" for r in runs))
+    spread = None
+    if args.bootstrap and held:
+        values = np.concatenate([bootstrap_scores(m, r["priors"], [t.xy for t in held], r["segment_length"],
+                                                  args.bootstrap, args.blur, r["seed"]) for r in runs])
+        spread = summarise_bootstrap(names, values, 0.95)
+        spread["seeds"] = seeds
+        _print_bootstrap(spread, len(runs))
+    if json_path is not None:
+        by_seed = [{"seed": r["seed"], "segment_length_m": r["segment_length"], "note": r["note"], "rows": r["rows"]}
+                   for r in runs]
+        with Staged() as staged:
+            staged.path(json_path).write_text(json.dumps({"map": str(args.map), "tracks": str(args.tracks),
+                                                          "split": args.split,
+                                                          "segment_length_m": float(np.mean(
+                                                              [r["segment_length"] for r in runs])),
+                                                          "blur_m": args.blur, "observed": args.observed,
+                                                          "observed_split": args.observed_split,
+                                                          "observed_fraction": args.observed_fraction,
+                                                          "observed_tracks": len(observed), "method": method,
+                                                          "model": str(args.model) if args.model else None,
+                                                          "seed": args.seed, "seeds": seeds,
+                                                          "prediction": dataclasses.asdict(settings),
+                                                          "changed_from_node_defaults": changed,
+                                                          "rows": rows, "by_seed": by_seed,
+                                                          "bootstrap": spread, "bootstrap_scores": list(SCORES)},
+                                                         indent=1))
+    return 0
+
+
+def _tracks_run(m, held, reference, model, method: str, settings, observed, seed: int, args) -> dict:
+    """Predict on ``m`` at ``seed`` as the node does, score it and the baselines; print the run's note.
+
+    ``{"seed", "note", "segment_length", "priors", "rows"}``: the model's row first.
+    """
+    from .prediction import NoFreeSpaceError, no_paths_hint, predict, prediction_heat
+    from .track_eval import Prior, baselines, score_prior, segment_length
+
     try:
-        p = predict(model, m, settings, args.seed, observed=observed)
+        p = predict(model, m, settings, seed, observed=observed)
         # as the node: the published paths (routes) and the heat map of every valid sample
         paths, samples, heat = p.paths, list(p.trajectories), prediction_heat(p, settings, args.blur)
         coarse = f" and {p.n_coarse_windows} of {p.coarse_cell_size:g} m" if p.n_coarse_windows else ""
@@ -610,40 +668,15 @@ def cmd_evaluate_tracks(args) -> int:
         paths, samples, heat, note = [], [], np.zeros(m.shape), f"no prediction: {e}"
     length = segment_length(paths)
     priors = [Prior(f"{method} (the node's defaults)", paths, heat)]
-    priors += baselines(m, paths, reference, args.seed)
-    rows = {pr.name: score_prior(m, pr, [t.xy for t in held], length, args.blur, args.seed) for pr in priors}
-    print(f"{Path(args.map).name}: {len(held)} held-out people ({args.split or 'all'}), {len(paths)} predicted paths "
-          f"({note}), segments of {length:.1f} m, heat maps blurred {args.blur:g} m\n")
-    node = dataclasses.asdict(PredictionSettings())
-    changed = {k: v for k, v in dataclasses.asdict(settings).items() if v != node[k]}  # the row keeps its name
-    if changed:
-        print("the model's row: " + ", ".join(f"{k} {v}" for k, v in changed.items()) + " (flags; the node's "
-              "defaults otherwise)\n")
-    cols = ["auc_free", "auc_tracked", "top10_share", "recall_m", "recall_1m", "precision_m", "paths"]
-    print("| prior | " + " | ".join(cols) + " |\n|" + "---|" * (len(cols) + 1))
-    for name, r in rows.items():
-        print(f"| {name} | " + " | ".join(f"{r[c]:.3f}" if isinstance(r[c], float) else str(r[c]) for c in cols) + " |")
-    spread = None
-    if args.bootstrap and held:
-        spread = bootstrap(m, priors, [t.xy for t in held], length, args.bootstrap, 0.95, args.blur, args.seed)
-        _print_bootstrap(spread)
-    if json_path is not None:
-        with Staged() as staged:
-            staged.path(json_path).write_text(json.dumps({"map": str(args.map), "tracks": str(args.tracks),
-                                                          "split": args.split, "segment_length_m": length,
-                                                          "blur_m": args.blur, "observed": args.observed,
-                                                          "observed_split": args.observed_split,
-                                                          "observed_fraction": args.observed_fraction,
-                                                          "observed_tracks": len(observed), "method": method,
-                                                          "model": str(args.model) if args.model else None,
-                                                          "seed": args.seed,
-                                                          "prediction": dataclasses.asdict(settings),
-                                                          "changed_from_node_defaults": changed,
-                                                          "rows": rows, "bootstrap": spread}, indent=1))
-    return 0
+    priors += baselines(m, paths, reference, seed)
+    rows = {pr.name: score_prior(m, pr, [t.xy for t in held], length, args.blur, seed) for pr in priors}
+    at = f" at seed {seed}" if args.seeds > 1 else ""
+    print(f"{Path(args.map).name}{at}: {len(held)} held-out people ({args.split or 'all'}), {len(paths)} predicted "
+          f"paths ({note}), segments of {length:.1f} m, heat maps blurred {args.blur:g} m\n")
+    return {"seed": seed, "note": note, "segment_length": length, "priors": priors, "rows": rows}
 
 
-def _print_bootstrap(spread: dict) -> None:
+def _print_bootstrap(spread: dict, n_seeds: int = 1) -> None:
     """Print ``track_eval.bootstrap``'s intervals: each row's, then the model's row minus each other row."""
     from .track_eval import SCORES
 
@@ -653,8 +686,10 @@ def _print_bootstrap(spread: dict) -> None:
         f = "{:+.3f}" if sign else "{:.3f}"
         return "" if np.isnan(v[0]) else f"{f.format(v[0])} to {f.format(v[1])}"
 
+    within = ("the prediction's own seed and the map's grid phase are not in them" if n_seeds == 1 else
+              f"pooled over the {n_seeds} seeds' predictions, so their seed is in them; the map's grid phase is not")
     print(f"\n{100 * spread['level']:g} % intervals over {spread['resamples']} draws of the held-out people with "
-          "replacement (the prediction's own seed and the map's grid phase are not in them):\n")
+          f"replacement ({within}):\n")
     print("| prior | " + " | ".join(cols) + " |\n|" + "---|" * (len(cols) + 1))
     for name, iv in spread["intervals"].items():
         print(f"| {name} | " + " | ".join(span(iv[c]) for c in cols) + " |")
@@ -1130,7 +1165,11 @@ def build_parser() -> argparse.ArgumentParser:
     et.add_argument("--json", help="also write the figures as JSON")
     et.add_argument("--bootstrap", type=_int_in(0, 100_000), default=200, metavar="N",
                     help="also give 95 %% intervals of the scores, and of the model's row minus each other row, over "
-                         "N draws of the held-out people with replacement (0: off)")
+                         "N draws of the held-out people with replacement per seed (0: off)")
+    et.add_argument("--seeds", type=_int_in(1, 1000), default=1, metavar="K",
+                    help="predict (and draw the baselines) at seeds --seed ... --seed + K - 1: the table gives the "
+                         "mean over them, and the intervals pool their draws, so they hold the prediction's own "
+                         "randomness too")
     et.add_argument("--observed", help="CSV of finished tracks of people seen in this building (t,person,x,y[,split]):"
                                        " the prediction learns from them, as the node from observed_tracks/complete")
     et.add_argument("--observed-split", help="with --observed: only the people of this split")

@@ -16,7 +16,8 @@ number of paths through each map cell (each path counts a cell once), blurred by
 
 :func:`bootstrap` says how much these scores move with the people who happened to be recorded:
 intervals over draws of the held-out people with replacement, and of one prior's scores minus
-another's on the same draws.
+another's on the same draws; :func:`summarise_bootstrap` pools the draws of several predictions
+(seeds), so that the intervals hold the prediction's own randomness too.
 
 Baselines on the same map and free space (:func:`baselines`): uniform; mid-corridor clearance
 (the heat map: the distance to the nearest blocked cell; the paths, for recall: clearance-following
@@ -345,20 +346,30 @@ def bootstrap(m: OccupancyMap, priors: list[Prior], held_out: list[np.ndarray], 
               occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> dict:
     """Return how much the scores move with the people who happened to be recorded: a paired bootstrap.
 
-    The held-out people (list of ``(T, 2)`` metres) are drawn ``resamples`` times with replacement,
-    and every prior is scored on each draw: a walked cell weighs the mean count of its walkers
+    :func:`summarise_bootstrap` of :func:`bootstrap_scores`: ``{"resamples", "level", "intervals":
+    {prior: {score: [lo, hi]}}, "differences": {prior: {score: {"interval": [lo, hi],
+    "first_better": share}}}}``.
+    """
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"bootstrap needs 0 < level < 1, got {level}")
+    values = bootstrap_scores(m, priors, held_out, segment_length, resamples, blur, seed, occupied_threshold)
+    return summarise_bootstrap([pr.name for pr in priors], values, level)
+
+
+def bootstrap_scores(m: OccupancyMap, priors: list[Prior], held_out: list[np.ndarray], segment_length: float,
+                     resamples: int = 200, blur: float = 0.5, seed: int = 0,
+                     occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> np.ndarray:
+    """Return every prior's :data:`SCORES` on ``resamples`` draws of the held-out people ``(B, R, K)``.
+
+    The held-out people (list of ``(T, 2)`` metres) are drawn with replacement, and every prior is
+    scored on each draw: a walked cell weighs the mean count of its walkers
     (:meth:`HeldOut.cell_weights`), a segment its person's count; the tracked area and the
     unwalked cells stay those of all the people. The priors, their paths and heat maps are fixed:
-    a model's own seed and the map's grid phase are not in it. The scores are :data:`SCORES`.
-
-    Returns ``{"resamples", "level", "intervals": {prior: {score: [lo, hi]}}, "differences":
-    {prior: {score: {"interval": [lo, hi], "first_better": share}}}}``: percentile intervals of
-    each score, and of the first prior's score minus each other prior's on the same draw with the
-    share of draws on which the first is the better (higher AUC and shares, lower metres; NaN
-    where either has no value).
+    a model's own seed and the map's grid phase are not in it (draws of several predictions'
+    scores can be pooled: :func:`summarise_bootstrap`).
     """
-    if resamples < 1 or not 0.0 < level < 1.0:
-        raise ValueError(f"bootstrap needs resamples >= 1 and 0 < level < 1, got {resamples} and {level}")
+    if resamples < 1:
+        raise ValueError(f"bootstrap needs resamples >= 1, got {resamples}")
     held = HeldOut.build(m, held_out, segment_length, occupied_threshold)
     scorers = [_Scorer.build(m, pr, held, segment_length, blur, seed) for pr in priors]
     n = held.n_people
@@ -370,23 +381,36 @@ def bootstrap(m: OccupancyMap, priors: list[Prior], held_out: list[np.ndarray], 
         for r, sc in enumerate(scorers):
             row = sc.score(held, counts, weights)
             values[b, r] = [row[k] for k in names]
+    return values
+
+
+def summarise_bootstrap(names: list[str], values: np.ndarray, level: float = 0.95) -> dict:
+    """Return percentile intervals of :func:`bootstrap_scores`' draws ``(B, R, K)`` of the priors ``names``.
+
+    ``{"resamples": B, "level", "intervals": {prior: {score: [lo, hi]}}, "differences": {prior:
+    {score: {"interval": [lo, hi], "first_better": share}}}}``: each score's interval, and that of
+    the first prior's score minus each other prior's on the same draw, with the share of draws
+    on which the first is the better (higher AUC and shares, lower metres; NaN where either has
+    no value).
+    """
     q = [50 * (1 - level), 50 * (1 + level)]
 
     def interval(v: np.ndarray) -> list[float]:
         return [float("nan")] * 2 if np.isnan(v).any() else [float(x) for x in np.percentile(v, q)]
 
-    higher = np.array([SCORES[k] for k in names])
-    out = {"resamples": resamples, "level": level, "intervals": {}, "differences": {}}
-    for r, pr in enumerate(priors):
-        out["intervals"][pr.name] = {k: interval(values[:, r, j]) for j, k in enumerate(names)}
+    scores = list(SCORES)
+    higher = np.array([SCORES[k] for k in scores])
+    out = {"resamples": int(values.shape[0]), "level": level, "intervals": {}, "differences": {}}
+    for r, name in enumerate(names):
+        out["intervals"][name] = {k: interval(values[:, r, j]) for j, k in enumerate(scores)}
         if r == 0:
             continue
         diff = values[:, 0] - values[:, r]  # (B, K)
         better = np.where(higher, diff > 0, diff < 0)
-        out["differences"][pr.name] = {
+        out["differences"][name] = {
             k: {"interval": interval(diff[:, j]),
                 "first_better": float("nan") if np.isnan(diff[:, j]).any() else float(better[:, j].mean())}
-            for j, k in enumerate(names)}
+            for j, k in enumerate(scores)}
     return out
 
 

@@ -162,6 +162,17 @@ def test_evaluate_tracks_command(tmp_path, capsys):
     assert main(["evaluate-tracks", "--map", str(tmp_path / "hall.yaml"), "--tracks", str(tmp_path / "tracks.csv"),
                  "--split", "test", "--bootstrap", "0", "--json", str(out)]) == 0
     assert json.loads(out.read_text())["bootstrap"] is None and "intervals" not in capsys.readouterr().out
+    # several seeds: the table is their mean, the intervals pool their draws
+    assert main(["evaluate-tracks", "--map", str(tmp_path / "hall.yaml"), "--tracks", str(tmp_path / "tracks.csv"),
+                 "--split", "test", "--seeds", "2", "--bootstrap", "30", "--json", str(out)]) == 0
+    table = capsys.readouterr().out
+    assert "the mean over seeds 0-1" in table and "pooled over the 2 seeds' predictions" in table
+    two = json.loads(out.read_text())
+    assert two["seeds"] == [0, 1] and [r["seed"] for r in two["by_seed"]] == [0, 1]
+    assert json.dumps(two["by_seed"][0]["rows"]) == json.dumps(data["rows"])  # seed 0 as run alone
+    for name, row in two["rows"].items():
+        assert row["auc_free"] == pytest.approx(np.mean([r["rows"][name]["auc_free"] for r in two["by_seed"]]))
+    assert two["bootstrap"]["resamples"] == 60 and two["bootstrap"]["seeds"] == [0, 1]
     assert main(["evaluate-tracks", "--map", str(tmp_path / "hall.yaml"), "--tracks", str(tmp_path / "none.csv")]) == 2
 
 
