@@ -22,14 +22,17 @@ With ``--node-heat`` the building check scores the heat map as the node makes it
 (``prediction_heat``: the clearance shaping and the grown blur too), each sample weighed by each
 blur and power's weights instead of the node's; ``--temperature`` and ``--rescue-temperature`` set
 MODEL's sampling (the shipped model's are 0.25 and 1; a freshly trained model has 0.5 and 0).
+``--settings JSON`` changes the building check's other prediction settings (``PredictionSettings``
+fields, e.g. ``trajectories_per_window``).
 
     python scripts/consensus_probe.py [--blurs 1.5 2 3 4] [--powers 8 16 32] [--split reference]
         [--buildings runs/i31/dev_img.json runs/i31/dev_val.txt] [--no-scenes]
-        [--node-heat] [--temperature 0.25] [--rescue-temperature 1]
+        [--node-heat] [--temperature 0.25] [--rescue-temperature 1] [--settings JSON]
 """
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -83,6 +86,8 @@ def main() -> None:
                     help="the building check scores the node's heat map (prediction_heat), not the blurred visits")
     ap.add_argument("--temperature", type=float, help="the building check's MODEL drawn at this temperature")
     ap.add_argument("--rescue-temperature", type=float, help="and its components rescued up to this temperature")
+    ap.add_argument("--settings", default="{}", help="the building check's other PredictionSettings fields, as a JSON "
+                                                    "object (e.g. '{\"trajectories_per_window\": 60}')")
     args = ap.parse_args()
     if not args.no_scenes:
         scenes(args)
@@ -111,7 +116,7 @@ def buildings(args) -> None:
         model.config = dataclasses.replace(model.config, **sampling)
     envs = load_environments(SCENES.parent / "occtraj120", read_ids(args.buildings[1]))
     res: dict[tuple, list[float]] = {}
-    s = prediction.PredictionSettings(consensus_power=0.0)
+    s = prediction.PredictionSettings(**{"consensus_power": 0.0, **json.loads(args.settings)})
 
     def heat(p, w):
         if args.node_heat:  # the node's heat map with these weights
