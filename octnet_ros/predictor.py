@@ -187,7 +187,8 @@ class Predictor(Node):
     def _publish_filter_info(self):
         """Publish nav2's CostmapFilterInfo for the heat map once (latched), if nav2_msgs is importable.
 
-        Untested here: nav2_msgs has no PyPI wheel for Jazzy, so only a full ROS install takes this path.
+        nav2_msgs has no PyPI wheel for Jazzy, so only a full ROS install takes this path over DDS;
+        ``test/test_filter_info.py`` checks it with a stand-in module of the message's fields.
         """
         try:
             from nav2_msgs.msg import CostmapFilterInfo
