@@ -577,7 +577,7 @@ def cmd_evaluate(args) -> int:
 
 # --- evaluate-tracks ----------------------------------------------------------------------------
 def cmd_evaluate_tracks(args) -> int:
-    from .maps import read_map_server_yaml
+    from .maps import read_map_server_yaml, shifted_grid
     from .prediction import PredictionSettings
     from .track_eval import SCORES, bootstrap_scores, summarise_bootstrap
     from .tracks import read_tracks
@@ -591,7 +591,9 @@ def cmd_evaluate_tracks(args) -> int:
     observed = _observed_tracks(args)
     settings = PredictionSettings(**_tiled_settings(args))
     seeds = [args.seed + k for k in range(args.seeds)]
-    runs = [_tracks_run(m, held, reference, model, method, settings, observed, seed, args) for seed in seeds]
+    pads = list(range(args.grid_phases))
+    runs = [_tracks_run(shifted_grid(m, pad), held, reference, model, method, settings, observed, seed, args, pad)
+            for pad in pads for seed in seeds]
     node = dataclasses.asdict(PredictionSettings())
     changed = {k: v for k, v in dataclasses.asdict(settings).items() if v != node[k]}  # the row keeps its name
     if changed:
@@ -601,14 +603,16 @@ def cmd_evaluate_tracks(args) -> int:
     names = list(runs[0]["rows"])
     if len(runs) == 1:
         rows = runs[0]["rows"]
-    else:  # the mean of each score over the seeds
+    else:  # the mean of each score over the seeds (and grid phases)
         rows = {name: {c: float(np.mean([r["rows"][name][c] for r in runs])) for c in cols} for name in names}
-        print(f"the mean over seeds {seeds[0]}-{seeds[-1]}:\n")
+        phases = f" and grid phases 0-{pads[-1]}" if len(pads) > 1 else ""
+        print(f"the mean over seeds {seeds[0]}-{seeds[-1]}{phases}:\n")
     print("| prior | " + " | ".join(cols) + " |\n|" + "---|" * (len(cols) + 1))
     for name, r in rows.items():
         print(f"| {name} | " + " | ".join(f"{r[c]:g}" if c == "paths" else f"{r[c]:.3f}" for c in cols) + " |")
     if len(runs) > 1:
-        print(f"\nthe model's row at each seed ({', '.join(str(sd) for sd in seeds)}):\n")
+        each = ", ".join(f"seed {r['seed']}" + (f" phase {r['pad']}" if len(pads) > 1 else "") for r in runs)
+        print(f"\nthe model's row at each ({each}):\n")
         for c in ("auc_tracked", "recall_m"):
             print(f"- {c}: " + " / ".join(f"{r['rows'][names[0]][c]:.3f}" for r in runs))
     spread = None
@@ -616,11 +620,11 @@ def cmd_evaluate_tracks(args) -> int:
         values = np.concatenate([bootstrap_scores(m, r["priors"], [t.xy for t in held], r["segment_length"],
                                                   args.bootstrap, args.blur, r["seed"]) for r in runs])
         spread = summarise_bootstrap(names, values, 0.95)
-        spread["seeds"] = seeds
-        _print_bootstrap(spread, len(runs))
+        spread["seeds"], spread["grid_phases"] = seeds, pads
+        _print_bootstrap(spread, len(seeds), len(pads))
     if json_path is not None:
-        by_seed = [{"seed": r["seed"], "segment_length_m": r["segment_length"], "note": r["note"], "rows": r["rows"]}
-                   for r in runs]
+        by_seed = [{"seed": r["seed"], "grid_phase": r["pad"], "segment_length_m": r["segment_length"],
+                    "note": r["note"], "rows": r["rows"]} for r in runs]
         with Staged() as staged:
             staged.path(json_path).write_text(json.dumps({"map": str(args.map), "tracks": str(args.tracks),
                                                           "split": args.split,
@@ -631,7 +635,7 @@ def cmd_evaluate_tracks(args) -> int:
                                                           "observed_fraction": args.observed_fraction,
                                                           "observed_tracks": len(observed), "method": method,
                                                           "model": str(args.model) if args.model else None,
-                                                          "seed": args.seed, "seeds": seeds,
+                                                          "seed": args.seed, "seeds": seeds, "grid_phases": pads,
                                                           "prediction": dataclasses.asdict(settings),
                                                           "changed_from_node_defaults": changed,
                                                           "rows": rows, "by_seed": by_seed,
@@ -640,10 +644,11 @@ def cmd_evaluate_tracks(args) -> int:
     return 0
 
 
-def _tracks_run(m, held, reference, model, method: str, settings, observed, seed: int, args) -> dict:
+def _tracks_run(m, held, reference, model, method: str, settings, observed, seed: int, args, pad: int = 0) -> dict:
     """Predict on ``m`` at ``seed`` as the node does, score it and the baselines; print the run's note.
 
-    ``{"seed", "note", "segment_length", "priors", "rows"}``: the model's row first.
+    ``{"seed", "pad", "note", "segment_length", "priors", "rows"}``: the model's row first; ``m`` is
+    the map with ``pad`` cells of unknown added below and to the left (``maps.shifted_grid``).
     """
     from .prediction import NoFreeSpaceError, no_paths_hint, predict, prediction_heat
     from .track_eval import Prior, baselines, score_prior, segment_length
@@ -670,13 +675,13 @@ def _tracks_run(m, held, reference, model, method: str, settings, observed, seed
     priors = [Prior(f"{method} (the node's defaults)", paths, heat)]
     priors += baselines(m, paths, reference, seed)
     rows = {pr.name: score_prior(m, pr, [t.xy for t in held], length, args.blur, seed) for pr in priors}
-    at = f" at seed {seed}" if args.seeds > 1 else ""
+    at = (f" at seed {seed}" if args.seeds > 1 else "") + (f", grid phase {pad}" if args.grid_phases > 1 else "")
     print(f"{Path(args.map).name}{at}: {len(held)} held-out people ({args.split or 'all'}), {len(paths)} predicted "
           f"paths ({note}), segments of {length:.1f} m, heat maps blurred {args.blur:g} m\n")
-    return {"seed": seed, "note": note, "segment_length": length, "priors": priors, "rows": rows}
+    return {"seed": seed, "pad": pad, "note": note, "segment_length": length, "priors": priors, "rows": rows}
 
 
-def _print_bootstrap(spread: dict, n_seeds: int = 1) -> None:
+def _print_bootstrap(spread: dict, n_seeds: int = 1, n_phases: int = 1) -> None:
     """Print ``track_eval.bootstrap``'s intervals: each row's, then the model's row minus each other row."""
     from .track_eval import SCORES
 
@@ -686,8 +691,11 @@ def _print_bootstrap(spread: dict, n_seeds: int = 1) -> None:
         f = "{:+.3f}" if sign else "{:.3f}"
         return "" if np.isnan(v[0]) else f"{f.format(v[0])} to {f.format(v[1])}"
 
-    within = ("the prediction's own seed and the map's grid phase are not in them" if n_seeds == 1 else
-              f"pooled over the {n_seeds} seeds' predictions, so their seed is in them; the map's grid phase is not")
+    seed = (f"pooled over {n_seeds} seeds, so the prediction's seed is in them" if n_seeds > 1 else
+            "the prediction's own seed is not in them")
+    phase = (f"and over {n_phases} grid phases, so is where the map's grid falls" if n_phases > 1 else
+             "nor where the map's grid falls" if n_seeds == 1 else "where the map's grid falls is not")
+    within = f"{seed}; {phase}"
     print(f"\n{100 * spread['level']:g} % intervals over {spread['resamples']} draws of the held-out people with "
           f"replacement ({within}):\n")
     print("| prior | " + " | ".join(cols) + " |\n|" + "---|" * (len(cols) + 1))
@@ -1166,6 +1174,11 @@ def build_parser() -> argparse.ArgumentParser:
     et.add_argument("--bootstrap", type=_int_in(0, 100_000), default=200, metavar="N",
                     help="also give 95 %% intervals of the scores, and of the model's row minus each other row, over "
                          "N draws of the held-out people with replacement per seed (0: off)")
+    et.add_argument("--grid-phases", type=_int_in(1, 100), default=1, metavar="P",
+                    help="also predict (and draw the baselines) on the map with 1 ... P - 1 rows and columns of "
+                         "unknown cells added below and to the left: the same ground on a grid that falls elsewhere "
+                         "(10 on a 0.05 m map: every phase of the 0.25 m and 0.5 m tilings); the table gives the "
+                         "mean over them and the intervals pool their draws, as with --seeds")
     et.add_argument("--seeds", type=_int_in(1, 1000), default=1, metavar="K",
                     help="predict (and draw the baselines) at seeds --seed ... --seed + K - 1: the table gives the "
                          "mean over them, and the intervals pool their draws, so they hold the prediction's own "

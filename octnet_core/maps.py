@@ -178,6 +178,20 @@ def without_unknown_holes(m: OccupancyMap, max_area: float, occupied_threshold: 
     return OccupancyMap(data, m.resolution, m.origin, m.name), int(hole.sum())
 
 
+def shifted_grid(m: OccupancyMap, cells: int) -> OccupancyMap:
+    """Return ``m`` with ``cells`` rows and columns of unknown cells added below and to the left.
+
+    The same ground in the same frame (the origin moves back by as many cells, along its yaw), on
+    a grid whose cells fall ``cells`` cells further along: what a prediction tiled on that grid
+    owes to where the map's grid happened to fall (``octnet evaluate-tracks --grid-phases``).
+    """
+    if cells < 0:
+        raise ValueError(f"cells must be >= 0, got {cells}")
+    x, y = m.grid_to_world(np.array([-cells, -cells], float))
+    return OccupancyMap(np.pad(m.data, ((cells, 0), (cells, 0)), constant_values=-1), m.resolution,
+                        (float(x), float(y), m.origin[2]), m.name)
+
+
 def same_building(old: OccupancyMap, new: OccupancyMap, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD,
                   agreement: float = 0.9, max_checked: int = 200_000) -> bool:
     """Tell whether ``new`` is the building ``old`` is a map of, possibly grown or refined (a SLAM map).

@@ -28,7 +28,7 @@ SCENES = ROOT.parent / "shared" / "datasets" / "realtracks-dev"
 def main() -> None:
     import torch
 
-    from octnet_core.maps import OccupancyMap, read_map_server_yaml
+    from octnet_core.maps import read_map_server_yaml, shifted_grid
     from octnet_core.methods import default_model_path, load_model
     from octnet_core.prediction import PredictionSettings, predict, prediction_heat
     from octnet_core.track_eval import Prior, clearance, score_prior, segment_length
@@ -53,10 +53,7 @@ def main() -> None:
               "clearance's AUC |\n|---|---|---|---|---|")
         per = []
         for pad in range(args.pads):
-            r = m0.resolution
-            x, y = m0.grid_to_world(np.array([-pad, -pad], float))  # the old origin, pad cells back (its yaw too)
-            m = OccupancyMap(np.pad(m0.data, ((pad, 0), (pad, 0)), constant_values=-1), r, (x, y, m0.origin[2]),
-                             m0.name)
+            m = shifted_grid(m0, pad)  # the old origin, pad cells back (its yaw too)
             base = score_prior(m, Prior("clearance", [], clearance(m)), held, 10.0)["auc_tracked"]
             rows = []
             for seed in range(args.seeds):

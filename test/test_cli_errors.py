@@ -60,6 +60,7 @@ def _cases(tmp_path):
         (gen + ["--out", out, "--num", "1000000000000"], "expected an integer in [0, 100,000]"),
         (tracks + ["--consensus-blur", "0"], "a number > 0"),
         (tracks + ["--seeds", "0"], "expected an integer in [1, 1,000]"),
+        (tracks + ["--grid-phases", "0"], "expected an integer in [1, 100]"),
         (tracks + ["--bootstrap", "-1"], "expected an integer in [0, 100,000]"),
         (tracks + ["--consensus-power", "1000"], "consensus_power must be in [0.0, 100.0]"),
         (tracks + ["--clearance-power", "-1"], "a number in [0, 10]"),

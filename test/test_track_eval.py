@@ -166,14 +166,37 @@ def test_evaluate_tracks_command(tmp_path, capsys):
     assert main(["evaluate-tracks", "--map", str(tmp_path / "hall.yaml"), "--tracks", str(tmp_path / "tracks.csv"),
                  "--split", "test", "--seeds", "2", "--bootstrap", "30", "--json", str(out)]) == 0
     table = capsys.readouterr().out
-    assert "the mean over seeds 0-1" in table and "pooled over the 2 seeds' predictions" in table
+    assert "the mean over seeds 0-1" in table and "pooled over 2 seeds, so the prediction's seed" in table
     two = json.loads(out.read_text())
     assert two["seeds"] == [0, 1] and [r["seed"] for r in two["by_seed"]] == [0, 1]
     assert json.dumps(two["by_seed"][0]["rows"]) == json.dumps(data["rows"])  # seed 0 as run alone
     for name, row in two["rows"].items():
         assert row["auc_free"] == pytest.approx(np.mean([r["rows"][name]["auc_free"] for r in two["by_seed"]]))
     assert two["bootstrap"]["resamples"] == 60 and two["bootstrap"]["seeds"] == [0, 1]
+    # grid phases: the same ground with its grid shifted; phase 0 is the map as given
+    assert main(["evaluate-tracks", "--map", str(tmp_path / "hall.yaml"), "--tracks", str(tmp_path / "tracks.csv"),
+                 "--split", "test", "--grid-phases", "2", "--bootstrap", "20", "--json", str(out)]) == 0
+    assert "grid phases 0-1" in capsys.readouterr().out
+    shifted = json.loads(out.read_text())
+    assert shifted["grid_phases"] == [0, 1] and [r["grid_phase"] for r in shifted["by_seed"]] == [0, 1]
+    assert json.dumps(shifted["by_seed"][0]["rows"]) == json.dumps(data["rows"])
+    assert shifted["bootstrap"]["resamples"] == 40 and shifted["bootstrap"]["grid_phases"] == [0, 1]
     assert main(["evaluate-tracks", "--map", str(tmp_path / "hall.yaml"), "--tracks", str(tmp_path / "none.csv")]) == 2
+
+
+def test_a_shifted_grid_is_the_same_ground():
+    from octnet_core.maps import shifted_grid
+
+    data = np.random.default_rng(0).choice(np.array([-1, 0, 100], np.int8), (30, 40))
+    m = OccupancyMap(data, 0.05, (1.0, -2.0, 0.4))
+    s = shifted_grid(m, 3)
+    assert s.shape == (33, 43) and (s.data[:3] == -1).all() and (s.data[:, :3] == -1).all()
+    xy = m.grid_to_world(np.array([[0.5, 0.5], [12.5, 7.5], [39.5, 29.5]]))  # cell centres, metres
+    g, h = np.floor(m.world_to_grid(xy)).astype(int), np.floor(s.world_to_grid(xy) + 1e-9).astype(int)
+    assert np.array_equal(h, g + 3) and np.array_equal(s.data[h[:, 1], h[:, 0]], m.data[g[:, 1], g[:, 0]])
+    assert shifted_grid(m, 0).origin == m.origin
+    with pytest.raises(ValueError, match="cells"):
+        shifted_grid(m, -1)
 
 
 def test_density_grid_is_an_occupancy_grid_of_the_prior():
