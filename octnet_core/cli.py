@@ -617,7 +617,7 @@ def cmd_evaluate_tracks(args) -> int:
             print(f"- {c}: " + " / ".join(f"{r['rows'][names[0]][c]:.3f}" for r in runs))
     spread = None
     if args.bootstrap and held:
-        values = np.concatenate([bootstrap_scores(m, r["priors"], [t.xy for t in held], r["segment_length"],
+        values = np.concatenate([bootstrap_scores(r["map"], r["priors"], [t.xy for t in held], r["segment_length"],
                                                   args.bootstrap, args.blur, r["seed"]) for r in runs])
         spread = summarise_bootstrap(names, values, 0.95)
         spread["seeds"], spread["grid_phases"] = seeds, pads
@@ -647,7 +647,7 @@ def cmd_evaluate_tracks(args) -> int:
 def _tracks_run(m, held, reference, model, method: str, settings, observed, seed: int, args, pad: int = 0) -> dict:
     """Predict on ``m`` at ``seed`` as the node does, score it and the baselines; print the run's note.
 
-    ``{"seed", "pad", "note", "segment_length", "priors", "rows"}``: the model's row first; ``m`` is
+    ``{"seed", "pad", "map", "note", "segment_length", "priors", "rows"}``: the model's row first; ``m`` is
     the map with ``pad`` cells of unknown added below and to the left (``maps.shifted_grid``).
     """
     from .prediction import NoFreeSpaceError, no_paths_hint, predict, prediction_heat
@@ -678,7 +678,8 @@ def _tracks_run(m, held, reference, model, method: str, settings, observed, seed
     at = (f" at seed {seed}" if args.seeds > 1 else "") + (f", grid phase {pad}" if args.grid_phases > 1 else "")
     print(f"{Path(args.map).name}{at}: {len(held)} held-out people ({args.split or 'all'}), {len(paths)} predicted "
           f"paths ({note}), segments of {length:.1f} m, heat maps blurred {args.blur:g} m\n")
-    return {"seed": seed, "pad": pad, "note": note, "segment_length": length, "priors": priors, "rows": rows}
+    return {"seed": seed, "pad": pad, "map": m, "note": note, "segment_length": length, "priors": priors,
+            "rows": rows}
 
 
 def _print_bootstrap(spread: dict, n_seeds: int = 1, n_phases: int = 1) -> None:

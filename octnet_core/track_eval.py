@@ -271,6 +271,8 @@ class _Scorer:
     @classmethod
     def build(cls, m: OccupancyMap, prior: Prior, held: HeldOut, segment_length: float, blur: float,
               seed: int) -> _Scorer:
+        if prior.heat is not None and prior.heat.shape != m.shape:
+            raise ValueError(f"{prior.name}: a heat map of {prior.heat.shape} cells for a map of {m.shape}")
         heat = (prior.heat if prior.heat is not None else heat_map(m, prior.paths, blur)).ravel()
         is_walked = np.zeros(heat.size, bool)
         is_walked[held.walked] = True

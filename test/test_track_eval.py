@@ -123,6 +123,8 @@ def test_bootstrap_intervals_and_paired_differences():
     assert json.dumps(bootstrap(m, priors, held, 8.0, resamples=100, seed=3)) == json.dumps(out)  # seeded
     with pytest.raises(ValueError, match="resamples"):
         bootstrap(m, priors, held, 8.0, resamples=0)
+    with pytest.raises(ValueError, match="a heat map of"):  # a prior of another map's cells
+        bootstrap(m, [Prior("padded", [], np.zeros((m.shape[0] + 1, m.shape[1] + 1)))], held, 8.0)
 
 
 def test_bootstrap_weighs_a_walked_cell_by_its_walkers_mean_count():
