@@ -579,7 +579,7 @@ def cmd_evaluate(args) -> int:
 def cmd_evaluate_tracks(args) -> int:
     from .maps import read_map_server_yaml, shifted_grid
     from .prediction import PredictionSettings
-    from .track_eval import SCORES, bootstrap_scores, summarise_bootstrap
+    from .track_eval import SCORES, summarise_bootstrap
     from .tracks import read_tracks
 
     json_path = check_output(args.json, "--json") if args.json is not None else None
@@ -617,8 +617,7 @@ def cmd_evaluate_tracks(args) -> int:
             print(f"- {c}: " + " / ".join(f"{r['rows'][names[0]][c]:.3f}" for r in runs))
     spread = None
     if args.bootstrap and held:
-        values = np.concatenate([bootstrap_scores(r["map"], r["priors"], [t.xy for t in held], r["segment_length"],
-                                                  args.bootstrap, args.blur, r["seed"]) for r in runs])
+        values = np.concatenate([r["scores"].draws(args.bootstrap) for r in runs])
         spread = summarise_bootstrap(names, values, 0.95)
         spread["seeds"], spread["grid_phases"] = seeds, pads
         _print_bootstrap(spread, len(seeds), len(pads))
@@ -647,11 +646,13 @@ def cmd_evaluate_tracks(args) -> int:
 def _tracks_run(m, held, reference, model, method: str, settings, observed, seed: int, args, pad: int = 0) -> dict:
     """Predict on ``m`` at ``seed`` as the node does, score it and the baselines; print the run's note.
 
-    ``{"seed", "pad", "map", "note", "segment_length", "priors", "rows"}``: the model's row first; ``m`` is
-    the map with ``pad`` cells of unknown added below and to the left (``maps.shifted_grid``).
+    ``{"seed", "pad", "note", "segment_length", "scores", "rows"}``: ``scores`` the
+    ``track_eval.PriorScores`` of the model and the baselines on ``m`` (for the bootstrap's draws),
+    ``rows`` their scores, the model's first; ``m`` is the map with ``pad`` cells of unknown added
+    below and to the left (``maps.shifted_grid``).
     """
     from .prediction import NoFreeSpaceError, no_paths_hint, predict, prediction_heat
-    from .track_eval import Prior, baselines, score_prior, segment_length
+    from .track_eval import Prior, PriorScores, baselines, segment_length
 
     try:
         p = predict(model, m, settings, seed, observed=observed)
@@ -674,12 +675,12 @@ def _tracks_run(m, held, reference, model, method: str, settings, observed, seed
     length = segment_length(paths)
     priors = [Prior(f"{method} (the node's defaults)", paths, heat)]
     priors += baselines(m, paths, reference, seed)
-    rows = {pr.name: score_prior(m, pr, [t.xy for t in held], length, args.blur, seed) for pr in priors}
+    scores = PriorScores(m, priors, [t.xy for t in held], length, args.blur, seed)
+    rows = scores.rows()
     at = (f" at seed {seed}" if args.seeds > 1 else "") + (f", grid phase {pad}" if args.grid_phases > 1 else "")
     print(f"{Path(args.map).name}{at}: {len(held)} held-out people ({args.split or 'all'}), {len(paths)} predicted "
           f"paths ({note}), segments of {length:.1f} m, heat maps blurred {args.blur:g} m\n")
-    return {"seed": seed, "pad": pad, "map": m, "note": note, "segment_length": length, "priors": priors,
-            "rows": rows}
+    return {"seed": seed, "pad": pad, "note": note, "segment_length": length, "scores": scores, "rows": rows}
 
 
 def _print_bootstrap(spread: dict, n_seeds: int = 1, n_phases: int = 1) -> None:

@@ -178,17 +178,19 @@ def without_unknown_holes(m: OccupancyMap, max_area: float, occupied_threshold: 
     return OccupancyMap(data, m.resolution, m.origin, m.name), int(hole.sum())
 
 
-def shifted_grid(m: OccupancyMap, cells: int) -> OccupancyMap:
-    """Return ``m`` with ``cells`` rows and columns of unknown cells added below and to the left.
+def shifted_grid(m: OccupancyMap, cols: int, rows: int | None = None) -> OccupancyMap:
+    """Return ``m`` with ``cols`` columns of unknown cells added to the left and ``rows`` (default ``cols``) below.
 
     The same ground in the same frame (the origin moves back by as many cells, along its yaw), on
-    a grid whose cells fall ``cells`` cells further along: what a prediction tiled on that grid
-    owes to where the map's grid happened to fall (``octnet evaluate-tracks --grid-phases``).
+    a grid whose cells fall that many cells further along: what a prediction tiled on that grid
+    owes to where the map's grid happened to fall (``octnet evaluate-tracks --grid-phases``), or
+    a grid put on a lattice (``stable_windows``).
     """
-    if cells < 0:
-        raise ValueError(f"cells must be >= 0, got {cells}")
-    x, y = m.grid_to_world(np.array([-cells, -cells], float))
-    return OccupancyMap(np.pad(m.data, ((cells, 0), (cells, 0)), constant_values=-1), m.resolution,
+    rows = cols if rows is None else rows
+    if cols < 0 or rows < 0:
+        raise ValueError(f"cells must be >= 0, got {cols} columns and {rows} rows")
+    x, y = m.grid_to_world(np.array([-cols, -rows], float))
+    return OccupancyMap(np.pad(m.data, ((rows, 0), (cols, 0)), constant_values=-1), m.resolution,
                         (float(x), float(y), m.origin[2]), m.name)
 
 

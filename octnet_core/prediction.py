@@ -26,7 +26,7 @@ from .consensus import consensus_weights
 from .errors import OctnetError
 from .heatmap import density_grid, prior_heat
 from .interface import Draws, TrajectoryModel
-from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap, without_specks, without_unknown_holes
+from .maps import DEFAULT_OCCUPIED_THRESHOLD, OccupancyMap, shifted_grid, without_specks, without_unknown_holes
 from .orientation import MIN_TURN, aligned, wall_angle
 from .routes import join_routes, lasting_representative, representative
 from .refine import DEFAULT_CLEARANCE, DEFAULT_REACH, DEFAULT_STEPS, refinement
@@ -577,9 +577,7 @@ def _on_lattice(m: OccupancyMap, cell: float) -> tuple[tuple[int, int], tuple[in
     f = cell / m.resolution
     pad = [int(round(f * (v - math.floor(v)))) for v in along]  # map cells back to the lattice line
     pad = [0 if p >= round(f) else p for p in pad]
-    back = np.array(pad, float) * m.resolution  # metres along the grid's axes
-    origin = (ox - c * back[0] + sn * back[1], oy - sn * back[0] - c * back[1], m.origin[2])
-    geo = OccupancyMap(np.pad(m.data, ((pad[1], 0), (pad[0], 0)), constant_values=-1), m.resolution, origin, m.name)
+    geo = shifted_grid(m, pad[0], pad[1])
     corner = np.round(along - np.array(pad) / f).astype(np.int64)  # a window's lattice corner: this + its offset
     return (pad[1], pad[0]), (int(corner[0]), int(corner[1])), geo
 

@@ -16,8 +16,9 @@ number of paths through each map cell (each path counts a cell once), blurred by
 
 :func:`bootstrap` says how much these scores move with the people who happened to be recorded:
 intervals over draws of the held-out people with replacement, and of one prior's scores minus
-another's on the same draws; :func:`summarise_bootstrap` pools the draws of several predictions
-(seeds), so that the intervals hold the prediction's own randomness too.
+another's on the same draws (:class:`PriorScores` computes both the scores and the draws);
+:func:`summarise_bootstrap` pools the draws of several predictions (seeds, grid phases), so that
+the intervals hold the prediction's own randomness too.
 
 Baselines on the same map and free space (:func:`baselines`): uniform; mid-corridor clearance
 (the heat map: the distance to the nearest blocked cell; the paths, for recall: clearance-following
@@ -253,19 +254,21 @@ class _Scorer:
     """One prior's parts that do not depend on which held-out people are scored.
 
     For each walked cell: how many unwalked cells the prior ranks below it (ties count one half),
-    over the free cells (``below_free``) and inside the tracked area (``below_inside``, NaN for a
-    walked cell outside it), and whether it lies in the prior's top decile of free cells; the
+    over the free cells (``below_free``) and, for those inside the tracked area (``inside``),
+    over that area's (``below_inside``), and whether it lies in the prior's top decile of free cells; the
     Hausdorff distances from each track segment to each piece of the prior's paths ``(S, P)``
     (None: no path). An AUC is then the weighted mean of ``below`` over the number of unwalked
     cells: the Mann-Whitney statistic.
     """
 
-    below_free: np.ndarray
+    below_free: np.ndarray  # (C,)
     n_unwalked_free: int
-    below_inside: np.ndarray
+    inside: np.ndarray  # (I,) the walked cells (indices into HeldOut.walked) inside the tracked area
+    below_inside: np.ndarray  # (I,)
     n_unwalked_inside: int
-    top: np.ndarray
-    distance: np.ndarray | None
+    top: np.ndarray  # (C,) bool
+    distance: np.ndarray | None  # (S, P)
+    nearest: np.ndarray | None  # (S,) each segment's distance to the nearest piece
     n_paths: int
 
     @classmethod
@@ -284,14 +287,16 @@ class _Scorer:
         neg_inside = np.sort(heat[held.inside[~is_walked[held.inside]]])
         in_tracked = np.zeros(heat.size, bool)
         in_tracked[held.inside] = True
-        below_inside = np.where(in_tracked[held.walked], _below(neg_inside, heat[held.walked]), np.nan)
-        distance = None
+        inside = np.flatnonzero(in_tracked[held.walked])
+        distance = nearest = None
         if prior.paths and len(held.segments):
             pieces = cut_segments(prior.paths, segment_length, SEGMENT_POINTS)
             pieces = pieces if len(pieces) else np.array([resample_by_length(p, SEGMENT_POINTS) for p in prior.paths])
             distance = _chunked_hausdorff(held.segments, pieces)
-        return cls(_below(neg_free, heat[held.walked]), len(neg_free), below_inside, len(neg_inside),
-                   top[held.walked], distance, len(prior.paths))
+            nearest = distance.min(axis=1)
+        return cls(_below(neg_free, heat[held.walked]), len(neg_free), inside,
+                   _below(neg_inside, heat[held.walked[inside]]), len(neg_inside), top[held.walked], distance,
+                   nearest, len(prior.paths))
 
     def score(self, held: HeldOut, counts: np.ndarray, weights: np.ndarray | None = None) -> dict[str, float]:
         """Return the prior's scores against the held-out people, person ``i`` counted ``counts[i]`` times.
@@ -299,16 +304,14 @@ class _Scorer:
         ``weights``: ``held.cell_weights(counts)``, where the caller has it already.
         """
         w = held.cell_weights(counts) if weights is None else weights
-        inside = ~np.isnan(self.below_inside)
         out = {"auc_free": _weighted_auc(w, self.below_free, self.n_unwalked_free),
-               "auc_tracked": _weighted_auc(w[inside], self.below_inside[inside], self.n_unwalked_inside),
+               "auc_tracked": _weighted_auc(w[self.inside], self.below_inside, self.n_unwalked_inside),
                "top10_share": float((w * self.top).sum() / w.sum()) if w.sum() > 0 else float("nan"),
                "paths": self.n_paths}
         weight = counts[held.segment_owner].astype(float)
         if self.distance is not None and weight.sum() > 0:
-            nearest = self.distance.min(axis=1)
-            out.update(recall_m=float((weight * nearest).sum() / weight.sum()),
-                       recall_1m=float((weight * (nearest <= 1.0)).sum() / weight.sum()),
+            out.update(recall_m=float((weight * self.nearest).sum() / weight.sum()),
+                       recall_1m=float((weight * (self.nearest <= 1.0)).sum() / weight.sum()),
                        precision_m=float(self.distance[weight > 0].min(axis=0).mean()))
         else:
             out.update(recall_m=float("nan"), recall_1m=float("nan"), precision_m=float("nan"))
@@ -329,12 +332,57 @@ def _weighted_auc(weights: np.ndarray, below: np.ndarray, n_negative: int) -> fl
     return float((weights * below).sum() / (total * n_negative))
 
 
+class PriorScores:
+    """Priors scored against held-out people on one map: the scores as defined, and draws of the people.
+
+    The held-out people (list of ``(T, 2)`` metres, cut to ``segment_length`` metres) and each
+    prior's ranks, top decile and distances to their segments are computed once, for
+    :meth:`rows` and :meth:`draws` alike; every heat map must be of ``m``'s cells. ``seed`` breaks
+    the top decile's ties and draws the people.
+    """
+
+    def __init__(self, m: OccupancyMap, priors: list[Prior], held_out: list[np.ndarray], segment_length: float,
+                 blur: float = 0.5, seed: int = 0, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD):
+        self.names = [pr.name for pr in priors]
+        self.seed = seed
+        self.held = HeldOut.build(m, held_out, segment_length, occupied_threshold)
+        self._scorers = [_Scorer.build(m, pr, self.held, segment_length, blur, seed) for pr in priors]
+
+    def rows(self) -> dict[str, dict[str, float]]:
+        """Return each prior's scores, every held-out person counted once: ``{name: {score: value}}``."""
+        ones = np.ones(self.held.n_people)
+        weights = self.held.cell_weights(ones)
+        return {name: sc.score(self.held, ones, weights) for name, sc in zip(self.names, self._scorers)}
+
+    def draws(self, resamples: int = 200) -> np.ndarray:
+        """Return every prior's :data:`SCORES` on ``resamples`` draws of the held-out people ``(B, R, K)``.
+
+        The people are drawn with replacement, and every prior is scored on each draw: a walked
+        cell weighs the mean count of its walkers (:meth:`HeldOut.cell_weights`), a segment its
+        person's count; the tracked area and the unwalked cells stay those of all the people. The
+        priors, their paths and heat maps are fixed: a model's own seed and the map's grid phase
+        are not in it (draws of several predictions' scores can be pooled:
+        :func:`summarise_bootstrap`).
+        """
+        if resamples < 1:
+            raise ValueError(f"bootstrap needs resamples >= 1, got {resamples}")
+        n = self.held.n_people
+        people = np.random.default_rng([self.seed, 20261225]).multinomial(n, np.full(n, 1.0 / n), size=resamples)
+        names = list(SCORES)
+        values = np.empty((resamples, len(self._scorers), len(names)))  # (B, R, K)
+        for b, counts in enumerate(people):
+            weights = self.held.cell_weights(counts)
+            for r, sc in enumerate(self._scorers):
+                row = sc.score(self.held, counts, weights)
+                values[b, r] = [row[k] for k in names]
+        return values
+
+
 def score_prior(m: OccupancyMap, prior: Prior, held_out: list[np.ndarray], segment_length: float,
                 blur: float = 0.5, seed: int = 0,
                 occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> dict[str, float]:
-    """Score one prior against held-out tracks (list of ``(T, 2)`` metres) on map ``m``."""
-    held = HeldOut.build(m, held_out, segment_length, occupied_threshold)
-    return _Scorer.build(m, prior, held, segment_length, blur, seed).score(held, np.ones(held.n_people, np.int64))
+    """Score one prior against held-out tracks (list of ``(T, 2)`` metres) on map ``m`` (:class:`PriorScores`)."""
+    return PriorScores(m, [prior], held_out, segment_length, blur, seed, occupied_threshold).rows()[prior.name]
 
 
 #: the scores :func:`bootstrap` resamples, and whether a higher value is the better one. Not
@@ -348,46 +396,18 @@ def bootstrap(m: OccupancyMap, priors: list[Prior], held_out: list[np.ndarray], 
               occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> dict:
     """Return how much the scores move with the people who happened to be recorded: a paired bootstrap.
 
-    :func:`summarise_bootstrap` of :func:`bootstrap_scores`: ``{"resamples", "level", "intervals":
+    :func:`summarise_bootstrap` of :meth:`PriorScores.draws`: ``{"resamples", "level", "intervals":
     {prior: {score: [lo, hi]}}, "differences": {prior: {score: {"interval": [lo, hi],
     "first_better": share}}}}``.
     """
     if not 0.0 < level < 1.0:
         raise ValueError(f"bootstrap needs 0 < level < 1, got {level}")
-    values = bootstrap_scores(m, priors, held_out, segment_length, resamples, blur, seed, occupied_threshold)
+    values = PriorScores(m, priors, held_out, segment_length, blur, seed, occupied_threshold).draws(resamples)
     return summarise_bootstrap([pr.name for pr in priors], values, level)
 
 
-def bootstrap_scores(m: OccupancyMap, priors: list[Prior], held_out: list[np.ndarray], segment_length: float,
-                     resamples: int = 200, blur: float = 0.5, seed: int = 0,
-                     occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> np.ndarray:
-    """Return every prior's :data:`SCORES` on ``resamples`` draws of the held-out people ``(B, R, K)``.
-
-    The held-out people (list of ``(T, 2)`` metres) are drawn with replacement, and every prior is
-    scored on each draw: a walked cell weighs the mean count of its walkers
-    (:meth:`HeldOut.cell_weights`), a segment its person's count; the tracked area and the
-    unwalked cells stay those of all the people. The priors, their paths and heat maps are fixed:
-    a model's own seed and the map's grid phase are not in it (draws of several predictions'
-    scores can be pooled: :func:`summarise_bootstrap`).
-    """
-    if resamples < 1:
-        raise ValueError(f"bootstrap needs resamples >= 1, got {resamples}")
-    held = HeldOut.build(m, held_out, segment_length, occupied_threshold)
-    scorers = [_Scorer.build(m, pr, held, segment_length, blur, seed) for pr in priors]
-    n = held.n_people
-    draws = np.random.default_rng([seed, 20261225]).multinomial(n, np.full(n, 1.0 / n), size=resamples)
-    names = list(SCORES)
-    values = np.empty((resamples, len(priors), len(names)))  # (B, R, K)
-    for b, counts in enumerate(draws):
-        weights = held.cell_weights(counts)
-        for r, sc in enumerate(scorers):
-            row = sc.score(held, counts, weights)
-            values[b, r] = [row[k] for k in names]
-    return values
-
-
 def summarise_bootstrap(names: list[str], values: np.ndarray, level: float = 0.95) -> dict:
-    """Return percentile intervals of :func:`bootstrap_scores`' draws ``(B, R, K)`` of the priors ``names``.
+    """Return percentile intervals of :meth:`PriorScores.draws` ``(B, R, K)`` of the priors ``names``.
 
     ``{"resamples": B, "level", "intervals": {prior: {score: [lo, hi]}}, "differences": {prior:
     {score: {"interval": [lo, hi], "first_better": share}}}}``: each score's interval, and that of
