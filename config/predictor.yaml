@@ -9,6 +9,9 @@ predictor:
     map_durability: transient_local  # transient_local (nav2 map_server, slam_toolbox) or volatile (read-only)
     model_cell_size: 0.25         # metres per model cell (a 40-cell window is 10 m); 0.0 = matched per map: the cell size
                                   # that gives the map's free space the median clearance of the model's training maps
+    min_cell_size: 0.1            # metres: a map on which no window gives a valid path at model_cell_size (free space
+                                  # too small or narrow for people-sized windows: TurtleBot3's sandbox) is drawn again
+                                  # at half the cell size, halved again while none does, down to this; 0 = never
     coarse_scale: 2.0             # also tile the map at this multiple of model_cell_size and pool those windows'
                                   # samples (an open hall wider than a window); 0 or 1 = one scale only (0..10)
     parallel_tilings: true        # sample the coarse tiling on a second thread beside the first (the same samples);

@@ -342,6 +342,10 @@ def _search_flag(parser, tiled: bool = False) -> None:
                         help="on a map tiled as the node tiles it: also tile it at X times the model cell size "
                              "and pool those windows' samples (0 or 1: one scale; default: the node's "
                              "coarse_scale, 2)")
+    parser.add_argument("--min-cell-size", type=_nonneg_float, metavar="C",
+                        help="on a map tiled as the node tiles it: where no window gives a valid path at the model "
+                             "cell size, draw again at half of it, halved again while none does, down to C metres "
+                             "(default: the node's min_cell_size, 0.1; 0: never)")
     parser.add_argument("--min-obstacle-area", type=_nonneg_float, metavar="A",
                         help="on a map tiled as the node tiles it: read occupied specks (8-connected groups of "
                              "occupied cells) smaller than A m^2 as free, a SLAM map's noise (default: the node's "
@@ -453,9 +457,9 @@ def _tiled_settings(args) -> dict:
     for name in ("unknown_as_open", "cut_at_unknown", "rescue_components", "stable_windows"):  # on|off flags
         flag = getattr(args, name)
         out[name] = getattr(node, name) if flag is None else flag == "on"
-    out.update(_node_or_flags(args, ("symmetry_average", "coarse_scale", "min_obstacle_area", "unknown_hole_area",
-                                     "consensus_power", "consensus_blur", "clearance_power", "clearance_cap",
-                                     "blur_per_clearance")))  # the last five: evaluate-tracks' flags only
+    out.update(_node_or_flags(args, ("symmetry_average", "coarse_scale", "min_cell_size", "min_obstacle_area",
+                                     "unknown_hole_area", "consensus_power", "consensus_blur", "clearance_power",
+                                     "clearance_cap", "blur_per_clearance")))  # the last five: evaluate-tracks' only
     out.update(refine_steps=args.refine_steps, refine_clearance=args.refine_clearance, refine_reach=args.refine_reach)
     return out
 
@@ -481,7 +485,7 @@ def _refinement(args) -> Refinement | None:
 def _tiled(model, m, key: str, args):
     """Predict on a map of any size as the node does: (generation, summary, a warning if no path was valid)."""
     from .methods import Generation
-    from .prediction import NoFreeSpaceError, PredictionSettings, no_paths_hint, predict
+    from .prediction import NoFreeSpaceError, PredictionSettings, finer_cell_note, no_paths_hint, predict
 
     try:
         settings = PredictionSettings(model_cell_size=args.cell_size, trajectories_per_window=args.per_window,
@@ -501,8 +505,8 @@ def _tiled(model, m, key: str, args):
              "window_samples": len(p.trajectories), "routes": p.n_routes, "windows_read_both": p.n_read_both,
              "samples_cut_at_unknown": p.n_cut, "coarse_windows": p.n_coarse_windows,
              "coarse_cell_size": p.coarse_cell_size, "specks_read_as_free": p.n_specks,
-             "holes_read_as_free": p.n_holes},
-            None if len(p.trajectories) else no_paths_hint(p, settings))
+             "holes_read_as_free": p.n_holes, "requested_cell_size": p.requested_cell_size or p.cell_size},
+            finer_cell_note(p) if len(p.trajectories) else no_paths_hint(p, settings))
 
 
 # --- evaluate ---------------------------------------------------------------------------------
@@ -651,7 +655,7 @@ def _tracks_run(m, held, reference, model, method: str, settings, observed, seed
     ``rows`` their scores, the model's first; ``m`` is the map with ``pad`` cells of unknown added
     below and to the left (``maps.shifted_grid``).
     """
-    from .prediction import NoFreeSpaceError, no_paths_hint, predict, prediction_heat
+    from .prediction import NoFreeSpaceError, finer_cell_note, no_paths_hint, predict, prediction_heat
     from .track_eval import Prior, PriorScores, baselines, segment_length
 
     try:
@@ -668,8 +672,9 @@ def _tracks_run(m, held, reference, model, method: str, settings, observed, seed
             note += f", {p.n_specks} occupied specks read as free"
         if p.n_holes:
             note += f", {p.n_holes} holes of unknown read as free"
-        if not len(samples):
-            print(f"octnet: warning: {Path(args.map).name}: {no_paths_hint(p, settings)}", file=sys.stderr)
+        if not len(samples) or p.requested_cell_size:
+            hint = finer_cell_note(p) if len(samples) else no_paths_hint(p, settings)
+            print(f"octnet: warning: {Path(args.map).name}: {hint}", file=sys.stderr)
     except NoFreeSpaceError as e:
         paths, samples, heat, note = [], [], np.zeros(m.shape), f"no prediction: {e}"
     length = segment_length(paths)

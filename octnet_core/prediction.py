@@ -81,6 +81,10 @@ class PredictionSettings:
         DEFAULT_CELL_SIZE, 0.0, 10.0, f"metres per model cell (default {DEFAULT_CELL_SIZE}: people-sized, a window "
         "is 10 m); 0: matched to each map, so that its free space has the median clearance of the model's "
         "training maps (breaks on free exteriors and open halls)")
+    min_cell_size: float = setting(0.1, 0.0, 10.0, "metres: where no window at model_cell_size gives a valid "
+                                   "path (free space too small or narrow for people-sized windows, such as "
+                                   "TurtleBot3's sandbox), the map is drawn again at half the cell size, halved "
+                                   "again while none does, down to this; 0: never")
     coarse_scale: float = setting(2.0, 0.0, 10.0, "also tile the map at this multiple of the model cell size and "
                                   "pool those windows' samples with the others (a building's scale is unknown: an "
                                   "open hall wider than a window shows both its walls only in a coarser one); "
@@ -209,6 +213,8 @@ class Prediction:
     map: OccupancyMap | None = None  # the map predicted on: the input, its specks and holes read as free
     # (predicted_map)
     n_cached: int = 0  # of the n_windows, those whose samples the window cache kept from the last prediction
+    requested_cell_size: float = 0.0  # metres per model cell asked for, where nothing drew at it and the finer
+    # cell_size did (min_cell_size); 0: cell_size was the one asked for
 
 
 @dataclass(frozen=True)
@@ -270,10 +276,20 @@ def predicted_map(m: OccupancyMap, s: PredictionSettings) -> tuple[OccupancyMap,
 def no_paths_hint(p: Prediction, s: PredictionSettings) -> str:
     """Say why prediction ``p`` (made with ``s``) has no valid sample and what would draw some, for a warning."""
     windows = f"{p.n_windows} window" + ("s" if p.n_windows != 1 else "")
-    return (f"no valid path: none of {p.attempts} candidates in {windows} of {p.cell_size:g} m cells kept "
+    finer = (f" (none at {p.requested_cell_size:g} m and each half of it down to min_cell_size either)"
+             if p.requested_cell_size else "")
+    return (f"no valid path: none of {p.attempts} candidates in {windows} of {p.cell_size:g} m cells{finer} kept "
             f"{s.body_radius:g} m (body_radius) clear of walls and unknown cells inside the map; its free space is "
             f"too small or narrow for people-sized windows: a smaller model cell size (model_cell_size, generate's "
             f"--cell-size; e.g. {p.cell_size / 2:g}) or body_radius draws in it")
+
+
+def finer_cell_note(p: Prediction) -> str:
+    """Say, for a log line, that ``p`` drew at a finer cell size than asked for (min_cell_size); "" if not."""
+    if not p.requested_cell_size:
+        return ""
+    return (f"no valid path at {p.requested_cell_size:g} m model cells (its free space too small or narrow for "
+            f"people-sized windows): drawn at {p.cell_size:g} m (min_cell_size)")
 
 
 def samples_per_window(win, mean: int) -> np.ndarray:
@@ -317,7 +333,41 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     stays near it, and the published paths are chosen from the last ones' clusters
     (:mod:`~octnet_core.window_cache`); the cache then holds this prediction's windows, angle
     and clusters, unless it was cut short. Ignored without ``stable_windows``.
+
+    With ``min_cell_size`` > 0, a map on which no window gives a valid sample at the model cell
+    size (or none has enough free space: :class:`NoFreeSpaceError`) is drawn again at half the cell
+    size, and halved again while it still gives none and the next is at least ``min_cell_size``
+    and ``m``'s resolution (free space too small or narrow for people-sized windows: a robot's
+    test arena); ``Prediction.cell_size`` is the one that drew, ``requested_cell_size`` the
+    first. Still nothing: the last prediction (no sample), or the first error if every size raised.
     """
+    first_error = None
+    try:
+        p = _predict_at(model, m, s, seed, cancelled, observed, cache)
+    except NoFreeSpaceError as e:
+        if not (s.model_cell_size > 0 and s.min_cell_size > 0):
+            raise
+        first_error, p = e, None
+    requested = s.model_cell_size if p is None else p.cell_size
+    cell, floor = requested, max(s.min_cell_size, m.resolution)  # never finer than the map's own cells
+    while (p is None or not len(p.trajectories)) and s.min_cell_size > 0 \
+            and cell / 2 >= floor * (1 - 1e-9) and not (cancelled is not None and cancelled()):
+        cell /= 2
+        try:
+            p = _predict_at(model, m, dataclasses.replace(s, model_cell_size=cell), seed, cancelled, observed,
+                            cache)
+        except NoFreeSpaceError:
+            continue
+    if p is None:
+        raise NoFreeSpaceError(f"{first_error}; nor at a finer cell size down to {floor:g} m "
+                               "(min_cell_size, or the map's resolution)") from None
+    return dataclasses.replace(p, requested_cell_size=requested) if cell != requested else p
+
+
+def _predict_at(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings, seed: int | None,
+                cancelled: Callable[[], bool] | None, observed: list[np.ndarray] | None,
+                cache: WindowCache | None) -> Prediction:
+    """Return :func:`predict`'s prediction at ``s.model_cell_size`` alone (no finer try)."""
     t0 = time.perf_counter()
     cache = cache if s.stable_windows else None
     if cache is not None:

@@ -174,6 +174,7 @@ def test_generate_on_a_map_with_no_valid_path_says_why_and_what_to_change(traine
     assert main(["generate", "--model", str(trained), "--map", str(tmp_path / "slot.yaml"), "--out", str(out)]) == 0
     err = capsys.readouterr().err
     assert "slot.yaml: no valid path: none of" in err and "0.25 m (body_radius)" in err and "--cell-size" in err
+    assert "of 0.125 m cells (none at 0.25 m and each half of it down to min_cell_size either)" in err
     assert json.loads(out.read_text())["maps"]["slot.yaml"]["trajectories"] == []  # the JSON as before: no hint
 
 

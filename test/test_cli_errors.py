@@ -75,6 +75,8 @@ def _cases(tmp_path):
         (gen + ["--out", out, "--refine-steps", "101"], "expected an integer in [0, 100]"),
         (gen + ["--out", out, "--refine-clearance", "-1"], "expected a number >= 0, got -1"),
         (gen + ["--out", out, "--min-obstacle-area", "-1"], "expected a number >= 0, got -1"),
+        (gen + ["--out", out, "--min-cell-size", "-0.1"], "expected a number >= 0, got -0.1"),
+        (tracks + ["--min-cell-size", "11"], "min_cell_size must be in [0.0, 10.0]"),
         (tracks + ["--min-obstacle-area", "2e6"], "min_obstacle_area must be in [0.0, 1000000.0]"),
         (gen + ["--out", out, "--unknown-hole-area", "-1"], "expected a number >= 0, got -1"),
         (tracks + ["--unknown-hole-area", "2e6"], "unknown_hole_area must be in [0.0, 1000000.0]"),

@@ -87,8 +87,12 @@ def test_maps_without_free_windows_raise_a_named_error(tiny_model):
         predict(tiny_model, unknown)
     # a free map smaller than the share of a window it would need: the message says how much there is
     small = OccupancyMap(np.zeros((10, 10), np.int8), 0.05)  # 0.5 m square: 2 x 2 cells of 0.25 m
-    with pytest.raises(NoFreeSpaceError, match=r"0.25 m\^2 of free space at that cell size, 5 m\^2 needed"):
+    with pytest.raises(NoFreeSpaceError, match=r"0.25 m\^2 of free space at that cell size, 5 m\^2 needed.*"
+                                              r"nor at a finer cell size down to 0.1 m \(min_cell_size"):
         predict(tiny_model, small, PredictionSettings(model_cell_size=0.25))
+    # no finer try: the error at the size asked for alone
+    with pytest.raises(NoFreeSpaceError, match=r"needed in one window$"):
+        predict(tiny_model, small, PredictionSettings(model_cell_size=0.25, min_cell_size=0.0))
 
 
 def test_attempt_budget_per_window_and_hopeless_windows_stop_early(tiny_model, synthetic_envs):
@@ -164,6 +168,35 @@ def test_default_parameters_give_paths_on_a_large_map_with_a_free_exterior():
     assert np.array_equal(p.map.data != m.data, (m.data == 100) & (p.map.data == 0))
     inside = [q for q in p.paths if ((q[:, 0] > 21) & (q[:, 0] < 119) & (q[:, 1] > 13) & (q[:, 1] < 47)).all()]
     assert inside  # the building's concourse and shops, not only the car park
+
+
+def _arena() -> OccupancyMap:
+    """Return a 5 m square arena walled all round, 3 x 3 pillars 0.3 m square 1.2 m apart (a TurtleBot3 sandbox)."""
+    d = np.full((160, 160), -1, np.int8)
+    d[30:130, 30:130] = 100
+    d[32:128, 32:128] = 0
+    for y in (56, 80, 104):
+        for x in (56, 80, 104):
+            d[y - 3:y + 3, x - 3:x + 3] = 100
+    return OccupancyMap(d, 0.05, (-4.0, -4.0, 0.0), "arena")
+
+
+def test_a_map_too_small_for_people_sized_windows_is_drawn_at_half_the_cell_size():
+    """Nothing fits at 0.25 m cells between the pillars; min_cell_size draws it again at 0.125 m, as asked for there."""
+    from octnet_core.methods import default_model_path, load_model
+
+    model, m = load_model(default_model_path()), _arena()
+    none = predict(model, m, PredictionSettings(min_cell_size=0.0), seed=0)
+    assert len(none.trajectories) == 0 and none.cell_size == 0.25 and none.requested_cell_size == 0.0
+    p = predict(model, m, PredictionSettings(), seed=0)
+    assert PredictionSettings().min_cell_size == 0.1 and p.cell_size == 0.125 and p.requested_cell_size == 0.25
+    direct = predict(model, m, PredictionSettings(model_cell_size=0.125), seed=0)
+    assert len(p.paths) > 0 and np.array_equal(p.trajectories, direct.trajectories)
+    assert direct.requested_cell_size == 0.0  # something drew at the size asked for: no finer try
+    assert not p.map.cells_blocked(p.map.world_to_grid(np.concatenate(p.paths))).any()
+    # a floor above the next half: no finer try, the prediction at the size asked for as it is
+    floor = predict(model, m, PredictionSettings(min_cell_size=0.2), seed=0)
+    assert len(floor.trajectories) == 0 and floor.requested_cell_size == 0.0
 
 
 def test_samples_in_proportion_to_free_area_when_asked(tiny_model):
