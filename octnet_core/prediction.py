@@ -340,8 +340,10 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     and ``m``'s resolution (free space too small or narrow for people-sized windows: a robot's
     test arena); ``Prediction.cell_size`` is the one that drew, ``requested_cell_size`` the
     first. Still nothing: the last prediction (no sample), or the first error if every size raised.
+    Each size is a prediction of its own settings, so with ``cache`` a map drawn finer keeps none of
+    its windows from the last map (the cache holds the last size tried).
     """
-    first_error = None
+    t0, first_error = time.perf_counter(), None
     try:
         p = _predict_at(model, m, s, seed, cancelled, observed, cache)
     except NoFreeSpaceError as e:
@@ -361,7 +363,9 @@ def predict(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings = Pre
     if p is None:
         raise NoFreeSpaceError(f"{first_error}; nor at a finer cell size down to {floor:g} m "
                                "(min_cell_size, or the map's resolution)") from None
-    return dataclasses.replace(p, requested_cell_size=requested) if cell != requested else p
+    if cell == requested:
+        return p
+    return dataclasses.replace(p, requested_cell_size=requested, ms=1000 * (time.perf_counter() - t0))  # every try
 
 
 def _predict_at(model: TrajectoryModel, m: OccupancyMap, s: PredictionSettings, seed: int | None,
