@@ -82,6 +82,8 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--buildings", nargs=2, metavar=("MODEL", "IDS"), help="also the Occ-Traj120 building check")
     ap.add_argument("--no-scenes", action="store_true", help="only the building check")
+    ap.add_argument("--building-seeds", type=int, default=1, help="the building check at seeds 0..N-1 (default 1: "
+                    "seed 0), the mean over every map and seed")
     ap.add_argument("--node-heat", action="store_true",
                     help="the building check scores the node's heat map (prediction_heat), not the blurred visits")
     ap.add_argument("--temperature", type=float, help="the building check's MODEL drawn at this temperature")
@@ -98,6 +100,7 @@ def main() -> None:
 def buildings(args) -> None:
     """Print the heat map's mean AUC over free cells on Occ-Traj120 maps drawn at 0.5 m per (blur, power)."""
     import dataclasses
+    import itertools
 
     import torch
 
@@ -123,8 +126,8 @@ def buildings(args) -> None:
             return prediction.prediction_heat(dataclasses.replace(p, weights=w), s)
         return heat_map(p.map, list(p.trajectories), 0.5, w)
 
-    for m, free, walked in drawn_buildings(envs):
-        p = prediction.predict(model, m, s, 0)
+    for (m, free, walked), seed in itertools.product(drawn_buildings(envs), range(args.building_seeds)):
+        p = prediction.predict(model, m, s, seed)
         if not len(p.trajectories):
             continue
         res.setdefault((0, 0), []).append(auc(heat(p, None)[free], walked[free]))
@@ -133,7 +136,7 @@ def buildings(args) -> None:
                 w = consensus_weights(p.trajectories, p.window, blur, g)
                 res.setdefault((blur, g), []).append(auc(heat(p, w)[free], walked[free]))
     names = {k: "every sample 1" if k == (0, 0) else f"blur {k[0]:g} g {k[1]:g}" for k in res}
-    print(f"buildings ({len(res[(0, 0)])} maps), AUC over free cells: "
+    print(f"buildings ({len(res[(0, 0)])} maps x seeds), AUC over free cells: "
           + ", ".join(f"{names[k]}: {np.mean(v):.3f}" for k, v in res.items()))
 
 

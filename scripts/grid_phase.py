@@ -9,7 +9,7 @@ the tracked area and path recall, per phase (mean of the seeds) and over all of 
 mid-corridor clearance's AUC (computed on every padded map: it does not move).
 
     python scripts/grid_phase.py [--scenes eth hotel zara01 zara02] [--split test] [--seeds 3] [--pads 10]
-        [--settings '{"blur_per_clearance": 0}']
+        [--settings '{"blur_per_clearance": 0}'] [--move frame]
 """
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ SCENES = ROOT.parent / "shared" / "datasets" / "realtracks-dev"
 def main() -> None:
     import torch
 
-    from octnet_core.maps import read_map_server_yaml, shifted_grid
+    from octnet_core.maps import OccupancyMap, read_map_server_yaml, shifted_grid
     from octnet_core.methods import default_model_path, load_model
     from octnet_core.prediction import PredictionSettings, predict, prediction_heat
     from octnet_core.track_eval import Prior, clearance, score_prior, segment_length
@@ -39,6 +39,11 @@ def main() -> None:
     ap.add_argument("--split", default="test", choices=("test", "reference"))
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--pads", type=int, default=10, help="pads 0..N-1 cells (default 10: every phase of both grids)")
+    ap.add_argument("--move", choices=("grid", "frame"), default="grid",
+                    help="grid: pad the map (the same ground in the same frame, its grid falling elsewhere); "
+                         "frame: move the map and the tracks together by pad cells in x and y (the same grid, "
+                         "the ground elsewhere in the frame: the phase of stable_windows' lattice, which is fixed "
+                         "in the frame and which padding does not move)")
     ap.add_argument("--settings", default="{}", help="JSON object of PredictionSettings fields changed from the "
                     "node's defaults")
     args = ap.parse_args()
@@ -53,13 +58,20 @@ def main() -> None:
               "clearance's AUC |\n|---|---|---|---|---|")
         per = []
         for pad in range(args.pads):
-            m = shifted_grid(m0, pad)  # the old origin, pad cells back (its yaw too)
-            base = score_prior(m, Prior("clearance", [], clearance(m)), held, 10.0)["auc_tracked"]
+            if args.move == "grid":
+                m, held_here = shifted_grid(m0, pad), held  # the old origin, pad cells back (its yaw too)
+            else:  # the map and the people pad cells further along the grid's axes in the frame
+                x, y = m0.grid_to_world(np.array([pad, pad], float))
+                d = np.array([x - m0.origin[0], y - m0.origin[1]])
+                m = OccupancyMap(m0.data, m0.resolution, (float(x), float(y), m0.origin[2]), m0.name)
+                held_here = [t + d for t in held]
+            base = score_prior(m, Prior("clearance", [], clearance(m)), held_here, 10.0)["auc_tracked"]
             rows = []
             for seed in range(args.seeds):
                 p = predict(model, m, s, seed)
                 length = segment_length(p.paths)
-                got = score_prior(m, Prior("model", p.paths, prediction_heat(p, s, 0.5)), held, length, seed=seed)
+                got = score_prior(m, Prior("model", p.paths, prediction_heat(p, s, 0.5)), held_here, length,
+                                  seed=seed)
                 rows.append((got["auc_tracked"], got["recall_m"]))
             a, rec = np.array(rows).T
             per.append((a.mean(), rec.mean(), base))
