@@ -485,7 +485,7 @@ def _refinement(args) -> Refinement | None:
 def _tiled(model, m, key: str, args):
     """Predict on a map of any size as the node does: (generation, summary, a warning if no path was valid)."""
     from .methods import Generation
-    from .prediction import NoFreeSpaceError, PredictionSettings, finer_cell_note, no_paths_hint, predict
+    from .prediction import NoFreeSpaceError, PredictionSettings, predict, prediction_warning
 
     try:
         settings = PredictionSettings(model_cell_size=args.cell_size, trajectories_per_window=args.per_window,
@@ -506,7 +506,7 @@ def _tiled(model, m, key: str, args):
              "samples_cut_at_unknown": p.n_cut, "coarse_windows": p.n_coarse_windows,
              "coarse_cell_size": p.coarse_cell_size, "specks_read_as_free": p.n_specks,
              "holes_read_as_free": p.n_holes, "requested_cell_size": p.requested_cell_size or p.cell_size},
-            finer_cell_note(p) if len(p.trajectories) else no_paths_hint(p, settings))
+            prediction_warning(p, settings) or None)
 
 
 # --- evaluate ---------------------------------------------------------------------------------
@@ -655,7 +655,7 @@ def _tracks_run(m, held, reference, model, method: str, settings, observed, seed
     ``rows`` their scores, the model's first; ``m`` is the map with ``pad`` cells of unknown added
     below and to the left (``maps.shifted_grid``).
     """
-    from .prediction import NoFreeSpaceError, finer_cell_note, no_paths_hint, predict, prediction_heat
+    from .prediction import NoFreeSpaceError, predict, prediction_heat, prediction_warning
     from .track_eval import Prior, PriorScores, baselines, segment_length
 
     try:
@@ -672,9 +672,9 @@ def _tracks_run(m, held, reference, model, method: str, settings, observed, seed
             note += f", {p.n_specks} occupied specks read as free"
         if p.n_holes:
             note += f", {p.n_holes} holes of unknown read as free"
-        if not len(samples) or p.requested_cell_size:
-            hint = finer_cell_note(p) if len(samples) else no_paths_hint(p, settings)
-            print(f"octnet: warning: {Path(args.map).name}: {hint}", file=sys.stderr)
+        warning = prediction_warning(p, settings)
+        if warning:
+            print(f"octnet: warning: {Path(args.map).name}: {warning}", file=sys.stderr)
     except NoFreeSpaceError as e:
         paths, samples, heat, note = [], [], np.zeros(m.shape), f"no prediction: {e}"
     length = segment_length(paths)

@@ -284,8 +284,14 @@ def no_paths_hint(p: Prediction, s: PredictionSettings) -> str:
             f"--cell-size; e.g. {p.cell_size / 2:g}) or body_radius draws in it")
 
 
-def finer_cell_note(p: Prediction) -> str:
-    """Say, for a log line, that ``p`` drew at a finer cell size than asked for (min_cell_size); "" if not."""
+def prediction_warning(p: Prediction, s: PredictionSettings) -> str:
+    """Return the warning prediction ``p`` (made with ``s``) owes its user, "" if none.
+
+    No valid sample: :func:`no_paths_hint`. Drawn at a finer cell size than asked for
+    (``min_cell_size``): which sizes. Otherwise "".
+    """
+    if not len(p.trajectories):
+        return no_paths_hint(p, s)
     if not p.requested_cell_size:
         return ""
     return (f"no valid path at {p.requested_cell_size:g} m model cells (its free space too small or narrow for "

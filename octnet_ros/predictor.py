@@ -39,8 +39,8 @@ from octnet_core.errors import OctnetError
 from octnet_core.heatmap import no_prior_grid
 from octnet_core.maps import same_building
 from octnet_core.methods import default_model_path, load_model
-from octnet_core.prediction import (TILED_SYMMETRY_SEARCH, PredictionSettings, finer_cell_note, no_paths_hint,
-                                    predict, predicted_map, prediction_grid, setting)
+from octnet_core.prediction import (TILED_SYMMETRY_SEARCH, PredictionSettings, predict, predicted_map,
+                                    prediction_grid, prediction_warning, setting)
 from octnet_core.window_cache import WindowCache
 from octnet_core.windows import DEFAULT_CELL_SIZE
 
@@ -375,10 +375,9 @@ class Predictor(Node):
         if self._stop or self._superseded:  # cut short by shutdown or a newer map: publish nothing partial
             self.get_logger().debug("prediction superseded before it was complete")
             return True
-        if not len(p.trajectories):
-            self.get_logger().warning(f"the {i.width}x{i.height} map: {no_paths_hint(p, settings)}")
-        elif p.requested_cell_size:
-            self.get_logger().warning(f"the {i.width}x{i.height} map: {finer_cell_note(p)}")
+        warning = prediction_warning(p, settings)
+        if warning:
+            self.get_logger().warning(f"the {i.width}x{i.height} map: {warning}")
         self._publish_paths(p.paths, frame, stamp)
         width = max(2 * float(i.resolution), 0.02)
         if self._raw_paths:

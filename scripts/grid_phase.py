@@ -8,6 +8,11 @@ node's heat map, segments as long as the paths' median) against the ``--split`` 
 the tracked area and path recall, per phase (mean of the seeds) and over all of them, beside
 mid-corridor clearance's AUC (computed on every padded map: it does not move).
 
+With ``--move frame`` the map and the tracks are moved together by 0..9 cells in the frame
+instead (the same grid, the ground elsewhere in the frame): the placements of ``stable_windows``'
+lattice, which is fixed in the frame, so padding does not move it (RESULTS: "``stable_windows``
+over the map's placements").
+
     python scripts/grid_phase.py [--scenes eth hotel zara01 zara02] [--split test] [--seeds 3] [--pads 10]
         [--settings '{"blur_per_clearance": 0}'] [--move frame]
 """
