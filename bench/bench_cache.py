@@ -1,7 +1,7 @@
 """What the window cache saves on a SLAM node's map updates: ``stable_windows`` with the cache, against without it.
 
 A SLAM node republishes its map every few seconds, each time a little changed. Two sequences of
-updates, each map predicted (the node's defaults but ``stable_windows``, seed 0) with its heat map
+updates, each map predicted (the node's defaults, ``stable_windows`` among them, seed 0) with its heat map
 at the node's 0.25 m, in one process:
 
 - ``boxes``: ``bench_ros``'s 2000 x 2000 corridors (0.05 m), then ``--updates`` maps each with one

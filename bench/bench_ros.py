@@ -7,6 +7,10 @@ figure seen here (map published -> MarkerArray received, DDS both ways included)
 40x40-cell map and a 2000x2000 map at 0.05 m; then the node's peak resident memory
 (VmHWM, read from /proc before it stops).
 
+With ``stable_windows`` (the node's default) a republished map keeps the samples of every window
+the change does not touch, so the repeats time map updates, not first maps (the warm-up is one);
+``--param stable_windows:=false`` draws every window of every map.
+
 With ``--stream P``, the 2000x2000 map is then published every P seconds for ``--stream-for`` seconds,
 one cell changed each time, as a SLAM node republishes a growing map (Cartographer every 1 s,
 slam_toolbox every 5 s by default): how many predictions are published while it streams, and the

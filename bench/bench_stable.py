@@ -1,9 +1,9 @@
-"""What ``stable_windows`` costs: a prediction and its heat map with it, against the default in the same process.
+"""What ``stable_windows`` (the default) costs a first map: a prediction and its heat map, with and without it.
 
 The shipped default model on ``bench_ros``'s 2000 x 2000 corridors (0.05 m), the node's defaults
-but for ``stable_windows``, the heat map at the node's 0.25 m; the two alternated ``--repeats``
-times (seeds 0, 1, ...), after one warm-up prediction. Prints each run's seconds, windows and
-samples, and the ratio of the medians.
+but for ``stable_windows``, no window cache (a first map), the heat map at the node's 0.25 m;
+the two alternated ``--repeats`` times (seeds 0, 1, ...), after one warm-up prediction. Prints
+each run's seconds, windows and samples, and the ratio of the medians.
 
     python bench/bench_stable.py [--repeats 3]
 """
@@ -44,7 +44,7 @@ def main() -> None:
             print(f"stable_windows {str(stable).lower():5}: {seconds[stable][-1]:5.2f} s, {p.n_windows} windows, "
                   f"{len(p.trajectories)} samples", flush=True)
     off, on = float(np.median(seconds[False])), float(np.median(seconds[True]))
-    print(f"median {off:.2f} s by default, {on:.2f} s with stable_windows: ratio {on / off:.2f}x")
+    print(f"median {off:.2f} s without stable_windows, {on:.2f} s with it (the default): ratio {on / off:.2f}x")
 
 
 if __name__ == "__main__":

@@ -16,10 +16,11 @@ predictor:
                                   # samples (an open hall wider than a window); 0 or 1 = one scale only (0..10)
     parallel_tilings: true        # sample the coarse tiling on a second thread beside the first (the same samples);
                                   # false = one after the other on one thread
-    stable_windows: false         # beside a SLAM node: windows on a lattice fixed in the map frame, each drawing from
+    stable_windows: true          # beside a SLAM node: windows on a lattice fixed in the map frame, each drawing from
                                   # a random stream of its own (keyed by seed and its place), every prediction from
                                   # the same seed: a map update re-draws only the windows it changes, and keeps the
-                                  # others' samples from the last map (every shipped model)
+                                  # others' samples from the last map (every shipped model); false = one stream for
+                                  # all windows on the map's own grid, each prediction from the next seed
     window_stride: 20             # step between overlapping 40x40-cell windows, model cells (1..40)
     min_free_fraction: 0.05       # windows with less free space are skipped (0..1)
     occupied_threshold: 65        # OccupancyGrid value at or above which a cell is occupied (nav2's); -1 is never free
@@ -39,9 +40,9 @@ predictor:
     refine_reach: 0.0             # model cells a drawn path may reach into walls and still be nudged (0: only paths in
                                   # free space move, none is rescued; -1 = every path)
     points_per_trajectory: 50     # poses per published nav_msgs/Path
-    seed: 0                       # seed of the first prediction (-1: random); each later prediction adds 1
-                                  # (with stable_windows every prediction draws from this seed, plus one per
-                                  # ~/regenerate call)
+    seed: 0                       # seed of the predictions (-1: one drawn at start-up): with stable_windows every
+                                  # prediction draws from it, plus one per ~/regenerate call; without, the first
+                                  # prediction draws from it and each later one adds 1
     max_attempts: 2000            # candidates drawn per window at most
     temperature: 0.0              # sampling temperature; 0 = the model's own default
     rescue_components: false      # OCTNet: components whose pilot draws in a window are all invalid drawn hotter there,

@@ -336,8 +336,8 @@ def _search_flag(parser, tiled: bool = False) -> None:
     parser.add_argument("--stable-windows", choices=("on", "off"),
                         help="on a map tiled as the node tiles it: windows on a lattice fixed in the map's "
                              "frame, each drawing from a random stream of its own keyed by the seed and its place, "
-                             "so that a changed or grown map re-draws only the windows it changes (default: off, "
-                             "the node's stable_windows)")
+                             "so that a changed or grown map re-draws only the windows it changes (default: on, "
+                             "the node's stable_windows; off: one stream on the map's own grid)")
     parser.add_argument("--coarse-scale", type=float, metavar="X",
                         help="on a map tiled as the node tiles it: also tile it at X times the model cell size "
                              "and pool those windows' samples (0 or 1: one scale; default: the node's "

@@ -59,7 +59,10 @@ class TrajectoryModel(Protocol):
         """Return raw candidates for windows.
 
         Raw candidates for windows ``(K, H, W)`` bool (True: occupied, unknown or padding);
-        ``temperature`` None: the model's default (ignored by models without one).
+        ``temperature`` None: the model's default (ignored by models without one). Every shipped
+        model's ``draws`` also takes ``keys`` ``(K,)`` uint64 (:func:`~octnet_core.streams.window_keys`):
+        each window then draws from a stream of its own (:class:`~octnet_core.streams.KeyedNoise`),
+        as the node's default ``stable_windows`` asks; a model without it is refused there by name.
         """
 
     def save(self, path) -> tuple:

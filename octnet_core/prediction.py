@@ -92,12 +92,13 @@ class PredictionSettings:
     parallel_tilings: bool = setting(True, description="sample the coarse tiling on a second thread while the "
                                      "first tiling is sampled (the same samples; on two cores 17-24 % off a "
                                      "2000 x 2000 map's time in the node); false: one after the other, one thread")
-    stable_windows: bool = setting(False, description="each window draws from a random stream of its own, keyed "
-                                   "by the seed and the window's place in the map frame, instead of one stream for "
-                                   "all windows: a map update (a SLAM map growing) then re-draws only the windows "
-                                   "it changes, not the whole prior, and the node keeps the other windows' samples "
-                                   "from the last map instead of drawing them again (a small update: about a "
-                                   "quarter of the time); false: one stream (the figures of record)")
+    stable_windows: bool = setting(True, description="each window draws from a random stream of its own, keyed "
+                                   "by the seed and the window's place on a lattice fixed in the map frame, instead "
+                                   "of one stream for all windows: a map update (a SLAM map growing) then re-draws "
+                                   "only the windows it changes, not the whole prior, and the node keeps the other "
+                                   "windows' samples from the last map instead of drawing them again (a small "
+                                   "update: about a quarter of the time); false: one stream for all windows, on the "
+                                   "map's own grid (the default before 2026-12-25)")
     window_stride: int = setting(20, 1, 40, "step between overlapping model windows, in model cells")
     min_free_fraction: float = setting(0.05, 0.0, 1.0, "windows with a smaller free fraction are skipped")
     trajectories_per_window: int = setting(20, 1, 1000, "trajectories sampled in each model window (on average, "

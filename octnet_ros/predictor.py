@@ -66,9 +66,9 @@ class NodeSettings:
                                     "symmetry_average 0: 2-3x faster predictions", read_only=True)
     map_durability: str = setting("transient_local", description="QoS durability of the map subscription: "
                                   "transient_local (map_server, slam_toolbox) or volatile", read_only=True)
-    seed: int = setting(0, -1, 2**31 - 1, "random seed of the first prediction (-1: random); each later "
-                        "prediction adds 1, but with stable_windows every prediction draws from the same seed "
-                        "(-1: one drawn at start-up) until ~/regenerate asks for the next")
+    seed: int = setting(0, -1, 2**31 - 1, "random seed of the predictions (-1: one drawn at start-up): "
+                        "with stable_windows (the default) every prediction draws from it until ~/regenerate asks "
+                        "for the next; without, the first prediction draws from it and each later one adds 1")
     max_cells: int = setting(25_000_000, 1, 2**31 - 1, "maps with more cells than this are rejected")
     heatmap_resolution: float = setting(0.25, 0.0, 100.0, "metres per cell of predicted_paths/heatmap; 0: the "
                                         "map's own resolution (slow on large maps: 1.3 s for 2000x2000 cells)")

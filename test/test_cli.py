@@ -233,8 +233,15 @@ def _generate_on_and_off(trained, tmp_path, m: OccupancyMap, flag: str, *extra: 
     return got
 
 
-def test_generate_on_a_map_with_unknown_cells_reads_them_both_ways_unless_told(trained, dataset, tmp_path):
-    """``--unknown-as-open off`` reads unknown cells as walls only: another prior; neither walks into them."""
+def test_generate_on_a_map_with_unknown_cells_reads_them_both_ways_unless_told(trained, dataset, tmp_path,
+                                                                               monkeypatch):
+    """``--unknown-as-open off`` reads unknown cells as walls only: another prior; neither walks into them.
+
+    Every window keeps its first proposal: the small model's fails here, and the reference proposal
+    the sampler would switch to reads unknown cells as walls either way (with each window drawing
+    from a stream of its own, ``stable_windows``, both flags would then give the same paths).
+    """
+    monkeypatch.setattr("octnet_core.sampler.PROPOSAL_MIN_RATE", 0.0)
     data = read_map(dataset / "occtraj_synthetic10_map.txt").data.copy()
     data[:10][data[:10] >= 65] = -1  # the lower wall, unknown
     got = _generate_on_and_off(trained, tmp_path, OccupancyMap(data, 0.25, (0.0, 0.0, 0.0), "u"), "--unknown-as-open")

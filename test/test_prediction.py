@@ -135,7 +135,9 @@ def test_the_cli_path_and_the_node_path_give_identical_trajectories(tiny_model, 
     One map of the model's window shape: sample_map (what `octnet generate` runs) and predict at
     the map's own cell size (what the node runs) are the same loop with one window (with no body
     radius: the window path checks the model's cells, as the training maps are drawn; with no
-    symmetry average: the window path draws as the model is saved, a real map's windows average).
+    symmetry average: the window path draws as the model is saved, a real map's windows average;
+    without stable_windows: sample_map draws every window from one stream, the node's default from
+    each window's own).
     """
     from octnet_core.methods import sample_map
 
@@ -145,7 +147,8 @@ def test_the_cli_path_and_the_node_path_give_identical_trajectories(tiny_model, 
         g = sample_map(tiny_model, m, 10, n_points=30, seed=4, max_attempts=20000)
         p = predict(tiny_model, m, PredictionSettings(model_cell_size=0.25, trajectories_per_window=10,
                                                       points_per_trajectory=30, max_attempts=20000,
-                                                      body_radius=0.0, symmetry_average=0.0, coarse_scale=0.0),
+                                                      body_radius=0.0, symmetry_average=0.0, coarse_scale=0.0,
+                                                      stable_windows=False),
                     seed=4)
         assert p.n_windows == 1
         assert np.array_equal(g.trajectories, p.trajectories)

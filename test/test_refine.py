@@ -150,7 +150,7 @@ def test_the_default_sampler_nudges_and_steps_0_draws_as_the_paper(tiny_model, s
     assert not np.array_equal(nudged.trajectories, plain.trajectories)
     m = OccupancyMap(env.map.data, 0.25, (0.0, 0.0, 0.0), env.id)
     common = dict(model_cell_size=0.25, trajectories_per_window=10, points_per_trajectory=30, body_radius=0.0,
-                  symmetry_average=0.0, coarse_scale=0.0)
+                  symmetry_average=0.0, coarse_scale=0.0, stable_windows=False)  # sample_map: one stream
     for node, cli in ((PredictionSettings(refine_steps=0, **common), None), (PredictionSettings(**common),
                                                                              DEFAULT_REFINEMENT)):
         p = predict(tiny_model, m, node, seed=1)

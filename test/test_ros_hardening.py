@@ -314,9 +314,11 @@ def test_specks_and_holes_of_unknown_are_read_as_free_by_the_node(ros_env, liste
                       "heatmap_resolution:=0.5", "coarse_scale:=0.0")
     try:
         listener.wait_for_predictor("/predicted_paths/heatmap")
-        map_pub.publish(map_to_grid(OccupancyMap(data, office.resolution, office.origin), "map",
-                                    node.get_clock().now().to_msg()))
-        assert listener.spin_until(lambda: heat, 30), "no heat map"
+        # the map without them first: with stable_windows (the default) a window that reads the same keeps its samples
+        for k, grid in enumerate((office.data, data)):
+            map_pub.publish(map_to_grid(OccupancyMap(grid, office.resolution, office.origin), "map",
+                                        node.get_clock().now().to_msg()))
+            assert listener.spin_until(lambda: len(heat) > k, 30), "no heat map"
         # a person walking the corridor's centre line (y 0.25 m) at 1 m/s towards the speck at cell (20, 8)
         t = 100.0 + 0.4 * np.arange(8)
         track = track_to_path(np.stack([-9.0 + (t - 100.0), np.full(8, 0.25)], axis=1), t, "map")
@@ -328,10 +330,14 @@ def test_specks_and_holes_of_unknown_are_read_as_free_by_the_node(ros_env, liste
     finally:
         log = stop_node(pred)
     assert "5 occupied specks read as free" in log, log[-2000:]
-    h = np.frombuffer(bytes(heat[-1].data), np.int8).reshape(40, 40)
-    assert all(h[r, c] > 0 for r, c in specks), [h[r, c] for r, c in specks]  # read as walls, they would be 0
     assert "4 holes of unknown read as free" in log, log[-2000:]
-    assert all(h[r, c] > 0 for r, c in holes), [h[r, c] for r, c in holes]  # read as unknown, they would be -1
+    # every window read the second map as the first, to the bit: the specks and holes are free cells to the model
+    kept = re.findall(r"(\d+) of (\d+) windows kept from the last map", log)
+    assert len(kept) == 2 and kept[1][0] == kept[1][1] != "0", kept
+    clean, h = (np.frombuffer(bytes(g.data), np.int8).reshape(40, 40) for g in heat[:2])
+    # and to the heat map: as walls the specks would be 0, as unknown the holes -1
+    assert np.array_equal(h, clean), [(h[r, c], clean[r, c]) for r, c in specks + holes]
+    assert (clean[tuple(np.array(holes).T)] >= 0).all() and (clean > 0).any()
     # the completions read it as free too: the one that walks on passes through its cell
     cells = {tuple(np.floor(office.world_to_grid(np.array([q.pose.position.x, q.pose.position.y])))[::-1].astype(int))
              for p in got for q in p.poses}

@@ -142,12 +142,14 @@ def test_every_shipped_models_keyed_draws_depend_on_the_window_alone(name):
     assert not np.allclose(other[finite], alone[finite], atol=1e-4)  # another seed, other draws
 
 
-def test_the_default_draws_one_stream_and_stable_windows_are_refused_for_a_model_without_keyed_draws(shipped):
+def test_stable_windows_are_refused_for_a_model_without_keyed_draws_and_one_stream_is_reproducible(shipped):
     class OneStream:  # a model whose draws take no keys
         def __init__(self, model):
             self._model = model
 
         def __getattr__(self, name):
+            if name == "_model":  # not set yet (copy.copy builds the copy without __init__)
+                raise AttributeError(name)
             return getattr(self._model, name)
 
         def draws(self, blocked, seed, temperature=None):
@@ -157,5 +159,7 @@ def test_the_default_draws_one_stream_and_stable_windows_are_refused_for_a_model
     nearest = load_model(default_model_path().parent / "nearest-map.json")
     with pytest.raises(StableWindowsError, match="stable_windows"):
         predict(OneStream(nearest), m, dataclasses.replace(PredictionSettings(), stable_windows=True), seed=0)
-    s = PredictionSettings(trajectories_per_window=5)
+    assert PredictionSettings().stable_windows  # the default since 2026-12-25
+    s = PredictionSettings(trajectories_per_window=5, stable_windows=False)
     assert np.array_equal(predict(shipped, m, s, seed=1).trajectories, predict(shipped, m, s, seed=1).trajectories)
+    assert len(predict(OneStream(nearest), m, s, seed=0).trajectories)  # one stream: any model

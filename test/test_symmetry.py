@@ -190,8 +190,15 @@ def test_symmetry_average_serves_a_turned_corridor(tiny_model):
     assert spans and all(sy > 2 * sx for sx, sy in spans), spans
 
 
-def test_predict_averages_symmetries_on_real_maps_by_default(tiny_model):
-    """The node's settings average (``symmetry_average`` 1); 0 gives the model's own draws, as before."""
+def test_predict_averages_symmetries_on_real_maps_by_default(tiny_model, monkeypatch):
+    """The node's settings average (``symmetry_average`` 1); 0 gives the model's own draws, as before.
+
+    The tiny model's own proposal fails on these windows, and the sampler would switch each to the
+    reference proposal (which reads the window as it is, with no symmetries); each window drawing
+    from a stream of its own (``stable_windows``), both settings would then give the same paths.
+    So here every window keeps its first proposal.
+    """
+    monkeypatch.setattr("octnet_core.sampler.PROPOSAL_MIN_RATE", 0.0)
     from octnet_core.maps import OccupancyMap
     from octnet_core.prediction import PredictionSettings, predict
     from octnet_core.synthetic import corridor_environment

@@ -81,8 +81,8 @@ def test_other_settings_or_seed_draw_again_and_a_prediction_cut_short_leaves_the
     calls = []
     predict(shipped, _boxed(m), other, seed=5, cache=cache, cancelled=lambda: calls.append(1) or len(calls) > 2)
     assert predict(shipped, m, other, seed=5, cache=cache).n_cached == n  # the cut-short one was not kept
-    plain = predict(shipped, m, PredictionSettings(), seed=5, cache=WindowCache())  # no stable_windows: no cache
-    assert plain.n_cached == 0
+    plain = predict(shipped, m, dataclasses.replace(other, stable_windows=False), seed=5, cache=cache)
+    assert plain.n_cached == 0  # without stable_windows the cache is not read
 
 
 def test_the_observed_runs_join_the_windows_kept(shipped):
