@@ -581,14 +581,14 @@ def cmd_evaluate(args) -> int:
 
 # --- evaluate-tracks ----------------------------------------------------------------------------
 def cmd_evaluate_tracks(args) -> int:
-    from .maps import read_map_server_yaml, shifted_grid
+    from .maps import moved_in_frame, read_map_server_yaml, shifted_grid
     from .prediction import PredictionSettings
     from .track_eval import SCORES, summarise_bootstrap
     from .tracks import read_tracks
 
     json_path = check_output(args.json, "--json") if args.json is not None else None
     m = read_map_server_yaml(args.map)
-    held = read_tracks(args.tracks, args.split)
+    held = [t.xy for t in read_tracks(args.tracks, args.split)]
     other = {"test": "reference", "reference": "test"}.get(args.split)
     reference = [t.xy for t in read_tracks(args.tracks, other)] if other else None
     model, method = _model_for(args.method, args.model, args.symmetry_search, args.symmetry_average, tiled=True)
@@ -596,8 +596,19 @@ def cmd_evaluate_tracks(args) -> int:
     settings = PredictionSettings(**_tiled_settings(args))
     seeds = [args.seed + k for k in range(args.seeds)]
     pads = list(range(args.grid_phases))
-    runs = [_tracks_run(shifted_grid(m, pad), held, reference, model, method, settings, observed, seed, args, pad)
-            for pad in pads for seed in seeds]
+    # stable_windows' lattice is fixed in the frame, so padding does not move it: the map and everyone
+    # on it move together in the frame instead
+    move = "frame" if settings.stable_windows else "grid"
+
+    def placed(pad: int) -> tuple:
+        """Return the map at grid phase ``pad``, and the held-out, reference and observed tracks on it."""
+        if move == "grid":
+            return shifted_grid(m, pad), held, reference, observed
+        there, d = moved_in_frame(m, pad)
+        return there, [x + d for x in held], None if reference is None else [x + d for x in reference], \
+            [x + d for x in observed]
+
+    runs = [_tracks_run(*placed(pad), model, method, settings, seed, args, pad) for pad in pads for seed in seeds]
     node = dataclasses.asdict(PredictionSettings())
     changed = {k: v for k, v in dataclasses.asdict(settings).items() if v != node[k]}  # the row keeps its name
     if changed:
@@ -609,13 +620,14 @@ def cmd_evaluate_tracks(args) -> int:
         rows = runs[0]["rows"]
     else:  # the mean of each score over the seeds (and grid phases)
         rows = {name: {c: float(np.mean([r["rows"][name][c] for r in runs])) for c in cols} for name in names}
-        phases = f" and grid phases 0-{pads[-1]}" if len(pads) > 1 else ""
+        phases = f" and {_phase_name(move)}s 0-{pads[-1]}" if len(pads) > 1 else ""
         print(f"the mean over seeds {seeds[0]}-{seeds[-1]}{phases}:\n")
     print("| prior | " + " | ".join(cols) + " |\n|" + "---|" * (len(cols) + 1))
     for name, r in rows.items():
         print(f"| {name} | " + " | ".join(f"{r[c]:g}" if c == "paths" else f"{r[c]:.3f}" for c in cols) + " |")
     if len(runs) > 1:
-        each = ", ".join(f"seed {r['seed']}" + (f" phase {r['pad']}" if len(pads) > 1 else "") for r in runs)
+        each = ", ".join(f"seed {r['seed']}" + (f" {_phase_name(move)} {r['pad']}" if len(pads) > 1 else "")
+                         for r in runs)
         print(f"\nthe model's row at each ({each}):\n")
         for c in ("auc_tracked", "recall_m"):
             print(f"- {c}: " + " / ".join(f"{r['rows'][names[0]][c]:.3f}" for r in runs))
@@ -639,6 +651,7 @@ def cmd_evaluate_tracks(args) -> int:
                                                           "observed_tracks": len(observed), "method": method,
                                                           "model": str(args.model) if args.model else None,
                                                           "seed": args.seed, "seeds": seeds, "grid_phases": pads,
+                                                          "grid_phases_move": move,
                                                           "prediction": dataclasses.asdict(settings),
                                                           "changed_from_node_defaults": changed,
                                                           "rows": rows, "by_seed": by_seed,
@@ -647,13 +660,20 @@ def cmd_evaluate_tracks(args) -> int:
     return 0
 
 
-def _tracks_run(m, held, reference, model, method: str, settings, observed, seed: int, args, pad: int = 0) -> dict:
+def _phase_name(move: str) -> str:
+    """Name what ``--grid-phases`` varies: the grid's phase (the map padded) or the placement (all moved)."""
+    return "grid phase" if move == "grid" else "placement"
+
+
+def _tracks_run(m, held, reference, observed, model, method: str, settings, seed: int, args, pad: int = 0) -> dict:
     """Predict on ``m`` at ``seed`` as the node does, score it and the baselines; print the run's note.
 
+    ``held``, ``reference``, ``observed``: tracks ``(T, 2)`` metres on ``m``.
     ``{"seed", "pad", "note", "segment_length", "scores", "rows"}``: ``scores`` the
     ``track_eval.PriorScores`` of the model and the baselines on ``m`` (for the bootstrap's draws),
-    ``rows`` their scores, the model's first; ``m`` is the map with ``pad`` cells of unknown added
-    below and to the left (``maps.shifted_grid``).
+    ``rows`` their scores, the model's first; ``m`` is the map at ``--grid-phases``' ``pad``: with
+    ``pad`` cells of unknown added below and to the left (``maps.shifted_grid``), or with
+    ``stable_windows`` moved ``pad`` cells in the frame with the tracks (``maps.moved_in_frame``).
     """
     from .prediction import NoFreeSpaceError, predict, prediction_heat, prediction_warning
     from .track_eval import Prior, PriorScores, baselines, segment_length
@@ -680,9 +700,10 @@ def _tracks_run(m, held, reference, model, method: str, settings, observed, seed
     length = segment_length(paths)
     priors = [Prior(f"{method} (the node's defaults)", paths, heat)]
     priors += baselines(m, paths, reference, seed)
-    scores = PriorScores(m, priors, [t.xy for t in held], length, args.blur, seed)
+    scores = PriorScores(m, priors, held, length, args.blur, seed)
     rows = scores.rows()
-    at = (f" at seed {seed}" if args.seeds > 1 else "") + (f", grid phase {pad}" if args.grid_phases > 1 else "")
+    phase = _phase_name("frame" if settings.stable_windows else "grid")
+    at = (f" at seed {seed}" if args.seeds > 1 else "") + (f", {phase} {pad}" if args.grid_phases > 1 else "")
     print(f"{Path(args.map).name}{at}: {len(held)} held-out people ({args.split or 'all'}), {len(paths)} predicted "
           f"paths ({note}), segments of {length:.1f} m, heat maps blurred {args.blur:g} m\n")
     return {"seed": seed, "pad": pad, "note": note, "segment_length": length, "scores": scores, "rows": rows}
@@ -700,8 +721,9 @@ def _print_bootstrap(spread: dict, n_seeds: int = 1, n_phases: int = 1) -> None:
 
     seed = (f"pooled over {n_seeds} seeds, so the prediction's seed is in them" if n_seeds > 1 else
             "the prediction's own seed is not in them")
-    phase = (f"and over {n_phases} grid phases, so is where the map's grid falls" if n_phases > 1 else
-             "nor where the map's grid falls" if n_seeds == 1 else "where the map's grid falls is not")
+    phase = (f"and over {n_phases} placements of the model's grid, so is where it falls on the ground"
+             if n_phases > 1 else "nor where the model's grid falls on the ground" if n_seeds == 1
+             else "where the model's grid falls on the ground is not")
     within = f"{seed}; {phase}"
     print(f"\n{100 * spread['level']:g} % intervals over {spread['resamples']} draws of the held-out people with "
           f"replacement ({within}):\n")
@@ -1182,10 +1204,13 @@ def build_parser() -> argparse.ArgumentParser:
                     help="also give 95 %% intervals of the scores, and of the model's row minus each other row, over "
                          "N draws of the held-out people with replacement per seed (0: off)")
     et.add_argument("--grid-phases", type=_int_in(1, 100), default=1, metavar="P",
-                    help="also predict (and draw the baselines) on the map with 1 ... P - 1 rows and columns of "
-                         "unknown cells added below and to the left: the same ground on a grid that falls elsewhere "
-                         "(10 on a 0.05 m map: every phase of the 0.25 m and 0.5 m tilings); the table gives the "
-                         "mean over them and the intervals pool their draws, as with --seeds")
+                    help="also predict (and draw the baselines) on the map at P - 1 more placements of the "
+                         "model's grid on the ground: with stable_windows (the default, whose lattice is fixed in "
+                         "the frame) the map and the people moved together by 1 ... P - 1 cells along its axes in "
+                         "the frame; without, the map with 1 ... P - 1 rows and columns of unknown cells added "
+                         "below and to the left, the same ground on a grid that falls elsewhere (10 on a 0.05 m "
+                         "map: every phase of the 0.25 m and 0.5 m tilings); the table gives the mean over them "
+                         "and the intervals pool their draws, as with --seeds")
     et.add_argument("--seeds", type=_int_in(1, 1000), default=1, metavar="K",
                     help="predict (and draw the baselines) at seeds --seed ... --seed + K - 1: the table gives the "
                          "mean over them, and the intervals pool their draws, so they hold the prediction's own "

@@ -194,6 +194,21 @@ def shifted_grid(m: OccupancyMap, cols: int, rows: int | None = None) -> Occupan
                         (float(x), float(y), m.origin[2]), m.name)
 
 
+def moved_in_frame(m: OccupancyMap, cells: int) -> tuple[OccupancyMap, np.ndarray]:
+    """Return ``m`` moved ``cells`` cells along both its grid axes in the frame, and that move ``(2,)`` metres.
+
+    The same grid and cells, the ground elsewhere in the frame: points on it (tracks) move by the
+    returned offset. A grid put on a lattice fixed in the frame (``stable_windows``) then falls
+    elsewhere on the ground, which :func:`shifted_grid` cannot do (it keeps the ground in place,
+    and with it the lattice's cells).
+    """
+    if cells < 0:
+        raise ValueError(f"cells must be >= 0, got {cells}")
+    x, y = m.grid_to_world(np.array([cells, cells], float))
+    return (OccupancyMap(m.data, m.resolution, (float(x), float(y), m.origin[2]), m.name),
+            np.array([x - m.origin[0], y - m.origin[1]]))
+
+
 def same_building(old: OccupancyMap, new: OccupancyMap, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD,
                   agreement: float = 0.9, max_checked: int = 200_000) -> bool:
     """Tell whether ``new`` is the building ``old`` is a map of, possibly grown or refined (a SLAM map).

@@ -33,7 +33,7 @@ SCENES = ROOT.parent / "shared" / "datasets" / "realtracks-dev"
 def main() -> None:
     import torch
 
-    from octnet_core.maps import OccupancyMap, read_map_server_yaml, shifted_grid
+    from octnet_core.maps import moved_in_frame, read_map_server_yaml, shifted_grid
     from octnet_core.methods import default_model_path, load_model
     from octnet_core.prediction import PredictionSettings, predict, prediction_heat
     from octnet_core.track_eval import Prior, clearance, score_prior, segment_length
@@ -66,9 +66,7 @@ def main() -> None:
             if args.move == "grid":
                 m, held_here = shifted_grid(m0, pad), held  # the old origin, pad cells back (its yaw too)
             else:  # the map and the people pad cells further along the grid's axes in the frame
-                x, y = m0.grid_to_world(np.array([pad, pad], float))
-                d = np.array([x - m0.origin[0], y - m0.origin[1]])
-                m = OccupancyMap(m0.data, m0.resolution, (float(x), float(y), m0.origin[2]), m0.name)
+                m, d = moved_in_frame(m0, pad)
                 held_here = [t + d for t in held]
             base = score_prior(m, Prior("clearance", [], clearance(m)), held_here, 10.0)["auc_tracked"]
             rows = []

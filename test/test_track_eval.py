@@ -175,15 +175,42 @@ def test_evaluate_tracks_command(tmp_path, capsys):
     for name, row in two["rows"].items():
         assert row["auc_free"] == pytest.approx(np.mean([r["rows"][name]["auc_free"] for r in two["by_seed"]]))
     assert two["bootstrap"]["resamples"] == 60 and two["bootstrap"]["seeds"] == [0, 1]
-    # grid phases: the same ground with its grid shifted; phase 0 is the map as given
+    # grid phases: placement 0 is the map as given; with stable_windows (the default) the lattice is fixed in
+    # the frame, so the map and its people move in the frame (padding would give the same prediction again)
     assert main(["evaluate-tracks", "--map", str(tmp_path / "hall.yaml"), "--tracks", str(tmp_path / "tracks.csv"),
                  "--split", "test", "--grid-phases", "2", "--bootstrap", "20", "--json", str(out)]) == 0
-    assert "grid phases 0-1" in capsys.readouterr().out
+    assert "placements 0-1" in capsys.readouterr().out
     shifted = json.loads(out.read_text())
     assert shifted["grid_phases"] == [0, 1] and [r["grid_phase"] for r in shifted["by_seed"]] == [0, 1]
+    assert shifted["grid_phases_move"] == "frame"
     assert json.dumps(shifted["by_seed"][0]["rows"]) == json.dumps(data["rows"])
+    model = next(iter(data["rows"]))
+    assert shifted["by_seed"][1]["rows"][model] != shifted["by_seed"][0]["rows"][model]  # the lattice fell elsewhere
     assert shifted["bootstrap"]["resamples"] == 40 and shifted["bootstrap"]["grid_phases"] == [0, 1]
+    # one stream: the map padded, the same ground on a grid that falls elsewhere
+    assert main(["evaluate-tracks", "--map", str(tmp_path / "hall.yaml"), "--tracks", str(tmp_path / "tracks.csv"),
+                 "--split", "test", "--grid-phases", "2", "--bootstrap", "0", "--stable-windows", "off",
+                 "--json", str(out)]) == 0
+    assert "grid phases 0-1" in capsys.readouterr().out
+    padded = json.loads(out.read_text())
+    assert padded["grid_phases_move"] == "grid"
+    assert padded["by_seed"][1]["rows"][model] != padded["by_seed"][0]["rows"][model]
     assert main(["evaluate-tracks", "--map", str(tmp_path / "hall.yaml"), "--tracks", str(tmp_path / "none.csv")]) == 2
+
+
+def test_a_map_moved_in_the_frame_carries_its_ground_with_it():
+    from octnet_core.maps import moved_in_frame
+
+    data = np.random.default_rng(0).choice(np.array([-1, 0, 100], np.int8), (30, 40))
+    m = OccupancyMap(data, 0.05, (1.0, -2.0, 0.4))
+    there, d = moved_in_frame(m, 3)
+    assert there.shape == m.shape and np.array_equal(there.data, m.data) and there.origin[2] == m.origin[2]
+    np.testing.assert_allclose(np.hypot(*d), 3 * 0.05 * np.sqrt(2))  # three cells along both axes
+    xy = m.grid_to_world(np.array([[0.5, 0.5], [12.5, 7.5], [39.5, 29.5]]))  # cell centres, metres
+    np.testing.assert_allclose(there.world_to_grid(xy + d), m.world_to_grid(xy))  # a point moved with it: the same cell
+    assert moved_in_frame(m, 0)[0].origin == m.origin
+    with pytest.raises(ValueError, match="cells"):
+        moved_in_frame(m, -1)
 
 
 def test_a_shifted_grid_is_the_same_ground():
