@@ -62,7 +62,8 @@ class TrajectoryModel(Protocol):
         ``temperature`` None: the model's default (ignored by models without one). Every shipped
         model's ``draws`` also takes ``keys`` ``(K,)`` uint64 (:func:`~octnet_core.streams.window_keys`):
         each window then draws from a stream of its own (:class:`~octnet_core.streams.KeyedNoise`),
-        as the node's default ``stable_windows`` asks; a model without it is refused there by name.
+        as the node's default ``stable_windows`` asks; for a model without it the node turns that
+        off (one warning) and ``prediction.predict`` refuses it by name.
         """
 
     def save(self, path) -> tuple:

@@ -643,6 +643,14 @@ def _on_lattice(m: OccupancyMap, cell: float) -> tuple[tuple[int, int], tuple[in
     return (pad[1], pad[0]), (int(corner[0]), int(corner[1])), geo
 
 
+def takes_keys(model: TrajectoryModel) -> bool:
+    """Tell whether ``model``'s windows can draw from streams of their own (its ``draws`` takes ``keys``).
+
+    Every shipped model's can; ``stable_windows`` is refused for a model whose cannot.
+    """
+    return "keys" in inspect.signature(model.draws).parameters
+
+
 def window_keys(seed: int | None, tiling: int, corners: np.ndarray) -> np.ndarray:
     """:func:`~octnet_core.streams.window_keys`, with ``seed`` None a fresh random one."""
     return streams.window_keys(int(np.random.SeedSequence().entropy % 2**63) if seed is None else seed, tiling,
@@ -665,7 +673,7 @@ def _draws(model: TrajectoryModel, blocked: np.ndarray, seed: int | None, s: Pre
         if hasattr(model.config, "rescue_temperature") else {}
     extra = dict(rescue)  # and the windows' streams, for models that take them
     if keys is not None:
-        if "keys" not in inspect.signature(model.draws).parameters:
+        if not takes_keys(model):
             raise StableWindowsError(f"stable_windows needs a model whose windows draw from streams of their own; "
                                      f"the {model.method} model draws from one stream: turn stable_windows off")
         extra["keys"] = keys

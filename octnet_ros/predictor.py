@@ -29,8 +29,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 from nav_msgs.msg import OccupancyGrid, Path
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
@@ -40,7 +41,7 @@ from octnet_core.heatmap import no_prior_grid
 from octnet_core.maps import same_building
 from octnet_core.methods import default_model_path, load_model
 from octnet_core.prediction import (TILED_SYMMETRY_SEARCH, PredictionSettings, predict, predicted_map,
-                                    prediction_grid, prediction_warning, setting)
+                                    prediction_grid, prediction_warning, setting, takes_keys)
 from octnet_core.window_cache import WindowCache
 from octnet_core.windows import DEFAULT_CELL_SIZE
 
@@ -126,6 +127,8 @@ class Predictor(Node):
         if hasattr(self.model.config, "symmetry_search"):
             self.model.config = dataclasses.replace(self.model.config,
                                                     symmetry_search=self.get_parameter("symmetry_search").value)
+        self._fit_stable_windows()  # before the parameter callbacks: this setting is not a change to act on
+        self.add_on_set_parameters_callback(self._check_parameters)
         durability = self.get_parameter("map_durability").value
         try:
             qos = map_qos(durability)
@@ -183,6 +186,26 @@ class Predictor(Node):
         encoding = "from numpy" if self._raw_paths else "by rclpy (numpy encoding does not match this RMW)"
         self.get_logger().info(f"predictor ready: model {path} ({self.model.method}), "
                                f"map QoS durability {durability}, paths and markers encoded {encoding}")
+
+    def _fit_stable_windows(self) -> None:
+        """Turn ``stable_windows`` off, with one warning, if the model's windows cannot draw from streams of their own.
+
+        Every shipped model's can; a model added without ``keys`` in its ``draws`` (README, "Adding
+        a method") still predicts, from one stream, instead of being refused on every map.
+        """
+        if self.get_parameter("stable_windows").value and not takes_keys(self.model):
+            self.set_parameters([Parameter("stable_windows", value=False)])
+            self.get_logger().warning(f"the {self.model.method} model's windows draw from one stream (its draws take "
+                                      "no keys): stable_windows is false, so every map update draws the whole prior "
+                                      "again")
+
+    def _check_parameters(self, params) -> SetParametersResult:
+        """Refuse ``stable_windows`` true for a model whose windows cannot draw from streams of their own."""
+        for p in params:
+            if p.name == "stable_windows" and p.value and not takes_keys(self.model):
+                return SetParametersResult(successful=False, reason=f"stable_windows needs a model whose draws take "
+                                           f"keys; the {self.model.method} model draws from one stream")
+        return SetParametersResult(successful=True)
 
     def _publish_filter_info(self):
         """Publish nav2's CostmapFilterInfo for the heat map once (latched), if nav2_msgs is importable.

@@ -193,14 +193,16 @@ def test_maps_faster_than_predictions_still_get_predictions(ros_env, listener, c
     """A SLAM node's map every 0.25 s, each taking longer to predict: paths keep coming while it streams.
 
     A newer map cuts the running prediction short, but not twice in a row, and never the same map
-    republished (then only one prediction runs: the copies are recognised as the same map).
+    republished (then only one prediction runs: the copies are recognised as the same map). One
+    stream: with stable_windows (the default) an update that moves one wall cell keeps the other
+    windows and takes about 0.25 s, as long as the maps' interval, so none would come during one.
     """
     node = listener.node
     map_pub = node.create_publisher(OccupancyGrid, "map", MAP_QOS)
     markers: list[float] = []
     node.create_subscription(MarkerArray, "predicted_paths/markers",
                              lambda ma: len(ma.markers) > 1 and markers.append(time.perf_counter()), MARKERS_QOS)
-    pred = start_node("octnet_ros.predictor", ros_env)
+    pred = start_node("octnet_ros.predictor", ros_env, "stable_windows:=false")
     try:
         listener.wait_for_predictor()
         t0 = time.perf_counter()
