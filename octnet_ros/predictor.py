@@ -178,11 +178,12 @@ class Predictor(Node):
         self._building = None  # the OccupancyMap the finished tracks belong to
         # paths and markers go out as CDR bytes built with numpy when that encoding is right for this RMW
         self._raw_paths = encoding_matches()
+        self._filter_info_pub = self._publish_filter_info()
+        self._filter_info_frame = "map"  # the frame of the CostmapFilterInfo last published
         self._worker = threading.Thread(target=self._work, name="predictor-worker")
         self._worker.start()
         self._completer = threading.Thread(target=self._complete_work, name="completion-worker")
         self._completer.start()
-        self._filter_info_pub = self._publish_filter_info()
         encoding = "from numpy" if self._raw_paths else "by rclpy (numpy encoding does not match this RMW)"
         self.get_logger().info(f"predictor ready: model {path} ({self.model.method}), "
                                f"map QoS durability {durability}, paths and markers encoded {encoding}")
@@ -207,21 +208,26 @@ class Predictor(Node):
                                            f"keys; the {self.model.method} model draws from one stream")
         return SetParametersResult(successful=True)
 
-    def _publish_filter_info(self):
-        """Publish nav2's CostmapFilterInfo for the heat map once (latched), if nav2_msgs is importable.
+    def _publish_filter_info(self, frame: str = "map", pub=None):
+        """Publish nav2's CostmapFilterInfo for the heat map (latched) in ``frame``, if nav2_msgs is importable.
 
-        nav2_msgs has no PyPI wheel for Jazzy, so only a full ROS install takes this path over DDS;
-        ``test/test_filter_info.py`` checks it with a stand-in module of the message's fields.
+        At start-up (``pub`` None: the publisher is made) in "map", before any map has come; again
+        on ``pub`` when a map's frame is another (the heat map's own). Returns the publisher (None:
+        nav2_msgs is not importable). nav2_msgs has no PyPI wheel for Jazzy, so only a full ROS
+        install takes this path over DDS; ``test/test_filter_info.py`` checks it with a stand-in
+        module of the message's fields.
         """
         try:
             from nav2_msgs.msg import CostmapFilterInfo
         except ImportError:
-            self.get_logger().info("nav2_msgs is not importable here: predicted_paths/heatmap is published "
-                                   "without a CostmapFilterInfo")
+            if pub is None:
+                self.get_logger().info("nav2_msgs is not importable here: predicted_paths/heatmap is published "
+                                       "without a CostmapFilterInfo")
             return None
-        pub = self.create_publisher(CostmapFilterInfo, "predicted_paths/costmap_filter_info", HEATMAP_QOS)
+        if pub is None:
+            pub = self.create_publisher(CostmapFilterInfo, "predicted_paths/costmap_filter_info", HEATMAP_QOS)
         info = CostmapFilterInfo()
-        info.header.frame_id = "map"
+        info.header.frame_id = frame
         info.header.stamp = self.get_clock().now().to_msg()
         info.type = int(self.get_parameter("filter_type").value)
         info.filter_mask_topic = self.resolve_topic_name("predicted_paths/heatmap")
@@ -229,7 +235,7 @@ class Predictor(Node):
         info.multiplier = float(self.get_parameter("filter_multiplier").value)
         pub.publish(info)
         self.get_logger().info(f"published a CostmapFilterInfo (type {info.type}) for {info.filter_mask_topic} on "
-                               "predicted_paths/costmap_filter_info")
+                               f"predicted_paths/costmap_filter_info, frame '{frame}'")
         return pub
 
     def _settings(self) -> PredictionSettings:
@@ -410,6 +416,9 @@ class Predictor(Node):
         data, res = prediction_grid(p, settings, self.get_parameter("heatmap_resolution").value,
                                     self.get_parameter("heatmap_blur").value)
         self.heatmap_pub.publish(density_to_grid(data, res, m.origin, frame, stamp))
+        if self._filter_info_pub is not None and frame != self._filter_info_frame:  # the mask's frame, as nav2 reads it
+            self._publish_filter_info(frame, self._filter_info_pub)
+            self._filter_info_frame = frame
         self._last_digest = digest
         self.get_logger().info(
             f"prediction: map {i.width}x{i.height} at {i.resolution:g} m, {p.n_windows - p.n_coarse_windows} "

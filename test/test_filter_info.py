@@ -66,7 +66,12 @@ def test_the_filter_info_names_the_heat_map_and_the_speed_filters_numbers(monkey
     assert (info.type, info.base, info.multiplier) == (1, 100.0, -0.5)
     assert isinstance(info.type, int) and isinstance(info.base, float) and isinstance(info.multiplier, float)
     assert info.header.frame_id == "map" and (info.header.stamp.sec, info.header.stamp.nanosec) == (7, 5)
-    assert "published a CostmapFilterInfo (type 1)" in node.log[-1]
+    assert "published a CostmapFilterInfo (type 1)" in node.log[-1] and "frame 'map'" in node.log[-1]
+    # a map in another frame (a namespaced robot's): the same publisher sends it again in that frame
+    assert Predictor._publish_filter_info(node, "robot1/map", pub) is pub and node.publishers == [pub]
+    assert [i.header.frame_id for i in pub.sent] == ["map", "robot1/map"]
+    assert (pub.sent[1].type, pub.sent[1].filter_mask_topic) == (1, "/robot1/predicted_paths/heatmap")
+    assert "frame 'robot1/map'" in node.log[-1]
 
 
 def test_without_nav2_msgs_it_says_so_and_publishes_nothing(monkeypatch):
