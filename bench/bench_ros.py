@@ -133,14 +133,19 @@ def main() -> None:
     print("| map | in the node: map received -> last path and markers published, p50 | p95 | of which "
           "prediction, p50 | end to end: published here -> markers received here, p50 | p95 |\n"
           "|---|---|---|---|---|---|")
+    first = {}
     for (label, lat), m in zip(results.items(), maps.values()):
         h, w = m.shape
         lines = re.findall(rf"map {w}x{h} .*? accepted/attempted, (?:.*?, )?seed \S+, (\d+) ms "
                            r"\(received -> published (\d+) ms\)", log)
         own = np.array(lines[1:], float).reshape(-1, 2)  # the first is the warm-up
+        first[label] = lines[0][1] if lines else "n/a"
         pct = lambda a, q: f"{np.percentile(a, q):.0f} ms" if len(a) else "n/a"  # noqa: E731
         print(f"| {label} | {pct(own[:, 1], 50)} | {pct(own[:, 1], 95)} | {pct(own[:, 0], 50)} | "
               f"{pct(1000 * lat, 50)} | {pct(1000 * lat, 95)} |")
+    # with stable_windows the repeats are updates (the windows they leave alone kept): the warm-up is the first map
+    print("\nthe first map of each (the warm-up: nothing kept from a last one), received -> published in the node: "
+          + ", ".join(f"{label} {ms} ms" for label, ms in first.items()))
     if stream is not None:
         sent, times = stream
         head = f"\nstream: the 2000x2000 map every {args.stream:g} s for {args.stream_for:g} s ({sent} maps): "
