@@ -186,6 +186,10 @@ def test_evaluate_tracks_command(tmp_path, capsys):
     assert json.dumps(shifted["by_seed"][0]["rows"]) == json.dumps(data["rows"])
     model = next(iter(data["rows"]))
     assert shifted["by_seed"][1]["rows"][model] != shifted["by_seed"][0]["rows"][model]  # the lattice fell elsewhere
+    for name in ("clearance", "other half of the people (upper reference)"):  # the people moved with the map
+        a, b = (shifted["by_seed"][k]["rows"][name] for k in (0, 1))
+        assert (a["auc_free"], a["auc_tracked"]) == pytest.approx((b["auc_free"], b["auc_tracked"]), abs=1e-9,
+                                                                  nan_ok=True)
     assert shifted["bootstrap"]["resamples"] == 40 and shifted["bootstrap"]["grid_phases"] == [0, 1]
     # one stream: the map padded, the same ground on a grid that falls elsewhere
     assert main(["evaluate-tracks", "--map", str(tmp_path / "hall.yaml"), "--tracks", str(tmp_path / "tracks.csv"),
