@@ -608,7 +608,8 @@ def cmd_evaluate_tracks(args) -> int:
         return there, [x + d for x in held], None if reference is None else [x + d for x in reference], \
             [x + d for x in observed]
 
-    runs = [_tracks_run(*placed(pad), model, method, settings, seed, args, pad) for pad in pads for seed in seeds]
+    runs = [_tracks_run(*placed(pad), model, method, settings, seed, args, pad, _phase_name(move))
+            for pad in pads for seed in seeds]
     node = dataclasses.asdict(PredictionSettings())
     changed = {k: v for k, v in dataclasses.asdict(settings).items() if v != node[k]}  # the row keeps its name
     if changed:
@@ -665,7 +666,8 @@ def _phase_name(move: str) -> str:
     return "grid phase" if move == "grid" else "placement"
 
 
-def _tracks_run(m, held, reference, observed, model, method: str, settings, seed: int, args, pad: int = 0) -> dict:
+def _tracks_run(m, held, reference, observed, model, method: str, settings, seed: int, args, pad: int = 0,
+                phase: str = "grid phase") -> dict:
     """Predict on ``m`` at ``seed`` as the node does, score it and the baselines; print the run's note.
 
     ``held``, ``reference``, ``observed``: tracks ``(T, 2)`` metres on ``m``.
@@ -673,7 +675,8 @@ def _tracks_run(m, held, reference, observed, model, method: str, settings, seed
     ``track_eval.PriorScores`` of the model and the baselines on ``m`` (for the bootstrap's draws),
     ``rows`` their scores, the model's first; ``m`` is the map at ``--grid-phases``' ``pad``: with
     ``pad`` cells of unknown added below and to the left (``maps.shifted_grid``), or with
-    ``stable_windows`` moved ``pad`` cells in the frame with the tracks (``maps.moved_in_frame``).
+    ``stable_windows`` moved ``pad`` cells in the frame with the tracks (``maps.moved_in_frame``);
+    ``phase`` names which, for the run's note (:func:`_phase_name`).
     """
     from .prediction import NoFreeSpaceError, predict, prediction_heat, prediction_warning
     from .track_eval import Prior, PriorScores, baselines, segment_length
@@ -702,7 +705,6 @@ def _tracks_run(m, held, reference, observed, model, method: str, settings, seed
     priors += baselines(m, paths, reference, seed)
     scores = PriorScores(m, priors, held, length, args.blur, seed)
     rows = scores.rows()
-    phase = _phase_name("frame" if settings.stable_windows else "grid")
     at = (f" at seed {seed}" if args.seeds > 1 else "") + (f", {phase} {pad}" if args.grid_phases > 1 else "")
     print(f"{Path(args.map).name}{at}: {len(held)} held-out people ({args.split or 'all'}), {len(paths)} predicted "
           f"paths ({note}), segments of {length:.1f} m, heat maps blurred {args.blur:g} m\n")
